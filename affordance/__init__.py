@@ -1,0 +1,1 @@
+"""The ``affordance`` command-line entry point (see :mod:`affordance.cli`)."""

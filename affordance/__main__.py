@@ -1,0 +1,3 @@
+from affordance.cli import main
+
+main()

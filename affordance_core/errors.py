@@ -1,0 +1,17 @@
+"""Errors raised on bad user input."""
+
+from __future__ import annotations
+
+from os import PathLike
+
+
+class ToolInputError(ValueError):
+    """Bad tool input: a missing or malformed file, an empty cloud, non-finite data.
+
+    ``str(err)`` is one line, ``"<source>: <problem>"``, fit to print as it is.
+    """
+
+    def __init__(self, source: str | PathLike[str] | None, problem: str):
+        self.source = None if source is None else str(source)
+        self.problem = " ".join(problem.split())
+        super().__init__(self.problem if self.source is None else f"{self.source}: {self.problem}")

@@ -1,0 +1,191 @@
+"""Cloud preparation: rescale, centre, voxel downsample, outlier removal, normals.
+
+All functions are pure: they take a ``ToolCloud`` and return a new one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from affordance_core.cloud import ToolCloud
+from affordance_core.errors import ToolInputError
+
+THESIS_MIN_LONGEST_M = 0.25
+THESIS_MAX_LONGEST_M = 0.40
+
+
+def longest_dimension_m(cloud: ToolCloud) -> float:
+    """Longest side of the axis-aligned bounding box, m."""
+    return float(cloud.extent_m.max())
+
+
+def rescale_thesis(cloud: ToolCloud) -> ToolCloud:
+    """Scale by powers of ten until the longest dimension lies in [0.25, 0.40] m (thesis Algorithm 1).
+
+    Meant for web models whose units are unknown (mm, cm, inches as tenths...).
+    A cloud whose size can't be brought into the window by powers of ten is
+    scaled until it first passes inside or just below it, as in the thesis.
+    """
+    longest = longest_dimension_m(cloud)
+    if longest <= 0:
+        raise ToolInputError(cloud.source or cloud.name, "all points coincide; the cloud has no size")
+    factor = 1.0
+    while longest * factor < THESIS_MIN_LONGEST_M:
+        factor *= 10.0
+    while longest * factor > THESIS_MAX_LONGEST_M:
+        factor /= 10.0
+    return cloud.replace(points=cloud.points * factor)
+
+
+def rescale_to_longest(cloud: ToolCloud, longest_m: float) -> ToolCloud:
+    """Scale uniformly about the centroid so the longest bounding-box side is ``longest_m``."""
+    if not longest_m > 0:
+        raise ToolInputError(cloud.source or cloud.name, f"target size must be positive, got {longest_m}")
+    longest = longest_dimension_m(cloud)
+    if longest <= 0:
+        raise ToolInputError(cloud.source or cloud.name, "all points coincide; the cloud has no size")
+    centre = cloud.points.mean(axis=0)
+    return cloud.replace(points=centre + (cloud.points - centre) * (longest_m / longest))
+
+
+def center(cloud: ToolCloud) -> ToolCloud:
+    """Translate so the centroid of the points is at the origin."""
+    return cloud.replace(points=cloud.points - cloud.points.mean(axis=0))
+
+
+def voxel_downsample(cloud: ToolCloud, voxel_m: float) -> ToolCloud:
+    """One point per occupied voxel of side ``voxel_m`` (m): the mean of its points.
+
+    Normals are averaged and renormalised; a voxel's label is the most common
+    label among its points.
+    """
+    if not voxel_m > 0:
+        raise ToolInputError(cloud.source or cloud.name, f"voxel size must be positive, got {voxel_m}")
+    keys = np.floor((cloud.points - cloud.points.min(axis=0)) / voxel_m).astype(np.int64)
+    _, voxel, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    voxel = voxel.ravel()
+    n_voxels = len(counts)
+    points = np.column_stack([np.bincount(voxel, weights=cloud.points[:, i], minlength=n_voxels)
+                              for i in range(3)]) / counts[:, None]
+    normals = None
+    if cloud.normals is not None:
+        summed = np.column_stack([np.bincount(voxel, weights=cloud.normals[:, i], minlength=n_voxels)
+                                  for i in range(3)])
+        first = cloud.normals[np.unique(voxel, return_index=True)[1]]
+        length = np.linalg.norm(summed, axis=1, keepdims=True)
+        # Opposite normals (both faces of a thin wall in one voxel) cancel; keep one of them.
+        normals = np.where(length > 1e-6, summed / np.maximum(length, 1e-12), first)
+    labels = None if cloud.labels is None else _majority(voxel, cloud.labels, n_voxels)
+    return cloud.replace(points=points, normals=normals, labels=labels)
+
+
+def _majority(group: np.ndarray, labels: np.ndarray, n_groups: int) -> np.ndarray:
+    pairs, pair_counts = np.unique(np.column_stack([group, labels]), axis=0, return_counts=True)
+    # Sort by group, then by count descending; the first row of each group wins.
+    order = np.lexsort((-pair_counts, pairs[:, 0]))
+    pairs = pairs[order]
+    first = np.r_[True, pairs[1:, 0] != pairs[:-1, 0]]
+    result = np.empty(n_groups, dtype=np.int64)
+    result[pairs[first, 0]] = pairs[first, 1]
+    return result
+
+
+def remove_statistical_outliers(cloud: ToolCloud, k: int = 20, std_ratio: float = 2.0) -> ToolCloud:
+    """Drop points whose mean distance to their ``k`` nearest neighbours exceeds mean + std_ratio * std."""
+    if len(cloud) <= k:
+        return cloud
+    distances, _ = cKDTree(cloud.points).query(cloud.points, k=k + 1)
+    mean_distance = distances[:, 1:].mean(axis=1)
+    keep = mean_distance <= mean_distance.mean() + std_ratio * mean_distance.std()
+    return cloud.select(keep)
+
+
+def estimate_normals(cloud: ToolCloud, k: int = 24, orient: bool = True) -> ToolCloud:
+    """Normals from the smallest principal axis of each point's ``k`` neighbours, oriented outward."""
+    if len(cloud) < 3:
+        raise ToolInputError(cloud.source or cloud.name, f"too few points ({len(cloud)}) to estimate normals")
+    k = min(k, len(cloud))
+    _, neighbours = cKDTree(cloud.points).query(cloud.points, k=k)
+    patch = cloud.points[neighbours]
+    patch = patch - patch.mean(axis=1, keepdims=True)
+    covariance = np.einsum("nki,nkj->nij", patch, patch)
+    _, vectors = np.linalg.eigh(covariance)
+    normals = vectors[:, :, 0]
+    if orient:
+        normals = orient_normals_outward(cloud.points, normals)
+    return cloud.replace(normals=normals)
+
+
+def orient_normals_outward(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Flip normals (N, 3) to point out of the solid the points (N, 3) bound.
+
+    The cloud is voxelised and the empty space connected to the grid border is
+    flood-filled as "outside". From each point we march along +n and -n: the
+    side that reaches outside sooner is outward (through a solid part one side
+    must cross its whole thickness). Where the two tie (a wall thinner than a
+    voxel, an open scan) the point is oriented away from the centroid of its
+    neighbourhood, which lies inside a curved or two-sided thin surface.
+    """
+    points = np.asarray(points, dtype=float)
+    normals = np.asarray(normals, dtype=float)
+    spacing = np.median(cKDTree(points).query(points, k=2)[0][:, 1])
+    extent = points.max(axis=0) - points.min(axis=0)
+    voxel = max(2.0 * spacing, float(extent.max()) / 256.0, 1e-9)
+    margin = 3
+    origin = points.min(axis=0) - margin * voxel
+    shape = np.ceil(extent / voxel).astype(int) + 2 * margin + 1
+    occupied = np.zeros(shape, dtype=bool)
+    index = np.floor((points - origin) / voxel).astype(int)
+    occupied[tuple(index.T)] = True
+    occupied = ndimage.binary_dilation(occupied, iterations=1)
+    empty_regions, _ = ndimage.label(~occupied)
+    outside = empty_regions == empty_regions[0, 0, 0]
+
+    # Half-voxel steps out to 32 voxels: far enough to cross any tool wall.
+    steps = np.arange(1, 65) * (0.5 * voxel)
+
+    def first_outside(direction: np.ndarray) -> np.ndarray:
+        probe = points[:, None, :] + steps[None, :, None] * direction[:, None, :]
+        cell = np.floor((probe - origin) / voxel).astype(int)
+        cell = np.clip(cell, 0, shape - 1)
+        hit = outside[cell[..., 0], cell[..., 1], cell[..., 2]]
+        return np.where(hit.any(axis=1), hit.argmax(axis=1), len(steps))
+
+    forward, backward = first_outside(normals), first_outside(-normals)
+    sign = np.sign(backward - forward).astype(float)
+    tie = sign == 0
+    if tie.any():
+        k = min(48, len(points))
+        _, neighbours = cKDTree(points).query(points[tie], k=k)
+        local_centre = points[neighbours].mean(axis=1)
+        dot = np.einsum("ij,ij->i", normals[tie], points[tie] - local_centre)
+        sign[tie] = np.where(dot >= 0, 1.0, -1.0)
+    return normals * sign[:, None]
+
+
+def prepare(
+    cloud: ToolCloud,
+    *,
+    rescale: str | float | None = None,
+    voxel_m: float | None = None,
+    outliers: bool = False,
+    normals: bool = True,
+    centre: bool = True,
+) -> ToolCloud:
+    """The usual chain: rescale ("thesis", a target longest side in m, or None), centre,
+    downsample, remove outliers, estimate oriented normals (when the cloud has none)."""
+    if rescale == "thesis":
+        cloud = rescale_thesis(cloud)
+    elif rescale is not None:
+        cloud = rescale_to_longest(cloud, float(rescale))
+    if centre:
+        cloud = center(cloud)
+    if voxel_m:
+        cloud = voxel_downsample(cloud, voxel_m)
+    if outliers:
+        cloud = remove_statistical_outliers(cloud)
+    if normals and cloud.normals is None:
+        cloud = estimate_normals(cloud)
+    return cloud

@@ -1,0 +1,99 @@
+"""Headless PNG pictures of tools (matplotlib's Agg backend: no display, no GPU)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from affordance_core.cloud import ToolCloud
+from affordance_core.superquadric import Superquadric
+
+VIEW_ELEVATION_DEG = 18.0
+VIEW_AZIMUTH_DEG = -62.0
+_MAX_DRAWN_POINTS = 40_000
+_PART_COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd",
+                 "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"]
+
+
+def part_colour(index: int) -> str:
+    """The colour of the ``index``-th part (in label order) in every picture."""
+    return _PART_COLOURS[index % len(_PART_COLOURS)]
+
+
+def render_tool_png(
+    cloud: ToolCloud,
+    path: str | os.PathLike[str],
+    *,
+    part_names: Mapping[int, str] | None = None,
+    superquadrics: Sequence[tuple[int, Superquadric]] = (),
+    title: str | None = None,
+    elevation_deg: float = VIEW_ELEVATION_DEG,
+    azimuth_deg: float = VIEW_AZIMUTH_DEG,
+) -> Path:
+    """Draw the cloud coloured by part (one colour if unlabelled) from a fixed viewpoint.
+
+    superquadrics: (label, superquadric) pairs drawn as wireframes over the
+    points in their part's colour. The PNG is written atomically.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    from affordance_core.io import atomic_path
+
+    points = cloud.points
+    rng = np.random.default_rng(0)
+    drawn = np.sort(rng.choice(len(points), _MAX_DRAWN_POINTS, replace=False)) if len(points) > _MAX_DRAWN_POINTS \
+        else np.arange(len(points))
+    labels = cloud.labels
+    fig = plt.figure(figsize=(7, 7), dpi=110)
+    ax = fig.add_subplot(projection="3d")
+    ax.view_init(elev=elevation_deg, azim=azimuth_deg)
+    if labels is None:
+        p = points[drawn]
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=1.5, c=p[:, 2], cmap="viridis", depthshade=True, linewidths=0)
+    else:
+        for i, label in enumerate(cloud.part_labels):
+            p = points[drawn[labels[drawn] == label]]
+            name = (part_names or {}).get(int(label))
+            count = int(np.count_nonzero(labels == label))
+            legend = f"part {label}" + (f" {name}" if name else "") + f" ({count} pts)"
+            ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=1.5, color=part_colour(i), depthshade=True,
+                       linewidths=0, label=legend)
+    label_order = {int(label): i for i, label in enumerate(cloud.part_labels)}
+    for label, sq in superquadrics:
+        vertices, _ = sq.mesh(16, 24)
+        ring = vertices[1:-1].reshape(15, 24, 3)
+        colour = part_colour(label_order.get(int(label), int(label)))
+        for row in ring:
+            closed = np.vstack([row, row[:1]])
+            ax.plot(closed[:, 0], closed[:, 1], closed[:, 2], color=colour, lw=0.6, alpha=0.8)
+        for col in ring.transpose(1, 0, 2):
+            full = np.vstack([vertices[:1], col, vertices[-1:]])
+            ax.plot(full[:, 0], full[:, 1], full[:, 2], color=colour, lw=0.6, alpha=0.8)
+    _equal_axes(ax, points)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(title or f"{cloud.name}: {len(points)} points, {len(cloud.part_labels) or 'no'} parts")
+    if labels is not None:
+        ax.legend(loc="upper left", markerscale=6, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+def _equal_axes(ax, points: np.ndarray) -> None:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2 * 1.05
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))

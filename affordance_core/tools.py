@@ -1,0 +1,192 @@
+"""Built-in canonical tools, assembled from superquadric parts.
+
+Each built-in stands upright in its own frame: the grasp part's axis on +Z
+from the origin, the action part at the top, its working face towards +X
+(the thesis' demo action vector). They are the embedded default when the
+user gives no tool file, and export as labelled point clouds like a
+segmented scan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from affordance_core.cloud import ToolCloud
+from affordance_core.errors import ToolInputError
+from affordance_core.materials import density_kg_m3
+from affordance_core.superquadric import Superquadric
+
+# Part-frame rotations (columns: part x, y, z axes in the tool frame).
+_Z_UP = np.eye(3)
+_Z_ALONG_X = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # part z -> +X, part x -> -Z
+_Z_ALONG_MINUS_X = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])  # part z -> -X, part x -> +Z
+
+
+@dataclass(frozen=True)
+class Part:
+    """One labelled superquadric part of a built-in tool, of one material."""
+
+    label: int
+    name: str
+    superquadric: Superquadric
+    material: str
+
+    @property
+    def density_kg_m3(self) -> float:
+        return density_kg_m3(self.material)
+
+    @property
+    def mass_kg(self) -> float:
+        return self.density_kg_m3 * self.superquadric.volume
+
+
+@dataclass(frozen=True, eq=False)
+class BuiltinTool:
+    """A procedural tool: parts, which are grasp and action, and its mass.
+
+    ``measured_mass_kg`` is set where the solid parts stand for a hollow or
+    thin-walled real object (a frying pan's body): it then overrides the mass
+    from the materials, scaling every density by one factor.
+    """
+
+    name: str
+    description: str
+    parts: tuple[Part, ...]
+    grasp_label: int
+    action_label: int
+    measured_mass_kg: float | None = None
+
+    def part(self, label: int) -> Part:
+        for part in self.parts:
+            if part.label == label:
+                return part
+        raise KeyError(label)
+
+    @property
+    def material_mass_kg(self) -> float:
+        """Mass from part volumes and material densities, kg."""
+        return float(sum(p.mass_kg for p in self.parts))
+
+    @property
+    def mass_kg(self) -> float:
+        """The tool's mass, kg: the measured mass where given, else from the materials."""
+        return self.measured_mass_kg if self.measured_mass_kg is not None else self.material_mass_kg
+
+    @property
+    def part_names(self) -> dict[int, str]:
+        return {p.label: p.name for p in self.parts}
+
+    @cached_property
+    def _surface_area_m2(self) -> np.ndarray:
+        areas = []
+        for part in self.parts:
+            vertices, faces = part.superquadric.mesh(64, 128)
+            tri = vertices[faces]
+            areas.append(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
+        return np.array(areas)
+
+    def cloud(self, n_points: int = 30_000, seed: int = 0) -> ToolCloud:
+        """Area-uniform samples of the tool's outer surface, labelled by part, with true normals.
+
+        Surface of one part buried inside another is not outer surface, so it is
+        dropped; the remaining samples keep one density across parts.
+        """
+        if n_points <= 0:
+            raise ToolInputError(self.name, f"n_points must be positive, got {n_points}")
+        rng = np.random.default_rng(seed)
+        share = self._surface_area_m2 / self._surface_area_m2.sum()
+        oversample = 1.5
+        while True:
+            points, normals, labels = [], [], []
+            for i, part in enumerate(self.parts):
+                count = int(np.ceil(oversample * n_points * share[i]))
+                sample = part.superquadric.sample_surface(count, seed=rng)
+                buried = np.zeros(len(sample), dtype=bool)
+                for other in self.parts:
+                    if other is not part:
+                        buried |= other.superquadric.contains(sample)
+                sample = sample[~buried]
+                points.append(sample)
+                normals.append(part.superquadric.surface_normals(sample))
+                labels.append(np.full(len(sample), part.label))
+            points, normals, labels = np.vstack(points), np.vstack(normals), np.concatenate(labels)
+            if len(points) >= n_points:
+                break
+            oversample *= 2.0
+        keep = np.sort(rng.choice(len(points), size=n_points, replace=False))
+        return ToolCloud(points=points[keep], normals=normals[keep], labels=labels[keep],
+                         name=self.name, source=f"built-in {self.name}")
+
+
+def _claw_hammer() -> BuiltinTool:
+    # A 16 oz claw hammer: hickory handle 29 cm, forged steel head 10 cm, curved claw.
+    handle = Superquadric(0.0125, 0.016, 0.145, e1=0.3, e2=0.9, kx=-0.15, ky=-0.15,
+                          rotation=_Z_UP, translation=[0.0, 0.0, 0.145])
+    head = Superquadric(0.015, 0.012, 0.048, e1=0.25, e2=0.5, kx=0.1, ky=0.1,
+                        rotation=_Z_ALONG_X, translation=[0.015, 0.0, 0.287])
+    claw = Superquadric(0.006, 0.010, 0.032, e1=0.4, e2=0.5, kx=-0.5, ky=-0.3,
+                        bend_k=9.0, bend_alpha=0.0,
+                        rotation=_Z_ALONG_MINUS_X, translation=[-0.058, 0.0, 0.291])
+    return BuiltinTool(
+        name="hammer",
+        description="claw hammer, 16 oz class: hickory handle, steel head and claw",
+        parts=(Part(1, "handle", handle, "hickory"), Part(2, "head", head, "carbon_steel"),
+               Part(3, "claw", claw, "carbon_steel")),
+        grasp_label=1,
+        action_label=2,
+    )
+
+
+def _pencil() -> BuiltinTool:
+    # A standard wooden pencil: 7.2 mm across, 16 cm body, sharpened 2 cm cone.
+    body = Superquadric(0.0036, 0.0036, 0.08, e1=0.15, e2=0.8,
+                        rotation=_Z_UP, translation=[0.0, 0.0, 0.08])
+    tip = Superquadric(0.0019, 0.0019, 0.0105, e1=0.2, e2=0.8, kx=-0.9, ky=-0.9,
+                       rotation=_Z_UP, translation=[0.0, 0.0, 0.1695])
+    return BuiltinTool(
+        name="pencil",
+        description="wooden pencil, 18 cm, sharpened",
+        parts=(Part(1, "body", body, "cedar"), Part(2, "tip", tip, "cedar")),
+        grasp_label=1,
+        action_label=2,
+    )
+
+
+def _frying_pan() -> BuiltinTool:
+    # A 24 cm carbon-steel frying pan, held by its handle with the pan's base facing +X.
+    handle = Superquadric(0.007, 0.012, 0.095, e1=0.3, e2=0.6,
+                          rotation=_Z_UP, translation=[0.0, 0.0, 0.095])
+    pan = Superquadric(0.12, 0.12, 0.022, e1=0.3, e2=1.0,
+                       rotation=_Z_ALONG_X, translation=[0.0, 0.0, 0.305])
+    return BuiltinTool(
+        name="fryingpan",
+        description="frying pan, 24 cm, carbon steel; its solid body stands for the thin-walled pan",
+        parts=(Part(1, "handle", handle, "carbon_steel"), Part(2, "pan", pan, "carbon_steel")),
+        grasp_label=1,
+        action_label=2,
+        measured_mass_kg=1.2,
+    )
+
+
+BUILTIN_TOOLS: dict[str, BuiltinTool] = {tool.name: tool for tool in (_claw_hammer(), _pencil(), _frying_pan())}
+"""The built-in tools by name: ``hammer``, ``pencil``, ``fryingpan``."""
+
+
+def builtin_tool(name: str) -> BuiltinTool:
+    """A built-in tool by name; unknown names raise ``ToolInputError``."""
+    try:
+        return BUILTIN_TOOLS[name.lower()]
+    except KeyError:
+        raise ToolInputError(name, f"no built-in tool of that name (built-ins: {', '.join(BUILTIN_TOOLS)})") from None
+
+
+def resolve_tool(spec: str, *, n_points: int = 30_000, seed: int = 0) -> ToolCloud:
+    """A built-in tool's cloud by name, or a tool file loaded by path."""
+    from affordance_core.io import load_tool
+
+    if spec.lower() in BUILTIN_TOOLS:
+        return BUILTIN_TOOLS[spec.lower()].cloud(n_points=n_points, seed=seed)
+    return load_tool(spec, n_points=n_points, seed=seed)

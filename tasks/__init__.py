@@ -1,0 +1,1 @@
+"""Prefect tasks: thin ``@task`` wrappers over :mod:`affordance_core` (caching, retries, timeouts)."""
