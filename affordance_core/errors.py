@@ -15,3 +15,7 @@ class ToolInputError(ValueError):
         self.source = None if source is None else str(source)
         self.problem = " ".join(problem.split())
         super().__init__(self.problem if self.source is None else f"{self.source}: {self.problem}")
+
+
+class ToolDataWarning(UserWarning):
+    """Tool data that is usable but not as given (e.g. degenerate normals that are dropped)."""

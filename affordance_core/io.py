@@ -4,8 +4,8 @@ Every reader returns a :class:`~affordance_core.cloud.ToolCloud` in metres
 (coordinates are taken as they are; see :mod:`affordance_core.preprocess`
 to rescale). Point clouds keep their points; meshes are sampled
 area-uniformly to ``n_points``. Per-point part labels are read from a
-``segm`` (or ``label``/``part``) property in PLY and PCD files, and from the
-separate objects of a multi-object mesh file. Any problem raises one
+``segm`` (or ``label``/``part``) property in PLY and PCD files.
+Any problem raises one
 :class:`~affordance_core.errors.ToolInputError` naming the file.
 """
 
@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from affordance_core.cloud import ToolCloud
-from affordance_core.errors import ToolInputError
+from affordance_core.errors import ToolDataWarning, ToolInputError
 
 POINT_CLOUD_FORMATS = (".ply", ".pcd")
 MESH_FORMATS = (".obj", ".stl", ".off")
@@ -64,6 +65,8 @@ def load_tool(
 
     if labels is not None:
         file_labels = _read_labels(labels, path)
+    if normals is not None:
+        normals = _usable_normals(points, normals, path)
     return ToolCloud(points=points, normals=normals, labels=file_labels, name=_tool_name(path), source=str(path))
 
 
@@ -115,6 +118,36 @@ class atomic_path:
 
 def _tool_name(path: Path) -> str:
     return path.stem
+
+
+def _usable_normals(points: np.ndarray, normals: np.ndarray, path: Path) -> np.ndarray | None:
+    """The file's normals, with zero or non-finite ones re-estimated from their neighbours.
+
+    Web models often carry a few zero normals (degenerate faces); a wholly
+    unusable set is dropped so that the cloud counts as having none.
+    """
+    length = np.linalg.norm(normals, axis=1)
+    bad = ~np.isfinite(length) | (length < 1e-6)
+    if not bad.any():
+        return normals
+    if bad.all() or bad.sum() > len(points) - 3:
+        warnings.warn(f"{path}: the file's normals are all zero or invalid; ignoring them",
+                      ToolDataWarning, stacklevel=3)
+        return None
+    from scipy.spatial import cKDTree
+
+    _, neighbours = cKDTree(points).query(points[bad], k=min(24, len(points)))
+    patch = points[neighbours] - points[neighbours].mean(axis=1, keepdims=True)
+    estimated = np.linalg.eigh(np.einsum("nki,nkj->nij", patch, patch))[1][:, :, 0]
+    good = np.flatnonzero(~bad)
+    _, nearest = cKDTree(points[good]).query(points[bad])
+    reference = normals[good[nearest]]
+    estimated *= np.where(np.einsum("ij,ij->i", estimated, reference) < 0, -1.0, 1.0)[:, None]
+    repaired = normals.copy()
+    repaired[bad] = estimated
+    warnings.warn(f"{path}: {int(bad.sum())} of {len(normals)} normals are zero or invalid; "
+                  "re-estimated them from their neighbours", ToolDataWarning, stacklevel=3)
+    return repaired
 
 
 # ---------------------------------------------------------------- PLY
@@ -277,30 +310,16 @@ def _read_mesh(path: Path, n_points: int, seed: int):
     import trimesh
 
     try:
-        loaded = trimesh.load(str(path), process=False)
+        mesh = trimesh.load(str(path), force="mesh", process=False)
     except Exception as err:
         raise ToolInputError(path, f"not a readable mesh file ({_short(err)})") from None
-    if isinstance(loaded, trimesh.Scene):
-        parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
-        if not parts:
-            clouds = [g for g in loaded.dump() if hasattr(g, "vertices") and len(g.vertices)]
-            if not clouds:
-                raise ToolInputError(path, "the mesh has no faces and no vertices")
-            return np.vstack([np.asarray(c.vertices) for c in clouds]), None, None
-    else:
-        if not hasattr(loaded, "vertices") or len(loaded.vertices) == 0:
-            raise ToolInputError(path, "the mesh has no vertices")
-        if not hasattr(loaded, "faces") or len(loaded.faces) == 0:
-            return np.asarray(loaded.vertices, dtype=np.float64), None, None
-        parts = [loaded]
-    vertices, faces, face_labels, base = [], [], [], 0
-    for label, part in enumerate(parts, start=1):
-        vertices.append(np.asarray(part.vertices, dtype=np.float64))
-        faces.append(np.asarray(part.faces, dtype=np.int64) + base)
-        face_labels.append(np.full(len(part.faces), label))
-        base += len(part.vertices)
-    labels = np.concatenate(face_labels) if len(parts) > 1 else None
-    return _sample_triangles(np.vstack(vertices), np.vstack(faces), labels, n_points, seed, path)
+    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64)
+    if len(vertices) == 0:
+        raise ToolInputError(path, "the mesh has no vertices")
+    if len(faces) == 0:  # a bare vertex list is a point cloud
+        return vertices, None, None
+    return _sample_triangles(vertices, faces, None, n_points, seed, path)
 
 
 def _sample_triangles(vertices: np.ndarray, faces: np.ndarray, face_labels: np.ndarray | None,

@@ -130,21 +130,23 @@ def orient_normals_outward(points: np.ndarray, normals: np.ndarray) -> np.ndarra
     """
     points = np.asarray(points, dtype=float)
     normals = np.asarray(normals, dtype=float)
-    spacing = np.median(cKDTree(points).query(points, k=2)[0][:, 1])
+    tree = cKDTree(points)
+    # The 6th-neighbour distance is a sampling-density scale that ignores the
+    # close pairs of an uneven sampling; two dilations close the shell.
+    voxel = max(float(np.median(tree.query(points, k=min(7, len(points)))[0][:, -1])), 1e-9)
     extent = points.max(axis=0) - points.min(axis=0)
-    voxel = max(2.0 * spacing, float(extent.max()) / 256.0, 1e-9)
-    margin = 3
+    voxel = max(voxel, float(extent.max()) / 384.0)  # bounds the grid for dense scans
+    dilations, margin = 2, 4
     origin = points.min(axis=0) - margin * voxel
     shape = np.ceil(extent / voxel).astype(int) + 2 * margin + 1
     occupied = np.zeros(shape, dtype=bool)
-    index = np.floor((points - origin) / voxel).astype(int)
-    occupied[tuple(index.T)] = True
-    occupied = ndimage.binary_dilation(occupied, iterations=1)
+    occupied[tuple(np.floor((points - origin) / voxel).astype(int).T)] = True
+    occupied = ndimage.binary_dilation(occupied, iterations=dilations)
     empty_regions, _ = ndimage.label(~occupied)
     outside = empty_regions == empty_regions[0, 0, 0]
 
-    # Half-voxel steps out to 32 voxels: far enough to cross any tool wall.
-    steps = np.arange(1, 65) * (0.5 * voxel)
+    # Half-voxel steps out to 40 voxels: far enough to cross any tool wall.
+    steps = np.arange(1, 81) * (0.5 * voxel)
 
     def first_outside(direction: np.ndarray) -> np.ndarray:
         probe = points[:, None, :] + steps[None, :, None] * direction[:, None, :]
@@ -157,8 +159,7 @@ def orient_normals_outward(points: np.ndarray, normals: np.ndarray) -> np.ndarra
     sign = np.sign(backward - forward).astype(float)
     tie = sign == 0
     if tie.any():
-        k = min(48, len(points))
-        _, neighbours = cKDTree(points).query(points[tie], k=k)
+        _, neighbours = tree.query(points[tie], k=min(48, len(points)))
         local_centre = points[neighbours].mean(axis=1)
         dot = np.einsum("ij,ij->i", normals[tie], points[tie] - local_centre)
         sign[tie] = np.where(dot >= 0, 1.0, -1.0)

@@ -1,0 +1,117 @@
+"""The ``affordance`` command line, run as a user runs it: a subprocess of the installed script."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def affordance(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "affordance", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def distinct_part_colours(png) -> int:
+    import matplotlib.image
+
+    from affordance_core.render import part_colour
+    from matplotlib.colors import to_rgb
+
+    pixels = matplotlib.image.imread(str(png))[..., :3].reshape(-1, 3)
+    found = 0
+    for i in range(5):
+        target = np.array(to_rgb(part_colour(i)))
+        # depth shading lightens points, so match hue loosely, by distance
+        if np.count_nonzero(np.linalg.norm(pixels - target, axis=1) < 0.12) > 200:
+            found += 1
+    return found
+
+
+def test_show_built_in_hammer(tmp_path):
+    out = tmp_path / "pics" / "hammer.png"
+    result = affordance("show", "hammer", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert distinct_part_colours(out) == 3  # handle, head, claw
+
+
+def test_show_toolweb_hammer(tmp_path, toolweb):
+    out = tmp_path / "hammer_1.png"
+    result = affordance("show", str(toolweb / "hammer_1_3dwh.ply"), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert distinct_part_colours(out) == 4
+
+
+def test_info_json(toolweb):
+    result = affordance("info", "hammer", "--json")
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    assert info["tool"] == "hammer" and info["points"] == 30000
+    assert [p["name"] for p in info["parts"]] == ["handle", "head", "claw"]
+    assert info["action_label"] == 2 and 0.5 < info["mass_kg"] < 0.9
+    result = affordance("info", str(toolweb / "hammer_1_3dwh.ply"), "--json")
+    assert [p["label"] for p in json.loads(result.stdout)["parts"]] == [1, 2, 3, 4]
+
+
+def test_info_text_lists_parts():
+    result = affordance("info", "pencil")
+    assert result.returncode == 0
+    assert "part  1 body" in result.stdout and "part  2 tip" in result.stdout
+
+
+def test_export_then_show_the_export(tmp_path):
+    ply = tmp_path / "pan.ply"
+    assert affordance("export", "fryingpan", "--out", str(ply), "--points", "5000").returncode == 0
+    result = affordance("info", str(ply), "--json")
+    assert json.loads(result.stdout)["points"] == 5000
+
+
+def test_tools_lists_built_ins():
+    result = affordance("tools")
+    assert result.returncode == 0
+    assert all(name in result.stdout for name in ("hammer", "pencil", "fryingpan"))
+
+
+def test_warnings_print_on_one_line(toolweb, tmp_path):
+    result = affordance("info", str(toolweb / "tablespoon_1_3dwh.ply"))
+    assert result.returncode == 0
+    warning_lines = [line for line in result.stderr.splitlines() if line]
+    assert len(warning_lines) == 1 and warning_lines[0].startswith("warning: ")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["show", "missing.ply", "--out", "x.png"], "error: missing.ply: no such file"),
+    (["show", "hammer", "--out", "x.jpg"], "error: x.jpg: the picture must be a .png file"),
+    (["info", "spanner.xyz"], "error: spanner.xyz: no such file"),
+    (["info", "notes.txt"], "error: notes.txt: unknown format '.txt'"),
+    (["info", "hammer", "--points", "0"], "error: hammer: n_points must be positive"),
+    (["export", "hammer", "--out", "x.obj"], "error: x.obj: the export must be a .ply file"),
+    (["show", "hammer"], "Missing option '--out'"),
+    (["nonsense"], "No such command 'nonsense'"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
+    (tmp_path / "notes.txt").write_text("not a tool\n")
+    result = affordance(*args, cwd=tmp_path)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
+    assert result.stdout == ""
+
+
+def test_bad_file_content_is_one_line(tmp_path):
+    bad = tmp_path / "bad.ply"
+    bad.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                    b"property float z\nend_header\n0 0 nan\n1 1 1\n")
+    result = affordance("info", str(bad))
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"error: {bad}: 1 of 2 points have NaN or infinite coordinates"
+
+
+def test_unwritable_output_is_one_line(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    result = affordance("show", "pencil", "--out", str(blocker / "sub" / "x.png"))
+    assert result.returncode == 2
+    assert result.stderr.startswith("error: ") and len(result.stderr.strip().splitlines()) == 1
