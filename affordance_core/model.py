@@ -1,0 +1,199 @@
+"""The tool model: fitted parts -> the 10-vector, mass, inertia and the positioned tool.
+
+Thesis 4.1, 4.5 and 5.3 (Algorithms 4-7); ../shared/DESIGN.md "Tool model
+vector". Positioning puts the grasp part's long axis on +Z with the action
+part above it, turns the action part towards the demo action vector +X and
+sets the base of the tool (grasp axis, lowest point) at the origin.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from affordance_core.cloud import ToolCloud
+from affordance_core.errors import ToolInputError
+from affordance_core.superquadric import Superquadric
+
+VECTOR_NAMES = ("a1", "a2", "a3", "e1", "e2", "kx", "ky", "angle_z", "angle_centers", "dist_centers")
+"""The model vector's ten entries, in order (DESIGN.md)."""
+DEMO_ACTION_VECTOR = np.array([1.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True, eq=False)
+class ToolModel:
+    """A positioned tool: its parts' superquadrics and the numbers learnt from.
+
+    parts: label -> superquadric in the positioned frame (m). cloud: the tool's
+    points in the same frame. vector: the ten model numbers (m, rad).
+    mass_kg, density_kg_m3, center_of_mass_m (3,), inertia_kg_m2 (3, 3) about
+    the centre of mass, principal_inertia_kg_m2 (3,) ascending.
+    """
+
+    name: str
+    grasp_label: int
+    action_label: int
+    parts: Mapping[int, Superquadric]
+    cloud: ToolCloud
+    vector: np.ndarray
+    mass_kg: float
+    density_kg_m3: float
+    center_of_mass_m: np.ndarray
+    inertia_kg_m2: np.ndarray
+    principal_inertia_kg_m2: np.ndarray
+
+    @property
+    def named_vector(self) -> dict[str, float]:
+        return {name: float(value) for name, value in zip(VECTOR_NAMES, self.vector)}
+
+
+def long_axis(sq: Superquadric) -> np.ndarray:
+    """World direction (3,) of the superquadric's longest semi-axis."""
+    return sq.rotation[:, int(np.argmax(sq.scale))]
+
+
+def composite_mass_properties(parts: Mapping[int, Superquadric], density_kg_m3: float):
+    """Mass (kg), centre of mass (3,) and inertia (3, 3) about it (kg*m^2) of uniform-density parts.
+
+    Part inertias are summed with the parallel-axis theorem; overlapping
+    volume is counted once per part, as in the thesis.
+    """
+    props = [sq.mass_properties() for sq in parts.values()]
+    volumes = np.array([p.volume_m3 for p in props])
+    centroids = np.array([p.centroid_m for p in props])
+    mass = density_kg_m3 * volumes.sum()
+    com = (volumes[:, None] * centroids).sum(axis=0) / volumes.sum()
+    offset = centroids - com
+    shift = volumes[:, None, None] * (np.einsum("ij,ij->i", offset, offset)[:, None, None] * np.eye(3)
+                                      - np.einsum("ij,ik->ijk", offset, offset))
+    inertia = density_kg_m3 * (np.sum([p.inertia_per_density_m5 for p in props], axis=0) + shift.sum(axis=0))
+    return float(mass), com, inertia
+
+
+def positioning_transform(grasp: Superquadric, action: Superquadric, points: np.ndarray,
+                          demo_action_vector: np.ndarray = DEMO_ACTION_VECTOR) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (3, 3) and translation (3,) of thesis Algorithm 4, as ``x -> R x + t``."""
+    # 1. grasp axis onto +Z, the action part above the grasp part
+    rotation = _rotation_between(long_axis(grasp), np.array([0.0, 0.0, 1.0]))
+    if (rotation @ action.centroid)[2] < (rotation @ grasp.centroid)[2]:
+        rotation = np.diag([-1.0, 1.0, -1.0]) @ rotation  # pi about Y
+    # 2. the horizontal grasp -> action direction onto the demo vector, about Z.
+    # An action part centred over the grasp axis (a frying pan, a pencil) has
+    # no such direction; its thinnest axis, the face normal, takes its place.
+    towards = rotation @ (action.centroid - grasp.centroid)
+    if np.hypot(towards[0], towards[1]) < 0.02 * float(np.max(action.scale)):
+        towards = rotation @ action.rotation[:, int(np.argmin(action.scale))]
+    heading = np.arctan2(towards[1], towards[0]) if np.hypot(towards[0], towards[1]) > 1e-9 else 0.0
+    target = np.arctan2(demo_action_vector[1], demo_action_vector[0])
+    rotation = _rotation_z(target - heading) @ rotation
+    # 3. base at the origin: grasp axis through x = y = 0, the lowest point at z = 0
+    grasp_centre = rotation @ grasp.centroid
+    lowest = (points @ rotation.T)[:, 2].min()
+    translation = np.array([-grasp_centre[0], -grasp_centre[1], -lowest])
+    return rotation, translation
+
+
+def model_vector(grasp: Superquadric, action: Superquadric) -> np.ndarray:
+    """The ten model numbers of positioned grasp and action parts (m, rad)."""
+    action_axis = action.rotation[:, 2]  # the tapering axis of the action part
+    angle_z = float(np.arccos(np.clip(abs(action_axis[2]), 0.0, 1.0)))
+    c_grasp, c_action = grasp.centroid, action.centroid
+    angle_centers = _angle_between(c_grasp, c_action)
+    dist_centers = float(np.linalg.norm(c_action - c_grasp))
+    return np.array([action.a1, action.a2, action.a3, action.e1, action.e2, action.kx, action.ky,
+                     angle_z, angle_centers, dist_centers])
+
+
+def build_tool_model(
+    cloud: ToolCloud,
+    parts: Mapping[int, Superquadric],
+    grasp_label: int,
+    action_label: int,
+    *,
+    density_kg_m3: float | None = None,
+    mass_kg: float | None = None,
+) -> ToolModel:
+    """Position the tool and compute its vector, mass and inertia.
+
+    Give exactly one of ``density_kg_m3`` (mass follows from the summed part
+    volumes) or ``mass_kg`` (a measured mass; the density follows from it).
+    """
+    where = cloud.source or cloud.name
+    if (density_kg_m3 is None) == (mass_kg is None):
+        raise ToolInputError(where, "give either a density (material) or a measured mass, not both or neither")
+    for label in (grasp_label, action_label):
+        if label not in parts:
+            raise ToolInputError(where, f"has no fitted part {label} (parts: {', '.join(map(str, sorted(parts)))})")
+    if grasp_label == action_label:
+        raise ToolInputError(where, "the grasp and action parts must differ")
+    volume = sum(sq.volume for sq in parts.values())
+    if mass_kg is not None:
+        if not mass_kg > 0:
+            raise ToolInputError(where, f"mass must be positive, got {mass_kg}")
+        density_kg_m3 = mass_kg / volume
+    rotation, translation = positioning_transform(parts[grasp_label], parts[action_label], cloud.points)
+    placed = {label: sq.transformed(rotation, translation) for label, sq in parts.items()}
+    placed_cloud = cloud.replace(points=cloud.points @ rotation.T + translation,
+                                 normals=None if cloud.normals is None else cloud.normals @ rotation.T)
+    mass, com, inertia = composite_mass_properties(placed, density_kg_m3)
+    return ToolModel(
+        name=cloud.name,
+        grasp_label=grasp_label,
+        action_label=action_label,
+        parts=placed,
+        cloud=placed_cloud,
+        vector=model_vector(placed[grasp_label], placed[action_label]),
+        mass_kg=mass,
+        density_kg_m3=float(density_kg_m3),
+        center_of_mass_m=com,
+        inertia_kg_m2=inertia,
+        principal_inertia_kg_m2=np.linalg.eigvalsh(inertia),
+    )
+
+
+def x_offset_m(model: ToolModel, target_distance_m: float = 0.325, target_height_m: float = 0.05) -> float:
+    """Distance along X from the nail to place the pivot so the swung tool meets the nail (Algorithm 7).
+
+    The tool swings about the Y axis through its base. Its striking point is
+    the action part's farthest point along +X at the height of the action
+    centre; at radius R from the pivot it reaches the nail head, ``target_height_m``
+    below the pivot, at a horizontal distance sqrt(R^2 - h^2).
+    """
+    action_points = model.cloud.points[model.cloud.labels == model.action_label] \
+        if model.cloud.labels is not None else model.cloud.points
+    strike = np.array([action_points[:, 0].max(), 0.0, model.parts[model.action_label].centroid[2]])
+    radius = float(np.linalg.norm(strike))
+    reach = np.sqrt(max(radius**2 - target_height_m**2, 0.0))
+    return float(target_distance_m - reach)
+
+
+def _angle_between(u: np.ndarray, v: np.ndarray) -> float:
+    nu, nv = np.linalg.norm(u), np.linalg.norm(v)
+    if nu == 0 or nv == 0:
+        return 0.0
+    return float(np.arccos(np.clip(np.dot(u, v) / (nu * nv), -1.0, 1.0)))
+
+
+def _rotation_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking direction ``u`` onto direction ``v`` (Rodrigues)."""
+    u = u / np.linalg.norm(u)
+    v = v / np.linalg.norm(v)
+    axis = np.cross(u, v)
+    s, c = np.linalg.norm(axis), float(np.dot(u, v))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        # opposite: half a turn about any axis perpendicular to u
+        perpendicular = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+        perpendicular /= np.linalg.norm(perpendicular)
+        return 2.0 * np.outer(perpendicular, perpendicular) - np.eye(3)
+    k = axis / s
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + s * kx + (1.0 - c) * kx @ kx
