@@ -1,0 +1,389 @@
+"""Fit one superquadric to a point cloud, robust to noise, outliers and partial views.
+
+Residual: the radial distance of each point to the surface (Whaite & Ferrie
+1991), ``d = |r| (1 - F^(-e1/2))`` in the canonical (untapered) part frame, as
+:meth:`Superquadric.radial_distance`, divided by ``1/cos`` of the angle between
+the ray and the level-set normal through the point, which makes it a
+first-order Euclidean distance (the plain radial one rewards wrong shapes on
+partial views). Points are a mixture of a Gaussian about the surface and a
+uniform outlier density over the cloud's bounding box (after EMS, Liu et al.,
+CVPR 2022). Each iteration is one E-step (inlier posteriors, noise scale,
+outlier share) and one Levenberg-Marquardt step on the weighted squares, with
+an analytic Jacobian of ``d``. All hypotheses run as one vectorised batch:
+
+1. search: the robust (trimmed) PCA frame with each of its three axes as the
+   part z axis, from e = 1 and e = 0.4 (plus the same from the normals' centre
+   when normals are given), untapered, on 256 points; the obliquity factor is
+   frozen within each step (IRLS), which converges from far away;
+2. the best start per z axis survives (3), now with tapering and the exact
+   cost, on the same 256 points;
+3. the best survivor is refined on 1,024 points and returned clamped to the
+   valid ranges (a > 0, e in [0.1, 2], |K| <= 1).
+
+Lengths are in metres; the optimisation runs on a normalised copy of the
+cloud (centred on the median, unit RMS radius).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from affordance_core.errors import ToolInputError
+from affordance_core.superquadric import E_MAX, E_MIN, K_MAX, Superquadric
+
+MIN_POINTS = 20
+"""Fewest points accepted by :func:`fit_superquadric`."""
+
+_SEARCH_POINTS = 256  # points per start in the search stage
+_REFINE_POINTS = 1024  # points in the final refinement
+_SEARCH_ITERS = 10  # iterations before pruning
+_SURVIVOR_ITERS = 14  # iterations of the survivors on the search subset
+_REFINE_ITERS = 8  # iterations of the winner on the refinement subset
+_N_SURVIVORS = 3  # at most one per z axis
+_E_STARTS = (1.0, 0.4)  # e1 = e2 of the starts: ellipsoid, rounded box
+_OBLIQUITY = (0.2, 10.0)  # bounds on the radial-to-Euclidean distance factor
+_K_FIT = 0.95  # tapering is kept just inside |K| <= 1 while fitting
+_TINY = 1e-9  # floor for coordinates and radii in normalised units
+_SIGMA_MIN = 1e-3  # floor for the noise scale in normalised units
+_OUTLIER_SHARE = (0.01, 0.5)  # bounds on the estimated outlier share
+_LOG_A = (np.log(2e-3), np.log(5.0))  # bounds on log semi-axes in normalised units
+
+# Parameter vector: log a1..a3, e1, e2, kx, ky, rotation increment w (3), translation t (3).
+_N_PARAMS = 13
+_TAPER = (5, 6)
+
+
+@dataclass(frozen=True)
+class SuperquadricFit:
+    """A fitted superquadric and how well it explains the points.
+
+    residual_m: median |radial distance| of the inlier points to the surface, m.
+    inlier_fraction: share of points whose posterior inlier probability is > 0.5.
+    n_points: number of input points.
+    """
+
+    superquadric: Superquadric
+    residual_m: float
+    inlier_fraction: float
+    n_points: int
+
+
+def fit_superquadric(points, normals=None, *, taper: bool = True, seed: int = 0) -> Superquadric:
+    """The superquadric best explaining world points (N, 3), m; see :func:`fit_superquadric_report`."""
+    return fit_superquadric_report(points, normals, taper=taper, seed=seed).superquadric
+
+
+def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: int = 0) -> SuperquadricFit:
+    """Fit one superquadric to world points (N, 3), m, with its fit quality.
+
+    normals: optional outward unit normals (N, 3); they only seed one more
+    start (centre where the normal lines meet). taper: also fit linear
+    tapering kx, ky along the part z axis. seed: seeds the point subsets.
+    Raises ToolInputError on too few, non-finite or degenerate (coincident or
+    collinear) points.
+    """
+    pts, nrm = _validate(points, normals)
+    rng = np.random.default_rng(seed)
+    centre0 = np.median(pts, axis=0)
+    unit = float(np.sqrt(np.mean(np.sum((pts - centre0) ** 2, axis=1))))
+    x = (pts - centre0) / unit
+    free = np.array([i for i in range(_N_PARAMS) if taper or i not in _TAPER])
+
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    box_volume = float(np.prod(np.maximum(hi - lo, 1e-3 * (hi - lo).max())))
+    search = x[_subset(len(x), _SEARCH_POINTS, rng)]
+
+    theta, rot = _starts(search, None if nrm is None else (x, nrm))
+    model = _Model(theta, rot, box_volume)
+    model.run(search, free[~np.isin(free, _TAPER)], _SEARCH_ITERS)  # tapering would soak up early misfit
+    # Tapering (fitted from here on) tells the z axis apart, so keep the best start per z axis.
+    nll = model.nll(search)
+    groups = nll.reshape(-1, len(_E_STARTS))  # starts come in groups of e values per (centre, z axis)
+    keep = np.arange(len(groups)) * len(_E_STARTS) + np.argmin(groups, axis=1)
+    keep = keep[np.argsort(nll[keep])][:_N_SURVIVORS]
+    model = model.take(keep)
+    model.run(search, free, _SURVIVOR_ITERS, frozen=False)
+    best = int(np.argmin(model.nll(search)))
+    model = model.take(np.array([best]))
+    refine = x[_subset(len(x), _REFINE_POINTS, rng)]
+    model.run(refine, free, _REFINE_ITERS, frozen=False)
+
+    sq = _to_superquadric(model.theta[0], model.rot[0], centre0, unit)
+    distance = sq.radial_distance(pts)
+    inlier = model.posterior(x)[0] > 0.5
+    residual = float(np.median(np.abs(distance[inlier]))) if inlier.any() else float(np.median(np.abs(distance)))
+    return SuperquadricFit(sq, residual, float(inlier.mean()), len(pts))
+
+
+# ---------------------------------------------------------------- input
+def _validate(points, normals) -> tuple[np.ndarray, np.ndarray | None]:
+    try:
+        pts = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ToolInputError(None, f"points must be an (N, 3) array of numbers: {err}") from None
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ToolInputError(None, f"points must have shape (N, 3), got {pts.shape}")
+    if len(pts) < MIN_POINTS:
+        raise ToolInputError(None, f"need at least {MIN_POINTS} points to fit a superquadric, got {len(pts)}")
+    if not np.all(np.isfinite(pts)):
+        raise ToolInputError(None, f"points contain {int(np.sum(~np.isfinite(pts).all(axis=1)))} non-finite (NaN or inf) rows")
+    spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+    if spread[0] <= 1e-12 * max(1.0, float(np.abs(pts).max())) * np.sqrt(len(pts)):
+        raise ToolInputError(None, "points are degenerate: all points coincide")
+    if spread[1] <= 1e-6 * spread[0]:
+        raise ToolInputError(None, "points are degenerate: all points lie on one line")
+    nrm = None
+    if normals is not None:
+        try:
+            nrm = np.asarray(normals, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise ToolInputError(None, f"normals must be an (N, 3) array of numbers: {err}") from None
+        if nrm.shape != pts.shape:
+            raise ToolInputError(None, f"normals must have the points' shape {pts.shape}, got {nrm.shape}")
+        if not np.all(np.isfinite(nrm)):
+            raise ToolInputError(None, "normals contain non-finite (NaN or inf) values")
+        length = np.linalg.norm(nrm, axis=1, keepdims=True)
+        if np.any(length < 1e-9):
+            raise ToolInputError(None, "normals contain zero-length vectors")
+        nrm = nrm / length
+    return pts, nrm
+
+
+def _subset(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
+    return np.arange(n) if n <= k else rng.choice(n, size=k, replace=False)
+
+
+# --------------------------------------------------------------- starts
+def _robust_frame(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre, axes (columns, by descending spread) and half-extents of the bulk of the points."""
+    keep = np.ones(len(x), dtype=bool)
+    for _ in range(2):  # trim the farthest points (outliers) by Mahalanobis distance
+        centre = np.median(x[keep], axis=0)
+        cov = np.cov((x[keep] - centre).T) + 1e-9 * np.eye(3)
+        m = np.einsum("ni,ij,nj->n", x - centre, np.linalg.inv(cov), x - centre)
+        keep = m <= np.quantile(m, 0.8)
+    bulk = x[keep]
+    centre = 0.5 * (np.quantile(bulk, 0.02, axis=0) + np.quantile(bulk, 0.98, axis=0))
+    _, vecs = np.linalg.eigh(np.cov((bulk - centre).T))
+    axes = vecs[:, ::-1]
+    proj = (bulk - centre) @ axes
+    lo, hi = np.quantile(proj, 0.01, axis=0), np.quantile(proj, 0.99, axis=0)
+    centre = centre + axes @ (0.5 * (lo + hi))
+    half = np.maximum(0.5 * (hi - lo), 0.02 * (hi - lo).max())
+    return centre, axes, half
+
+
+def _starts(x: np.ndarray, with_normals: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    centre, axes, half = _robust_frame(x)
+    centres = [centre]
+    if with_normals is not None:
+        centres.append(_normal_centre(*with_normals, centre))
+    thetas, rots = [], []
+    for c in centres:
+        for z_axis in range(3):
+            order = [(z_axis + 1) % 3, (z_axis + 2) % 3, z_axis]
+            rot = axes[:, order].copy()
+            if np.linalg.det(rot) < 0:
+                rot[:, 0] = -rot[:, 0]
+            for e in _E_STARTS:
+                theta = np.zeros(_N_PARAMS)
+                theta[0:3] = np.log(half[order])
+                theta[3:5] = e
+                theta[10:13] = c
+                thetas.append(theta)
+                rots.append(rot)
+    return np.array(thetas), np.array(rots)
+
+
+def _normal_centre(x: np.ndarray, n: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Least-squares meeting point of the lines ``x_i + s n_i``."""
+    proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+    lhs, rhs = proj.sum(axis=0), np.einsum("nij,nj->i", proj, x)
+    if np.linalg.cond(lhs) > 1e8:
+        return fallback
+    return np.linalg.solve(lhs, rhs)
+
+
+# ---------------------------------------------------------------- model
+class _Model:
+    """A batch of S superquadric hypotheses with their mixture parameters, in normalised units."""
+
+    def __init__(self, theta: np.ndarray, rot: np.ndarray, box_volume: float):
+        s = len(theta)
+        self.theta, self.rot = theta.copy(), rot.copy()
+        self.box_volume = box_volume
+        self.sigma2 = np.full(s, np.nan)
+        self.outlier = np.full(s, 0.1)
+        self.damping = np.full(s, 1e-2)
+
+    def take(self, idx: np.ndarray) -> "_Model":
+        out = _Model(self.theta[idx], self.rot[idx], self.box_volume)
+        out.sigma2, out.outlier, out.damping = self.sigma2[idx], self.outlier[idx], self.damping[idx]
+        return out
+
+    def _log_densities(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # The inlier density is N(d; 0, sigma) per unit area of a surface of fixed area
+        # (the normalised cloud's, ~4 pi): a model-dependent area would reward shrinking.
+        sigma2 = self.sigma2[:, None]
+        log_in = (np.log1p(-self.outlier) - np.log(4.0 * np.pi))[:, None] - 0.5 * np.log(2 * np.pi * sigma2) - r**2 / (2 * sigma2)
+        log_out = np.log(self.outlier / self.box_volume)[:, None]
+        return log_in, np.broadcast_to(log_out, r.shape)
+
+    def _estep(self, r: np.ndarray) -> np.ndarray:
+        if np.isnan(self.sigma2).any():
+            self.sigma2 = np.maximum(np.mean(r**2, axis=1), _SIGMA_MIN**2)
+        log_in, log_out = self._log_densities(r)
+        z = 1.0 / (1.0 + np.exp(np.clip(log_out - log_in, -50, 50)))
+        self.sigma2 = np.maximum(np.sum(z * r**2, axis=1) / np.maximum(z.sum(axis=1), 1e-12), _SIGMA_MIN**2)
+        self.outlier = np.clip(1.0 - z.mean(axis=1), *_OUTLIER_SHARE)
+        return z
+
+    def posterior(self, x: np.ndarray) -> np.ndarray:
+        r = _distances(self.theta, self.rot, x)
+        log_in, log_out = self._log_densities(r)
+        return 1.0 / (1.0 + np.exp(np.clip(log_out - log_in, -50, 50)))
+
+    def nll(self, x: np.ndarray) -> np.ndarray:
+        """Mean negative log-likelihood of the points under each hypothesis."""
+        r = _distances(self.theta, self.rot, x)
+        log_in, log_out = self._log_densities(r)
+        return -np.mean(np.logaddexp(log_in, log_out), axis=1)
+
+    def run(self, x: np.ndarray, free: np.ndarray, iters: int, frozen: bool = True) -> None:
+        """``iters`` EM iterations, each an E-step and one Levenberg-Marquardt step.
+
+        The distance factors are frozen within a step (like IRLS weights), so the
+        Jacobian is exact for the cost that decides whether the step is kept.
+        """
+        d, factor, jac = _residuals(self.theta, self.rot, x)
+        eye = np.eye(len(free))
+        for _ in range(iters):
+            z = self._estep(d * factor)
+            weight = z * factor**2
+            jf = jac[:, :, free]
+            jw = jf * weight[:, :, None]
+            jtj = np.einsum("snp,snq->spq", jw, jf)
+            grad = np.einsum("snp,sn->sp", jw, d)
+            cost = np.sum(weight * d**2, axis=1)
+            diag = np.einsum("spp->sp", jtj)
+            lhs = jtj + self.damping[:, None, None] * (diag[:, :, None] * eye + 1e-9 * eye)
+            step = np.zeros_like(self.theta)
+            step[:, free] = -np.linalg.solve(lhs, grad[:, :, None])[:, :, 0]
+            theta_new, rot_new = _apply_step(self.theta, self.rot, step)
+            d_new, factor_new, jac_new = _residuals(theta_new, rot_new, x)
+            new_factor = factor if frozen else factor_new
+            better = np.sum(z * (new_factor * d_new) ** 2, axis=1) < cost
+            self.theta = np.where(better[:, None], theta_new, self.theta)
+            self.rot = np.where(better[:, None, None], rot_new, self.rot)
+            d = np.where(better[:, None], d_new, d)
+            factor = np.where(better[:, None], factor_new, factor)
+            jac = np.where(better[:, None, None], jac_new, jac)
+            self.damping = np.clip(np.where(better, self.damping / 3.0, self.damping * 4.0), 1e-7, 1e7)
+
+
+def _distances(theta: np.ndarray, rot: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """First-order Euclidean distances (S, N) of points x (N, 3) to S superquadrics."""
+    d, factor, _ = _residuals(theta, rot, x, jac=False)
+    return d * factor
+
+
+def _apply_step(theta: np.ndarray, rot: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    new = theta + step
+    new[:, 0:3] = np.clip(new[:, 0:3], *_LOG_A)
+    new[:, 3:5] = np.clip(new[:, 3:5], E_MIN, E_MAX)
+    new[:, 5:7] = np.clip(new[:, 5:7], -_K_FIT, _K_FIT)
+    new[:, 7:10] = 0.0
+    return new, rot @ _rotvec_to_matrix(step[:, 7:10])
+
+
+def _rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
+    """Rodrigues: rotation vectors (S, 3) to matrices (S, 3, 3)."""
+    angle = np.linalg.norm(w, axis=1)
+    k = w / np.where(angle > 0, angle, 1.0)[:, None]
+    cross = np.zeros((len(w), 3, 3))
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    cross = cross - cross.transpose(0, 2, 1)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3)[None] + s * cross + (1.0 - c) * (cross @ cross)
+
+
+def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = True):
+    """Radial distances d (S, N) of points x (N, 3) to S superquadrics, the factors (S, N)
+    turning them into first-order Euclidean distances, and the Jacobian of d (S, N, 13).
+
+    The Jacobian's rotation columns are for a small rotation ``rot @ exp([w]x)``.
+    """
+    a = np.exp(theta[:, 0:3])[:, None, :]
+    e1, e2 = theta[:, 3:4], theta[:, 4:5]
+    kx, ky = theta[:, 5:6], theta[:, 6:7]
+    t = theta[:, 10:13]
+    q = np.einsum("nj,sjk->snk", x, rot) - np.einsum("sj,sjk->sk", t, rot)[:, None, :]
+    qx, qy, qz = q[..., 0], q[..., 1], q[..., 2]
+    a3 = a[..., 2]
+    tz = qz / a3
+    fx_raw, fy_raw = kx * tz + 1.0, ky * tz + 1.0
+    fx, fy = np.maximum(fx_raw, 1e-6), np.maximum(fy_raw, 1e-6)
+    cx, cy, cz = qx / fx, qy / fy, qz
+    ax, ay, az = np.abs(cx) + _TINY, np.abs(cy) + _TINY, np.abs(cz) + _TINY
+    lx = (2.0 / e2) * (np.log(ax) - theta[:, 0:1])
+    ly = (2.0 / e2) * (np.log(ay) - theta[:, 1:2])
+    lz = (2.0 / e1) * (np.log(az) - theta[:, 2:3])
+    log_u = np.logaddexp(lx, ly)
+    big_a = (e2 / e1) * log_u
+    log_f = np.logaddexp(big_a, lz)
+    rho2 = cx**2 + cy**2 + cz**2 + _TINY**2
+    log_rho = 0.5 * np.log(rho2)
+    h = np.exp(log_rho - 0.5 * e1 * log_f)  # distance from the centre to the surface along the ray
+    rho = np.exp(log_rho)
+    d = rho - h
+    w_a = np.exp(big_a - log_f)
+    w_b = np.exp(lz - log_f)
+    w_x = np.exp(lx - log_u)
+    w_y = np.exp(ly - log_u)
+    radial = (1.0 - h / rho) / rho
+    sx, sy, sz = np.sign(cx), np.sign(cy), np.sign(cz)
+    # (e1/2) grad log F in the canonical frame; times rho it is 1/cos of the ray-normal angle.
+    gfx, gfy, gfz = w_a * w_x * sx / ax, w_a * w_y * sy / ay, w_b * sz / az
+    live_x, live_y = fx_raw > 1e-6, fy_raw > 1e-6
+    dfx, dfy = np.where(live_x, cx / fx, 0.0), np.where(live_y, cy / fy, 0.0)  # -dX/dfx, -dY/dfy
+    d_cx, d_cy, d_cz = radial * cx + h * gfx, radial * cy + h * gfy, radial * cz + h * gfz
+    taper_z = d_cx * dfx * kx + d_cy * dfy * ky
+    g = np.stack([d_cx / fx, d_cy / fy, d_cz - taper_z / a3], axis=-1)  # gradient of d in the part frame
+    # The radial distance overstates the Euclidean one by 1/cos of the ray-normal
+    # angle, which lets partial views pull the centre off. Divide by that factor,
+    # |grad d| on the surface, computed from the level set through the point (so
+    # it is constant along each ray) and frozen in the Jacobian.
+    tz_f = gfx * dfx * kx + gfy * dfy * ky
+    obliquity = rho * np.sqrt((gfx / fx) ** 2 + (gfy / fy) ** 2 + (gfz - tz_f / a3) ** 2)
+    inv_norm = 1.0 / np.clip(obliquity, *_OBLIQUITY)
+    if not jac:
+        return d, inv_norm, None
+
+    out = np.empty(d.shape + (_N_PARAMS,))
+    out[..., 0] = -h * w_a * w_x
+    out[..., 1] = -h * w_a * w_y
+    out[..., 2] = -h * w_b + taper_z * tz
+    ent_ab = -(w_a * (big_a - log_f) + w_b * (lz - log_f))
+    ent_xy = -(w_x * (lx - log_u) + w_y * (ly - log_u))
+    out[..., 3] = 0.5 * h * ent_ab
+    out[..., 4] = 0.5 * h * w_a * ent_xy
+    out[..., 5] = -d_cx * dfx * tz
+    out[..., 6] = -d_cy * dfy * tz
+    out[..., 7:10] = np.cross(g, q)
+    out[..., 10:13] = -np.einsum("sjk,snk->snj", rot, g)
+    return d, inv_norm, out
+
+
+# --------------------------------------------------------------- output
+def _to_superquadric(theta: np.ndarray, rot: np.ndarray, centre0: np.ndarray, unit: float) -> Superquadric:
+    u, _, vt = np.linalg.svd(rot)
+    rot = u @ vt  # re-orthonormalise after many small rotations
+    a = np.exp(theta[0:3]) * unit
+    return Superquadric(
+        a1=float(a[0]), a2=float(a[1]), a3=float(a[2]),
+        e1=float(np.clip(theta[3], E_MIN, E_MAX)), e2=float(np.clip(theta[4], E_MIN, E_MAX)),
+        kx=float(np.clip(theta[5], -K_MAX, K_MAX)), ky=float(np.clip(theta[6], -K_MAX, K_MAX)),
+        rotation=rot, translation=theta[10:13] * unit + centre0,
+    )

@@ -1,0 +1,164 @@
+"""Superquadric fitting: recovery of fixed shapes, robustness, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from affordance_core.errors import ToolInputError
+from affordance_core.fitting import MIN_POINTS, SuperquadricFit, fit_superquadric, fit_superquadric_report
+from affordance_core.superquadric import Superquadric
+
+POSE = dict(rotation=Rotation.from_euler("xyz", [0.4, -0.7, 1.1]).as_matrix(), translation=np.array([0.1, -0.2, 0.3]))
+BOX = Superquadric(0.03, 0.02, 0.05, e1=0.2, e2=0.2, **POSE)
+ELLIPSOID = Superquadric(0.04, 0.025, 0.015, e1=1.0, e2=1.0, **POSE)
+TAPERED_CYLINDER = Superquadric(0.02, 0.02, 0.08, e1=0.2, e2=1.0, kx=0.4, ky=0.4, **POSE)
+ROUNDED = Superquadric(0.03, 0.025, 0.02, e1=0.8, e2=0.8, **POSE)
+
+
+def iou(a: Superquadric, b: Superquadric, n: int = 60_000, seed: int = 0) -> float:
+    """Monte Carlo IoU of two solids in the union of their bounding boxes."""
+    verts = np.vstack([a.mesh(24, 48)[0], b.mesh(24, 48)[0]])
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    samples = np.random.default_rng(seed).uniform(lo, hi, size=(n, 3))
+    in_a, in_b = a.contains(samples), b.contains(samples)
+    return np.count_nonzero(in_a & in_b) / np.count_nonzero(in_a | in_b)
+
+
+def axes_by_length(sq: Superquadric) -> tuple[np.ndarray, np.ndarray]:
+    """Semi-axes sorted ascending and the matching world axis directions (columns)."""
+    order = np.argsort(sq.scale)
+    return sq.scale[order], sq.rotation[:, order]
+
+
+@pytest.fixture(scope="module")
+def box_fit() -> SuperquadricFit:
+    return fit_superquadric_report(BOX.sample_surface(2000, seed=1), seed=0)
+
+
+def test_box_like_shape_is_recovered(box_fit):
+    fit = box_fit.superquadric
+    assert iou(BOX, fit) >= 0.97
+    true_a, true_axes = axes_by_length(BOX)
+    fit_a, fit_axes = axes_by_length(fit)
+    np.testing.assert_allclose(fit_a, true_a, rtol=0.03)
+    assert np.all(np.abs(np.sum(true_axes * fit_axes, axis=0)) > 0.99)  # same axes up to sign
+    assert max(fit.e1, fit.e2) < 0.3  # e1 = e2 = 0.2: any axis may be z
+    np.testing.assert_allclose(fit.translation, BOX.translation, atol=1e-3)
+    assert box_fit.n_points == 2000
+    assert box_fit.inlier_fraction > 0.97
+    assert box_fit.residual_m < 1e-3
+
+
+def test_ellipsoid_is_recovered():
+    fit = fit_superquadric(ELLIPSOID.sample_surface(2000, seed=2), seed=0)
+    assert iou(ELLIPSOID, fit) >= 0.98
+    np.testing.assert_allclose(axes_by_length(fit)[0], axes_by_length(ELLIPSOID)[0], rtol=0.02)
+    np.testing.assert_allclose([fit.e1, fit.e2], [1.0, 1.0], atol=0.1)
+    np.testing.assert_allclose(fit.translation, ELLIPSOID.translation, atol=5e-4)
+
+
+def test_tapered_cylinder_is_recovered():
+    fit = fit_superquadric(TAPERED_CYLINDER.sample_surface(2000, seed=3), seed=0)
+    assert iou(TAPERED_CYLINDER, fit) >= 0.95
+    # Tapering is along the part z axis, so z must be the long axis (its sign may flip, and K with it).
+    z_dot = float(fit.rotation[:, 2] @ TAPERED_CYLINDER.rotation[:, 2])
+    assert abs(z_dot) > 0.99
+    np.testing.assert_allclose(fit.a3, 0.08, rtol=0.05)
+    np.testing.assert_allclose(np.sign(z_dot) * np.array([fit.kx, fit.ky]), [0.4, 0.4], atol=0.1)
+    assert fit.e1 < 0.4 and abs(fit.e2 - 1.0) < 0.2
+
+
+def test_untapered_fit_has_no_tapering():
+    fit = fit_superquadric(ELLIPSOID.sample_surface(1000, seed=4), taper=False)
+    assert fit.kx == 0.0 and fit.ky == 0.0
+    assert iou(ELLIPSOID, fit) >= 0.97
+
+
+def test_survives_noise():
+    rng = np.random.default_rng(5)
+    pts = BOX.sample_surface(2000, seed=5)
+    pts = pts + rng.normal(scale=0.02 * BOX.scale.mean(), size=pts.shape)
+    assert iou(BOX, fit_superquadric(pts)) >= 0.95
+
+
+def test_survives_twenty_percent_outliers():
+    rng = np.random.default_rng(6)
+    pts = ELLIPSOID.sample_surface(2000, seed=6)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    mid, half = (lo + hi) / 2, 0.75 * (hi - lo)
+    idx = rng.choice(len(pts), size=400, replace=False)
+    pts[idx] = rng.uniform(mid - half, mid + half, size=(400, 3))
+    report = fit_superquadric_report(pts)
+    assert iou(ELLIPSOID, report.superquadric) >= 0.95
+    assert 0.75 <= report.inlier_fraction <= 0.85
+    assert report.residual_m < 5e-4
+
+
+def _one_sided(sq: Superquadric, view, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    dense = sq.sample_surface(4000, seed=seed)
+    normals = sq.surface_normals(dense)
+    visible = normals @ np.asarray(view, dtype=float) > 0.0
+    return dense[visible], normals[visible]
+
+
+def test_survives_one_sided_view():
+    pts, _ = _one_sided(ROUNDED, [0.3, 0.5, 0.8], seed=7)
+    assert iou(ROUNDED, fit_superquadric(pts)) >= 0.9
+
+
+def test_one_sided_view_with_normals():
+    pts, normals = _one_sided(ROUNDED, [0.3, 0.5, 0.8], seed=7)
+    assert iou(ROUNDED, fit_superquadric(pts, normals)) >= 0.9
+
+
+def test_same_seed_same_result():
+    pts = ROUNDED.sample_surface(600, seed=8)
+    a, b = fit_superquadric(pts, seed=3), fit_superquadric(pts, seed=3)
+    np.testing.assert_array_equal(a.scale, b.scale)
+    np.testing.assert_array_equal(a.rotation, b.rotation)
+
+
+def test_results_are_valid_superquadrics(box_fit):
+    fit = box_fit.superquadric
+    assert min(fit.scale) > 0 and 0.1 <= fit.e1 <= 2 and 0.1 <= fit.e2 <= 2
+    assert max(abs(fit.kx), abs(fit.ky)) <= 1
+    np.testing.assert_allclose(fit.rotation.T @ fit.rotation, np.eye(3), atol=1e-9)
+
+
+def _line(n: int = 50) -> np.ndarray:
+    return np.outer(np.linspace(0, 1, n), [1.0, 2.0, 3.0])
+
+
+GOOD = ELLIPSOID.sample_surface(100, seed=9)
+
+
+@pytest.mark.parametrize(
+    ("points", "normals", "message"),
+    [
+        (GOOD[: MIN_POINTS - 1], None, f"need at least {MIN_POINTS} points to fit a superquadric, got {MIN_POINTS - 1}"),
+        (np.zeros((0, 3)), None, "need at least 20 points"),
+        (GOOD[:, :2], None, "points must have shape (N, 3), got (100, 2)"),
+        (GOOD.reshape(10, 10, 3), None, "points must have shape (N, 3), got (10, 10, 3)"),
+        (GOOD.ravel(), None, "points must have shape (N, 3), got (300,)"),
+        ([["a", "b", "c"]] * 30, None, "points must be an (N, 3) array of numbers"),
+        (np.where(np.arange(100)[:, None] == 5, np.nan, GOOD), None, "points contain 1 non-finite (NaN or inf) rows"),
+        (np.where(np.arange(100)[:, None] < 2, np.inf, GOOD), None, "points contain 2 non-finite (NaN or inf) rows"),
+        (np.tile([[0.1, 0.2, 0.3]], (50, 1)), None, "points are degenerate: all points coincide"),
+        (_line(), None, "points are degenerate: all points lie on one line"),
+        (GOOD, np.ones((99, 3)), "normals must have the points' shape (100, 3), got (99, 3)"),
+        (GOOD, np.full((100, 3), np.nan), "normals contain non-finite (NaN or inf) values"),
+        (GOOD, np.zeros((100, 3)), "normals contain zero-length vectors"),
+    ],
+)
+def test_bad_input_raises_tool_input_error(points, normals, message):
+    with pytest.raises(ToolInputError, match="^" + __import__("re").escape(message)):
+        fit_superquadric(points, normals)
+
+
+def test_planar_points_are_accepted_as_a_thin_part():
+    rng = np.random.default_rng(10)
+    xy = rng.uniform(-0.05, 0.05, size=(400, 2))
+    fit = fit_superquadric(np.column_stack([xy, np.zeros(400)]))
+    assert min(fit.scale) < 0.05 * max(fit.scale)  # the thickness stops at its lower bound
