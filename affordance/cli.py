@@ -137,23 +137,137 @@ def info(tool: str, points: int, as_json: bool) -> None:
 @cli.command(help=f"Draw TOOL coloured by part into a PNG (headless). TOOL is {TOOL_HELP}.")
 @click.argument("tool")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="PNG to write")
+@click.option("--fit", "draw_fit", is_flag=True, help="fit a superquadric to every part and draw it over the points")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
-@click.option("--elev", default=None, type=float, help="view elevation, degrees")
+@click.option("--elev", default=None, type=float, help="view elevation, degrees (default: along the thinnest axis)")
 @click.option("--azim", default=None, type=float, help="view azimuth, degrees")
-def show(tool: str, out: Path, points: int, elev: float | None, azim: float | None) -> None:
+def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, azim: float | None) -> None:
     from affordance_core import render
 
     if out.suffix.lower() != ".png":
         raise ToolInputError(out, "the picture must be a .png file")
     cloud = _load(tool, points)
     builtin = _builtin_or_none(tool)
+    superquadrics, title = (), None
+    if draw_fit:
+        from affordance_core.model import fit_parts
+
+        fitted, fits = fit_parts(cloud)
+        superquadrics = list(fitted.items())
+        poor = [str(label) for label, fit in fits.items() if fit.poor]
+        title = (f"{cloud.name}: {len(fitted)} fitted superquadrics"
+                 + (f" (poor fit: part {', '.join(poor)})" if poor else ""))
     render.render_tool_png(
         cloud, out,
         part_names=builtin.part_names if builtin else None,
-        elevation_deg=render.VIEW_ELEVATION_DEG if elev is None else elev,
-        azimuth_deg=render.VIEW_AZIMUTH_DEG if azim is None else azim,
+        superquadrics=superquadrics,
+        title=title,
+        elevation_deg=elev,
+        azimuth_deg=azim,
     )
     click.echo(f"wrote {out}")
+
+
+def _point(value: str | None, option: str) -> tuple[float, float, float] | None:
+    if value is None:
+        return None
+    try:
+        x, y, z = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected x,y,z in metres, got '{value}'", param_hint=option) from None
+    return x, y, z
+
+
+@cli.command(help=f"Fit superquadrics to TOOL's parts and print its model: the 10-vector, inertia, mass, "
+                  f"centre of mass. TOOL is {TOOL_HELP}; a file must carry part labels.")
+@click.argument("tool")
+@click.option("--grasp-label", type=int, help="label of the part held")
+@click.option("--action-label", type=int, help="label of the part that strikes")
+@click.option("--grasp-point", help="x,y,z (m): the grasp part is the part nearest to it")
+@click.option("--action-point", help="x,y,z (m): the action part is the part nearest to it")
+@click.option("--mass", "mass_kg", type=float, help="measured mass, kg (sets the density)")
+@click.option("--material", help="material for the density (default: the built-in's own mass, else stainless_steel)")
+@click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_point: str | None,
+        action_point: str | None, mass_kg: float | None, material: str | None, points: int, as_json: bool) -> None:
+    from affordance_core.materials import density_kg_m3
+    from affordance_core.model import VECTOR_NAMES, fit_tool_model, x_offset_m
+
+    if mass_kg is not None and material is not None:
+        raise click.UsageError("give --mass or --material, not both")
+    if grasp_label is not None and grasp_point is not None or action_label is not None and action_point is not None:
+        raise click.UsageError("choose each part by label or by point, not both")
+    cloud = _load(tool, points)
+    builtin = _builtin_or_none(tool)
+    if builtin is not None:
+        grasp_label = builtin.grasp_label if grasp_label is None and grasp_point is None else grasp_label
+        action_label = builtin.action_label if action_label is None and action_point is None else action_label
+    mass_source = "measured (--mass)" if mass_kg is not None else None
+    if mass_kg is None and material is None and builtin is not None:
+        mass_kg, mass_source = builtin.mass_kg, "the built-in's mass"
+    if mass_kg is None:
+        material = material or "stainless_steel"
+        mass_source = f"material {material}"
+    if mass_kg is not None and not mass_kg > 0:
+        raise ToolInputError(cloud.source or cloud.name, f"mass must be positive, got {mass_kg}")
+    model = fit_tool_model(
+        cloud,
+        grasp_label=grasp_label, action_label=action_label,
+        grasp_point=_point(grasp_point, "--grasp-point"), action_point=_point(action_point, "--action-point"),
+        mass_kg=mass_kg, density_kg_m3=None if material is None else density_kg_m3(material),
+    )
+    parts = []
+    for label, sq in model.parts.items():
+        quality = model.part_fits[label]
+        parts.append({
+            "label": label,
+            "points": quality.n_points,
+            "superquadric": {k: getattr(sq, k) for k in ("a1", "a2", "a3", "e1", "e2", "kx", "ky")}
+                            | {"rotation": sq.rotation.tolist(), "translation": sq.translation.tolist()},
+            "volume_m3": sq.volume,
+            "residual_m": quality.residual_m,
+            "relative_residual": quality.relative_residual,
+            "inlier_fraction": quality.inlier_fraction,
+            "coverage": quality.coverage,
+            "poor_fit": quality.poor,
+        })
+    result = {
+        "tool": model.name,
+        "parts": parts,
+        "grasp_part": model.grasp_label,
+        "action_part": model.action_label,
+        "model_vector": model.named_vector,
+        "inertia": model.principal_inertia_kg_m2.tolist(),
+        "mass_kg": model.mass_kg,
+        "density_kg_m3": model.density_kg_m3,
+        "mass_source": mass_source,
+        "center_of_mass": model.center_of_mass_m.tolist(),
+        "x_offset_m": x_offset_m(model),
+    }
+    if as_json:
+        click.echo(json.dumps(result))
+        return
+    click.echo(f"{model.name}: grasp part {model.grasp_label}, action part {model.action_label} "
+               f"(positioned: grasp on +Z, action towards +X, base at the origin)")
+    for part in parts:
+        sq = part["superquadric"]
+        role = {model.grasp_label: " grasp ", model.action_label: " action"}.get(part["label"], "       ")
+        flag = "  POOR FIT" if part["poor_fit"] else ""
+        click.echo(f"  part {part['label']:>2}{role} {part['points']:>6} pts  a=({sq['a1'] * 100:.2f}, "
+                   f"{sq['a2'] * 100:.2f}, {sq['a3'] * 100:.2f}) cm  e=({sq['e1']:.2f}, {sq['e2']:.2f})  "
+                   f"K=({sq['kx']:.2f}, {sq['ky']:.2f})  residual {part['residual_m'] * 1000:.2f} mm "
+                   f"({part['relative_residual']:.1%}), inliers {part['inlier_fraction']:.0%}, "
+                   f"coverage {part['coverage']:.0%}{flag}")
+    click.echo("  model vector:")
+    for name in VECTOR_NAMES:
+        value = result["model_vector"][name]
+        unit = "rad" if name.startswith("angle") else ("" if name[0] in "ek" else "m")
+        click.echo(f"    {name:<14} {value:10.5f} {unit}")
+    inertia = result["inertia"]
+    click.echo(f"  mass {model.mass_kg:.4f} kg ({mass_source}; density {model.density_kg_m3:.0f} kg/m^3)")
+    click.echo(f"  centre of mass ({', '.join(f'{c:.4f}' for c in result['center_of_mass'])}) m")
+    click.echo(f"  principal inertia ({', '.join(f'{i:.3e}' for i in inertia)}) kg*m^2")
 
 
 @cli.command(help=f"Write TOOL as a labelled binary PLY (x y z, nx ny nz, segm). TOOL is {TOOL_HELP}.")

@@ -8,8 +8,9 @@ sets the base of the tool (grasp axis, lowest point) at the origin.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,9 +18,42 @@ from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
 from affordance_core.superquadric import Superquadric
 
+POOR_FIT_RELATIVE_RESIDUAL = 0.05
+"""A part whose median residual exceeds this share of its mean semi-axis is flagged as a poor fit."""
+POOR_FIT_INLIER_FRACTION = 0.8
+"""A part whose fit explains fewer of its points than this is flagged as a poor fit."""
+POOR_FIT_COVERAGE = 0.8
+"""A part whose fitted surface lies near the tool's points over less than this share is flagged."""
+_COVERAGE_SAMPLES = 2000
+
 VECTOR_NAMES = ("a1", "a2", "a3", "e1", "e2", "kx", "ky", "angle_z", "angle_centers", "dist_centers")
 """The model vector's ten entries, in order (DESIGN.md)."""
 DEMO_ACTION_VECTOR = np.array([1.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class PartFit:
+    """How well one part's superquadric explains its points.
+
+    residual_m: median |radial distance| of the part's inlier points, m (how
+    well the surface explains the points). coverage: share of the fitted
+    surface within a tolerance of some tool point (how much of the surface the
+    points support: it catches a part fitted far past its points, which the
+    residual alone cannot). poor: flagged by ``POOR_FIT_RELATIVE_RESIDUAL``,
+    ``POOR_FIT_INLIER_FRACTION`` or ``POOR_FIT_COVERAGE``.
+    """
+
+    label: int
+    n_points: int
+    residual_m: float
+    relative_residual: float
+    inlier_fraction: float
+    coverage: float
+
+    @property
+    def poor(self) -> bool:
+        return (self.relative_residual > POOR_FIT_RELATIVE_RESIDUAL or self.inlier_fraction < POOR_FIT_INLIER_FRACTION
+                or self.coverage < POOR_FIT_COVERAGE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,6 +77,7 @@ class ToolModel:
     center_of_mass_m: np.ndarray
     inertia_kg_m2: np.ndarray
     principal_inertia_kg_m2: np.ndarray
+    part_fits: Mapping[int, PartFit] = field(default_factory=dict)
 
     @property
     def named_vector(self) -> dict[str, float]:
@@ -95,10 +130,26 @@ def positioning_transform(grasp: Superquadric, action: Superquadric, points: np.
     return rotation, translation
 
 
+def principal_axis(sq: Superquadric) -> np.ndarray:
+    """World direction (3,) of the superquadric's most distinct semi-axis.
+
+    That is the axis whose length differs most (in log ratio) from the other
+    two: the long axis of a hammer head, the face normal of a pan. It does not
+    depend on which part axis a fitter happened to call z.
+    """
+    log_a = np.log(sq.scale)
+    distinctness = [abs(log_a[i] - np.delete(log_a, i).mean()) for i in range(3)]
+    return sq.rotation[:, int(np.argmax(distinctness))]
+
+
 def model_vector(grasp: Superquadric, action: Superquadric) -> np.ndarray:
-    """The ten model numbers of positioned grasp and action parts (m, rad)."""
-    action_axis = action.rotation[:, 2]  # the tapering axis of the action part
-    angle_z = float(np.arccos(np.clip(abs(action_axis[2]), 0.0, 1.0)))
+    """The ten model numbers of positioned grasp and action parts (m, rad).
+
+    angle_z: angle in [0, pi/2] between the action part's principal axis and Z.
+    angle_centers: angle between the grasp and action centres seen from the
+    base (origin). dist_centers: distance between the two centres, m.
+    """
+    angle_z = float(np.arccos(np.clip(abs(principal_axis(action)[2]), 0.0, 1.0)))
     c_grasp, c_action = grasp.centroid, action.centroid
     angle_centers = _angle_between(c_grasp, c_action)
     dist_centers = float(np.linalg.norm(c_action - c_grasp))
@@ -151,6 +202,74 @@ def build_tool_model(
         inertia_kg_m2=inertia,
         principal_inertia_kg_m2=np.linalg.eigvalsh(inertia),
     )
+
+
+def fit_parts(cloud: ToolCloud, *, taper: bool = True, seed: int = 0) -> tuple[dict[int, Superquadric], dict[int, PartFit]]:
+    """Fit one superquadric to every labelled part of the cloud, with its fit quality."""
+    from scipy.spatial import cKDTree
+
+    from affordance_core.fitting import fit_superquadric_report
+
+    if cloud.labels is None:
+        raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")
+    tree = cKDTree(cloud.points)
+    spacing = float(np.median(tree.query(cloud.points[:: max(1, len(cloud) // 2000)], k=2)[0][:, 1]))
+    superquadrics, fits = {}, {}
+    for label in cloud.part_labels:
+        part = cloud.part(int(label))
+        try:
+            report = fit_superquadric_report(part.points, part.normals, taper=taper, seed=seed)
+        except ToolInputError as err:
+            raise ToolInputError(cloud.source or cloud.name, f"part {label} can't be fitted: {err.problem}") from None
+        sq = report.superquadric
+        tolerance = max(4.0 * spacing, 0.05 * float(np.min(sq.scale)))
+        gap, _ = tree.query(sq.sample_surface(_COVERAGE_SAMPLES, seed=seed))
+        superquadrics[int(label)] = sq
+        fits[int(label)] = PartFit(label=int(label), n_points=report.n_points, residual_m=report.residual_m,
+                                   relative_residual=report.residual_m / float(np.mean(sq.scale)),
+                                   inlier_fraction=report.inlier_fraction,
+                                   coverage=float(np.mean(gap <= tolerance)))
+    return superquadrics, fits
+
+
+def nearest_part(cloud: ToolCloud, point: Sequence[float]) -> int:
+    """The label of the part holding the cloud point nearest to ``point`` (m), as in thesis 4.5.1."""
+    if cloud.labels is None:
+        raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")
+    point = np.asarray(point, dtype=float).reshape(3)
+    return int(cloud.labels[np.argmin(np.linalg.norm(cloud.points - point, axis=1))])
+
+
+def fit_tool_model(
+    cloud: ToolCloud,
+    *,
+    grasp_label: int | None = None,
+    action_label: int | None = None,
+    grasp_point: Sequence[float] | None = None,
+    action_point: Sequence[float] | None = None,
+    density_kg_m3: float | None = None,
+    mass_kg: float | None = None,
+    taper: bool = True,
+    seed: int = 0,
+) -> ToolModel:
+    """Fit every part of a labelled cloud and build its model.
+
+    The grasp and action parts are chosen by label, or as the parts nearest to
+    a grasp and an action point (m, in the cloud's frame).
+    """
+    where = cloud.source or cloud.name
+    if grasp_label is None and grasp_point is not None:
+        grasp_label = nearest_part(cloud, grasp_point)
+    if action_label is None and action_point is not None:
+        action_label = nearest_part(cloud, action_point)
+    if grasp_label is None or action_label is None:
+        raise ToolInputError(where, "choose the grasp and action parts, by label or by point")
+    for label in (grasp_label, action_label):
+        if label not in cloud.part_labels:
+            raise ToolInputError(where, f"has no part {label} (parts: {', '.join(map(str, cloud.part_labels))})")
+    parts, fits = fit_parts(cloud, taper=taper, seed=seed)
+    model = build_tool_model(cloud, parts, grasp_label, action_label, density_kg_m3=density_kg_m3, mass_kg=mass_kg)
+    return dataclasses.replace(model, part_fits=fits)
 
 
 def x_offset_m(model: ToolModel, target_distance_m: float = 0.325, target_height_m: float = 0.05) -> float:

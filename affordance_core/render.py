@@ -11,8 +11,7 @@ import numpy as np
 from affordance_core.cloud import ToolCloud
 from affordance_core.superquadric import Superquadric
 
-VIEW_ELEVATION_DEG = 18.0
-VIEW_AZIMUTH_DEG = -62.0
+VIEW_TILT_DEG = 20.0
 _MAX_DRAWN_POINTS = 40_000
 _PART_COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd",
                  "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"]
@@ -30,10 +29,14 @@ def render_tool_png(
     part_names: Mapping[int, str] | None = None,
     superquadrics: Sequence[tuple[int, Superquadric]] = (),
     title: str | None = None,
-    elevation_deg: float = VIEW_ELEVATION_DEG,
-    azimuth_deg: float = VIEW_AZIMUTH_DEG,
+    elevation_deg: float | None = None,
+    azimuth_deg: float | None = None,
 ) -> Path:
     """Draw the cloud coloured by part (one colour if unlabelled) from a fixed viewpoint.
+
+    The default view looks along the cloud's thinnest principal axis, tilted
+    by a fixed angle, so a tool lying in any plane shows its outline; give
+    ``elevation_deg`` and ``azimuth_deg`` to fix the camera instead.
 
     superquadrics: (label, superquadric) pairs drawn as wireframes over the
     points in their part's colour. The PNG is written atomically.
@@ -52,7 +55,9 @@ def render_tool_png(
     labels = cloud.labels
     fig = plt.figure(figsize=(7, 7), dpi=110)
     ax = fig.add_subplot(projection="3d")
-    ax.view_init(elev=elevation_deg, azim=azimuth_deg)
+    default_elevation, default_azimuth = default_view(points)
+    ax.view_init(elev=default_elevation if elevation_deg is None else elevation_deg,
+                 azim=default_azimuth if azimuth_deg is None else azimuth_deg)
     if labels is None:
         p = points[drawn]
         ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=1.5, c=p[:, 2], cmap="viridis", depthshade=True, linewidths=0)
@@ -65,8 +70,10 @@ def render_tool_png(
             ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=1.5, color=part_colour(i), depthshade=True,
                        linewidths=0, label=legend)
     label_order = {int(label): i for i, label in enumerate(cloud.part_labels)}
+    extent_points = [points]
     for label, sq in superquadrics:
         vertices, _ = sq.mesh(16, 24)
+        extent_points.append(vertices)
         ring = vertices[1:-1].reshape(15, 24, 3)
         colour = part_colour(label_order.get(int(label), int(label)))
         for row in ring:
@@ -75,7 +82,7 @@ def render_tool_png(
         for col in ring.transpose(1, 0, 2):
             full = np.vstack([vertices[:1], col, vertices[-1:]])
             ax.plot(full[:, 0], full[:, 1], full[:, 2], color=colour, lw=0.6, alpha=0.8)
-    _equal_axes(ax, points)
+    _equal_axes(ax, np.vstack(extent_points))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
@@ -88,6 +95,28 @@ def render_tool_png(
         fig.savefig(tmp, format="png")
     plt.close(fig)
     return path
+
+
+def default_view(points: np.ndarray) -> tuple[float, float]:
+    """Camera (elevation, azimuth) in degrees: along the thinnest principal axis, tilted.
+
+    The camera sits on the side of +Y/+Z/-X so that upright built-in tools are
+    seen from the front; a tool lying flat is seen from above.
+    """
+    centred = points - points.mean(axis=0)
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    thin, middle = vectors[:, 0], vectors[:, 1]
+    if np.dot(thin, [-0.3, -1.0, 1.0]) < 0:
+        thin = -thin
+    if middle[2] < 0:
+        middle = -middle
+    tilt = np.radians(VIEW_TILT_DEG)
+    # tilt the camera towards the middle axis so depth reads, and off-axis by the same angle
+    direction = np.cos(tilt) * thin + np.sin(tilt) * middle + np.sin(tilt) * np.cross(thin, middle)
+    direction /= np.linalg.norm(direction)
+    elevation = np.degrees(np.arcsin(np.clip(direction[2], -1.0, 1.0)))
+    azimuth = np.degrees(np.arctan2(direction[1], direction[0]))
+    return float(elevation), float(azimuth)
 
 
 def _equal_axes(ax, points: np.ndarray) -> None:

@@ -196,8 +196,10 @@ class Superquadric:
         """Signed radial distance to the surface (m, > 0 outside), measured in the canonical frame.
 
         Distance along the ray from the part centre through each point (Whaite &
-        Ferrie 1991): ``|r| (1 - F^(-e1/2))``. Exact for spheres, a close bound
-        elsewhere; for tapered or bent parts it is measured before deformation.
+        Ferrie 1991): ``|r| (1 - F^(-e1/2))``. Exact for spheres; elsewhere it
+        overstates the Euclidean distance by 1/cos of the angle between the ray
+        and the surface normal (up to ~10x near the edges of thin, box-like
+        parts). For tapered or bent parts it is measured before deformation.
         """
         canonical = self.undeform(self.world_to_part(_as_points(points)))
         log_f = self._log_f_canonical(canonical)
