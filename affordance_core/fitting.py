@@ -20,6 +20,14 @@ an analytic Jacobian of ``d``. All hypotheses run as one vectorised batch:
 3. the best survivor is refined on 1,024 points and returned clamped to the
    valid ranges (a > 0, e in [0.1, 2], |K| <= 1).
 
+Every step is projected into the data's support: the centre stays inside the
+box holding the points between their 1% and 99% quantiles along the cloud's
+PCA axes, and each semi-axis at most that box's full width along the part
+axis (the full width, not the half-width, since a one-sided view shows only
+half of the part). One-sided views barely constrain the depth: moving the
+centre back while growing the depth semi-axis keeps the visible surface in
+place, and without the box such fits grow and slide away behind it.
+
 Lengths are in metres; the optimisation runs on a normalised copy of the
 cloud (centred on the median, unit RMS radius).
 """
@@ -45,6 +53,7 @@ _N_SURVIVORS = 3  # at most one per z axis
 _E_STARTS = (1.0, 0.4)  # e1 = e2 of the starts: ellipsoid, rounded box
 _OBLIQUITY = (0.2, 10.0)  # bounds on the radial-to-Euclidean distance factor
 _K_FIT = 0.95  # tapering is kept just inside |K| <= 1 while fitting
+_BOX_QUANTILE = 0.01  # the data box spans these quantiles of the points along their PCA axes
 _TINY = 1e-9  # floor for coordinates and radii in normalised units
 _SIGMA_MIN = 1e-3  # floor for the noise scale in normalised units
 _OUTLIER_SHARE = (0.01, 0.5)  # bounds on the estimated outlier share
@@ -96,7 +105,7 @@ def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: i
     search = x[_subset(len(x), _SEARCH_POINTS, rng)]
 
     theta, rot = _starts(search, None if nrm is None else (x, nrm))
-    model = _Model(theta, rot, box_volume)
+    model = _Model(theta, rot, box_volume, _data_box(x, _robust_frame(search)[1]))
     model.run(search, free[~np.isin(free, _TAPER)], _SEARCH_ITERS)  # tapering would soak up early misfit
     # Tapering (fitted from here on) tells the z axis apart, so keep the best start per z axis.
     nll = model.nll(search)
@@ -206,20 +215,27 @@ def _normal_centre(x: np.ndarray, n: np.ndarray, fallback: np.ndarray) -> np.nda
     return np.linalg.solve(lhs, rhs)
 
 
+def _data_box(x: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre, axes (columns) and half-widths of the box holding the points between quantiles."""
+    proj = x @ axes
+    lo, hi = np.quantile(proj, _BOX_QUANTILE, axis=0), np.quantile(proj, 1.0 - _BOX_QUANTILE, axis=0)
+    return axes @ (0.5 * (lo + hi)), axes, np.maximum(0.5 * (hi - lo), 1e-3 * (hi - lo).max())
+
+
 # ---------------------------------------------------------------- model
 class _Model:
     """A batch of S superquadric hypotheses with their mixture parameters, in normalised units."""
 
-    def __init__(self, theta: np.ndarray, rot: np.ndarray, box_volume: float):
+    def __init__(self, theta: np.ndarray, rot: np.ndarray, box_volume: float, box: tuple):
         s = len(theta)
         self.theta, self.rot = theta.copy(), rot.copy()
-        self.box_volume = box_volume
+        self.box_volume, self.box = box_volume, box  # box: centre, axes, half-widths of the data box
         self.sigma2 = np.full(s, np.nan)
         self.outlier = np.full(s, 0.1)
         self.damping = np.full(s, 1e-2)
 
     def take(self, idx: np.ndarray) -> "_Model":
-        out = _Model(self.theta[idx], self.rot[idx], self.box_volume)
+        out = _Model(self.theta[idx], self.rot[idx], self.box_volume, self.box)
         out.sigma2, out.outlier, out.damping = self.sigma2[idx], self.outlier[idx], self.damping[idx]
         return out
 
@@ -264,14 +280,14 @@ class _Model:
             weight = z * factor**2
             jf = jac[:, :, free]
             jw = jf * weight[:, :, None]
-            jtj = np.einsum("snp,snq->spq", jw, jf)
-            grad = np.einsum("snp,sn->sp", jw, d)
+            jtj = np.swapaxes(jw, 1, 2) @ jf
+            grad = (np.swapaxes(jw, 1, 2) @ d[:, :, None])[..., 0]
             cost = np.sum(weight * d**2, axis=1)
             diag = np.einsum("spp->sp", jtj)
             lhs = jtj + self.damping[:, None, None] * (diag[:, :, None] * eye + 1e-9 * eye)
             step = np.zeros_like(self.theta)
             step[:, free] = -np.linalg.solve(lhs, grad[:, :, None])[:, :, 0]
-            theta_new, rot_new = _apply_step(self.theta, self.rot, step)
+            theta_new, rot_new = _apply_step(self.theta, self.rot, step, self.box)
             d_new, factor_new, jac_new = _residuals(theta_new, rot_new, x)
             new_factor = factor if frozen else factor_new
             better = np.sum(z * (new_factor * d_new) ** 2, axis=1) < cost
@@ -289,13 +305,20 @@ def _distances(theta: np.ndarray, rot: np.ndarray, x: np.ndarray) -> np.ndarray:
     return d * factor
 
 
-def _apply_step(theta: np.ndarray, rot: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _apply_step(theta: np.ndarray, rot: np.ndarray, step: np.ndarray, box: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """theta + step projected into the valid ranges and the data box (centre inside it, each
+    semi-axis at most the box's full width along that part axis)."""
     new = theta + step
-    new[:, 0:3] = np.clip(new[:, 0:3], *_LOG_A)
+    new_rot = rot @ _rotvec_to_matrix(step[:, 7:10])
+    box_centre, box_axes, box_half = box
+    width = 2.0 * np.abs(np.einsum("sji,jk->sik", new_rot, box_axes)) @ box_half  # (S, 3) per part axis
+    new[:, 0:3] = np.minimum(np.clip(new[:, 0:3], *_LOG_A), np.log(width))
+    inside = np.clip((new[:, 10:13] - box_centre) @ box_axes, -box_half, box_half)
+    new[:, 10:13] = box_centre + inside @ box_axes.T
     new[:, 3:5] = np.clip(new[:, 3:5], E_MIN, E_MAX)
     new[:, 5:7] = np.clip(new[:, 5:7], -_K_FIT, _K_FIT)
     new[:, 7:10] = 0.0
-    return new, rot @ _rotvec_to_matrix(step[:, 7:10])
+    return new, new_rot
 
 
 def _rotvec_to_matrix(w: np.ndarray) -> np.ndarray:

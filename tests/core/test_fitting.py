@@ -113,6 +113,20 @@ def test_one_sided_view_with_normals():
     assert iou(ROUNDED, fit_superquadric(pts, normals)) >= 0.9
 
 
+THIN = Superquadric(0.007, 0.042, 0.02, e1=1.2, e2=1.35, **POSE)
+
+
+@pytest.mark.parametrize("view", [[0.3, 0.5, 0.8], [-0.6, 0.2, 0.7]])
+def test_one_sided_thin_part_stays_behind_the_visible_surface(view):
+    # Without the data box the fit slid away behind the visible side (IoU 0.14 and 0.34).
+    pts, _ = _one_sided(THIN, view, seed=7)
+    pts = pts + np.random.default_rng(11).normal(scale=0.02 * THIN.scale.mean(), size=pts.shape)
+    fit = fit_superquadric(pts)
+    assert iou(THIN, fit) >= 0.75
+    assert np.all(fit.translation >= pts.min(axis=0)) and np.all(fit.translation <= pts.max(axis=0))
+    assert max(fit.scale) <= 1.1 * max(THIN.scale)
+
+
 def test_same_seed_same_result():
     pts = ROUNDED.sample_surface(600, seed=8)
     a, b = fit_superquadric(pts, seed=3), fit_superquadric(pts, seed=3)
