@@ -53,6 +53,7 @@ _N_SURVIVORS = 3  # at most one per z axis
 _E_STARTS = (1.0, 0.4)  # e1 = e2 of the starts: ellipsoid, rounded box
 _OBLIQUITY = (0.2, 10.0)  # bounds on the radial-to-Euclidean distance factor
 _K_FIT = 0.95  # tapering is kept just inside |K| <= 1 while fitting
+_SUPPORT_MARGIN = 1.02  # semi-axes may exceed the inliers' farthest reach by this factor
 _BOX_QUANTILE = 0.01  # the data box spans these quantiles of the points along their PCA axes
 _TINY = 1e-9  # floor for coordinates and radii in normalised units
 _SIGMA_MIN = 1e-3  # floor for the noise scale in normalised units
@@ -277,6 +278,7 @@ class _Model:
         eye = np.eye(len(free))
         for _ in range(iters):
             z = self._estep(d * factor)
+            support = _support(self.theta, self.rot, x, z)
             weight = z * factor**2
             jf = jac[:, :, free]
             jw = jf * weight[:, :, None]
@@ -287,7 +289,7 @@ class _Model:
             lhs = jtj + self.damping[:, None, None] * (diag[:, :, None] * eye + 1e-9 * eye)
             step = np.zeros_like(self.theta)
             step[:, free] = -np.linalg.solve(lhs, grad[:, :, None])[:, :, 0]
-            theta_new, rot_new = _apply_step(self.theta, self.rot, step, self.box)
+            theta_new, rot_new = _apply_step(self.theta, self.rot, step, self.box, support)
             d_new, factor_new, jac_new = _residuals(theta_new, rot_new, x)
             new_factor = factor if frozen else factor_new
             better = np.sum(z * (new_factor * d_new) ** 2, axis=1) < cost
@@ -305,14 +307,16 @@ def _distances(theta: np.ndarray, rot: np.ndarray, x: np.ndarray) -> np.ndarray:
     return d * factor
 
 
-def _apply_step(theta: np.ndarray, rot: np.ndarray, step: np.ndarray, box: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """theta + step projected into the valid ranges and the data box (centre inside it, each
-    semi-axis at most the box's full width along that part axis)."""
+def _apply_step(theta: np.ndarray, rot: np.ndarray, step: np.ndarray, box: tuple,
+                support: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """theta + step projected into the valid ranges, the data box (centre inside it, each
+    semi-axis at most the box's full width along that part axis) and the inliers' support
+    (log semi-axis caps, (S, 3), see :func:`_support`)."""
     new = theta + step
     new_rot = rot @ _rotvec_to_matrix(step[:, 7:10])
     box_centre, box_axes, box_half = box
     width = 2.0 * np.abs(np.einsum("sji,jk->sik", new_rot, box_axes)) @ box_half  # (S, 3) per part axis
-    new[:, 0:3] = np.minimum(np.clip(new[:, 0:3], *_LOG_A), np.log(width))
+    new[:, 0:3] = np.minimum(np.clip(new[:, 0:3], *_LOG_A), np.minimum(np.log(width), support))
     inside = np.clip((new[:, 10:13] - box_centre) @ box_axes, -box_half, box_half)
     new[:, 10:13] = box_centre + inside @ box_axes.T
     new[:, 3:5] = np.clip(new[:, 3:5], E_MIN, E_MAX)
@@ -332,6 +336,30 @@ def _rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
     return np.eye(3)[None] + s * cross + (1.0 - c) * (cross @ cross)
 
 
+def _canonical(theta: np.ndarray, rot: np.ndarray, x: np.ndarray):
+    """Part-frame points q (S, N, 3), z/a3, the raw taper factors and the untapered coordinates."""
+    q = np.einsum("nj,sjk->snk", x, rot) - np.einsum("sj,sjk->sk", theta[:, 10:13], rot)[:, None, :]
+    tz = q[..., 2] / np.exp(theta[:, 2:3])
+    fx_raw, fy_raw = theta[:, 5:6] * tz + 1.0, theta[:, 6:7] * tz + 1.0
+    canonical = (q[..., 0] / np.maximum(fx_raw, 1e-6), q[..., 1] / np.maximum(fy_raw, 1e-6), q[..., 2])
+    return q, tz, fx_raw, fy_raw, canonical
+
+
+def _support(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Log of the largest semi-axes (S, 3) the inlier points support, per hypothesis.
+
+    A superquadric reaches exactly a_i along its axis i, and its extreme points
+    (or faces) there are seen from any view with a component along that axis,
+    so the inliers' farthest canonical coordinate bounds a_i. This stops a part
+    whose end is open (cut from a neighbour, or buried in one) from running on
+    past its points, which the distance cost alone allows for free.
+    """
+    _, _, _, _, canonical = _canonical(theta, rot, x)
+    reach = np.stack([np.abs(c) for c in canonical], axis=-1)  # (S, N, 3)
+    reach = np.where((z > 0.5)[..., None], reach, 0.0).max(axis=1)
+    return np.where(reach > 0, np.log(np.maximum(reach, _TINY) * _SUPPORT_MARGIN), np.inf)
+
+
 def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = True):
     """Radial distances d (S, N) of points x (N, 3) to S superquadrics, the factors (S, N)
     turning them into first-order Euclidean distances, and the Jacobian of d (S, N, 13).
@@ -341,14 +369,9 @@ def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = Tr
     a = np.exp(theta[:, 0:3])[:, None, :]
     e1, e2 = theta[:, 3:4], theta[:, 4:5]
     kx, ky = theta[:, 5:6], theta[:, 6:7]
-    t = theta[:, 10:13]
-    q = np.einsum("nj,sjk->snk", x, rot) - np.einsum("sj,sjk->sk", t, rot)[:, None, :]
-    qx, qy, qz = q[..., 0], q[..., 1], q[..., 2]
     a3 = a[..., 2]
-    tz = qz / a3
-    fx_raw, fy_raw = kx * tz + 1.0, ky * tz + 1.0
+    q, tz, fx_raw, fy_raw, (cx, cy, cz) = _canonical(theta, rot, x)
     fx, fy = np.maximum(fx_raw, 1e-6), np.maximum(fy_raw, 1e-6)
-    cx, cy, cz = qx / fx, qy / fy, qz
     ax, ay, az = np.abs(cx) + _TINY, np.abs(cy) + _TINY, np.abs(cz) + _TINY
     lx = (2.0 / e2) * (np.log(ax) - theta[:, 0:1])
     ly = (2.0 / e2) * (np.log(ay) - theta[:, 1:2])

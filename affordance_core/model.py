@@ -20,7 +20,7 @@ from affordance_core.superquadric import Superquadric
 
 POOR_FIT_RELATIVE_RESIDUAL = 0.05
 """A part whose median residual exceeds this share of its mean semi-axis is flagged as a poor fit."""
-POOR_FIT_INLIER_FRACTION = 0.8
+POOR_FIT_INLIER_FRACTION = 0.5
 """A part whose fit explains fewer of its points than this is flagged as a poor fit."""
 POOR_FIT_COVERAGE = 0.8
 """A part whose fitted surface lies near the tool's points over less than this share is flagged."""
