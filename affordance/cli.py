@@ -10,10 +10,18 @@ import sys
 import warnings
 from pathlib import Path
 
-import click
+import os
 
-from affordance_core.errors import ToolInputError
+# MuJoCo picks its OpenGL backend at import; EGL renders headless with Mesa, no GPU.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
+import click  # noqa: E402
+import numpy as np  # noqa: E402
+
+from affordance_core.errors import ToolInputError  # noqa: E402
+
+DEFAULT_MATERIAL = "stainless_steel"
+"""The thesis' assumption for tools of unknown material; said in every output that uses it."""
 TOOL_HELP = "a built-in tool name (hammer, pencil, fryingpan) or a tool file (.ply .pcd .obj .stl .off)"
 
 
@@ -168,6 +176,22 @@ def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, 
     click.echo(f"wrote {out}")
 
 
+def _mass(cloud, builtin, mass_kg: float | None, material: str | None) -> dict:
+    """``mass_kg`` or ``density_kg_m3`` for the tool model, and a ``source`` saying which."""
+    from affordance_core.materials import density_kg_m3
+
+    if mass_kg is not None and material is not None:
+        raise click.UsageError("give --mass or --material, not both")
+    if mass_kg is not None:
+        if not mass_kg > 0:
+            raise ToolInputError(cloud.source or cloud.name, f"mass must be positive, got {mass_kg}")
+        return {"mass_kg": mass_kg, "source": "measured (--mass)"}
+    if material is None and builtin is not None:
+        return {"mass_kg": builtin.mass_kg, "source": "the built-in's mass"}
+    material = material or DEFAULT_MATERIAL
+    return {"density_kg_m3": density_kg_m3(material), "source": f"material {material}"}
+
+
 def _point(value: str | None, option: str) -> tuple[float, float, float] | None:
     if value is None:
         return None
@@ -191,11 +215,8 @@ def _point(value: str | None, option: str) -> tuple[float, float, float] | None:
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_point: str | None,
         action_point: str | None, mass_kg: float | None, material: str | None, points: int, as_json: bool) -> None:
-    from affordance_core.materials import density_kg_m3
     from affordance_core.model import VECTOR_NAMES, fit_tool_model, x_offset_m
 
-    if mass_kg is not None and material is not None:
-        raise click.UsageError("give --mass or --material, not both")
     if grasp_label is not None and grasp_point is not None or action_label is not None and action_point is not None:
         raise click.UsageError("choose each part by label or by point, not both")
     cloud = _load(tool, points)
@@ -203,19 +224,13 @@ def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_poin
     if builtin is not None:
         grasp_label = builtin.grasp_label if grasp_label is None and grasp_point is None else grasp_label
         action_label = builtin.action_label if action_label is None and action_point is None else action_label
-    mass_source = "measured (--mass)" if mass_kg is not None else None
-    if mass_kg is None and material is None and builtin is not None:
-        mass_kg, mass_source = builtin.mass_kg, "the built-in's mass"
-    if mass_kg is None:
-        material = material or "stainless_steel"
-        mass_source = f"material {material}"
-    if mass_kg is not None and not mass_kg > 0:
-        raise ToolInputError(cloud.source or cloud.name, f"mass must be positive, got {mass_kg}")
+    mass = _mass(cloud, builtin, mass_kg, material)
+    mass_source = mass.pop("source")
     model = fit_tool_model(
         cloud,
         grasp_label=grasp_label, action_label=action_label,
         grasp_point=_point(grasp_point, "--grasp-point"), action_point=_point(action_point, "--action-point"),
-        mass_kg=mass_kg, density_kg_m3=None if material is None else density_kg_m3(material),
+        **mass,
     )
     parts = []
     for label, sq in model.parts.items():
@@ -283,6 +298,102 @@ def export(tool: str, out: Path, points: int, seed: int) -> None:
     cloud = _load(tool, points, seed)
     save_ply(cloud, out)
     click.echo(f"wrote {out} ({len(cloud)} points, {len(cloud.part_labels)} parts)")
+
+
+@cli.command(help=f"Simulate TOOL hammering a nail in MuJoCo: ten randomised trials and their mode. "
+                  f"Without part labels every ordered (grasp, action) pair of the largest parts is tried and the "
+                  f"best reported. TOOL is {TOOL_HELP}; a file must carry part labels.")
+@click.argument("tool")
+@click.option("--grasp-label", type=int, help="label of the part held")
+@click.option("--action-label", type=int, help="label of the part that strikes")
+@click.option("--mass", "mass_kg", type=float, help="measured mass, kg (sets the density)")
+@click.option("--material", help="material for the density (default: the built-in's own mass, else stainless_steel)")
+@click.option("--trials", "n_trials", default=10, show_default=True, type=click.IntRange(1, 1000))
+@click.option("--max-parts", default=4, show_default=True, type=click.IntRange(2, 12),
+              help="largest parts paired when no labels are given")
+@click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
+@click.option("--frames", "frames_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="write PNG frames of the best pair's first trial here")
+@click.option("--mjcf", "mjcf_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="write the best pair's MuJoCo world (MJCF) here")
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_kg: float | None,
+             material: str | None, n_trials: int, max_parts: int, points: int, frames_dir: Path | None,
+             mjcf_path: Path | None, as_json: bool) -> None:
+    import itertools
+    import time
+
+    from affordance_core import sim
+    from affordance_core.model import build_tool_model, fit_parts
+
+    started = time.perf_counter()
+    if (grasp_label is None) != (action_label is None):
+        raise click.UsageError("give both --grasp-label and --action-label, or neither")
+    cloud = _load(tool, points)
+    builtin = _builtin_or_none(tool)
+    mass = _mass(cloud, builtin, mass_kg, material)
+    mass_source = mass.pop("source")
+    parts, fits = fit_parts(cloud)
+    if grasp_label is not None:
+        for label in (grasp_label, action_label):
+            if label not in parts:
+                raise ToolInputError(cloud.source or cloud.name,
+                                     f"has no part {label} (parts: {', '.join(map(str, sorted(parts)))})")
+        pairs = [(grasp_label, action_label)]
+    else:
+        counts = {label: fit.n_points for label, fit in fits.items()}
+        largest = sorted(counts, key=lambda label: (-counts[label], label))[:max_parts]
+        pairs = list(itertools.permutations(sorted(largest), 2))
+        if not pairs:
+            raise ToolInputError(cloud.source or cloud.name, "needs at least two parts to hold one and strike with another")
+    results = {}
+    for grasp, action in pairs:
+        model = build_tool_model(cloud, parts, grasp, action, **mass)
+        seed = f"{cloud.name}:{grasp}:{action}:{sim.SIM_VERSION}"
+        results[(grasp, action)] = (model, seed, sim.simulate_trials(model, n_trials=n_trials, seed=seed))
+    # Best: deepest mode; ties go to the deeper mean, then the first pair.
+    best = max(results, key=lambda k: (results[k][2].mode_m, float(np.mean(results[k][2].depths_m))))
+    model, seed, result = results[best]
+    if mjcf_path is not None:
+        sim.save_mjcf(model, mjcf_path)
+    frames = []
+    if frames_dir is not None:
+        from affordance_core.frames import render_trial_frames
+
+        scene = sim.build_scene(model)
+        _, frames = render_trial_frames(scene, sim.trial_setup(seed, 0, scene.params), frames_dir)
+    summary = {
+        "tool": cloud.name,
+        "mode_m": result.mode_m,
+        "category": result.category,
+        "trials_m": list(result.depths_m),
+        "trial_status": list(result.statuses),
+        "grasp_part": best[0],
+        "action_part": best[1],
+        "pairs": [{"grasp_part": g, "action_part": a, "mode_m": r.mode_m, "category": r.category}
+                  for (g, a), (_, _, r) in results.items()],
+        "mass_kg": model.mass_kg,
+        "mass_source": mass_source,
+        "sim_version": sim.SIM_VERSION,
+        "seconds": time.perf_counter() - started,
+    }
+    if frames:
+        summary["frames"] = [str(f) for f in frames]
+    if as_json:
+        click.echo(json.dumps(summary))
+        return
+    click.echo(f"{cloud.name}: nail depth (mode of {n_trials} trials) {result.mode_m * 1000:.0f} mm, "
+               f"category {result.category}; grasp part {best[0]}, action part {best[1]} "
+               f"(mass {model.mass_kg:.3f} kg, {mass_source})")
+    click.echo("  trials (mm): " + " ".join(f"{d * 1000:.1f}" if s == "ok" else s
+                                           for d, s in zip(result.depths_m, result.statuses)))
+    if len(results) > 1:
+        click.echo("  pairs (grasp->action: mode mm): " + ", ".join(
+            f"{g}->{a}: {r.mode_m * 1000:.0f}" for (g, a), (_, _, r) in results.items()))
+    if frames:
+        click.echo(f"  wrote {len(frames)} frames to {frames_dir}")
+    if mjcf_path is not None:
+        click.echo(f"  wrote {mjcf_path}")
 
 
 @cli.command("tools")

@@ -25,7 +25,7 @@ import copy
 import hashlib
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -263,9 +263,11 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
 
 def save_mjcf(model: ToolModel, path: str | os.PathLike[str], params: SceneParams = SceneParams()) -> str:
     """Write the tool's hammering world as MJCF to ``path`` (meshes inline) and return the XML."""
+    from affordance_core.io import atomic_path
+
     xml = build_spec(model, params)[0].to_xml()
-    with open(path, "w", encoding="utf-8") as out:
-        out.write(xml)
+    with atomic_path(path) as tmp:
+        tmp.write_text(xml, encoding="utf-8")
     return xml
 
 
@@ -297,8 +299,13 @@ def trial_status(depth_m: float, touched: bool, unstable: bool) -> str:
     return "ok"
 
 
-def run_trial(scene: Scene, setup: TrialSetup) -> Trial:
-    """Simulate one trial in a private copy of the scene's model (thread-safe; stepped in chunks)."""
+def run_trial(scene: Scene, setup: TrialSetup,
+              observer: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> Trial:
+    """Simulate one trial in a private copy of the scene's model (thread-safe; stepped in chunks).
+
+    ``observer(model, data)``, if given, is called at the start and after every chunk
+    of steps (to record frames, say); it must not change the state.
+    """
     p = scene.params
     m = copy.copy(scene.model)
     m.body_pos[scene.tool_body] = scene.pivot_m + np.asarray(setup.pivot_offset_m)
@@ -306,6 +313,8 @@ def run_trial(scene: Scene, setup: TrialSetup) -> Trial:
     d.qpos[scene.hinge_qpos] = setup.start_angle_rad
     d.ctrl[scene.actuator] = setup.torque_n_m
     mujoco.mj_forward(m, d)
+    if observer is not None:
+        observer(m, d)
     nail_geoms = scene.nail_geoms
     hinge_dof, nail_dof = scene.hinge_dof, scene.nail_dof
     # The tool's moment of inertia about the pivot (its mass-matrix diagonal, constant: one hinge).
@@ -322,6 +331,8 @@ def run_trial(scene: Scene, setup: TrialSetup) -> Trial:
         step = p.step_travel_m / speed if speed > 0 else p.timestep_s
         m.opt.timestep = min(p.timestep_s, max(p.min_timestep_s, step))
         mujoco.mj_step(m, d, nstep=p.chunk_steps)
+        if observer is not None:
+            observer(m, d)
         t = d.time
         if d.warning.number.any() or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             unstable = True

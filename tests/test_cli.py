@@ -115,3 +115,60 @@ def test_unwritable_output_is_one_line(tmp_path):
     result = affordance("show", "pencil", "--out", str(blocker / "sub" / "x.png"))
     assert result.returncode == 2
     assert result.stderr.startswith("error: ") and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_simulate_json_tries_every_pair_and_reports_the_best():
+    result = affordance("simulate", "hammer", "--trials", "3", "--max-parts", "3", "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert {"mode_m", "category", "trials_m", "trial_status", "grasp_part", "action_part", "pairs"} <= set(out)
+    assert len(out["pairs"]) == 6  # ordered pairs of three parts
+    assert out["mode_m"] == max(p["mode_m"] for p in out["pairs"])
+    assert (out["grasp_part"], out["action_part"]) == (1, 2)  # held by the handle, striking with the head
+    assert len(out["trials_m"]) == len(out["trial_status"]) == 3
+
+
+def test_simulate_with_labels_frames_and_mjcf(tmp_path, toolweb):
+    frames, mjcf = tmp_path / "frames", tmp_path / "world.xml"
+    result = affordance("simulate", str(toolweb / "hammer_8_3dwh.ply"), "--grasp-label", "1", "--action-label", "2",
+                        "--mass", "0.8735", "--trials", "2", "--frames", str(frames), "--mjcf", str(mjcf), "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert [p["grasp_part"] for p in out["pairs"]] == [1]
+    pngs = sorted(frames.glob("frame_*.png"))
+    assert len(pngs) > 5 and pngs[0].read_bytes()[:4] == b"\x89PNG"
+    import mujoco
+
+    assert mujoco.MjModel.from_xml_path(str(mjcf)).nbody > 3
+
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "hammer", "--grasp-label", "1"], "give both --grasp-label and --action-label"),
+    (["simulate", "hammer", "--grasp-label", "1", "--action-label", "9"], "has no part 9"),
+    (["simulate", "hammer", "--mass", "1", "--material", "wood"], "give --mass or --material, not both"),
+    (["simulate", "hammer", "--material", "cheese"], "unknown material 'cheese'"),
+    (["fit", "hammer", "--mass", "-1"], "mass must be positive"),
+    (["fit", "hammer", "--grasp-point", "1,2"], "expected x,y,z in metres"),
+])
+def test_simulate_and_fit_bad_input(args, message):
+    result = affordance(*args)
+    assert result.returncode == 2
+    assert message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_fit_json_keys(toolweb):
+    result = affordance("fit", str(toolweb / "hammer_8_3dwh.ply"), "--grasp-label", "1", "--action-label", "2",
+                        "--mass", "0.8735", "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert {"parts", "grasp_part", "action_part", "model_vector", "inertia", "mass_kg", "center_of_mass"} <= set(out)
+    assert list(out["model_vector"]) == ["a1", "a2", "a3", "e1", "e2", "kx", "ky", "angle_z", "angle_centers",
+                                         "dist_centers"]
+    assert out["mass_kg"] == pytest.approx(0.8735) and len(out["inertia"]) == 3
+
+
+def test_show_fit_draws_superquadrics(tmp_path):
+    out = tmp_path / "fit.png"
+    result = affordance("show", "hammer", "--fit", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert distinct_part_colours(out) == 3
