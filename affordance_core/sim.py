@@ -14,9 +14,9 @@ distance, the tool's base (its pivot) at the X-offset of thesis Algorithm 7,
 ``target_height_m`` above the nail head. A hinge angle of 0 is the tool
 upright; positive angles swing its +X face down towards the nail.
 
-Energy bounds the outcome: the friction's work, 1200 N x depth, cannot exceed
-what the swing supplies (2 N*m x the angle swept, plus gravity), a few joules,
-so no tool drives this nail more than a few millimetres per blow.
+Energy bounds the outcome: the friction's work, F x depth, cannot exceed what
+the swing supplies (2 N*m x the angle swept, plus gravity), a few joules. The
+nail friction F is therefore calibrated (see ``SceneParams.nail_friction_n``).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import numpy as np
 
 from affordance_core.model import ToolModel, x_offset_m
 
-SIM_VERSION = "1"
+SIM_VERSION = "2"
 """Bumped whenever a change here can change a trial's depth (it is part of variant ids)."""
 
 TRIAL_STATUSES = ("ok", "miss", "negative", "unstable")
@@ -63,7 +63,12 @@ class SceneParams:
     target_height_m: float = 0.05
     """Height of the pivot above the nail head (thesis Algorithm 7)."""
     nail_mass_kg: float = 0.1
-    nail_friction_n: float = 1200.0
+    nail_friction_n: float = 300.0
+    """Calibrated, not the Gazebo world's nominal "total 1200 N". The friction's work, F x depth,
+    is bounded by the swing's energy (2 N*m over ~1.3 rad plus gravity: 3-5 J for a 0.7-1 kg tool),
+    so at 1200 N no tool passes ~4 mm, while the same group's Gazebo runs put hammers at 8-22 mm and
+    pans at 9-19 mm. 300 N reproduces those class ranges (benchmarks/calibration.md); a "total"
+    over several prismatic joints in series, each slipping at its share, would act so."""
     nail_damping_n_s_m: float = 40.0
     nail_protrusion_m: float = 0.03
     """Nail standing out of the box, head included, before the blow."""

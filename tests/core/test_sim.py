@@ -42,7 +42,7 @@ def test_scene_compiles_with_one_convex_mesh_per_part_and_the_tools_mass(models,
     nail = m.body("nail").id
     assert m.body_mass[nail] == pytest.approx(0.1)
     slide = m.joint("nail_slide").id
-    assert m.dof_frictionloss[m.jnt_dofadr[slide]] == pytest.approx(1200.0)
+    assert m.dof_frictionloss[m.jnt_dofadr[slide]] == pytest.approx(sim.SceneParams().nail_friction_n)
     assert m.dof_damping[m.jnt_dofadr[slide]] == pytest.approx(40.0)
     # contacts are stiff: the time constant is set for the shortest step (refsafe raises it to 2 steps)
     assert m.geom_solref[scene.tool_geoms[0], 0] <= 2 * scene.params.timestep_s
@@ -75,7 +75,7 @@ def test_no_depth_beyond_the_energy_the_swing_supplies(models, results, name):
         # torque up to the blow; gravity from the start down to the COM's lowest possible point
         work = (s.torque_n_m * (trial.contact_angle_rad - s.start_angle_rad)
                 + model.mass_kg * g * (start_height + radius))
-        assert 0.0 < trial.depth_m * 1200.0 <= work
+        assert 0.0 < trial.depth_m * sim.SceneParams().nail_friction_n <= work
 
 
 def test_trials_are_deterministic_bit_for_bit(models, results):
@@ -170,3 +170,10 @@ def test_results_score_their_trials(results):
         assert result.mode_m == sim.mode_depth_m(result.depths_m, N_TRIALS)
         assert result.category == sim.depth_category(result.mode_m)
         assert len(result.depths_m) == len(result.statuses) == N_TRIALS
+
+
+def test_calibrated_classes_land_in_their_categories(results):
+    # the calibration's class ranges: real hammers and pans drive the nail well, pencils don't
+    assert results["hammer"].category >= 3
+    assert results["fryingpan"].category >= 3
+    assert results["pencil"].category == 1
