@@ -396,6 +396,52 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
         click.echo(f"  wrote {mjcf_path}")
 
 
+@cli.command(help="Write tool variants' model vectors to a Parquet table: a one-at-a-time sweep of BASE's "
+                  "vector (thesis 4.4) or a Sobol design over the bounds learnt from the ToolWeb tools. "
+                  f"BASE is {TOOL_HELP}; a file must carry part labels.")
+@click.argument("base")
+@click.option("--method", type=click.Choice(["sweep", "sobol"]), default="sweep", show_default=True)
+@click.option("--n", "n", default=256, show_default=True, type=click.IntRange(1, 1 << 20),
+              help="Sobol designs: variants (rounded up to a power of two)")
+@click.option("--steps", default=18, show_default=True, type=click.IntRange(1, 100),
+              help="sweeps: steps each way per entry")
+@click.option("--seed", default=0, show_default=True, help="Sobol scrambling seed")
+@click.option("--grasp-label", type=int, help="label of the part held (files)")
+@click.option("--action-label", type=int, help="label of the part that strikes (files)")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help=".parquet table to write")
+def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label: int | None,
+             action_label: int | None, out: Path) -> None:
+    from affordance_core import variants as variant_design
+    from affordance_core.model import build_tool_model, fit_parts
+    from storage.variants import write_variants
+
+    if out.suffix.lower() != ".parquet":
+        raise ToolInputError(out, "a variant table must be a .parquet file")
+    cloud = _load(base, 30_000)
+    builtin = _builtin_or_none(base)
+    if builtin is not None:
+        grasp_label = builtin.grasp_label if grasp_label is None else grasp_label
+        action_label = builtin.action_label if action_label is None else action_label
+        parts = {p.label: p.superquadric for p in builtin.parts}
+    else:
+        if grasp_label is None or action_label is None:
+            raise click.UsageError("a tool file needs --grasp-label and --action-label")
+        parts, _ = fit_parts(cloud)
+    for label in (grasp_label, action_label):
+        if label not in parts:
+            raise ToolInputError(cloud.source or cloud.name,
+                                 f"has no part {label} (parts: {', '.join(map(str, sorted(parts)))})")
+    # The vectors do not depend on the mass; a unit density stands in.
+    model = build_tool_model(cloud, parts, grasp_label, action_label, density_kg_m3=1.0)
+    if method == "sweep":
+        designed = variant_design.sweep(model, cloud.name, steps=steps)
+    else:
+        designed = variant_design.sobol(variant_design.shipped_bounds(), n, seed, cloud.name, base=model)
+    write_variants(designed, out)
+    click.echo(f"wrote {out}: {len(designed)} {method} variants of {cloud.name}")
+
+
 @cli.command("tools")
 def list_tools() -> None:
     """List the built-in tools."""

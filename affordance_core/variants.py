@@ -412,6 +412,20 @@ class VectorBounds:
         return bool(np.all(v >= np.array(self.low) - tol) and np.all(v <= np.array(self.high) + tol))
 
 
+def shipped_bounds() -> VectorBounds:
+    """The bounds learnt from the ToolWeb tools' fitted vectors, shipped with the package.
+
+    Made by ``scripts/learn_vector_bounds.py``; see the file's ``source``.
+    """
+    import json
+    from pathlib import Path
+
+    payload = json.loads((Path(__file__).parent / "data" / "vector_bounds.json").read_text())
+    if payload["names"] != list(VECTOR_NAMES):
+        raise ValueError("vector_bounds.json lists other vector entries than VECTOR_NAMES")
+    return VectorBounds(tuple(payload["low"]), tuple(payload["high"]))
+
+
 def bounds_from_vectors(vectors: Sequence[Sequence[float]] | np.ndarray, margin: float = 0.1) -> VectorBounds:
     """Bounds spanning fitted tool vectors (N, 10), padded by ``margin`` of each span, clamped valid.
 

@@ -172,3 +172,19 @@ def test_show_fit_draws_superquadrics(tmp_path):
     result = affordance("show", "hammer", "--fit", "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert distinct_part_colours(out) == 3
+
+
+def test_variants_sweep_and_sobol(tmp_path):
+    sweep_path, sobol_path = tmp_path / "sweep.parquet", tmp_path / "sobol.parquet"
+    result = affordance("variants", "hammer", "--out", str(sweep_path))
+    assert result.returncode == 0, result.stderr
+    from storage.variants import read_variants
+
+    variants = read_variants(sweep_path)
+    assert 300 <= len(variants) <= 400  # about the thesis' 360 per base tool
+    assert len({v.variant_id for v in variants}) == len(variants)
+    result = affordance("variants", "pencil", "--method", "sobol", "--n", "100", "--out", str(sobol_path))
+    assert result.returncode == 0, result.stderr
+    assert len(read_variants(sobol_path)) == 128
+    result = affordance("variants", "hammer", "--out", str(tmp_path / "v.csv"))
+    assert result.returncode == 2 and "must be a .parquet file" in result.stderr
