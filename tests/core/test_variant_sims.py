@@ -1,0 +1,37 @@
+"""In the manner of mujoco_menagerie's model test: variants compile and simulate cleanly."""
+
+import numpy as np
+import pytest
+
+from affordance_core import sim
+from affordance_core.model import build_tool_model
+from affordance_core.tools import BUILTIN_TOOLS
+from affordance_core.variants import apply_vector, shipped_bounds, sobol, sweep
+
+
+def base_model(name):
+    tool = BUILTIN_TOOLS[name]
+    return build_tool_model(tool.cloud(n_points=8000), {p.label: p.superquadric for p in tool.parts},
+                            tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
+
+
+def sample(name):
+    base = base_model(name)
+    swept = sweep(base, name, steps=18)
+    rng = np.random.default_rng(0)
+    picked = [swept[i] for i in rng.choice(len(swept), 6, replace=False)]
+    picked += sobol(shipped_bounds(), 4, seed=0, base_name=name, base=base)
+    return [(name, base, v) for v in picked]
+
+
+CASES = sample("hammer") + sample("pencil")
+
+
+@pytest.mark.parametrize("name, base, variant", CASES, ids=[f"{c[0]}-{c[2].method}-{c[2].variant_id}" for c in CASES])
+def test_variant_compiles_and_simulates_without_warnings(name, base, variant):
+    model = apply_vector(base, variant.vector)
+    scene = sim.build_scene(model)
+    assert scene.model.ngeom > 0
+    result = sim.simulate_trials(model, n_trials=2, seed=variant.variant_id, scene=scene)
+    assert "unstable" not in result.statuses, result.statuses
+    assert all(np.isfinite(result.depths_m))
