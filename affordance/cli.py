@@ -310,7 +310,7 @@ def export(tool: str, out: Path, points: int, seed: int) -> None:
 @click.option("--material", help="material for the density (default: the built-in's own mass, else stainless_steel)")
 @click.option("--trials", "n_trials", default=10, show_default=True, type=click.IntRange(1, 1000))
 @click.option("--max-parts", default=4, show_default=True, type=click.IntRange(2, 12),
-              help="largest parts paired when no labels are given")
+              help="largest parts paired when no labels are given (a one-part tool is cut in two halves)")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
 @click.option("--frames", "frames_dir", type=click.Path(file_okay=False, path_type=Path),
               help="write PNG frames of the best pair's first trial here")
@@ -320,11 +320,11 @@ def export(tool: str, out: Path, points: int, seed: int) -> None:
 def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_kg: float | None,
              material: str | None, n_trials: int, max_parts: int, points: int, frames_dir: Path | None,
              mjcf_path: Path | None, as_json: bool) -> None:
-    import itertools
     import time
 
     from affordance_core import sim
     from affordance_core.model import build_tool_model, fit_parts
+    from affordance_core.parts import candidate_pairs, pairable
 
     started = time.perf_counter()
     if (grasp_label is None) != (action_label is None):
@@ -333,6 +333,8 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
     builtin = _builtin_or_none(tool)
     mass = _mass(cloud, builtin, mass_kg, material)
     mass_source = mass.pop("source")
+    if grasp_label is None:
+        cloud = pairable(cloud)
     parts, fits = fit_parts(cloud)
     if grasp_label is not None:
         for label in (grasp_label, action_label):
@@ -341,11 +343,7 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
                                      f"has no part {label} (parts: {', '.join(map(str, sorted(parts)))})")
         pairs = [(grasp_label, action_label)]
     else:
-        counts = {label: fit.n_points for label, fit in fits.items()}
-        largest = sorted(counts, key=lambda label: (-counts[label], label))[:max_parts]
-        pairs = list(itertools.permutations(sorted(largest), 2))
-        if not pairs:
-            raise ToolInputError(cloud.source or cloud.name, "needs at least two parts to hold one and strike with another")
+        pairs = candidate_pairs({label: fit.n_points for label, fit in fits.items()}, max_parts)
     results = {}
     for grasp, action in pairs:
         model = build_tool_model(cloud, parts, grasp, action, **mass)

@@ -22,7 +22,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
-import itertools  # noqa: E402
 import json  # noqa: E402
 import multiprocessing  # noqa: E402
 import re  # noqa: E402
@@ -37,9 +36,10 @@ from affordance_core import sim  # noqa: E402
 from affordance_core.errors import ToolInputError  # noqa: E402
 from affordance_core.io import atomic_path, load_tool  # noqa: E402
 from affordance_core.model import build_tool_model, fit_parts  # noqa: E402
+from affordance_core.parts import MAX_PAIRED_PARTS, candidate_pairs, pairable  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
-MAX_PARTS = 4
+MAX_PARTS = MAX_PAIRED_PARTS
 
 # DESIGN.md: best mean depth per tool in the same group's Gazebo runs, mm.
 GAZEBO_RANGES_MM = {
@@ -71,15 +71,14 @@ def simulate_tool(job: tuple[Path, float, sim.SceneParams, int]) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cloud = load_tool(path)
+    single = len(cloud.part_labels) < 2
     try:
+        cloud = pairable(cloud)
         parts, fits = fit_parts(cloud)
     except ToolInputError as err:
         return {"tool": cloud.name, "error": str(err)}
-    largest = sorted(fits, key=lambda label: (-fits[label].n_points, label))[:MAX_PARTS]
-    if len(largest) < 2:
-        return {"tool": cloud.name, "error": "one part only: nothing to hold it by"}
     pairs = {}
-    for grasp, action in itertools.permutations(sorted(largest), 2):
+    for grasp, action in candidate_pairs({label: fit.n_points for label, fit in fits.items()}, MAX_PARTS):
         model = build_tool_model(cloud, parts, grasp, action, mass_kg=mass_kg)
         result = sim.simulate_trials(model, n_trials=n_trials, seed=f"{cloud.name}:{grasp}:{action}:{sim.SIM_VERSION}",
                                      params=params)
@@ -91,7 +90,7 @@ def simulate_tool(job: tuple[Path, float, sim.SceneParams, int]) -> dict:
         "grasp_part": best[0], "action_part": best[1],
         "mode_mm": result.mode_m * 1000, "mean_mm": float(np.mean(result.depths_m)) * 1000,
         "category": result.category, "statuses": list(result.statuses),
-        "poor_fits": [label for label, fit in fits.items() if fit.poor],
+        "poor_fits": [label for label, fit in fits.items() if fit.poor], "split": single,
         "seconds": time.perf_counter() - started,
     }
 
@@ -157,7 +156,7 @@ def main() -> None:
         + (f" --torque {args.torque:g}" if args.torque is not None else "") + "`",
         "",
         f"{len(ok)} labelled tools, {args.trials} trials each, best of the ordered pairs of their {MAX_PARTS} "
-        f"largest parts; nail friction {params.nail_friction_n:g} N, torque {params.torque_n_m:g} N*m, "
+        f"largest parts (a one-part tool is cut in two halves across its long axis); nail friction {params.nail_friction_n:g} N, torque {params.torque_n_m:g} N*m, "
         f"simulator version {sim.SIM_VERSION}; {wall:.0f} s on {args.workers} processes.",
         "",
         "| measure | value |",
@@ -184,7 +183,8 @@ def main() -> None:
               "| tool | mass kg | grasp -> action | mode mm | mean mm | category | rating | poor fits |",
               "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in ok:
-        lines.append(f"| {r['tool']} | {r['mass_kg']:.3f} | {r['grasp_part']} -> {r['action_part']} | "
+        pair = f"{r['grasp_part']} -> {r['action_part']}" + (" (halves)" if r["split"] else "")
+        lines.append(f"| {r['tool']} | {r['mass_kg']:.3f} | {pair} | "
                      f"{r['mode_mm']:.0f} | {r['mean_mm']:.1f} | {r['category']} | {r['rating']} | "
                      f"{', '.join(map(str, r['poor_fits'])) or '-'} |")
     for r in summary["failed"]:
