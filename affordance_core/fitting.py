@@ -16,7 +16,10 @@ an analytic Jacobian of ``d``. All hypotheses run as one vectorised batch:
    when normals are given), untapered, on 256 points; the obliquity factor is
    frozen within each step (IRLS), which converges from far away;
 2. the best start per z axis survives (3), now with tapering and the exact
-   cost, on the same 256 points;
+   cost; a survivor left untapered by step 1 rarely finds a strong taper from
+   zero, so each first restarts from (kx, ky) = (0, 0) and (+-0.5, +-0.5)
+   for 5 iterations on 128 of the points and keeps its best start, then all
+   three run on the 256 points;
 3. the best survivor is refined on 1,024 points and returned clamped to the
    valid ranges (a > 0, e in [0.1, 2], |K| <= 1).
 
@@ -50,6 +53,9 @@ _SEARCH_ITERS = 10  # iterations before pruning
 _SURVIVOR_ITERS = 14  # iterations of the survivors on the search subset
 _REFINE_ITERS = 8  # iterations of the winner on the refinement subset
 _N_SURVIVORS = 3  # at most one per z axis
+_K_STARTS = ((0.0, 0.0), (0.5, 0.5), (-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5))  # (kx, ky) each survivor restarts from
+_TAPER_POINTS = 128  # points (the first of the search subset) for choosing each survivor's taper start
+_TAPER_ITERS = 5  # iterations from each taper start before choosing
 _E_STARTS = (1.0, 0.4)  # e1 = e2 of the starts: ellipsoid, rounded box
 _OBLIQUITY = (0.2, 10.0)  # bounds on the radial-to-Euclidean distance factor
 _K_FIT = 0.95  # tapering is kept just inside |K| <= 1 while fitting
@@ -114,6 +120,8 @@ def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: i
     keep = np.arange(len(groups)) * len(_E_STARTS) + np.argmin(groups, axis=1)
     keep = keep[np.argsort(nll[keep])][:_N_SURVIVORS]
     model = model.take(keep)
+    if taper:
+        model = _taper_starts(model, search[:_TAPER_POINTS], free)
     model.run(search, free, _SURVIVOR_ITERS, frozen=False)
     best = int(np.argmin(model.nll(search)))
     model = model.take(np.array([best]))
@@ -221,6 +229,16 @@ def _data_box(x: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     proj = x @ axes
     lo, hi = np.quantile(proj, _BOX_QUANTILE, axis=0), np.quantile(proj, 1.0 - _BOX_QUANTILE, axis=0)
     return axes @ (0.5 * (lo + hi)), axes, np.maximum(0.5 * (hi - lo), 1e-3 * (hi - lo).max())
+
+
+def _taper_starts(model: "_Model", x: np.ndarray, free: np.ndarray) -> "_Model":
+    """Each hypothesis restarted from the tapers in _K_STARTS, briefly fitted on x; the best start of each."""
+    n, k = len(model.theta), len(_K_STARTS)
+    model = model.take(np.repeat(np.arange(n), k))
+    model.theta[:, 5:7] = np.tile(np.array(_K_STARTS), (n, 1))
+    model.run(x, free, _TAPER_ITERS, frozen=False)
+    nll = model.nll(x).reshape(n, k)
+    return model.take(np.arange(n) * k + np.argmin(nll, axis=1))
 
 
 # ---------------------------------------------------------------- model

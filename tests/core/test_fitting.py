@@ -70,6 +70,13 @@ def test_tapered_cylinder_is_recovered():
     assert fit.e1 < 0.4 and abs(fit.e2 - 1.0) < 0.2
 
 
+def test_strong_opposite_tapers_are_recovered():
+    # Untapered search stages settle on K ~ 0 here (IoU ~0.8); the survivors' taper starts reach the truth.
+    sq = Superquadric(0.02, 0.03, 0.025, e1=1.0, e2=0.5, kx=-0.6, ky=0.6, **POSE)
+    fit = fit_superquadric(sq.sample_surface(2000, seed=7), seed=0)
+    assert iou(sq, fit) >= 0.97
+
+
 def test_untapered_fit_has_no_tapering():
     fit = fit_superquadric(ELLIPSOID.sample_surface(1000, seed=4), taper=False)
     assert fit.kx == 0.0 and fit.ky == 0.0
