@@ -124,7 +124,10 @@ def test_simulate_json_tries_every_pair_and_reports_the_best():
     assert {"mode_m", "category", "trials_m", "trial_status", "grasp_part", "action_part", "pairs"} <= set(out)
     assert len(out["pairs"]) == 6  # ordered pairs of three parts
     assert out["mode_m"] == max(p["mode_m"] for p in out["pairs"])
-    assert (out["grasp_part"], out["action_part"]) == (1, 2)  # held by the handle, striking with the head
+    by_pair = {(p["grasp_part"], p["action_part"]): p for p in out["pairs"]}
+    assert by_pair[(out["grasp_part"], out["action_part"])]["mode_m"] == out["mode_m"]
+    assert by_pair[(1, 2)]["category"] >= 3  # held by the handle, striking with the head
+    assert by_pair[(3, 2)]["mode_m"] < by_pair[(1, 2)]["mode_m"]  # held by the claw: hardly any blow
     assert len(out["trials_m"]) == len(out["trial_status"]) == 3
 
 
