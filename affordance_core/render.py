@@ -45,6 +45,7 @@ def render_tool_png(
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgb
 
     from affordance_core.io import atomic_path
 
@@ -53,6 +54,8 @@ def render_tool_png(
     drawn = np.sort(rng.choice(len(points), _MAX_DRAWN_POINTS, replace=False)) if len(points) > _MAX_DRAWN_POINTS \
         else np.arange(len(points))
     labels = cloud.labels
+    # With fits drawn over them the points fade, so the wireframes read.
+    point_alpha = 0.12 if superquadrics else 1.0
     fig = plt.figure(figsize=(7, 7), dpi=110)
     ax = fig.add_subplot(projection="3d")
     default_elevation, default_azimuth = default_view(points)
@@ -60,7 +63,8 @@ def render_tool_png(
                  azim=default_azimuth if azimuth_deg is None else azimuth_deg)
     if labels is None:
         p = points[drawn]
-        ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=1.5, c=p[:, 2], cmap="viridis", depthshade=True, linewidths=0)
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=1.5, c=p[:, 2], cmap="viridis", depthshade=True, linewidths=0,
+                   alpha=point_alpha)
     else:
         for i, label in enumerate(cloud.part_labels):
             p = points[drawn[labels[drawn] == label]]
@@ -68,27 +72,29 @@ def render_tool_png(
             count = int(np.count_nonzero(labels == label))
             legend = f"part {label}" + (f" {name}" if name else "") + f" ({count} pts)"
             ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=1.5, color=part_colour(i), depthshade=True,
-                       linewidths=0, label=legend)
+                       linewidths=0, label=legend, alpha=point_alpha)
     label_order = {int(label): i for i, label in enumerate(cloud.part_labels)}
     extent_points = [points]
     for label, sq in superquadrics:
         vertices, _ = sq.mesh(16, 24)
         extent_points.append(vertices)
         ring = vertices[1:-1].reshape(15, 24, 3)
-        colour = part_colour(label_order.get(int(label), int(label)))
+        colour = 0.6 * np.array(to_rgb(part_colour(label_order.get(int(label), int(label)))))  # a darker shade
         for row in ring:
             closed = np.vstack([row, row[:1]])
-            ax.plot(closed[:, 0], closed[:, 1], closed[:, 2], color=colour, lw=0.6, alpha=0.8)
+            ax.plot(closed[:, 0], closed[:, 1], closed[:, 2], color=colour, lw=0.7)
         for col in ring.transpose(1, 0, 2):
             full = np.vstack([vertices[:1], col, vertices[-1:]])
-            ax.plot(full[:, 0], full[:, 1], full[:, 2], color=colour, lw=0.6, alpha=0.8)
+            ax.plot(full[:, 0], full[:, 1], full[:, 2], color=colour, lw=0.7)
     _equal_axes(ax, np.vstack(extent_points))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title(title or f"{cloud.name}: {len(points)} points, {len(cloud.part_labels) or 'no'} parts")
     if labels is not None:
-        ax.legend(loc="upper left", markerscale=6, fontsize=9)
+        legend = ax.legend(loc="upper left", markerscale=6, fontsize=9)
+        for handle in legend.legend_handles:
+            handle.set_alpha(1.0)
     fig.tight_layout()
     path = Path(path)
     with atomic_path(path) as tmp:

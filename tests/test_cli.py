@@ -13,7 +13,7 @@ def affordance(*args: str, cwd=None) -> subprocess.CompletedProcess:
                           timeout=300)
 
 
-def distinct_part_colours(png) -> int:
+def distinct_part_colours(png, shade: float = 1.0) -> int:
     import matplotlib.image
 
     from affordance_core.render import part_colour
@@ -22,7 +22,7 @@ def distinct_part_colours(png) -> int:
     pixels = matplotlib.image.imread(str(png))[..., :3].reshape(-1, 3)
     found = 0
     for i in range(5):
-        target = np.array(to_rgb(part_colour(i)))
+        target = shade * np.array(to_rgb(part_colour(i)))
         # depth shading lightens points, so match hue loosely, by distance
         if np.count_nonzero(np.linalg.norm(pixels - target, axis=1) < 0.12) > 200:
             found += 1
@@ -174,7 +174,7 @@ def test_show_fit_draws_superquadrics(tmp_path):
     out = tmp_path / "fit.png"
     result = affordance("show", "hammer", "--fit", "--out", str(out))
     assert result.returncode == 0, result.stderr
-    assert distinct_part_colours(out) == 3
+    assert distinct_part_colours(out, shade=0.6) == 3  # one darker wireframe per part
 
 
 def test_variants_sweep_and_sobol(tmp_path):
