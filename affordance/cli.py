@@ -394,6 +394,31 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
         click.echo(f"  wrote {mjcf_path}")
 
 
+def _check_base(base: str, grasp_label: int | None, action_label: int | None, points: int) -> None:
+    """A built-in (whose parts hold any labels given), or a readable tool file given with both part labels."""
+    builtin = _builtin_or_none(base)
+    if builtin is None:
+        cloud = _load(base, points)  # a missing or unreadable file says so first
+        if grasp_label is None or action_label is None:
+            raise click.UsageError("a tool file needs --grasp-label and --action-label")
+        labels = set() if cloud.labels is None else {int(label) for label in cloud.part_labels}
+    else:
+        labels = {p.label for p in builtin.parts}
+    for label in (grasp_label, action_label):
+        if label is not None and label not in labels:
+            raise ToolInputError(base, f"has no part {label} (parts: {', '.join(map(str, sorted(labels))) or 'none'})")
+
+
+def _base_model(base: str, grasp_label: int | None, action_label: int | None, points: int,
+                material: str | None = None):
+    """A variant design's positioned base tool: a built-in with its own parts and mass, or a labelled file."""
+    from affordance_core.variants import base_model
+
+    _check_base(base, grasp_label, action_label, points)
+    return base_model(base, grasp_label=grasp_label, action_label=action_label, material=material,
+                      n_points=points)
+
+
 @cli.command(help="Write tool variants' model vectors to a Parquet table: a one-at-a-time sweep of BASE's "
                   "vector (thesis 4.4) or a Sobol design over the bounds learnt from the ToolWeb tools. "
                   f"BASE is {TOOL_HELP}; a file must carry part labels.")
@@ -411,33 +436,111 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
 def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label: int | None,
              action_label: int | None, out: Path) -> None:
     from affordance_core import variants as variant_design
-    from affordance_core.model import build_tool_model, fit_parts
     from storage.variants import write_variants
 
     if out.suffix.lower() != ".parquet":
         raise ToolInputError(out, "a variant table must be a .parquet file")
-    cloud = _load(base, 30_000)
-    builtin = _builtin_or_none(base)
-    if builtin is not None:
-        grasp_label = builtin.grasp_label if grasp_label is None else grasp_label
-        action_label = builtin.action_label if action_label is None else action_label
-        parts = {p.label: p.superquadric for p in builtin.parts}
-    else:
-        if grasp_label is None or action_label is None:
-            raise click.UsageError("a tool file needs --grasp-label and --action-label")
-        parts, _ = fit_parts(cloud)
-    for label in (grasp_label, action_label):
-        if label not in parts:
-            raise ToolInputError(cloud.source or cloud.name,
-                                 f"has no part {label} (parts: {', '.join(map(str, sorted(parts)))})")
-    # The vectors do not depend on the mass; a unit density stands in.
-    model = build_tool_model(cloud, parts, grasp_label, action_label, density_kg_m3=1.0)
+    model = _base_model(base, grasp_label, action_label, points=30_000)
+    cloud = model.cloud
     if method == "sweep":
         designed = variant_design.sweep(model, cloud.name, steps=steps)
     else:
         designed = variant_design.sobol(variant_design.shipped_bounds(), n, seed, cloud.name, base=model)
     write_variants(designed, out)
     click.echo(f"wrote {out}: {len(designed)} {method} variants of {cloud.name}")
+
+
+@cli.command(help="Simulate every variant of each --base tool (a sweep or a Sobol design, ten trials each) "
+                  "through the Prefect flow generate_dataset and store the results in a Parquet dataset. "
+                  "With no Prefect server configured it runs in Prefect's ephemeral mode. "
+                  f"A base is {TOOL_HELP}; files need --grasp-label and --action-label.")
+@click.option("--base", "bases", multiple=True, required=True, help="a base tool (repeatable)")
+@click.option("--method", type=click.Choice(["sweep", "sobol"]), default="sweep", show_default=True)
+@click.option("--n", "n", default=256, show_default=True, type=click.IntRange(1, 1 << 20),
+              help="Sobol designs: variants per base (rounded up to a power of two)")
+@click.option("--steps", default=18, show_default=True, type=click.IntRange(1, 100),
+              help="sweeps: steps each way per entry")
+@click.option("--seed", default=0, show_default=True, help="Sobol scrambling seed")
+@click.option("--dataset", default="default", show_default=True, help="dataset name")
+@click.option("--store", type=click.Path(file_okay=False, path_type=Path),
+              help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
+@click.option("--runner", type=click.Choice(["threads", "dask"]), default="threads", show_default=True,
+              help="threads: one per core; dask: a local cluster, or --dask-address")
+@click.option("--dask-address", help="a Dask scheduler, e.g. tcp://10.0.0.5:8786 (with --runner dask)")
+@click.option("--workers", type=click.IntRange(1, 1024), help="threads or local Dask workers (default: the cores)")
+@click.option("--grasp-label", type=int, help="label of the part held (files)")
+@click.option("--action-label", type=int, help="label of the part that strikes (files)")
+@click.option("--material", help="density of file bases (default: stainless_steel)")
+@click.option("--points", default=8000, show_default=True, type=click.IntRange(500, 1_000_000),
+              help="cloud samples of each base tool")
+@click.option("--batch-rows", default=32, show_default=True, type=click.IntRange(1, 100_000),
+              help="rows per batch file written as results arrive")
+@click.option("--json", "as_json", is_flag=True, help="print the summary as one JSON object")
+def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int, dataset: str, store: Path | None,
+             runner: str, dask_address: str | None, workers: int | None, grasp_label: int | None,
+             action_label: int | None, material: str | None, points: int, batch_rows: int, as_json: bool) -> None:
+    import logging
+
+    from storage.dataset import dataset_path
+
+    if dask_address and runner != "dask":
+        raise click.UsageError("--dask-address needs --runner dask")
+    dataset_path(dataset, store)
+    for base in bases:  # a bad base fails before Prefect starts
+        _check_base(base, grasp_label, action_label, points)
+    # No telemetry from an offline machine; an ephemeral server's shutdown noise is not the user's concern.
+    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    if not os.environ.get("PREFECT_API_URL"):
+        os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
+    from flows.generate import generate_dataset
+
+    logging.getLogger("prefect.task_runs").setLevel(logging.WARNING)  # the flow's progress lines stay
+    summary = generate_dataset(list(bases), method=method, n=n, steps=steps, seed=seed, dataset=dataset,
+                               store=None if store is None else str(store), runner=runner,
+                               dask_address=dask_address, workers=workers, grasp_label=grasp_label,
+                               action_label=action_label, material=material, n_points=points,
+                               batch_rows=batch_rows)
+    if as_json:
+        click.echo(json.dumps(summary.as_dict()))
+        return
+    click.echo(f"dataset {summary.dataset} at {summary.path}: {summary.designed} variants designed, "
+               f"{summary.stored} already stored, {summary.done} done ({summary.cached} from cache), "
+               f"{summary.failed} failed; {summary.trials_per_s:.0f} trials/s, {summary.seconds:.1f} s")
+
+
+@cli.group()
+def dataset() -> None:
+    """Inspect stored datasets."""
+
+
+@dataset.command("info")
+@click.argument("name")
+@click.option("--store", type=click.Path(file_okay=False, path_type=Path),
+              help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+def dataset_info(name: str, store: Path | None, as_json: bool) -> None:
+    """Row counts per base tool, the schema and the category histogram of dataset NAME."""
+    from storage.dataset import DATASET_SCHEMA, dataset_info as read_info
+
+    info = read_info(name, store)
+    payload = {"dataset": name, "path": str(info.path), "files": info.files, "rows": sum(info.rows_by_base.values()),
+               "rows_by_base": info.rows_by_base, "failed_by_base": info.failed_by_base,
+               "categories": {str(k): v for k, v in info.categories.items()},
+               "schema": {f.name: str(f.type) for f in DATASET_SCHEMA}}
+    if as_json:
+        click.echo(json.dumps(payload))
+        return
+    click.echo(f"dataset {name} at {info.path}: {payload['rows']} variants in {info.files} files")
+    for base in sorted(set(info.rows_by_base) | set(info.failed_by_base)):
+        click.echo(f"  {base}: {info.rows_by_base.get(base, 0)} rows, {info.failed_by_base.get(base, 0)} failed")
+    names = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
+    click.echo("categories:")
+    for category in (1, 2, 3, 4):
+        count = info.categories.get(category, 0)
+        click.echo(f"  {category} {names[category]:<19} {count:5d} {'#' * round(40 * count / max(1, payload['rows']))}")
+    click.echo("schema:")
+    for field in DATASET_SCHEMA:
+        click.echo(f"  {field.name}: {field.type}{'' if field.nullable else ' (required)'}")
 
 
 @cli.command("tools")

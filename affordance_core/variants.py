@@ -140,6 +140,44 @@ class Variant:
                 "parameter": self.parameter, **self.named_vector}
 
 
+# ---------------------------------------------------------------- base tools
+BASE_POINTS = 8000
+"""Cloud samples of a base tool for variants: enough for positioning and the X-offset, cheap to resample."""
+
+
+def base_model(spec: str, *, grasp_label: int | None = None, action_label: int | None = None,
+               material: str | None = None, n_points: int = BASE_POINTS) -> ToolModel:
+    """The positioned base tool of a variant design: a built-in name or a labelled tool file.
+
+    A built-in brings its parts, labels and mass (labels may be overridden); a
+    file's parts are fitted and need both labels, its density is ``material``'s
+    (default stainless steel). A built-in with ``material`` takes that density.
+    """
+    from affordance_core.materials import density_kg_m3
+    from affordance_core.model import fit_parts
+    from affordance_core.tools import BUILTIN_TOOLS, resolve_tool
+
+    cloud = resolve_tool(spec, n_points=n_points)
+    builtin = BUILTIN_TOOLS.get(spec.lower())
+    if builtin is not None:
+        grasp_label = builtin.grasp_label if grasp_label is None else grasp_label
+        action_label = builtin.action_label if action_label is None else action_label
+        parts = {p.label: p.superquadric for p in builtin.parts}
+    else:
+        if grasp_label is None or action_label is None:
+            raise ToolInputError(cloud.source or cloud.name, "a tool file needs its grasp and action part labels")
+        parts, _ = fit_parts(cloud)
+    for label in (grasp_label, action_label):
+        if label not in parts:
+            raise ToolInputError(cloud.source or cloud.name,
+                                 f"has no part {label} (parts: {', '.join(map(str, sorted(parts)))})")
+    if builtin is not None and material is None:
+        mass = {"mass_kg": builtin.mass_kg}
+    else:
+        mass = {"density_kg_m3": density_kg_m3(material or "stainless_steel")}
+    return build_tool_model(cloud, parts, grasp_label, action_label, **mass)
+
+
 # ---------------------------------------------------------------- clamping
 def angle_centers_limit(grasp_height_m: float, dist_centers_m: float) -> float:
     """Largest angle_centers keeping the action centre no lower than the grasp centre: atan(d / g).

@@ -1,0 +1,161 @@
+"""Dataset generation: design variants of base tools, simulate one task per variant, store as results arrive.
+
+Variants already stored with results are skipped; the rest fan out on a
+thread pool sized to the cores (MuJoCo releases the GIL) or on a Dask
+cluster (``DaskTaskRunner``: a scheduler address, or a local cluster of one
+process per core), with no change to the task code. Results are written in
+atomic batches, so a killed run keeps what it finished and a rerun completes
+it. A progress artifact follows the run; a table artifact summarises it.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+from prefect import flow, get_run_logger
+from prefect.artifacts import create_progress_artifact, create_table_artifact, update_progress_artifact
+from prefect.futures import as_completed
+from prefect.task_runners import ThreadPoolTaskRunner
+from prefect.utilities.annotations import quote
+
+from affordance_core import variants as design
+from affordance_core.variants import BASE_POINTS
+from storage.dataset import DEFAULT_DATASET, dataset_path, stored_ids, write_batch
+from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
+
+BATCH_ROWS = 32
+"""Rows per batch file, at most (default); a batch is also written once BATCH_S has passed."""
+BATCH_S = 20.0
+
+
+@dataclass(frozen=True)
+class GenerateSummary:
+    """What a generate run did: variants designed, skipped as already stored, simulated, served from
+    the task cache, failed; trials simulated per second of wall time; the dataset's folder."""
+
+    dataset: str
+    path: str
+    designed: int
+    stored: int
+    done: int
+    cached: int
+    failed: int
+    seconds: float
+    trials_per_s: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def task_runner(runner: str = "threads", dask_address: str | None = None, workers: int | None = None):
+    """A thread pool of ``workers`` (default: the cores), or a Dask runner (an address, else a local cluster)."""
+    workers = workers or os.cpu_count() or 1
+    if runner == "threads":
+        return ThreadPoolTaskRunner(max_workers=workers)
+    if runner == "dask":
+        from prefect_dask import DaskTaskRunner
+
+        if dask_address:
+            return DaskTaskRunner(address=dask_address)
+        return DaskTaskRunner(cluster_kwargs={"n_workers": workers, "threads_per_worker": 1, "processes": True,
+                                              "dashboard_address": None})
+    raise ValueError(f"runner is 'threads' or 'dask', got {runner!r}")
+
+
+def design_variants(model, name: str, method: str, *, n: int, steps: int, seed: int) -> list[design.Variant]:
+    """The variants of one base tool: a one-at-a-time sweep or a Sobol design over the shipped bounds."""
+    if method == "sweep":
+        return design.sweep(model, name, steps=steps)
+    if method == "sobol":
+        return design.sobol(design.shipped_bounds(), n, seed, name, base=model)
+    raise ValueError(f"method is 'sweep' or 'sobol', got {method!r}")
+
+
+def _artifact_key(dataset: str) -> str:
+    return "dataset-" + re.sub(r"[^a-z0-9-]+", "-", dataset.lower()).strip("-")
+
+
+@flow(name="simulate-variants", log_prints=False)
+def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int, dataset: str, store: str | None,
+              grasp_label: int | None, action_label: int | None, material: str | None, n_points: int,
+              n_trials: int, batch_rows: int) -> GenerateSummary:
+    logger = get_run_logger()
+    started = time.perf_counter()
+    params = method_params(method, steps=steps, n=n, seed=seed)
+    stored = stored_ids(dataset, store)
+    bases = [build_base.submit(spec, grasp_label, action_label, material, n_points) for spec in base_tools]
+    jobs = {}  # future -> variant
+    designed = skipped = 0
+    for spec, future in zip(base_tools, bases):
+        base = future.result()
+        variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed)
+        designed += len(variants)
+        todo = [v for v in variants if v.variant_id not in stored]
+        skipped += len(variants) - len(todo)
+        logger.info("%s: %d %s variants, %d already stored", spec, len(variants), method, len(variants) - len(todo))
+        for v in todo:
+            # quote: Prefect passes the tool model through as is, without walking it for futures (3x faster)
+            jobs[simulate_variant.submit(quote(base.model), base.key, v, params, n_trials)] = v
+    progress = create_progress_artifact(0.0, key=_artifact_key(dataset) + "-progress",
+                                        description=f"variants of dataset {dataset} simulated")
+    done = cached = failed = 0
+    batch, last_write = [], time.perf_counter()
+
+    def flush() -> None:
+        nonlocal batch, last_write
+        write_batch(batch, dataset, store)
+        batch, last_write = [], time.perf_counter()
+        finished = done + failed
+        update_progress_artifact(progress, 100.0 * finished / max(1, len(jobs)))
+        logger.info("progress: %d/%d variants (%d failed, %d cached), %.1f variants/s", finished, len(jobs),
+                    failed, cached, finished / max(1e-9, time.perf_counter() - started))
+
+    for future in as_completed(list(jobs)):
+        variant = jobs[future]
+        try:
+            row = future.result()
+        except Exception as err:  # the task's final failure, after its retries: recorded, never fatal
+            failed += 1
+            batch.append(failed_row(variant, params, f"{type(err).__name__}: {err}"))
+            logger.warning("variant %s failed: %s", variant.variant_id, err)
+        else:
+            done += 1
+            cached += future.state.name == "Cached"
+            batch.append(row)
+        if len(batch) >= batch_rows or time.perf_counter() - last_write >= BATCH_S:
+            flush()
+    if batch or not jobs:
+        flush()
+    seconds = time.perf_counter() - started
+    summary = GenerateSummary(dataset=dataset, path=str(dataset_path(dataset, store)), designed=designed,
+                              stored=skipped, done=done, cached=cached, failed=failed, seconds=seconds,
+                              trials_per_s=(done - cached) * n_trials / seconds)
+    create_table_artifact([summary.as_dict()], key=_artifact_key(dataset),
+                          description=f"generate {method} of {', '.join(base_tools)}")
+    logger.info("summary: %s", summary.as_dict())
+    return summary
+
+
+@flow(name="generate-dataset", log_prints=False)
+def generate_dataset(base_tools: list[str], method: Literal["sweep", "sobol"] = "sweep", n: int = 256,
+                     dataset: str = DEFAULT_DATASET, store: str | None = None,
+                     runner: Literal["threads", "dask"] = "threads", dask_address: str | None = None,
+                     steps: int = 18, seed: int = 0, grasp_label: int | None = None,
+                     action_label: int | None = None, material: str | None = None, n_points: int = BASE_POINTS,
+                     n_trials: int = N_TRIALS, workers: int | None = None,
+                     batch_rows: int = BATCH_ROWS) -> GenerateSummary:
+    """Simulate every variant of ``base_tools`` (built-in names or labelled files) into ``dataset``.
+
+    ``method``: ``sweep`` (``steps`` each way per entry) or ``sobol`` (``n``
+    vectors, ``seed``). Labels and ``material`` apply to tool files. The store
+    root is ``store``, else ``$AFFORDANCE_HOME``, else ``~/.affordance``.
+    Results are written every ``batch_rows`` variants (or ``BATCH_S`` seconds).
+    """
+    dataset_path(dataset, store)  # a bad name fails before any work
+    return _simulate.with_options(task_runner=task_runner(runner, dask_address, workers))(
+        base_tools, method, n, steps, seed, dataset, store, grasp_label, action_label, material, n_points, n_trials,
+        batch_rows)

@@ -1,0 +1,147 @@
+"""generate_dataset against a real Prefect server: a tiny dataset, retries, failures, timeouts, a kill and rerun."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+import flows.generate as generate
+import tasks.simulate as simulate
+from flows.generate import generate_dataset
+from storage.dataset import dataset_files, read_dataset, stored_ids
+from tests.conftest import REPO_ROOT
+
+VOLATILE = ("created_at", "wall_time_s")
+
+
+def rows(name, store):
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in read_dataset(name, store).to_pylist()]
+
+
+@pytest.fixture
+def first_variants(monkeypatch):
+    """Only the first k variants of each design, so a flow test simulates a handful."""
+    design = generate.design_variants
+
+    def limit(k):
+        monkeypatch.setattr(generate, "design_variants", lambda *a, **kw: design(*a, **kw)[:k])
+    return limit
+
+
+@pytest.fixture
+def uncached(monkeypatch):
+    """simulate_variant without its cache and retry delays; returns the monkeypatch to swap variant_row."""
+    monkeypatch.setattr(generate, "simulate_variant",
+                        simulate.simulate_variant.with_options(refresh_cache=True, retry_delay_seconds=0))
+    return monkeypatch
+
+
+def test_tiny_dataset_then_rerun_served_from_store(prefect_server, tmp_path):
+    summary = generate_dataset(["pencil"], steps=1, dataset="tiny", store=str(tmp_path), batch_rows=8)
+    assert (summary.designed, summary.done, summary.failed, summary.stored) == (19, 19, 0, 0)
+    table = read_dataset("tiny", tmp_path)
+    assert table.num_rows == 19 and len(set(table.column("variant_id").to_pylist())) == 19
+    assert len(dataset_files("tiny", tmp_path)) == 3  # batches of 8, 8, 3
+    assert all(len(d) == 10 for d in table.column("trial_depths_m").to_pylist())
+    assert set(table.column("category").to_pylist()) == {1}  # a pencil drives no nail
+    again = generate_dataset(["pencil"], steps=1, dataset="tiny", store=str(tmp_path))
+    assert (again.stored, again.done) == (19, 0)
+    # Another dataset of the same variants: every task is served from the task cache.
+    cached = generate_dataset(["pencil"], steps=1, dataset="copy", store=str(tmp_path))
+    assert cached.cached == cached.done == 19
+    assert rows("copy", tmp_path) == rows("tiny", tmp_path)
+    info = subprocess.run([sys.executable, "-m", "affordance", "dataset", "info", "tiny", "--store", str(tmp_path),
+                           "--json"], capture_output=True, text=True, cwd=REPO_ROOT)
+    assert info.returncode == 0, info.stderr
+    payload = json.loads(info.stdout)
+    assert payload["rows_by_base"] == {"pencil": 19} and payload["categories"] == {"1": 19}
+    assert payload["schema"]["mode_depth_m"] == "double"
+
+
+def test_a_task_that_raises_once_is_retried(prefect_server, tmp_path, first_variants, uncached):
+    first_variants(3)
+    seen, lock, real = set(), threading.Lock(), simulate.variant_row
+
+    def flaky(base, variant, *args):
+        with lock:
+            first = variant.variant_id not in seen
+            seen.add(variant.variant_id)
+        if first:
+            raise RuntimeError("transient")
+        return real(base, variant, *args)
+
+    uncached.setattr(simulate, "variant_row", flaky)
+    summary = generate_dataset(["hammer"], steps=1, dataset="flaky", store=str(tmp_path))
+    assert (summary.done, summary.failed) == (3, 0)
+    assert read_dataset("flaky", tmp_path).num_rows == 3
+
+
+def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_server, tmp_path, first_variants,
+                                                                     uncached):
+    first_variants(4)  # the base, a1 down, a1 up, a2 down
+    calls, real = [], simulate.variant_row
+    errors = {None: RuntimeError("the simulator crashed"), "a2": ValueError("this shape can't be realised")}
+
+    def broken(base, variant, *args):
+        calls.append(variant.parameter)
+        if variant.parameter in errors:
+            raise errors[variant.parameter]
+        return real(base, variant, *args)
+
+    uncached.setattr(simulate, "variant_row", broken)
+    summary = generate_dataset(["hammer"], steps=1, dataset="broken", store=str(tmp_path))
+    assert (summary.done, summary.failed) == (2, 2)
+    assert calls.count(None) == 1 + simulate.VARIANT_RETRIES and calls.count("a2") == 1  # a ValueError is final
+    table = read_dataset("broken", tmp_path, include_failed=True).to_pylist()
+    failed = {r["parameter"]: r for r in table if r["error"] is not None}
+    assert failed[None]["error"] == "RuntimeError: the simulator crashed"
+    assert failed["a2"]["error"] == "ValueError: this shape can't be realised"
+    assert failed["a2"]["mode_depth_m"] is None
+    assert not {r["variant_id"] for r in failed.values()} & stored_ids("broken", tmp_path)  # a rerun tries again
+
+
+def test_a_timeout_stops_a_running_variant(prefect_server, tmp_path, first_variants, monkeypatch):
+    first_variants(1)
+    monkeypatch.setattr(generate, "simulate_variant", simulate.simulate_variant.with_options(
+        refresh_cache=True, retries=0, timeout_seconds=0.05))
+    started = time.perf_counter()
+    summary = generate_dataset(["hammer"], steps=1, dataset="slow", store=str(tmp_path))
+    assert summary.failed == 1 and time.perf_counter() - started < 30
+    error = read_dataset("slow", tmp_path, include_failed=True).column("error").to_pylist()[0]
+    assert "TimeoutError" in error
+
+
+def test_killed_run_then_rerun_equals_an_uninterrupted_run(prefect_server, tmp_path):
+    reference = tmp_path / "reference"
+    generate_dataset(["pencil"], steps=1, dataset="kill", store=str(reference))
+    store = tmp_path / "killed"
+    # The child has its own Prefect home, so none of its variants are served from this session's cache.
+    env = {**os.environ, "PREFECT_API_URL": prefect_server, "PREFECT_HOME": str(tmp_path / "child-home")}
+    cmd = [sys.executable, "-m", "affordance", "generate", "--base", "pencil", "--steps", "1", "--dataset", "kill",
+           "--store", str(store), "--batch-rows", "4", "--workers", "1"]
+    child = subprocess.Popen(cmd, env=env, cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not dataset_files("kill", store) and time.monotonic() < deadline and child.poll() is None:
+        time.sleep(0.05)
+    os.killpg(child.pid, signal.SIGKILL)
+    child.wait()
+    partial = read_dataset("kill", store).num_rows
+    assert 0 < partial < 19, "the kill landed after the run had finished"
+    rerun = subprocess.run(cmd[:-2] + ["--json"], env=env, cwd=REPO_ROOT, capture_output=True, text=True)
+    assert rerun.returncode == 0, rerun.stderr
+    summary = json.loads(rerun.stdout.strip().splitlines()[-1])
+    assert summary["stored"] == partial and summary["done"] == 19 - partial
+    assert rows("kill", store) == rows("kill", reference)
+
+
+def test_a_small_flow_on_a_local_dask_cluster(prefect_server, tmp_path, first_variants):
+    first_variants(2)
+    summary = generate_dataset(["hammer"], steps=1, dataset="dask", store=str(tmp_path), runner="dask", workers=2)
+    assert (summary.done, summary.failed) == (2, 0)
+    assert read_dataset("dask", tmp_path).num_rows == 2
