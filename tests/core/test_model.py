@@ -110,3 +110,14 @@ def test_bad_model_requests():
         build_tool_model(cloud, parts, 1, 2)
     with pytest.raises(ToolInputError, match="mass must be positive"):
         build_tool_model(cloud, parts, 1, 2, mass_kg=0.0)
+
+
+def test_x_offset_of_a_buried_action_part_uses_its_surface():
+    import dataclasses
+
+    model = built_in_model("hammer")
+    buried = dataclasses.replace(model, cloud=model.cloud.select(model.cloud.labels != model.action_label))
+    offset = x_offset_m(buried)
+    strike = model.parts[2].mesh(16, 32)[0][:, 0].max()
+    radius = np.hypot(strike, model.parts[2].centroid[2])
+    assert offset + np.sqrt(radius**2 - 0.05**2) == pytest.approx(0.325)
