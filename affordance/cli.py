@@ -419,16 +419,26 @@ def _base_model(base: str, grasp_label: int | None, action_label: int | None, po
                       n_points=points)
 
 
+def _design_options(command):
+    """The variant design options shared by ``variants`` and ``generate``."""
+    options = [
+        click.option("--method", type=click.Choice(["sweep", "sobol"]), default="sweep", show_default=True),
+        click.option("--n", "n", default=256, show_default=True, type=click.IntRange(1, 1 << 20),
+                     help="Sobol designs: variants per base (rounded up to a power of two)"),
+        click.option("--steps", default=18, show_default=True, type=click.IntRange(1, 100),
+                     help="sweeps: steps each way per entry"),
+        click.option("--seed", default=0, show_default=True, help="Sobol scrambling seed"),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
 @cli.command(help="Write tool variants' model vectors to a Parquet table: a one-at-a-time sweep of BASE's "
                   "vector (thesis 4.4) or a Sobol design over the bounds learnt from the ToolWeb tools. "
                   f"BASE is {TOOL_HELP}; a file must carry part labels.")
 @click.argument("base")
-@click.option("--method", type=click.Choice(["sweep", "sobol"]), default="sweep", show_default=True)
-@click.option("--n", "n", default=256, show_default=True, type=click.IntRange(1, 1 << 20),
-              help="Sobol designs: variants (rounded up to a power of two)")
-@click.option("--steps", default=18, show_default=True, type=click.IntRange(1, 100),
-              help="sweeps: steps each way per entry")
-@click.option("--seed", default=0, show_default=True, help="Sobol scrambling seed")
+@_design_options
 @click.option("--grasp-label", type=int, help="label of the part held (files)")
 @click.option("--action-label", type=int, help="label of the part that strikes (files)")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
@@ -455,18 +465,13 @@ def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label:
                   "With no Prefect server configured it runs in Prefect's ephemeral mode. "
                   f"A base is {TOOL_HELP}; files need --grasp-label and --action-label.")
 @click.option("--base", "bases", multiple=True, required=True, help="a base tool (repeatable)")
-@click.option("--method", type=click.Choice(["sweep", "sobol"]), default="sweep", show_default=True)
-@click.option("--n", "n", default=256, show_default=True, type=click.IntRange(1, 1 << 20),
-              help="Sobol designs: variants per base (rounded up to a power of two)")
-@click.option("--steps", default=18, show_default=True, type=click.IntRange(1, 100),
-              help="sweeps: steps each way per entry")
-@click.option("--seed", default=0, show_default=True, help="Sobol scrambling seed")
+@_design_options
 @click.option("--dataset", default="default", show_default=True, help="dataset name")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path),
               help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
 @click.option("--runner", type=click.Choice(["threads", "dask"]), default="threads", show_default=True,
               help="threads: one per core; dask: a local cluster, or --dask-address")
-@click.option("--dask-address", help="a Dask scheduler, e.g. tcp://10.0.0.5:8786 (with --runner dask)")
+@click.option("--dask-address", help="a Dask scheduler, e.g. tcp://scheduler.example.org:8786 (with --runner dask)")
 @click.option("--workers", type=click.IntRange(1, 1024), help="threads or local Dask workers (default: the cores)")
 @click.option("--grasp-label", type=int, help="label of the part held (files)")
 @click.option("--action-label", type=int, help="label of the part that strikes (files)")

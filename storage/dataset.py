@@ -30,6 +30,7 @@ import pyarrow.parquet as pq
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.model import VECTOR_NAMES
+from storage._parquet import read_table, schema_mismatch
 
 DEFAULT_HOME = Path("~/.affordance")
 """The store root when neither ``--store`` nor ``AFFORDANCE_HOME`` is given."""
@@ -126,15 +127,9 @@ def dataset_files(name: str, store: str | os.PathLike[str] | None = None) -> lis
 
 
 def _read_file(path: Path) -> pa.Table:
-    try:
-        table = pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as err:
-        raise ToolInputError(path, f"not a readable Parquet file ({err})") from None
-    if not table.schema.equals(DATASET_SCHEMA, check_metadata=False):
-        missing = sorted(set(DATASET_SCHEMA.names) - set(table.schema.names))
-        extra = sorted(set(table.schema.names) - set(DATASET_SCHEMA.names))
-        detail = "; ".join(filter(None, [missing and f"missing columns: {', '.join(missing)}",
-                                         extra and f"unknown columns: {', '.join(extra)}"])) or "column types differ"
+    table = read_table(path)
+    detail = schema_mismatch(table, DATASET_SCHEMA)
+    if detail:
         raise ToolInputError(path, f"does not match the dataset schema ({detail})")
     base = path.parent.name.removeprefix("base=")
     if table.num_rows and set(table.column("base").to_pylist()) != {base}:

@@ -19,6 +19,7 @@ from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.model import VECTOR_NAMES
 from affordance_core.variants import Variant
+from storage._parquet import read_table, schema_mismatch
 
 VARIANT_SCHEMA = pa.schema(
     [pa.field("variant_id", pa.string(), nullable=False), pa.field("base", pa.string(), nullable=False),
@@ -47,14 +48,10 @@ def read_variants(path: str | os.PathLike[str]) -> list[Variant]:
     path = Path(path)
     if not path.is_file():
         raise ToolInputError(path, "no such variant table")
-    try:
-        table = pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as err:
-        raise ToolInputError(path, f"not a readable Parquet file ({err})") from None
-    if not table.schema.equals(VARIANT_SCHEMA, check_metadata=False):
-        missing = sorted(set(VARIANT_SCHEMA.names) - set(table.schema.names))
-        raise ToolInputError(path, "not a variant table" + (f" (missing columns: {', '.join(missing)})"
-                                                             if missing else " (column types differ)"))
+    table = read_table(path)
+    detail = schema_mismatch(table, VARIANT_SCHEMA)
+    if detail:
+        raise ToolInputError(path, f"not a variant table ({detail})")
     variants = []
     for row in table.to_pylist():
         variant = Variant(row["base"], row["method"], row["parameter"], tuple(row[n] for n in VECTOR_NAMES))
