@@ -18,6 +18,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import click  # noqa: E402
 import numpy as np  # noqa: E402
 
+from affordance_core.cloud import require_parts  # noqa: E402
 from affordance_core.errors import ToolInputError  # noqa: E402
 
 DEFAULT_MATERIAL = "stainless_steel"
@@ -337,10 +338,7 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
         cloud = pairable(cloud)
     parts, fits = fit_parts(cloud)
     if grasp_label is not None:
-        for label in (grasp_label, action_label):
-            if label not in parts:
-                raise ToolInputError(cloud.source or cloud.name,
-                                     f"has no part {label} (parts: {', '.join(map(str, sorted(parts)))})")
+        require_parts(cloud.source or cloud.name, parts, grasp_label, action_label)
         pairs = [(grasp_label, action_label)]
     else:
         pairs = candidate_pairs({label: fit.n_points for label, fit in fits.items()}, max_parts)
@@ -404,9 +402,7 @@ def _check_base(base: str, grasp_label: int | None, action_label: int | None, po
         labels = set() if cloud.labels is None else {int(label) for label in cloud.part_labels}
     else:
         labels = {p.label for p in builtin.parts}
-    for label in (grasp_label, action_label):
-        if label is not None and label not in labels:
-            raise ToolInputError(base, f"has no part {label} (parts: {', '.join(map(str, sorted(labels))) or 'none'})")
+    require_parts(base, labels, grasp_label, action_label)
 
 
 def _base_model(base: str, grasp_label: int | None, action_label: int | None, points: int,

@@ -10,6 +10,14 @@ import numpy as np
 from affordance_core.errors import ToolInputError
 
 
+def require_parts(where: str | None, available, *labels: int | None) -> None:
+    """Raise ``ToolInputError`` naming ``where`` unless every label given (None skipped) is ``available``."""
+    available = sorted(int(label) for label in available)
+    for label in labels:
+        if label is not None and label not in available:
+            raise ToolInputError(where, f"has no part {label} (parts: {', '.join(map(str, available)) or 'none'})")
+
+
 @dataclass(frozen=True, eq=False)
 class ToolCloud:
     """A tool's surface samples.
@@ -81,11 +89,8 @@ class ToolCloud:
         """The sub-cloud of one part label."""
         if self.labels is None:
             raise ToolInputError(self.source or self.name, "the cloud has no part labels")
-        mask = self.labels == label
-        if not mask.any():
-            raise ToolInputError(self.source or self.name,
-                                 f"has no part {label} (parts: {', '.join(map(str, self.part_labels))})")
-        return self.select(mask)
+        require_parts(self.source or self.name, self.part_labels, label)
+        return self.select(self.labels == label)
 
     def select(self, mask_or_index: np.ndarray) -> "ToolCloud":
         """The sub-cloud at a boolean mask or an index array."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from affordance_core.cloud import ToolCloud
+from affordance_core.cloud import ToolCloud, require_parts
 from affordance_core.errors import ToolInputError
 from affordance_core.superquadric import Superquadric
 
@@ -264,9 +264,7 @@ def fit_tool_model(
         action_label = nearest_part(cloud, action_point)
     if grasp_label is None or action_label is None:
         raise ToolInputError(where, "choose the grasp and action parts, by label or by point")
-    for label in (grasp_label, action_label):
-        if label not in cloud.part_labels:
-            raise ToolInputError(where, f"has no part {label} (parts: {', '.join(map(str, cloud.part_labels))})")
+    require_parts(where, cloud.part_labels, grasp_label, action_label)
     parts, fits = fit_parts(cloud, taper=taper, seed=seed)
     model = build_tool_model(cloud, parts, grasp_label, action_label, density_kg_m3=density_kg_m3, mass_kg=mass_kg)
     return dataclasses.replace(model, part_fits=fits)

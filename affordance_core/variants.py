@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from affordance_core.cloud import ToolCloud
+from affordance_core.cloud import ToolCloud, require_parts
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES, ToolModel, build_tool_model, principal_axis
 from affordance_core.superquadric import E_MAX, E_MIN, K_MAX, Superquadric
@@ -167,10 +167,7 @@ def base_model(spec: str, *, grasp_label: int | None = None, action_label: int |
         if grasp_label is None or action_label is None:
             raise ToolInputError(cloud.source or cloud.name, "a tool file needs its grasp and action part labels")
         parts, _ = fit_parts(cloud)
-    for label in (grasp_label, action_label):
-        if label not in parts:
-            raise ToolInputError(cloud.source or cloud.name,
-                                 f"has no part {label} (parts: {', '.join(map(str, sorted(parts)))})")
+    require_parts(cloud.source or cloud.name, parts, grasp_label, action_label)
     if builtin is not None and material is None:
         mass = {"mass_kg": builtin.mass_kg}
     else:
