@@ -20,6 +20,7 @@ import numpy as np
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
+from affordance_core.triangles import triangle_areas, uniform_in_triangles
 
 POINT_CLOUD_FORMATS = (".ply", ".pcd")
 MESH_FORMATS = (".obj", ".stl", ".off")
@@ -328,18 +329,14 @@ def _sample_triangles(vertices: np.ndarray, faces: np.ndarray, face_labels: np.n
     if not np.isfinite(vertices).all():
         raise ToolInputError(path, "mesh vertices have NaN or infinite coordinates")
     tri = vertices[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
+    area = triangle_areas(tri)
     if area.sum() <= 0:
         raise ToolInputError(path, "the mesh has zero surface area")
     rng = np.random.default_rng(seed)
     chosen = rng.choice(len(faces), size=n_points, p=area / area.sum())
-    u, v = rng.random(n_points), rng.random(n_points)
-    flip = u + v > 1.0
-    u, v = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - v, v)
-    t = tri[chosen]
-    points = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
-    normals = cross[chosen] / np.maximum(2.0 * area[chosen], 1e-300)[:, None]
+    points = uniform_in_triangles(tri[chosen], rng)
+    cross = np.cross(tri[chosen, 1] - tri[chosen, 0], tri[chosen, 2] - tri[chosen, 0])
+    normals = cross / np.maximum(2.0 * area[chosen], 1e-300)[:, None]
     labels = None if face_labels is None else face_labels[chosen]
     return points, normals, labels
 

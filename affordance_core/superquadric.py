@@ -31,6 +31,8 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 from scipy.special import gammaln
 
+from affordance_core.triangles import triangle_areas, uniform_in_triangles
+
 E_MIN = 0.1
 """Smallest shape exponent accepted: e -> 0 is a degenerate box."""
 E_MAX = 2.0
@@ -299,15 +301,10 @@ class Superquadric:
             return np.stack(cells, axis=2).reshape(-1, 3, grid.shape[-1])
 
         tri_params, tri_xyz = triangles(params), triangles(xyz)
-        area = 0.5 * np.linalg.norm(np.cross(tri_xyz[:, 1] - tri_xyz[:, 0], tri_xyz[:, 2] - tri_xyz[:, 0]), axis=1)
-        cumulative = np.cumsum(area)
+        cumulative = np.cumsum(triangle_areas(tri_xyz))
         targets = (np.arange(n) + rng.random()) / n * cumulative[-1]
-        chosen = np.minimum(np.searchsorted(cumulative, targets), len(area) - 1)
-        u, v = rng.random(n), rng.random(n)
-        flip = u + v > 1.0
-        u, v = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - v, v)
-        corners = tri_params[chosen]
-        sample = corners[:, 0] + u[:, None] * (corners[:, 1] - corners[:, 0]) + v[:, None] * (corners[:, 2] - corners[:, 0])
+        chosen = np.minimum(np.searchsorted(cumulative, targets), len(cumulative) - 1)
+        sample = uniform_in_triangles(tri_params[chosen], rng)
         return self.surface_points(sample[:, 0], sample[:, 1])
 
     # ---------------------------------------------------- mass properties
@@ -347,6 +344,12 @@ class Superquadric:
         log_beta_z = _log_beta((r + 1) * e1 / 2, (p + q + 2) * e1 / 2 + 1)
         unit = 8.0 * (e1 / 2) * np.exp(log_c2 + log_beta_z)
         return float(unit * self.a1 ** (p + 1) * self.a2 ** (q + 1) * self.a3 ** (r + 1))
+
+    @cached_property
+    def surface_area_m2(self) -> float:
+        """Surface area, m^2, from a fine watertight mesh (no closed form exists)."""
+        vertices, faces = self.mesh(64, 128)
+        return float(triangle_areas(vertices[faces]).sum())
 
     def mass_properties(self) -> MassProperties:
         """Volume (m^3), centroid (world, m) and unit-density inertia about the centroid."""

@@ -81,12 +81,7 @@ class BuiltinTool:
 
     @cached_property
     def _surface_area_m2(self) -> np.ndarray:
-        areas = []
-        for part in self.parts:
-            vertices, faces = part.superquadric.mesh(64, 128)
-            tri = vertices[faces]
-            areas.append(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
-        return np.array(areas)
+        return np.array([part.superquadric.surface_area_m2 for part in self.parts])
 
     def cloud(self, n_points: int = 30_000, seed: int = 0) -> ToolCloud:
         """Area-uniform samples of the tool's outer surface, labelled by part, with true normals.

@@ -48,7 +48,6 @@ _IDX = {name: i for i, name in enumerate(VECTOR_NAMES)}
 _Z = np.array([0.0, 0.0, 1.0])
 _X = np.array([1.0, 0.0, 0.0])
 _Y = np.array([0.0, 1.0, 0.0])
-_AREA_MESH = (64, 128)
 
 
 # ---------------------------------------------------------------- stepping
@@ -302,12 +301,6 @@ def _placed_centre(c_grasp: np.ndarray, c_action: np.ndarray, v: np.ndarray) -> 
     return rho * (math.sin(phi) * side + math.cos(phi) * up)
 
 
-def _area(sq: Superquadric) -> float:
-    vertices, faces = sq.mesh(*_AREA_MESH)
-    tri = vertices[faces]
-    return float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
-
-
 def _exposed(points: np.ndarray, hiders: Iterable[Superquadric]) -> np.ndarray:
     keep = np.ones(len(points), dtype=bool)
     for sq in hiders:
@@ -321,11 +314,11 @@ def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new
     n_old = int(is_action.sum())
     # points per m^2 of exposed surface: from the old action part, else the whole tool
     probe = old.sample_surface(4000, seed=rng)
-    exposed_old = _area(old) * float(_exposed(probe, others.values()).mean())
+    exposed_old = old.surface_area_m2 * float(_exposed(probe, others.values()).mean())
     if n_old > 0 and exposed_old > 0:
         density = n_old / exposed_old
     else:
-        density = len(cloud) / sum(_area(sq) for sq in (old, *others.values()))
+        density = len(cloud) / sum(sq.surface_area_m2 for sq in (old, *others.values()))
 
     points, normals, labels = [], [], []
 
@@ -339,11 +332,11 @@ def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new
     normals.append(None if cloud.normals is None else cloud.normals[kept])
     labels.append(cloud.labels[kept])
     for label, sq in others.items():  # surface the old action part hid and the new one does not
-        sample = sq.sample_surface(max(1, round(density * _area(sq))), seed=rng)
+        sample = sq.sample_surface(max(1, round(density * sq.surface_area_m2)), seed=rng)
         sample = sample[old.contains(sample) & ~new.contains(sample)
                         & _exposed(sample, [o for k, o in others.items() if k != label])]
         add(sample, sq, label)
-    sample = new.sample_surface(max(1, round(density * _area(new))), seed=rng)
+    sample = new.sample_surface(max(1, round(density * new.surface_area_m2)), seed=rng)
     add(sample[_exposed(sample, others.values())], new, action_label)
     return cloud.replace(points=np.vstack(points), labels=np.concatenate(labels),
                          normals=None if cloud.normals is None else np.vstack(normals))
