@@ -28,6 +28,8 @@ _COVERAGE_SAMPLES = 2000
 
 VECTOR_NAMES = ("a1", "a2", "a3", "e1", "e2", "kx", "ky", "angle_z", "angle_centers", "dist_centers")
 """The model vector's ten entries, in order (DESIGN.md)."""
+INERTIA_NAMES = ("inertia_1_kg_m2", "inertia_2_kg_m2", "inertia_3_kg_m2")
+"""Names of the principal moments of inertia about the centre of mass, ascending (kg*m^2)."""
 DEMO_ACTION_VECTOR = np.array([1.0, 0.0, 0.0])
 
 

@@ -1,0 +1,332 @@
+"""Judging predictors the thesis' way (chapter 7): against human ratings and against the simulator.
+
+Per tool: each predictor's depth and category, the simulator's own result and
+the human rating. Per predictor (and for the simulator and two baselines):
+mean absolute category difference (the thesis' "accuracy", lower is better),
+exact and within-one agreement, Spearman of depth against rating, and mean
+absolute category difference from the simulator. The baselines never see a
+rating: the majority class and mass thresholds are fitted on the simulated
+training rows only.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from affordance_core.errors import ToolDataWarning, ToolInputError
+from affordance_core.io import atomic_path
+
+CATEGORY_NAMES = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
+_CLASS_SPELLING = {"fyingpan": "fryingpan"}  # ToolWeb's own spelling of one file
+
+
+def tool_class(name: str) -> str:
+    """A tool's class from its name: ``hammer_3_3dwh`` -> ``hammer`` (ToolWeb's naming), else the name."""
+    stem = re.sub(r"(_\d+)?(_3dwh)?$", "", Path(name).stem.lower())
+    return _CLASS_SPELLING.get(stem, stem)
+
+
+def class_folds(names: Sequence[str], folds: int) -> list[list[str]]:
+    """Tool classes of ``names`` dealt into ``folds`` groups (sorted, round robin): whole classes held out."""
+    classes = sorted({tool_class(n) for n in names})
+    return [classes[i::folds] for i in range(folds) if classes[i::folds]]
+
+
+@dataclass(frozen=True)
+class LabelledTool:
+    """One row of a labels CSV: the tool file, its measured mass (kg) and human rating (1-4)."""
+
+    path: Path
+    mass_kg: float
+    rating: int
+
+
+def read_labels(csv_path: str | Path, tools_dir: str | Path) -> tuple[list[LabelledTool], list[str]]:
+    """Rows ``file,mass_kg,rating[,...]`` (a header row is allowed; ToolWeb's CSVs have none), and the
+    rows naming no file in ``tools_dir``.
+
+    File names match the tool files case-insensitively, with or without
+    ``.ply``; a row repeated exactly is read once. Rows whose file is missing
+    and those of a tool listed twice with different values are left out,
+    returned as ``"<csv>:<line>: <name>"`` and warned about
+    (``ToolDataWarning``), never guessed at: ToolWeb's CSV names eight tools
+    that its folder numbers differently and lists Tablefork_12 twice. A bad
+    mass or a rating outside 1-4 raises ``ToolInputError`` naming the CSV and
+    line.
+    """
+    csv_path, tools_dir = Path(csv_path), Path(tools_dir)
+    if not csv_path.is_file():
+        raise ToolInputError(csv_path, "no such labels file")
+    if not tools_dir.is_dir():
+        raise ToolInputError(tools_dir, "no such tools folder")
+    files = {p.name.lower(): p for p in tools_dir.iterdir() if p.is_file()}
+    stems = {p.stem.lower(): p for p in files.values()}
+    rows: dict[Path, LabelledTool] = {}
+    unmatched: list[str] = []
+    conflicting: set[Path] = set()
+    for number, line in enumerate(csv_path.read_text().splitlines(), start=1):
+        fields = [f.strip() for f in line.split(",")]
+        if not fields[0] or (number == 1 and fields[0].lower() in ("file", "tool", "name")):
+            continue
+        where = f"{csv_path}:{number}"
+        if len(fields) < 3:
+            raise ToolInputError(where, "expected file,mass_kg,rating")
+        path = files.get(fields[0].lower()) or stems.get(fields[0].lower().removesuffix(".ply"))
+        if path is None:
+            unmatched.append(f"{where}: {fields[0]}")
+            continue
+        try:
+            mass, rating = float(fields[1]), int(fields[2])
+        except ValueError:
+            raise ToolInputError(where, f"mass and rating must be numbers, got {fields[1]!r}, {fields[2]!r}") from None
+        if not mass > 0 or rating not in CATEGORY_NAMES:
+            raise ToolInputError(where, f"mass must be > 0 and rating 1-4, got {mass}, {rating}")
+        if path in conflicting or (path in rows and (rows[path].mass_kg, rows[path].rating) != (mass, rating)):
+            conflicting.add(path)
+            unmatched.append(f"{where}: {fields[0]} (listed again with other values)")
+            continue
+        rows[path] = LabelledTool(path, mass, rating)
+    for path in conflicting:
+        del rows[path]
+    if not rows:
+        raise ToolInputError(csv_path, f"names no tool file in {tools_dir}")
+    if unmatched:
+        warnings.warn(f"{csv_path}: {len(unmatched)} rows left out (no such file in {tools_dir}, or a tool listed "
+                      "twice with different values): " + ", ".join(u.split(": ", 1)[1] for u in unmatched),
+                      ToolDataWarning, stacklevel=2)
+    return sorted(rows.values(), key=lambda t: t.path.name.lower()), unmatched
+
+
+def read_masses(csv_path: str | Path) -> dict[str, float]:
+    """File stem (lower case, no extension) -> measured mass (kg), from rows ``file,mass_kg[,...]``.
+
+    A file listed with two different masses is left out, with a ``ToolDataWarning``.
+    """
+    csv_path = Path(csv_path)
+    if not csv_path.is_file():
+        raise ToolInputError(csv_path, "no such masses file")
+    masses: dict[str, float] = {}
+    conflicting: set[str] = set()
+    for number, line in enumerate(csv_path.read_text().splitlines(), start=1):
+        fields = [f.strip() for f in line.split(",")]
+        if not fields[0] or (number == 1 and fields[0].lower() in ("file", "tool", "name")):
+            continue
+        try:
+            mass = float(fields[1])
+        except (IndexError, ValueError):
+            raise ToolInputError(f"{csv_path}:{number}", "expected file,mass_kg with a number for the mass") from None
+        if not mass > 0:
+            raise ToolInputError(f"{csv_path}:{number}", f"mass must be > 0, got {mass}")
+        key = Path(fields[0]).stem.lower() if fields[0].lower().endswith(".ply") else fields[0].lower()
+        if key in masses and masses[key] != mass:
+            conflicting.add(key)
+        masses[key] = mass
+    for key in conflicting:
+        del masses[key]
+    if conflicting:
+        warnings.warn(f"{csv_path}: {', '.join(sorted(conflicting))} listed with different masses, left out",
+                      ToolDataWarning, stacklevel=2)
+    if not masses:
+        raise ToolInputError(csv_path, "holds no masses")
+    return masses
+
+
+# ------------------------------------------------------------------ baselines
+def majority_category(categories: Sequence[int]) -> int:
+    """The most common category (the smallest among ties)."""
+    return int(np.bincount(np.asarray(categories, dtype=int), minlength=5).argmax())
+
+
+def fit_mass_thresholds(mass_kg: Sequence[float], categories: Sequence[int]) -> list[float]:
+    """Three increasing mass thresholds (kg) that best reproduce ``categories`` (1-4) from mass alone.
+
+    Exhaustive over candidate cut points (quantiles of the masses), maximising
+    exact agreement, then minimising mean absolute difference.
+    """
+    mass, cats = np.asarray(mass_kg, float), np.asarray(categories, int)
+    candidates = np.unique(np.quantile(mass, np.linspace(0, 1, 41)))
+    candidates = np.concatenate([[-np.inf], candidates, [np.inf]])
+    best, best_key = [np.inf] * 3, (-1.0, 0.0)
+    for i, t1 in enumerate(candidates):
+        for j in range(i, len(candidates)):
+            t2 = candidates[j]
+            for t3 in candidates[j:]:
+                pred = 1 + (mass > t1).astype(int) + (mass > t2) + (mass > t3)
+                key = (float(np.mean(pred == cats)), -float(np.mean(np.abs(pred - cats))))
+                if key > best_key:
+                    best, best_key = [float(t1), float(t2), float(t3)], key
+    return best
+
+
+def mass_category(mass_kg: float, thresholds: Sequence[float]) -> int:
+    """Category 1-4 from mass and ``fit_mass_thresholds``' cut points."""
+    return 1 + int(sum(mass_kg > t for t in thresholds))
+
+
+# ------------------------------------------------------------------ metrics
+def agreement(predicted: Sequence[int], reference: Sequence[int]) -> dict[str, float]:
+    """Mean absolute category difference, exact and within-one agreement."""
+    p, r = np.asarray(predicted, int), np.asarray(reference, int)
+    diff = np.abs(p - r)
+    return {"mean_abs_category_diff": float(diff.mean()), "exact": float(np.mean(diff == 0)),
+            "within_one": float(np.mean(diff <= 1))}
+
+
+def spearman(x: Sequence[float], y: Sequence[float]) -> float:
+    """Spearman rank correlation (NaN when either side is constant)."""
+    from scipy.stats import spearmanr
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return float("nan")
+    return float(spearmanr(x, y).statistic)
+
+
+def summarise(tools: Sequence[Mapping], judges: Sequence[str]) -> dict[str, dict]:
+    """Per judge (predictor, ``simulator``, baseline): agreement with ratings and with the simulator.
+
+    ``tools``: rows with ``rating``, ``simulator`` {category, depth_m} and, per
+    judge, ``judges[name]`` {category, depth_m (optional)}.
+    """
+    ratings = [t["rating"] for t in tools]
+    sim_cats = [t["judges"]["simulator"]["category"] for t in tools]
+    out = {}
+    for name in judges:
+        cats = [t["judges"][name]["category"] for t in tools]
+        depths = [t["judges"][name].get("depth_m") for t in tools]
+        entry = {"tools": len(tools), **agreement(cats, ratings)}
+        entry["spearman_depth_rating"] = spearman(depths, ratings) if None not in depths else float("nan")
+        if name != "simulator":
+            entry["vs_simulator"] = agreement(cats, sim_cats)
+        out[name] = entry
+    return out
+
+
+def per_class(tools: Sequence[Mapping], judges: Sequence[str]) -> dict[str, dict]:
+    """Mean absolute category difference from the rating, per tool class and judge."""
+    classes: dict[str, list[Mapping]] = {}
+    for t in tools:
+        classes.setdefault(t["class"], []).append(t)
+    return {c: {"tools": len(rows), **{j: agreement([r["judges"][j]["category"] for r in rows],
+                                                   [r["rating"] for r in rows])["mean_abs_category_diff"]
+                                       for j in judges}}
+            for c, rows in sorted(classes.items())}
+
+
+# ------------------------------------------------------------------ report
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "-" if np.isnan(v) else f"{v:.2f}"
+    return str(v)
+
+
+def report_markdown(report: Mapping) -> str:
+    """The report's tables as Markdown: summary, per class, per tool."""
+    judges = report["judges"]
+    lines = [f"# Evaluation: {report['tools_dir']}", "",
+             f"{len(report['tools'])} tools, labels {report['labels']}. Category difference: |judge - human rating|, "
+             "lower is better (the thesis' accuracy).", "",
+             "| judge | mean abs category diff | exact | within one | Spearman depth~rating | "
+             "mean abs diff vs simulator |", "| --- | --- | --- | --- | --- | --- |"]
+    for name in judges:
+        s = report["summary"][name]
+        vs = s.get("vs_simulator", {}).get("mean_abs_category_diff", float("nan"))
+        lines.append(f"| {name} | {s['mean_abs_category_diff']:.2f} | {100 * s['exact']:.0f}% | "
+                     f"{100 * s['within_one']:.0f}% | {_fmt(s['spearman_depth_rating'])} | {_fmt(vs)} |")
+    lines += ["", "## Per class (mean abs category difference from the rating)", "",
+              "| class | tools | " + " | ".join(judges) + " |", "| --- | --- | " + " | ".join("---" for _ in judges) + " |"]
+    for c, row in report["per_class"].items():
+        lines.append(f"| {c} | {row['tools']} | " + " | ".join(f"{row[j]:.2f}" for j in judges) + " |")
+    lines += ["", "## Per tool (category, depth mm)", "",
+              "| tool | rating | " + " | ".join(judges) + " | grasp -> action |",
+              "| --- | --- | " + " | ".join("---" for _ in judges) + " | --- |"]
+    for t in report["tools"]:
+        cells = []
+        for j in judges:
+            v = t["judges"][j]
+            cells.append(f"{v['category']}" + (f" ({1e3 * v['depth_m']:.1f})" if v.get("depth_m") is not None else ""))
+        lines.append(f"| {t['tool']} | {t['rating']} | " + " | ".join(cells) + f" | {t['grasp_part']} -> "
+                     f"{t['action_part']} |")
+    if report.get("errors"):
+        lines += ["", "## Tools that could not be judged", ""] + [f"- {e}" for e in report["errors"]]
+    return "\n".join(lines) + "\n"
+
+
+def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
+    """Grouped bars per tool: |category - rating| for each judge (thesis figures 7.5 and 7.11)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tools = report["tools"]
+    width = 0.8 / len(judges)
+    fig, ax = plt.subplots(figsize=(max(8.0, 0.28 * len(tools) * len(judges) ** 0.5), 4.2), dpi=110)
+    x = np.arange(len(tools))
+    for k, name in enumerate(judges):
+        diff = [abs(t["judges"][name]["category"] - t["rating"]) for t in tools]
+        mae = report["summary"][name]["mean_abs_category_diff"]
+        ax.bar(x + (k - (len(judges) - 1) / 2) * width, diff, width, label=f"{name} (mean {mae:.2f})")
+    ax.set_xticks(x, [t["tool"].removesuffix("_3dwh") for t in tools], rotation=90, fontsize=6)
+    ax.set_ylabel("|category - human rating|")
+    ax.set_yticks([0, 1, 2, 3])
+    ax.set_xlim(-0.6, len(tools) - 0.4)
+    ax.set_title("Per-tool category difference from the human rating (lower is better)")
+    ax.legend(fontsize=7, ncol=min(4, len(judges)), loc="upper right")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
+    """Bars per judge: mean absolute category difference and exact agreement with the human ratings."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
+    names = list(judges)
+    mae = [report["summary"][n]["mean_abs_category_diff"] for n in names]
+    exact = [100 * report["summary"][n]["exact"] for n in names]
+    colours = ["#4c72b0" if n not in ("simulator", "majority", "mass-only") else "#999999" for n in names]
+    left.bar(names, mae, color=colours)
+    left.set_ylabel("mean |category - rating|")
+    left.set_title("Category difference (lower is better)")
+    right.bar(names, exact, color=colours)
+    right.set_ylabel("exact agreement, %")
+    right.set_ylim(0, 100)
+    right.set_title("Exact agreement with human ratings")
+    for ax, values, fmt in ((left, mae, "{:.2f}"), (right, exact, "{:.0f}")):
+        for i, v in enumerate(values):
+            ax.text(i, v, fmt.format(v), ha="center", va="bottom", fontsize=8)
+        ax.tick_params(axis="x", rotation=30, labelsize=8)
+    fig.suptitle(f"{len(report['tools'])} tools: predictors, the simulator and baselines", fontsize=10)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+def write_report(report: Mapping, out_dir: str | Path) -> dict[str, Path]:
+    """``report.json``, ``report.md``, ``per_tool.png`` and ``summary.png`` in ``out_dir`` (atomic writes)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out_dir / "report.json", "md": out_dir / "report.md"}
+    with atomic_path(paths["json"]) as tmp:
+        Path(tmp).write_text(json.dumps(report, indent=1, default=float) + "\n")
+    with atomic_path(paths["md"]) as tmp:
+        Path(tmp).write_text(report_markdown(report))
+    paths["per_tool_png"] = plot_per_tool(report, out_dir / "per_tool.png", report["judges"])
+    paths["summary_png"] = plot_summary(report, out_dir / "summary.png", report["judges"])
+    return paths

@@ -1,0 +1,288 @@
+"""Predictors of nail depth from the tool model: small MLPs trained by Levenberg-Marquardt (thesis 4.8).
+
+Each net is the thesis' two-layer perceptron: standardised inputs, ``HIDDEN``
+sigmoid units, one linear output (standardised depth), MSE. Training is
+MATLAB ``trainlm``'s: a damped Gauss-Newton step on the full Jacobian with
+the damping ``mu`` raised until the error falls, a 70/15/15
+train/validation/test split and early stopping after ``MAX_FAIL``
+validation rises (the best validation weights are kept). One net depends on
+its initial weights, so a predictor is an ensemble of nets trained from
+different seeds on the same split: its prediction is the members' mean and
+its uncertainty their standard deviation.
+
+The nets are tiny (at most ~200 weights), so the Jacobian is computed
+analytically with torch in float64 and each step is one small linear solve.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from affordance_core.model import INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.sim import depth_category
+
+HIDDEN = 10
+MAX_EPOCHS = 1000
+MAX_FAIL = 6
+MU_START, MU_DEC, MU_INC, MU_MAX = 1e-3, 0.1, 10.0, 1e10
+SPLIT = (0.70, 0.15, 0.15)
+
+VECTOR_INPUTS = tuple(VECTOR_NAMES)
+INERTIA_INPUTS = VECTOR_INPUTS + INERTIA_NAMES
+MASS_INPUTS = INERTIA_INPUTS + ("mass_kg",)
+
+
+@dataclass(frozen=True)
+class PredictorSpec:
+    """What a predictor learns from: which base tools' variants and which input columns."""
+
+    name: str
+    inputs: tuple[str, ...]
+    bases: tuple[str, ...] | None  # None: every base in the dataset
+    members: int = 10
+    description: str = ""
+
+
+OURS = "MB+IM"
+PREDICTOR_SPECS: dict[str, PredictorSpec] = {
+    "HO": PredictorSpec("HO", VECTOR_INPUTS, ("hammer",),
+                        description="thesis: hammer variants only, the 10-vector"),
+    "HP+I": PredictorSpec("HP+I", INERTIA_INPUTS, ("hammer", "pencil"),
+                          description="thesis: hammer and pencil variants, 10-vector + 3 principal inertia moments"),
+    "HP-I": PredictorSpec("HP-I", VECTOR_INPUTS, ("hammer", "pencil"),
+                          description="thesis: hammer and pencil variants, the 10-vector"),
+    OURS: PredictorSpec(OURS, MASS_INPUTS, None,
+                        description="ours: every base tool (built-ins and ToolWeb), Sobol variants, "
+                                    "10-vector + inertia + mass"),
+}
+"""The thesis' three predictors and ours (multi-base, inertia and mass)."""
+
+
+@dataclass(frozen=True)
+class Net:
+    """One trained MLP: ``w1`` (HIDDEN, n_in), ``b1`` (HIDDEN,), ``w2`` (HIDDEN,), ``b2`` (scalar)."""
+
+    w1: np.ndarray
+    b1: np.ndarray
+    w2: np.ndarray
+    b2: float
+
+    def forward(self, z: np.ndarray) -> np.ndarray:
+        """Standardised output for standardised inputs ``z`` (n, n_in)."""
+        return _sigmoid(z @ self.w1.T + self.b1) @ self.w2 + self.b2
+
+
+@dataclass(frozen=True, eq=False)
+class Predictor:
+    """A trained ensemble: its input names, scaler, nets and how it was made.
+
+    ``predict`` takes raw inputs (m, rad, kg*m^2, kg) and gives depth in m.
+    ``metrics``: test-set numbers of the ensemble and per member; ``meta``:
+    training dataset id and hash, rows, creation time (filled by the caller).
+    """
+
+    name: str
+    inputs: tuple[str, ...]
+    x_mean: np.ndarray
+    x_scale: np.ndarray
+    y_mean: float
+    y_scale: float
+    nets: tuple[Net, ...]
+    metrics: Mapping[str, object] = field(default_factory=dict)
+    meta: Mapping[str, object] = field(default_factory=dict)
+
+    def predict_members(self, x: np.ndarray) -> np.ndarray:
+        """Depth (m) per member and row: (members, n)."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        if x.shape[1] != len(self.inputs):
+            raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
+                             f"got {x.shape[1]}")
+        z = (x - self.x_mean) / self.x_scale
+        return np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
+
+    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean depth (m) and the ensemble's standard deviation (m) per row."""
+        members = self.predict_members(x)
+        return members.mean(axis=0), members.std(axis=0)
+
+    def predict_named(self, rows: Sequence[Mapping[str, float]]) -> tuple[np.ndarray, np.ndarray]:
+        """``predict`` on rows given as mappings from input name to value."""
+        return self.predict(np.array([[float(row[name]) for name in self.inputs] for row in rows]))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "inputs": list(self.inputs),
+                "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
+                           "y_mean": self.y_mean, "y_scale": self.y_scale},
+                "nets": [{"w1": n.w1.tolist(), "b1": n.b1.tolist(), "w2": n.w2.tolist(), "b2": n.b2}
+                         for n in self.nets],
+                "metrics": dict(self.metrics), "meta": dict(self.meta)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "Predictor":
+        """The inverse of ``to_dict``; a malformed mapping raises ``KeyError``/``ValueError``."""
+        scaler = data["scaler"]
+        inputs = tuple(data["inputs"])
+        nets = tuple(Net(np.array(n["w1"], dtype=float).reshape(HIDDEN, len(inputs)),
+                         np.array(n["b1"], dtype=float).reshape(HIDDEN),
+                         np.array(n["w2"], dtype=float).reshape(HIDDEN), float(n["b2"])) for n in data["nets"])
+        if not nets:
+            raise ValueError("a predictor needs at least one net")
+        return cls(name=str(data["name"]), inputs=inputs,
+                   x_mean=np.array(scaler["x_mean"], dtype=float).reshape(len(inputs)),
+                   x_scale=np.array(scaler["x_scale"], dtype=float).reshape(len(inputs)),
+                   y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
+                   metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})))
+
+
+def _sigmoid(a):
+    return 1.0 / (1.0 + np.exp(-a))
+
+
+def split_indices(n: int, seed: int = 0, fractions: tuple[float, float, float] = SPLIT):
+    """Train, validation and test row indices: a seeded permutation cut 70/15/15."""
+    order = np.random.default_rng(seed).permutation(n)
+    n_train = int(round(fractions[0] * n))
+    n_val = int(round(fractions[1] * n))
+    return order[:n_train], order[n_train:n_train + n_val], order[n_train + n_val:]
+
+
+def _init(n_in: int, rng: np.random.Generator) -> np.ndarray:
+    """Nguyen-Widrow-like start: hidden units spread over the standardised input range."""
+    w1 = rng.uniform(-1, 1, (HIDDEN, n_in))
+    w1 *= 0.7 * HIDDEN ** (1.0 / n_in) / np.linalg.norm(w1, axis=1, keepdims=True)
+    b1 = rng.uniform(-1, 1, HIDDEN) * np.linalg.norm(w1, axis=1)
+    w2 = rng.uniform(-0.5, 0.5, HIDDEN)
+    return np.concatenate([w1.ravel(), b1, w2, [0.0]])
+
+
+def _unpack(theta: torch.Tensor, n_in: int):
+    k = HIDDEN * n_in
+    return (theta[:k].reshape(HIDDEN, n_in), theta[k:k + HIDDEN], theta[k + HIDDEN:k + 2 * HIDDEN],
+            theta[k + 2 * HIDDEN])
+
+
+def _forward(theta: torch.Tensor, z: torch.Tensor, n_in: int) -> torch.Tensor:
+    w1, b1, w2, b2 = _unpack(theta, n_in)
+    return torch.sigmoid(z @ w1.T + b1) @ w2 + b2
+
+
+def _jacobian(theta: torch.Tensor, z: torch.Tensor, n_in: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Outputs (n,) and their Jacobian (n, n_params) with respect to theta, analytically."""
+    w1, b1, w2, b2 = _unpack(theta, n_in)
+    h = torch.sigmoid(z @ w1.T + b1)
+    dh = h * (1 - h) * w2  # d out / d pre-activation
+    jac = torch.cat([(dh[:, :, None] * z[:, None, :]).reshape(len(z), -1), dh, h,
+                     torch.ones(len(z), 1, dtype=z.dtype)], dim=1)
+    return h @ w2 + b2, jac
+
+
+def train_net(z_train: np.ndarray, y_train: np.ndarray, z_val: np.ndarray, y_val: np.ndarray,
+              seed: int) -> tuple[Net, dict]:
+    """One net by Levenberg-Marquardt with early stopping on validation MSE (standardised data)."""
+    n_in = z_train.shape[1]
+    zt, yt = torch.as_tensor(z_train, dtype=torch.float64), torch.as_tensor(y_train, dtype=torch.float64)
+    zv, yv = torch.as_tensor(z_val, dtype=torch.float64), torch.as_tensor(y_val, dtype=torch.float64)
+    theta = torch.as_tensor(_init(n_in, np.random.default_rng(seed)), dtype=torch.float64)
+    eye = torch.eye(len(theta), dtype=torch.float64)
+    mu = MU_START
+    out, jac = _jacobian(theta, zt, n_in)
+    error = float(((out - yt) ** 2).sum())
+    best_val, best_theta, fails, epoch = float(((_forward(theta, zv, n_in) - yv) ** 2).mean()), theta, 0, 0
+    stop = "max epochs"
+    for epoch in range(1, MAX_EPOCHS + 1):
+        residual = out - yt
+        jtj, jtr = jac.T @ jac, jac.T @ residual
+        if float(jtr.abs().max()) < 1e-9:
+            stop = "min gradient"
+            break
+        while mu <= MU_MAX:
+            step = torch.linalg.solve(jtj + mu * eye, jtr)
+            candidate = theta - step
+            new_out, new_jac = _jacobian(candidate, zt, n_in)
+            new_error = float(((new_out - yt) ** 2).sum())
+            if new_error < error:
+                theta, out, jac, error = candidate, new_out, new_jac, new_error
+                mu *= MU_DEC
+                break
+            mu *= MU_INC
+        else:
+            stop = "max mu"
+            break
+        val = float(((_forward(theta, zv, n_in) - yv) ** 2).mean()) if len(zv) else error
+        if val < best_val:
+            best_val, best_theta, fails = val, theta, 0
+        else:
+            fails += 1
+            if fails >= MAX_FAIL:
+                stop = "validation stop"
+                break
+    w1, b1, w2, b2 = (t.numpy().copy() for t in _unpack(best_theta, n_in))
+    return Net(w1, b1, w2, float(b2)), {"epochs": epoch, "stop": stop, "val_mse_std": best_val}
+
+
+def regression_metrics(depth_true_m: np.ndarray, depth_pred_m: np.ndarray) -> dict[str, float]:
+    """RMSE (m), R^2 and exact / within-one category agreement."""
+    depth_true_m, depth_pred_m = np.asarray(depth_true_m, float), np.asarray(depth_pred_m, float)
+    if len(depth_true_m) == 0:
+        return {"rmse_m": float("nan"), "r2": float("nan"), "category_exact": float("nan"),
+                "category_within_one": float("nan")}
+    residual = depth_pred_m - depth_true_m
+    spread = float(np.sum((depth_true_m - depth_true_m.mean()) ** 2))
+    cat_true = np.array([depth_category(d) for d in depth_true_m])
+    cat_pred = np.array([depth_category(d) for d in depth_pred_m])
+    return {"rmse_m": float(np.sqrt(np.mean(residual ** 2))),
+            "r2": float(1 - np.sum(residual ** 2) / spread) if spread > 0 else float("nan"),
+            "category_exact": float(np.mean(cat_true == cat_pred)),
+            "category_within_one": float(np.mean(np.abs(cat_true - cat_pred) <= 1))}
+
+
+def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.ndarray, *, members: int = 10,
+                    split_seed: int = 0, meta: Mapping[str, object] | None = None) -> Predictor:
+    """An ensemble of ``members`` nets on one seeded 70/15/15 split of (x, depth in m).
+
+    Inputs are standardised on the training rows (constant columns get scale
+    1). Metrics: the ensemble's and each member's RMSE, R^2 and category
+    agreement on the test rows, none of which any member saw.
+    """
+    x, y_m = np.asarray(x, dtype=float), np.asarray(y_m, dtype=float)
+    if x.ndim != 2 or x.shape[1] != len(inputs) or len(x) != len(y_m):
+        raise ValueError(f"x must be (n, {len(inputs)}) beside n depths, got {x.shape} and {y_m.shape}")
+    if len(x) < 20:
+        raise ValueError(f"{name}: {len(x)} rows are too few to train on (need at least 20)")
+    if not (np.isfinite(x).all() and np.isfinite(y_m).all()):
+        raise ValueError(f"{name}: the training rows hold NaN or infinite values")
+    train, val, test = split_indices(len(x), split_seed)
+    x_mean, x_scale = x[train].mean(axis=0), x[train].std(axis=0)
+    x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
+    y_mean, y_scale = float(y_m[train].mean()), float(y_m[train].std()) or 1.0
+    z, t = (x - x_mean) / x_scale, (y_m - y_mean) / y_scale
+    torch.set_num_threads(1)  # tiny solves: threads only add overhead, and callers parallelise by predictor
+    nets, runs = [], []
+    for member in range(members):
+        net, run = train_net(z[train], t[train], z[val], t[val], seed=member)
+        nets.append(net)
+        runs.append(run)
+    predictor = Predictor(name, tuple(inputs), x_mean, x_scale, y_mean, y_scale, tuple(nets))
+    members_pred = predictor.predict_members(x[test])
+    member_metrics = [regression_metrics(y_m[test], p) for p in members_pred]
+    metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
+               "test": regression_metrics(y_m[test], members_pred.mean(axis=0)),
+               "test_members_mean": {k: float(np.mean([m[k] for m in member_metrics])) for k in member_metrics[0]},
+               "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
+               "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
+    return Predictor(name, tuple(inputs), x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}))
+
+
+def table_hash(columns: Mapping[str, Sequence]) -> str:
+    """16 hex chars over the training columns' values, so a predictor names the exact data it saw."""
+    h = hashlib.sha256()
+    for name in sorted(columns):
+        h.update(name.encode())
+        h.update(np.asarray(columns[name]).tobytes() if not isinstance(columns[name][0], str)
+                 else "\n".join(columns[name]).encode())
+    return h.hexdigest()[:16]

@@ -1,0 +1,128 @@
+"""The model registry: trained predictors, in the store and shipped inside the package.
+
+Layout under the store root (see ``storage.dataset.store_root``)::
+
+    models/<predictor>/<model id>.json
+
+A model id is a hash of the predictor's weights and metadata, so saving the
+same predictor twice writes one file; files are written atomically. Each
+file holds the predictor's input names, scaler, nets, metrics and meta
+(training dataset name and hash, rows, creation time). ``load_predictor``
+takes the newest stored one by creation time, else the one shipped in
+``affordance_core/data/predictors`` (so scoring works on a fresh install).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import affordance_core
+from affordance_core.errors import ToolInputError
+from affordance_core.io import atomic_path
+from affordance_core.learning import Predictor
+from storage.dataset import store_root
+
+SHIPPED_DIR = Path(affordance_core.__file__).resolve().parent / "data" / "predictors"
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+@-]*$")
+
+
+@dataclass(frozen=True)
+class RegistryEntry:
+    """One stored or shipped predictor: name, id, where, when and its test metrics."""
+
+    name: str
+    model_id: str
+    path: Path
+    created_at: str
+    shipped: bool
+    dataset: str | None
+    test_metrics: dict
+
+
+def _checked(name: str) -> str:
+    if not _NAME.match(name):
+        raise ToolInputError(name, "not a usable predictor name (letters, digits, '_', '.', '+', '@', '-')")
+    return name
+
+
+def models_path(store: str | os.PathLike[str] | None = None) -> Path:
+    """The registry folder in the store."""
+    return store_root(store) / "models"
+
+
+def model_id(predictor: Predictor) -> str:
+    """16 hex chars over the predictor's whole serialised form."""
+    return hashlib.sha256(json.dumps(predictor.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _write(predictor: Predictor, path: Path) -> Path:
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(predictor.to_dict(), indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def save_predictor(predictor: Predictor, store: str | os.PathLike[str] | None = None) -> Path:
+    """Store a trained predictor; returns its file. Saving the same predictor again rewrites the same file."""
+    return _write(predictor, models_path(store) / _checked(predictor.name) / f"{model_id(predictor)}.json")
+
+
+def ship_predictor(predictor: Predictor, folder: Path = SHIPPED_DIR) -> Path:
+    """Write a predictor as the package's shipped default of its name (used to refresh the shipped ones)."""
+    return _write(predictor, folder / f"{_checked(predictor.name)}.json")
+
+
+def read_predictor(path: str | os.PathLike[str]) -> Predictor:
+    """One predictor file; an unreadable or malformed one raises ``ToolInputError`` naming it."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+        return Predictor.from_dict(data)
+    except FileNotFoundError:
+        raise ToolInputError(path, "no such predictor file") from None
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+        raise ToolInputError(path, f"not a readable predictor file ({type(err).__name__}: {err})") from None
+
+
+def _entry(path: Path, shipped: bool) -> RegistryEntry:
+    predictor = read_predictor(path)
+    return RegistryEntry(name=predictor.name, model_id=model_id(predictor), path=path,
+                         created_at=str(predictor.meta.get("created_at", "")), shipped=shipped,
+                         dataset=predictor.meta.get("dataset"),
+                         test_metrics=dict(predictor.metrics.get("test", {})))
+
+
+def list_predictors(store: str | os.PathLike[str] | None = None, *, shipped: bool = True) -> list[RegistryEntry]:
+    """Every stored predictor (newest first per name), then the shipped ones."""
+    stored = [_entry(path, False) for path in sorted(models_path(store).glob("*/*.json"))]
+    stored.sort(key=lambda e: (e.name, e.created_at), reverse=True)
+    stored.sort(key=lambda e: e.name)
+    ships = [_entry(path, True) for path in sorted(SHIPPED_DIR.glob("*.json"))] if shipped else []
+    return stored + ships
+
+
+def shipped_names() -> list[str]:
+    """Names of the predictors shipped in the package, in their canonical order."""
+    from affordance_core.learning import PREDICTOR_SPECS
+
+    present = {read_predictor(p).name for p in SHIPPED_DIR.glob("*.json")}
+    return [name for name in PREDICTOR_SPECS if name in present] + sorted(present - set(PREDICTOR_SPECS))
+
+
+def load_predictor(name: str, store: str | os.PathLike[str] | None = None, *,
+                   shipped: bool = True) -> Predictor:
+    """The newest stored predictor ``name``, else the shipped one (unless ``shipped`` is False)."""
+    _checked(name)
+    stored = [e for e in list_predictors(store, shipped=False) if e.name == name]
+    if stored:
+        return read_predictor(max(stored, key=lambda e: e.created_at).path)
+    path = SHIPPED_DIR / f"{name}.json"
+    if shipped and path.is_file():
+        return read_predictor(path)
+    known = sorted({e.name for e in list_predictors(store, shipped=shipped)})
+    raise ToolInputError(name, "no such predictor" + (f" (known: {', '.join(known)})" if known else
+                                                      "; train one with 'affordance train'"))

@@ -1,0 +1,80 @@
+"""Levenberg-Marquardt MLP ensembles: they learn, stop early, and round-trip through their dict form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from affordance_core.learning import (HIDDEN, PREDICTOR_SPECS, Predictor, regression_metrics, split_indices,
+                                      train_predictor)
+
+
+def smooth_data(n=400, seed=0, noise=0.0):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, (n, 3)) * [0.05, 2.0, 300.0]  # mixed units: standardisation must cope
+    y = 0.01 * np.sin(2 * x[:, 0] / 0.05) + 0.004 * x[:, 1] ** 2 + 1e-5 * x[:, 2]
+    return x, y + noise * rng.standard_normal(n)
+
+
+def test_split_is_70_15_15_disjoint_and_seeded():
+    train, val, test = split_indices(200, seed=3)
+    assert (len(train), len(val), len(test)) == (140, 30, 30)
+    assert len(set(train) | set(val) | set(test)) == 200
+    assert np.array_equal(split_indices(200, seed=3)[0], train)
+    assert not np.array_equal(split_indices(200, seed=4)[0], train)
+
+
+def test_lm_learns_a_smooth_function_to_high_r2():
+    x, y = smooth_data()
+    predictor = train_predictor("t", ("a", "b", "c"), x, y, members=3)
+    assert predictor.metrics["test"]["r2"] > 0.99
+    assert predictor.metrics["test_members_mean"]["r2"] > 0.98
+    assert len(predictor.nets) == 3 and predictor.nets[0].w1.shape == (HIDDEN, 3)
+
+
+def test_early_stopping_on_noisy_data_keeps_the_best_validation_weights():
+    x, y = smooth_data(noise=0.01)
+    predictor = train_predictor("t", ("a", "b", "c"), x, y, members=2)
+    assert set(predictor.metrics["stops"]) == {"validation stop"}
+    assert max(predictor.metrics["epochs"]) < 1000
+
+
+def test_ensemble_spread_is_real_and_members_differ():
+    x, y = smooth_data(n=200, noise=0.002)
+    predictor = train_predictor("t", ("a", "b", "c"), x, y, members=4)
+    far = np.array([[0.2, 8.0, 1000.0]])  # well outside the training range: members disagree
+    mean, std = predictor.predict(far)
+    members = predictor.predict_members(far)
+    assert np.isclose(mean[0], members.mean()) and std[0] > 0
+    assert len({round(float(m), 9) for m in members[:, 0]}) == 4
+
+
+def test_dict_round_trip_predicts_the_same():
+    x, y = smooth_data(n=100)
+    predictor = train_predictor("t", ("a", "b", "c"), x, y, members=2, meta={"dataset": "d"})
+    again = Predictor.from_dict(predictor.to_dict())
+    assert np.array_equal(again.predict(x)[0], predictor.predict(x)[0])
+    assert again.meta == {"dataset": "d"} and again.inputs == ("a", "b", "c")
+
+
+def test_bad_training_input_is_refused():
+    x, y = smooth_data(n=100)
+    with pytest.raises(ValueError, match="too few"):
+        train_predictor("t", ("a", "b", "c"), x[:10], y[:10])
+    with pytest.raises(ValueError, match="NaN"):
+        train_predictor("t", ("a", "b", "c"), np.where(x > 0.04, np.nan, x), y)
+    predictor = train_predictor("t", ("a", "b", "c"), x, y, members=1)
+    with pytest.raises(ValueError, match="takes 3 inputs"):
+        predictor.predict(x[:, :2])
+
+
+def test_category_metrics_use_the_design_thresholds():
+    m = regression_metrics(np.array([0.0, 0.004, 0.012]), np.array([0.0005, 0.006, 0.011]))
+    assert m["category_exact"] == pytest.approx(2 / 3) and m["category_within_one"] == 1.0
+
+
+def test_the_thesis_predictors_have_the_thesis_inputs():
+    assert len(PREDICTOR_SPECS["HO"].inputs) == 10 and PREDICTOR_SPECS["HO"].bases == ("hammer",)
+    assert len(PREDICTOR_SPECS["HP+I"].inputs) == 13 and PREDICTOR_SPECS["HP+I"].bases == ("hammer", "pencil")
+    assert PREDICTOR_SPECS["HP-I"].inputs == PREDICTOR_SPECS["HO"].inputs
+    assert PREDICTOR_SPECS["MB+IM"].inputs[-1] == "mass_kg" and PREDICTOR_SPECS["MB+IM"].bases is None
