@@ -9,7 +9,9 @@ partial views). Points are a mixture of a Gaussian about the surface and a
 uniform outlier density over the cloud's bounding box (after EMS, Liu et al.,
 CVPR 2022). Each iteration is one E-step (inlier posteriors, noise scale,
 outlier share) and one Levenberg-Marquardt step on the weighted squares, with
-an analytic Jacobian of ``d``. All hypotheses run as one vectorised batch:
+an analytic Jacobian of the factored distance (the factor's derivative
+included: without it LM stalls short of the minimum, with e, a thin axis or a
+one-sided view's depth still off). All hypotheses run as one vectorised batch:
 
 1. search: the robust (trimmed) PCA frame with each of its three axes as the
    part z axis, from e = 1 and e = 0.4 (plus the same from the normals' centre
@@ -20,8 +22,13 @@ an analytic Jacobian of ``d``. All hypotheses run as one vectorised batch:
    zero, so each first restarts from (kx, ky) = (0, 0) and (+-0.5, +-0.5)
    for 5 iterations on 128 of the points and keeps its best start, then all
    three run on the 256 points;
-3. the best survivor is refined on 1,024 points and returned clamped to the
-   valid ranges (a > 0, e in [0.1, 2], |K| <= 1).
+3. the best survivor is challenged by its neighbours across the ridges of
+   one-sided views (each semi-axis shrunk with the centre moved to either
+   side, the taper flipped), 4 iterations each on the 256 points, judged on
+   the refinement points;
+4. the winner is refined on up to 2,000 points (fewer leave a one-sided
+   view's depth and noisy shapes' e off) and returned clamped to the valid
+   ranges (a > 0, e in [0.1, 2], |K| <= 1).
 
 Every step is projected into the data's support: the centre stays inside the
 box holding the points between their 1% and 99% quantiles along the cloud's
@@ -48,14 +55,16 @@ MIN_POINTS = 20
 """Fewest points accepted by :func:`fit_superquadric`."""
 
 _SEARCH_POINTS = 256  # points per start in the search stage
-_REFINE_POINTS = 1024  # points in the final refinement
+_REFINE_POINTS = 2000  # points in the final refinement
 _SEARCH_ITERS = 10  # iterations before pruning
-_SURVIVOR_ITERS = 14  # iterations of the survivors on the search subset
-_REFINE_ITERS = 8  # iterations of the winner on the refinement subset
+_SURVIVOR_ITERS = 10  # iterations of the survivors on the search subset
+_REFINE_ITERS = 6  # iterations of the winner on the refinement subset
 _N_SURVIVORS = 3  # at most one per z axis
 _K_STARTS = ((0.0, 0.0), (0.5, 0.5), (-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5))  # (kx, ky) each survivor restarts from
 _TAPER_POINTS = 128  # points (the first of the search subset) for choosing each survivor's taper start
 _TAPER_ITERS = 5  # iterations from each taper start before choosing
+_ESCAPE_SHRINK = 0.7  # factor on a semi-axis in the winner's escape candidates
+_ESCAPE_ITERS = 4  # iterations of the escape candidates before choosing
 _E_STARTS = (1.0, 0.4)  # e1 = e2 of the starts: ellipsoid, rounded box
 _OBLIQUITY = (0.2, 10.0)  # bounds on the radial-to-Euclidean distance factor
 _K_FIT = 0.95  # tapering is kept just inside |K| <= 1 while fitting
@@ -111,8 +120,9 @@ def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: i
     box_volume = float(np.prod(np.maximum(hi - lo, 1e-3 * (hi - lo).max())))
     search = x[_subset(len(x), _SEARCH_POINTS, rng)]
 
-    theta, rot = _starts(search, None if nrm is None else (x, nrm))
-    model = _Model(theta, rot, box_volume, _data_box(x, _robust_frame(search)[1]))
+    frame = _robust_frame(search)
+    theta, rot = _starts(frame, None if nrm is None else (x, nrm))
+    model = _Model(theta, rot, box_volume, _data_box(x, frame[1]))
     model.run(search, free[~np.isin(free, _TAPER)], _SEARCH_ITERS)  # tapering would soak up early misfit
     # Tapering (fitted from here on) tells the z axis apart, so keep the best start per z axis.
     nll = model.nll(search)
@@ -124,8 +134,8 @@ def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: i
         model = _taper_starts(model, search[:_TAPER_POINTS], free)
     model.run(search, free, _SURVIVOR_ITERS, frozen=False)
     best = int(np.argmin(model.nll(search)))
-    model = model.take(np.array([best]))
     refine = x[_subset(len(x), _REFINE_POINTS, rng)]
+    model = _escape(model.take(np.array([best])), search, refine, free, taper)
     model.run(refine, free, _REFINE_ITERS, frozen=False)
 
     sq = _to_superquadric(model.theta[0], model.rot[0], centre0, unit)
@@ -183,18 +193,19 @@ def _robust_frame(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m = np.einsum("ni,ij,nj->n", x - centre, np.linalg.inv(cov), x - centre)
         keep = m <= np.quantile(m, 0.8)
     bulk = x[keep]
-    centre = 0.5 * (np.quantile(bulk, 0.02, axis=0) + np.quantile(bulk, 0.98, axis=0))
+    centre = 0.5 * np.quantile(bulk, [0.02, 0.98], axis=0).sum(axis=0)
     _, vecs = np.linalg.eigh(np.cov((bulk - centre).T))
     axes = vecs[:, ::-1]
     proj = (bulk - centre) @ axes
-    lo, hi = np.quantile(proj, 0.01, axis=0), np.quantile(proj, 0.99, axis=0)
+    lo, hi = np.quantile(proj, [0.01, 0.99], axis=0)
     centre = centre + axes @ (0.5 * (lo + hi))
     half = np.maximum(0.5 * (hi - lo), 0.02 * (hi - lo).max())
     return centre, axes, half
 
 
-def _starts(x: np.ndarray, with_normals: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
-    centre, axes, half = _robust_frame(x)
+def _starts(frame: tuple, with_normals: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Start parameters (S, 13) and rotations (S, 3, 3) from a :func:`_robust_frame`."""
+    centre, axes, half = frame
     centres = [centre]
     if with_normals is not None:
         centres.append(_normal_centre(*with_normals, centre))
@@ -227,7 +238,7 @@ def _normal_centre(x: np.ndarray, n: np.ndarray, fallback: np.ndarray) -> np.nda
 def _data_box(x: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centre, axes (columns) and half-widths of the box holding the points between quantiles."""
     proj = x @ axes
-    lo, hi = np.quantile(proj, _BOX_QUANTILE, axis=0), np.quantile(proj, 1.0 - _BOX_QUANTILE, axis=0)
+    lo, hi = np.quantile(proj, [_BOX_QUANTILE, 1.0 - _BOX_QUANTILE], axis=0)
     return axes @ (0.5 * (lo + hi)), axes, np.maximum(0.5 * (hi - lo), 1e-3 * (hi - lo).max())
 
 
@@ -236,9 +247,41 @@ def _taper_starts(model: "_Model", x: np.ndarray, free: np.ndarray) -> "_Model":
     n, k = len(model.theta), len(_K_STARTS)
     model = model.take(np.repeat(np.arange(n), k))
     model.theta[:, 5:7] = np.tile(np.array(_K_STARTS), (n, 1))
-    model.run(x, free, _TAPER_ITERS, frozen=False)
+    # Without the factors' derivative: the starts stay apart (with it, strong
+    # opposite tapers, kx = -ky, fall back to a wrong start within these iterations).
+    model.run(x, free, _TAPER_ITERS, frozen=False, exact=False)
     nll = model.nll(x).reshape(n, k)
     return model.take(np.arange(n) * k + np.argmin(nll, axis=1))
+
+
+def _escape(model: "_Model", x: np.ndarray, judge: np.ndarray, free: np.ndarray, taper: bool) -> "_Model":
+    """One hypothesis, or the best of its neighbours across known ridges, briefly
+    fitted on x, if that explains the larger subset judge better (256 points
+    often prefer a wrong taper traded against e1).
+
+    One-sided views leave minima apart: the visible surface fits a thin part or
+    a thicker one slid back from it, and a tapered part or the same tapered the
+    other way round (which end is wide). So each semi-axis is tried shrunk with
+    the centre moved towards either side, and the taper flipped. The incumbent
+    is not fitted further here (extra iterations on this subset let open-ended
+    parts of real scans run past their points).
+    """
+    theta, rot = model.theta[0], model.rot[0]
+    a = np.exp(theta[0:3])
+    cands = []
+    if taper:
+        cands.append(np.concatenate([theta[:5], -theta[5:7], theta[7:]]))
+    for i in range(3):
+        for side in (-1.0, 1.0):
+            c = theta.copy()
+            c[i] += np.log(_ESCAPE_SHRINK)
+            c[10:13] += side * (1.0 - _ESCAPE_SHRINK) * a[i] * rot[:, i]
+            cands.append(c)
+    out = _Model(np.array(cands), np.repeat(rot[None], len(cands), axis=0), model.box_volume, model.box)
+    out.run(x, free, _ESCAPE_ITERS, frozen=False)
+    nll = out.nll(x)
+    best = out.take(np.array([int(np.argmin(nll))]))
+    return best if best.nll(judge)[0] < model.nll(judge)[0] else model
 
 
 # ---------------------------------------------------------------- model
@@ -286,42 +329,53 @@ class _Model:
         log_in, log_out = self._log_densities(r)
         return -np.mean(np.logaddexp(log_in, log_out), axis=1)
 
-    def run(self, x: np.ndarray, free: np.ndarray, iters: int, frozen: bool = True) -> None:
+    def run(self, x: np.ndarray, free: np.ndarray, iters: int, frozen: bool = True, exact: bool = True) -> None:
         """``iters`` EM iterations, each an E-step and one Levenberg-Marquardt step.
 
-        The distance factors are frozen within a step (like IRLS weights), so the
-        Jacobian is exact for the cost that decides whether the step is kept.
+        frozen: the distance factors are held within a step (like IRLS weights),
+        which converges from far away but to a point that is not the cost's
+        minimum. Otherwise steps are kept only if they lower the exact cost, and
+        with exact the Jacobian is that of the factored distance itself. Without
+        the factors' derivative the Gauss-Newton step is no descent direction of
+        the exact cost near its minimum, and LM stalls there (damping at its cap)
+        with e, a thin axis or the depth of a one-sided view still far off.
         """
-        d, factor, jac = _residuals(self.theta, self.rot, x)
+        exact = exact and not frozen
+        d, factor, jac, reach = _residuals(self.theta, self.rot, x, exact=exact)
         eye = np.eye(len(free))
         for _ in range(iters):
             z = self._estep(d * factor)
-            support = _support(self.theta, self.rot, x, z)
-            weight = z * factor**2
-            jf = jac[:, :, free]
+            support = _support(reach, z)
+            # Residual r = factor * d with Jacobian jac (exact), or d weighted by factor^2 (frozen).
+            weight, r = (z, d * factor) if exact else (z * factor**2, d)
+            jf = jac if len(free) == _N_PARAMS else jac[:, :, free]
             jw = jf * weight[:, :, None]
             jtj = np.swapaxes(jw, 1, 2) @ jf
-            grad = (np.swapaxes(jw, 1, 2) @ d[:, :, None])[..., 0]
-            cost = np.sum(weight * d**2, axis=1)
+            grad = (np.swapaxes(jw, 1, 2) @ r[:, :, None])[..., 0]
+            cost = np.sum(weight * r**2, axis=1)
             diag = np.einsum("spp->sp", jtj)
             lhs = jtj + self.damping[:, None, None] * (diag[:, :, None] * eye + 1e-9 * eye)
             step = np.zeros_like(self.theta)
             step[:, free] = -np.linalg.solve(lhs, grad[:, :, None])[:, :, 0]
             theta_new, rot_new = _apply_step(self.theta, self.rot, step, self.box, support)
-            d_new, factor_new, jac_new = _residuals(theta_new, rot_new, x)
+            d_new, factor_new, jac_new, reach_new = _residuals(theta_new, rot_new, x, exact=exact)
             new_factor = factor if frozen else factor_new
             better = np.sum(z * (new_factor * d_new) ** 2, axis=1) < cost
-            self.theta = np.where(better[:, None], theta_new, self.theta)
-            self.rot = np.where(better[:, None, None], rot_new, self.rot)
-            d = np.where(better[:, None], d_new, d)
-            factor = np.where(better[:, None], factor_new, factor)
-            jac = np.where(better[:, None, None], jac_new, jac)
+            if better.all():
+                self.theta, self.rot, d, factor, jac, reach = theta_new, rot_new, d_new, factor_new, jac_new, reach_new
+            elif better.any():
+                self.theta = np.where(better[:, None], theta_new, self.theta)
+                self.rot = np.where(better[:, None, None], rot_new, self.rot)
+                d = np.where(better[:, None], d_new, d)
+                factor = np.where(better[:, None], factor_new, factor)
+                jac = np.where(better[:, None, None], jac_new, jac)
+                reach = np.where(better[:, None, None], reach_new, reach)
             self.damping = np.clip(np.where(better, self.damping / 3.0, self.damping * 4.0), 1e-7, 1e7)
 
 
 def _distances(theta: np.ndarray, rot: np.ndarray, x: np.ndarray) -> np.ndarray:
     """First-order Euclidean distances (S, N) of points x (N, 3) to S superquadrics."""
-    d, factor, _ = _residuals(theta, rot, x, jac=False)
+    d, factor, _, _ = _residuals(theta, rot, x, jac=False)
     return d * factor
 
 
@@ -333,7 +387,7 @@ def _apply_step(theta: np.ndarray, rot: np.ndarray, step: np.ndarray, box: tuple
     new = theta + step
     new_rot = rot @ _rotvec_to_matrix(step[:, 7:10])
     box_centre, box_axes, box_half = box
-    width = 2.0 * np.abs(np.einsum("sji,jk->sik", new_rot, box_axes)) @ box_half  # (S, 3) per part axis
+    width = 2.0 * np.abs(np.swapaxes(new_rot, 1, 2) @ box_axes) @ box_half  # (S, 3) per part axis
     new[:, 0:3] = np.minimum(np.clip(new[:, 0:3], *_LOG_A), np.minimum(np.log(width), support))
     inside = np.clip((new[:, 10:13] - box_centre) @ box_axes, -box_half, box_half)
     new[:, 10:13] = box_centre + inside @ box_axes.T
@@ -356,15 +410,16 @@ def _rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
 
 def _canonical(theta: np.ndarray, rot: np.ndarray, x: np.ndarray):
     """Part-frame points q (S, N, 3), z/a3, the raw taper factors and the untapered coordinates."""
-    q = np.einsum("nj,sjk->snk", x, rot) - np.einsum("sj,sjk->sk", theta[:, 10:13], rot)[:, None, :]
+    q = (x[None] - theta[:, None, 10:13]) @ rot
     tz = q[..., 2] / np.exp(theta[:, 2:3])
     fx_raw, fy_raw = theta[:, 5:6] * tz + 1.0, theta[:, 6:7] * tz + 1.0
     canonical = (q[..., 0] / np.maximum(fx_raw, 1e-6), q[..., 1] / np.maximum(fy_raw, 1e-6), q[..., 2])
     return q, tz, fx_raw, fy_raw, canonical
 
 
-def _support(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Log of the largest semi-axes (S, 3) the inlier points support, per hypothesis.
+def _support(reach: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Log of the largest semi-axes (S, 3) the inlier points support, per hypothesis,
+    from the points' absolute canonical coordinates reach (S, N, 3) and posteriors z (S, N).
 
     A superquadric reaches exactly a_i along its axis i, and its extreme points
     (or faces) there are seen from any view with a component along that axis,
@@ -372,15 +427,21 @@ def _support(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, z: np.ndarray) -
     whose end is open (cut from a neighbour, or buried in one) from running on
     past its points, which the distance cost alone allows for free.
     """
-    _, _, _, _, canonical = _canonical(theta, rot, x)
-    reach = np.stack([np.abs(c) for c in canonical], axis=-1)  # (S, N, 3)
     reach = np.where((z > 0.5)[..., None], reach, 0.0).max(axis=1)
     return np.where(reach > 0, np.log(np.maximum(reach, _TINY) * _SUPPORT_MARGIN), np.inf)
 
 
-def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = True):
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cross products along the last axis (np.cross is several times slower on small batches)."""
+    return np.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+                     u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+                     u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
+
+
+def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = True, exact: bool = False):
     """Radial distances d (S, N) of points x (N, 3) to S superquadrics, the factors (S, N)
-    turning them into first-order Euclidean distances, and the Jacobian of d (S, N, 13).
+    turning them into first-order Euclidean distances, and the Jacobian (S, N, 13) of d,
+    or with exact of factor * d.
 
     The Jacobian's rotation columns are for a small rotation ``rot @ exp([w]x)``.
     """
@@ -397,15 +458,13 @@ def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = Tr
     log_u = np.logaddexp(lx, ly)
     big_a = (e2 / e1) * log_u
     log_f = np.logaddexp(big_a, lz)
-    rho2 = cx**2 + cy**2 + cz**2 + _TINY**2
-    log_rho = 0.5 * np.log(rho2)
-    h = np.exp(log_rho - 0.5 * e1 * log_f)  # distance from the centre to the surface along the ray
-    rho = np.exp(log_rho)
+    rho = np.sqrt(cx**2 + cy**2 + cz**2 + _TINY**2)
+    h = rho * np.exp(-0.5 * e1 * log_f)  # distance from the centre to the surface along the ray
     d = rho - h
     w_a = np.exp(big_a - log_f)
-    w_b = np.exp(lz - log_f)
+    w_b = 1.0 - w_a
     w_x = np.exp(lx - log_u)
-    w_y = np.exp(ly - log_u)
+    w_y = 1.0 - w_x
     radial = (1.0 - h / rho) / rho
     sx, sy, sz = np.sign(cx), np.sign(cy), np.sign(cz)
     # (e1/2) grad log F in the canonical frame; times rho it is 1/cos of the ray-normal angle.
@@ -418,12 +477,13 @@ def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = Tr
     # The radial distance overstates the Euclidean one by 1/cos of the ray-normal
     # angle, which lets partial views pull the centre off. Divide by that factor,
     # |grad d| on the surface, computed from the level set through the point (so
-    # it is constant along each ray) and frozen in the Jacobian.
+    # it is constant along each ray); see _factor_jacobian for its derivative.
     tz_f = gfx * dfx * kx + gfy * dfy * ky
     obliquity = rho * np.sqrt((gfx / fx) ** 2 + (gfy / fy) ** 2 + (gfz - tz_f / a3) ** 2)
     inv_norm = 1.0 / np.clip(obliquity, *_OBLIQUITY)
+    reach = np.stack([ax, ay, az], axis=-1)
     if not jac:
-        return d, inv_norm, None
+        return d, inv_norm, None, reach
 
     out = np.empty(d.shape + (_N_PARAMS,))
     out[..., 0] = -h * w_a * w_x
@@ -435,9 +495,62 @@ def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = Tr
     out[..., 4] = 0.5 * h * w_a * ent_xy
     out[..., 5] = -d_cx * dfx * tz
     out[..., 6] = -d_cy * dfy * tz
-    out[..., 7:10] = np.cross(g, q)
-    out[..., 10:13] = -np.einsum("sjk,snk->snj", rot, g)
-    return d, inv_norm, out
+    out[..., 7:10] = _cross(g, q)
+    out[..., 10:13] = -g @ np.swapaxes(rot, 1, 2)
+    if exact:
+        out = out * inv_norm[..., None] + d[..., None] * _factor_jacobian(
+            theta, rot, q, tz, (cx, cy, cz), (fx, fy), (live_x, live_y), (ax, ay, az), (lx, ly, lz, log_u),
+            (w_a, w_b, w_x, w_y), (gfx, gfy, gfz), (dfx, dfy), rho, obliquity, inv_norm)
+    return d, inv_norm, out, reach
+
+
+def _factor_jacobian(theta, rot, q, tz, c, f, live, abs_c, logs, w, gf, df, rho, obliquity, inv_norm) -> np.ndarray:
+    """Jacobian (S, N, 13) of the distance factor 1/obliquity, by reverse differentiation
+    of :func:`_residuals`' obliquity from the intermediates it passes in."""
+    (cx, cy, cz), (fx, fy), (live_x, live_y), (ax, ay, az) = c, f, live, abs_c
+    (lx, ly, lz, log_u), (w_a, w_b, w_x, w_y), (gfx, gfy, gfz), (dfx, dfy) = logs, w, gf, df
+    e1, e2, kx, ky = theta[:, 3:4], theta[:, 4:5], theta[:, 5:6], theta[:, 6:7]
+    a3 = np.exp(theta[:, 2:3])
+    ux, uy, uz = np.sign(cx) / ax, np.sign(cy) / ay, np.sign(cz) / az
+    t_f = gfx * dfx * kx + gfy * dfy * ky
+    gqx, gqy, gqz = gfx / fx, gfy / fy, gfz - t_f / a3  # gradient of (e1/2) log F in the part frame
+    norm = np.maximum(np.sqrt(gqx**2 + gqy**2 + gqz**2), 1e-300)
+    # Adjoints (b_*) of obliquity = rho * norm, back through the level-set gradient ...
+    b_gqx, b_gqy, b_gqz = (rho / norm) * gqx, (rho / norm) * gqy, (rho / norm) * gqz
+    b_t = -b_gqz / a3
+    b_la3 = b_gqz * t_f / a3
+    b_gfx, b_gfy, b_gfz = b_gqx / fx + b_t * dfx * kx, b_gqy / fy + b_t * dfy * ky, b_gqz
+    b_dfx, b_dfy = b_t * gfx * kx, b_t * gfy * ky
+    b_kx, b_ky = b_t * gfx * dfx, b_t * gfy * dfy
+    b_cx, b_cy = np.where(live_x, b_dfx / fx, 0.0), np.where(live_y, b_dfy / fy, 0.0)
+    b_fx = -b_gqx * gfx / fx**2 - np.where(live_x, b_dfx * cx / fx**2, 0.0)
+    b_fy = -b_gqy * gfy / fy**2 - np.where(live_y, b_dfy * cy / fy**2, 0.0)
+    # ... the logistic weights and the log terms ...
+    s_a = (b_gfx * w_x * ux + b_gfy * w_y * uy - b_gfz * uz) * w_a * w_b
+    s_x = (b_gfx * ux - b_gfy * uy) * w_a * w_x * w_y
+    b_logu = s_a * e2 / e1
+    b_lx, b_ly, b_lz = s_x + b_logu * w_x, -s_x + b_logu * w_y, -s_a
+    b_la1, b_la2 = -b_lx * 2.0 / e2, -b_ly * 2.0 / e2
+    b_la3 = b_la3 - b_lz * 2.0 / e1
+    b_e1 = -s_a * e2 * log_u / e1**2 - b_lz * lz / e1
+    b_e2 = s_a * log_u / e1 - (b_lx * lx + b_ly * ly) / e2
+    # ... to the canonical coordinates (through the logs, 1/|c| and rho) ...
+    b_cx = b_cx + b_lx * (2.0 / e2) * ux - b_gfx * w_a * w_x / ax**2 + norm * cx / rho
+    b_cy = b_cy + b_ly * (2.0 / e2) * uy - b_gfy * w_a * w_y / ay**2 + norm * cy / rho
+    b_cz = b_lz * (2.0 / e1) * uz - b_gfz * w_b / az**2 + norm * cz / rho
+    # ... and through the taper, cx = qx / fx with fx = 1 + kx qz / a3 while live.
+    b_fx = np.where(live_x, b_fx - b_cx * cx / fx, 0.0)
+    b_fy = np.where(live_y, b_fy - b_cy * cy / fy, 0.0)
+    b_q = np.stack([b_cx / fx, b_cy / fy, b_cz + (b_fx * kx + b_fy * ky) / a3], axis=-1)
+    b_la3 = b_la3 - (b_fx * kx + b_fy * ky) * tz
+    b_kx, b_ky = b_kx + b_fx * tz, b_ky + b_fy * tz
+    scale = np.where((obliquity > _OBLIQUITY[0]) & (obliquity < _OBLIQUITY[1]), -inv_norm**2, 0.0)
+    out = np.empty(q.shape[:2] + (_N_PARAMS,))
+    out[..., 0:7] = np.stack([b_la1, b_la2, b_la3, b_e1, b_e2, b_kx, b_ky], axis=-1) * scale[..., None]
+    b_q = b_q * scale[..., None]
+    out[..., 7:10] = _cross(b_q, q)
+    out[..., 10:13] = -b_q @ np.swapaxes(rot, 1, 2)
+    return out
 
 
 # --------------------------------------------------------------- output

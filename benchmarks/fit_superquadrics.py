@@ -15,8 +15,11 @@ Reported per condition: median IoU (Monte Carlo with the inside-outside test,
 100,000 points in the union of both bounding boxes), share of fits with
 IoU >= 0.9, median symmetric Chamfer distance (mean of the two mean
 nearest-neighbour distances from 5,000 surface samples of each to
-50,000 of the other, m) and the
-median wall time per fit on one core, ms.
+50,000 of the other, m) and the median time per fit on one core, ms: the
+fitting thread's CPU time (``time.thread_time``), with OMP_NUM_THREADS and
+the other BLAS thread counts set to 1 before numpy is imported, so it counts
+one core's work and not the time spent waiting while other processes share
+the machine.
 
     PYTHONPATH=. python benchmarks/fit_superquadrics.py --n-shapes 60 --seed 0
 """
@@ -117,9 +120,9 @@ def main(argv: list[str] | None = None) -> dict:
         ious, chamfers, times, worst = [], [], [], []
         for i, sq in enumerate(shapes):
             pts = make_points(sq, condition, c_rng)
-            start = time.perf_counter()
+            start = time.thread_time()
             fit = fit_superquadric(pts, seed=i)
-            times.append(1e3 * (time.perf_counter() - start))
+            times.append(1e3 * (time.thread_time() - start))
             ious.append(iou(sq, fit, c_rng))
             chamfers.append(chamfer(sq, fit))
             if ious[-1] < 0.9:

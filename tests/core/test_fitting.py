@@ -134,6 +134,42 @@ def test_one_sided_thin_part_stays_behind_the_visible_surface(view):
     assert max(fit.scale) <= 1.1 * max(THIN.scale)
 
 
+@pytest.mark.parametrize(("sq", "view", "min_iou"), [
+    (TAPERED_CYLINDER, [0.3, 0.5, 0.8], 0.92),  # 0.50 when LM stalled without the factors' derivative
+    (BOX, [-0.6, 0.2, 0.7], 0.95),  # 0.86 so
+    (Superquadric(0.02, 0.03, 0.05, e1=1.5, e2=1.2, kx=0.5, ky=-0.4, **POSE), [0.3, 0.5, 0.8], 0.95),  # 0.88 so
+])
+def test_noisy_one_sided_views_are_recovered(sq, view, min_iou):
+    pts, _ = _one_sided(sq, view, seed=7)
+    pts = pts + np.random.default_rng(11).normal(scale=0.02 * sq.scale.mean(), size=pts.shape)
+    assert iou(sq, fit_superquadric(pts)) >= min_iou
+
+
+def test_jacobian_of_the_factored_distance_matches_finite_differences():
+    from affordance_core import fitting
+
+    rng = np.random.default_rng(12)
+    theta = np.zeros((3, 13))
+    theta[:, 0:3] = np.log(rng.uniform(0.3, 1.2, (3, 3)))
+    theta[:, 3:5] = rng.uniform(0.3, 1.8, (3, 2))
+    theta[:, 5:7] = rng.uniform(-0.6, 0.6, (3, 2))
+    theta[:, 10:13] = rng.normal(scale=0.1, size=(3, 3))
+    rot = Rotation.random(3, random_state=13).as_matrix()
+    x = rng.normal(scale=0.8, size=(200, 3))
+    d, factor, jac, _ = fitting._residuals(theta, rot, x, exact=True)
+    h = 1e-6
+    for k in range(13):
+        step = np.zeros_like(theta)
+        step[:, k] = h
+        if 7 <= k < 10:  # rotation columns are for rot @ exp([w]x)
+            d2, f2, _, _ = fitting._residuals(theta, rot @ fitting._rotvec_to_matrix(step[:, 7:10]), x, jac=False)
+        else:
+            d2, f2, _, _ = fitting._residuals(theta + step, rot, x, jac=False)
+        numeric = (d2 * f2 - d * factor) / h
+        close = np.abs(jac[..., k] - numeric) <= 1e-3 * (1.0 + np.abs(numeric))
+        assert close.mean() > 0.99, k  # all but points at kinks (|x| = 0, clamped factors)
+
+
 def test_same_seed_same_result():
     pts = ROUNDED.sample_surface(600, seed=8)
     a, b = fit_superquadric(pts, seed=3), fit_superquadric(pts, seed=3)
