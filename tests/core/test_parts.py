@@ -3,7 +3,7 @@ import pytest
 
 from affordance_core.errors import ToolInputError
 from affordance_core.io import load_tool
-from affordance_core.parts import candidate_pairs, pairable, split_single_part
+from affordance_core.parts import candidate_pairs, pairable, part_shapes, propose_pairs, split_single_part
 from affordance_core.tools import BUILTIN_TOOLS
 
 
@@ -31,3 +31,47 @@ def test_labelled_tools_keep_their_parts_and_unlabelled_ones_are_refused():
     with pytest.raises(ToolInputError, match="segment it first"):
         pairable(hammer.replace(labels=None))
     assert split_single_part(hammer).part_labels.tolist() == [1, 2]
+
+
+def test_propose_pairs_holds_the_builtin_hammer_by_its_handle():
+    tool = BUILTIN_TOOLS["hammer"]
+    pairs = propose_pairs(tool.cloud(n_points=5000))
+    assert pairs[0] == (tool.grasp_label, tool.action_label)  # (handle, head)
+    assert len(pairs) == 6 and len(set(pairs)) == 6
+    assert propose_pairs(tool.cloud(n_points=5000), max_pairs=2) == pairs[:2]
+    assert pairs.index((2, 1)) > pairs.index((1, 3))  # holding the head comes late
+
+
+@pytest.mark.parametrize("name", ["pencil", "fryingpan"])
+def test_propose_pairs_first_pair_of_the_other_builtins(name):
+    tool = BUILTIN_TOOLS[name]
+    assert propose_pairs(tool.cloud(n_points=4000))[0] == (tool.grasp_label, tool.action_label)
+
+
+# (grip, head) read off the pictures, as in test_model_fit.py; hammer_5's segmentation
+# merges the head body into the handle, leaving only the striking face, so it is left out.
+TOOLWEB_GRIP_HEAD = {
+    "hammer_1": (3, 2), "hammer_2": (4, 1), "hammer_3": (5, 2), "hammer_4": (2, 4),
+    "hammer_6": (5, 4), "hammer_7": (3, 2), "hammer_8": (1, 2), "hammer_9": (2, 1), "mallet_1": (1, 2),
+}
+
+
+@pytest.mark.parametrize("name", list(TOOLWEB_GRIP_HEAD))
+def test_propose_pairs_holds_toolweb_hammers_by_the_grip(toolweb, name):
+    assert propose_pairs(load_tool(toolweb / f"{name}_3dwh.ply"))[0] == TOOLWEB_GRIP_HEAD[name]
+
+
+def test_propose_pairs_needs_labels_and_two_parts():
+    hammer = BUILTIN_TOOLS["hammer"].cloud(n_points=2000)
+    with pytest.raises(ToolInputError, match="segment it first"):
+        propose_pairs(hammer.replace(labels=None))
+    one_part = hammer.replace(labels=np.zeros(len(hammer), dtype=int))
+    assert propose_pairs(one_part) == []
+    assert len(propose_pairs(pairable(one_part))) == 2
+
+
+def test_part_shapes_measure_the_handle():
+    hammer = BUILTIN_TOOLS["hammer"].cloud(n_points=5000)
+    handle = part_shapes(hammer)[1]
+    assert handle["extent_m"][0] == pytest.approx(0.27, abs=0.03)
+    assert abs(handle["axis"][2]) > 0.99

@@ -1,0 +1,148 @@
+"""Benchmark part segmentation on the labelled ToolWeb clouds.
+
+Each of the 88 ToolWeb clouds with ``segm`` labels is loaded, its labels are
+dropped, and it is segmented from geometry alone (normals estimated), with
+the default parameters and with ``auto=True``. Reported per cloud and per
+class (the file stem before ``_<n>``): the Rand index against the authors'
+``segm`` labels (exact, from the contingency table), the number of segments,
+and CPU seconds per cloud (``time.process_time`` with one BLAS/OpenMP
+thread). For the hammers and the mallet it also checks that the head and the
+handle grip (labels read off the pictures, as in tests/core/test_model_fit.py)
+come apart: the grip mostly (60%) in one segment, the head mostly outside it.
+
+Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
+0.76 with voxel 3 mm / seed 15 mm, at 0.2-0.5 s per cloud.
+
+    PYTHONPATH=. python benchmarks/segmentation.py --out /tmp/seg_bench.json
+    PYTHONPATH=. python benchmarks/segmentation.py --limit 10
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import re  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from affordance_core.errors import ToolDataWarning  # noqa: E402
+from affordance_core.io import load_tool  # noqa: E402
+from affordance_core.segmentation import rand_index, segment  # noqa: E402
+
+TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
+# (grasp, action) = (handle grip, head) labels of the ToolWeb hammers, as in tests/core/test_model_fit.py.
+HEAD_HANDLE = {
+    "hammer_1": (3, 2), "hammer_2": (4, 1), "hammer_3": (5, 2), "hammer_4": (2, 4), "hammer_5": (2, 4),
+    "hammer_6": (5, 4), "hammer_7": (3, 2), "hammer_8": (1, 2), "hammer_9": (2, 1), "mallet_1": (1, 2),
+}
+MOSTLY = 0.6  # share of a part's points its dominant segment must hold
+
+
+def tool_class(name: str) -> str:
+    return re.sub(r"_\d+$", "", name)
+
+
+def separated(predicted: np.ndarray, truth: np.ndarray, grasp: int, action: int) -> bool:
+    """The grip mostly in one segment, and the head mostly outside it.
+
+    The head may itself come in pieces (face, claw, socket): ToolWeb's own
+    labels split some heads three ways.
+    """
+    grip = np.bincount(predicted[truth == grasp])
+    if grip.max() < MOSTLY * grip.sum():
+        return False
+    return bool(np.mean(predicted[truth == action] != grip.argmax()) >= MOSTLY)
+
+
+def run_one(path: Path) -> dict | None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ToolDataWarning)
+        cloud = load_tool(path)
+        if cloud.labels is None:
+            return None
+        bare = cloud.replace(labels=None)
+        name = path.name.removesuffix("_3dwh.ply")
+        row = {"name": name, "class": tool_class(name), "points": len(cloud),
+               "true_segments": int(len(cloud.part_labels))}
+        for mode, auto in (("default", False), ("auto", True)):
+            start = time.process_time()
+            labels = segment(bare, auto=auto)
+            seconds = time.process_time() - start
+            row[mode] = {"rand": rand_index(labels, cloud.labels), "segments": int(labels.max() + 1),
+                         "seconds": seconds}
+            if name in HEAD_HANDLE:
+                row[mode]["head_handle_separated"] = separated(labels, cloud.labels, *HEAD_HANDLE[name])
+    return row
+
+
+def table(rows: list[dict]) -> str:
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(row["class"], []).append(row)
+    lines = ["| class | n | true segs | Rand default | Rand auto | segs default | segs auto | s default | s auto |",
+             "|---|---|---|---|---|---|---|---|---|"]
+
+    def line(label, group):
+        def mean(mode, key):
+            return np.mean([r[mode][key] for r in group])
+        return (f"| {label} | {len(group)} | {np.mean([r['true_segments'] for r in group]):.1f} | "
+                f"{mean('default', 'rand'):.3f} | {mean('auto', 'rand'):.3f} | "
+                f"{mean('default', 'segments'):.1f} | {mean('auto', 'segments'):.1f} | "
+                f"{mean('default', 'seconds'):.2f} | {mean('auto', 'seconds'):.2f} |")
+
+    lines += [line(name, group) for name, group in sorted(groups.items())]
+    lines.append(line("**all**", rows))
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, default=TOOLWEB, help="ToolWeb folder")
+    parser.add_argument("--limit", type=int, default=None, help="only the first N labelled clouds")
+    parser.add_argument("--only", default="", help="comma-separated name prefixes (e.g. hammer,mallet)")
+    parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
+    args = parser.parse_args()
+
+    rows = []
+    prefixes = [p for p in args.only.split(",") if p]
+    for path in sorted(args.data.glob("*_3dwh.ply")):
+        if prefixes and not any(path.name.startswith(p) for p in prefixes):
+            continue
+        row = run_one(path)
+        if row is None:
+            continue
+        rows.append(row)
+        print(f"{row['name']:16s} true {row['true_segments']}  "
+              f"default {row['default']['rand']:.3f} ({row['default']['segments']})  "
+              f"auto {row['auto']['rand']:.3f} ({row['auto']['segments']})  "
+              f"{row['default']['seconds']:.2f}/{row['auto']['seconds']:.2f} s", flush=True)
+        if args.limit and len(rows) >= args.limit:
+            break
+    if not rows:
+        raise SystemExit(f"no labelled clouds under {args.data}")
+    print()
+    print(table(rows))
+    hammers = [r for r in rows if r["name"] in HEAD_HANDLE]
+    if hammers:
+        print()
+        for mode in ("default", "auto"):
+            ok = [r["name"] for r in hammers if r[mode]["head_handle_separated"]]
+            missed = [r["name"] for r in hammers if not r[mode]["head_handle_separated"]]
+            print(f"head/handle separated ({mode}): {len(ok)}/{len(hammers)}"
+                  + (f"; missed: {', '.join(missed)}" if missed else ""))
+    worst = max(r["auto"]["seconds"] for r in rows)
+    print(f"\nslowest cloud, auto: {worst:.2f} s")
+    if args.out:
+        args.out.write_text(json.dumps({"rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,138 @@
+"""Part segmentation at concave creases: built-in tools, degenerate clouds, ToolWeb hammers."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from affordance_core.cloud import ToolCloud
+from affordance_core.errors import ToolDataWarning, ToolInputError
+from affordance_core.io import load_tool
+from affordance_core.segmentation import (DEFAULT_PARAMS, SegmentationParams, rand_index, segment,
+                                          segment_cloud)
+from affordance_core.tools import BUILTIN_TOOLS
+
+# The pencil's sharpened tip starts at the body's full width: the crease between
+# them is convex, so concave cuts cannot find it (auto's width-profile cut does).
+CONVEX_JUNCTION = {"pencil"}
+
+
+def noisy(cloud: ToolCloud, share: float, seed: int = 0) -> ToolCloud:
+    """The cloud with Gaussian noise of ``share`` of its longest side per coordinate, normals dropped."""
+    sigma = share * cloud.extent_m.max()
+    points = cloud.points + np.random.default_rng(seed).normal(0.0, sigma, cloud.points.shape)
+    return cloud.replace(points=points, normals=None, labels=None)
+
+
+def quietly(cloud: ToolCloud, **kwargs) -> np.ndarray:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ToolDataWarning)
+        return segment(cloud, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def builtin_clouds():
+    return {name: tool.cloud(n_points=8000, seed=1) for name, tool in BUILTIN_TOOLS.items()}
+
+
+def test_rand_index_counts_agreeing_pairs():
+    a = np.array([0, 0, 1, 1])
+    assert rand_index(a, a) == 1.0
+    assert rand_index(a, 1 - a) == 1.0  # label names do not matter
+    # Pairs: (01) together in both; (23) together in a, apart in b; 4 cross pairs apart in both.
+    assert rand_index(a, np.array([0, 0, 1, 2])) == pytest.approx(5 / 6)
+    assert rand_index(np.zeros(4), np.arange(4)) == 0.0
+    with pytest.raises(ValueError):
+        rand_index(a, a[:3])
+
+
+def _builtin_cases(auto: bool):
+    for name in BUILTIN_TOOLS:
+        for noise in (0.0, 0.01):
+            marks = []
+            if name in CONVEX_JUNCTION and not auto:
+                continue  # only auto's width-profile cut can part it
+            if noise and name == "hammer":
+                marks = [pytest.mark.xfail(reason="under 1% noise (3.4 mm) the 6 mm thin claw merges into "
+                                                  "the head", strict=False)]
+            elif noise and name == "pencil":
+                marks = [pytest.mark.xfail(reason="1% noise is 1.8 mm on a 3.6 mm radius: the width "
+                                                  "profile's knee moves or the pencil splits", strict=False)]
+            yield pytest.param(name, noise, marks=marks, id=f"{name}-noise{noise}")
+
+
+def _segments_builtin(truth: ToolCloud, noise: float, auto: bool) -> float:
+    cloud = noisy(truth, noise) if noise else truth.replace(labels=None, normals=None)
+    return rand_index(quietly(cloud, auto=auto), truth.labels)
+
+
+@pytest.mark.parametrize("name, noise", list(_builtin_cases(auto=False)))
+def test_builtin_tools_come_apart_at_their_concave_joins(builtin_clouds, name, noise):
+    assert _segments_builtin(builtin_clouds[name], noise, auto=False) >= 0.95
+
+
+@pytest.mark.parametrize("name, noise", list(_builtin_cases(auto=True)))
+def test_builtin_tools_come_apart_with_auto(builtin_clouds, name, noise):
+    assert _segments_builtin(builtin_clouds[name], noise, auto=True) >= 0.95
+
+
+def test_true_normals_are_used_when_given(builtin_clouds):
+    hammer = builtin_clouds["hammer"]
+    labels = segment(hammer.replace(labels=None))
+    assert rand_index(labels, hammer.labels) >= 0.95
+    assert labels.dtype == np.int64 and labels.min() == 0 and len(labels) == len(hammer)
+
+
+def test_segment_cloud_labels_from_one(builtin_clouds):
+    cloud = segment_cloud(builtin_clouds["fryingpan"].replace(labels=None))
+    assert cloud.part_labels.tolist() == [1, 2]
+
+
+def test_too_few_points_is_one_segment_with_a_warning():
+    cloud = ToolCloud(points=np.random.default_rng(0).random((20, 3)) * 0.1)
+    with pytest.warns(ToolDataWarning, match="too few"):
+        labels = segment(cloud, auto=True)
+    assert labels.tolist() == [0] * 20
+
+
+def test_a_convex_blob_is_one_segment_with_a_warning():
+    direction = np.random.default_rng(0).normal(size=(5000, 3))
+    sphere = ToolCloud(points=0.05 * direction / np.linalg.norm(direction, axis=1, keepdims=True), name="sphere")
+    for auto in (False, True):
+        with pytest.warns(ToolDataWarning, match="sphere: .*one segment"):
+            labels = segment(sphere, auto=auto)
+        assert not labels.any()
+
+
+def test_coincident_points_do_not_crash():
+    with pytest.warns(ToolDataWarning, match="one segment"):
+        labels = segment(ToolCloud(points=np.ones((200, 3))))
+    assert not labels.any()
+
+
+def test_params_are_validated(builtin_clouds):
+    cloud = builtin_clouds["hammer"].replace(labels=None)
+    with pytest.raises(ToolInputError, match="voxel_m must be positive"):
+        segment(cloud, voxel_m=-0.001)
+    with pytest.raises(ToolInputError, match="seed_m"):
+        segment(cloud, voxel_m=0.004, seed_m=0.002)
+    with pytest.raises(TypeError):
+        segment(cloud, voxel=0.003)  # not a parameter: names carry units
+    assert isinstance(DEFAULT_PARAMS, SegmentationParams)
+    with pytest.raises(AttributeError):
+        DEFAULT_PARAMS.voxel_m = 0.01  # frozen
+
+
+# (grasp, action) = (handle grip, head) labels, as in test_model_fit.py.
+TOOLWEB_HEAD_HANDLE = {"hammer_8": (1, 2), "mallet_1": (1, 2), "hammer_2": (4, 1)}
+
+
+@pytest.mark.parametrize("name", list(TOOLWEB_HEAD_HANDLE))
+def test_toolweb_hammer_head_and_handle_come_apart(toolweb, name):
+    cloud = load_tool(toolweb / f"{name}_3dwh.ply")
+    labels = quietly(cloud.replace(labels=None), auto=True)
+    grip, head = TOOLWEB_HEAD_HANDLE[name]
+    counts = np.bincount(labels[cloud.labels == grip])
+    assert counts.max() >= 0.6 * counts.sum(), counts  # the grip lies in one segment...
+    assert np.mean(labels[cloud.labels == head] != counts.argmax()) >= 0.6  # ...and the head outside it
+    assert 2 <= labels.max() + 1 <= 4
