@@ -4,7 +4,7 @@
 #   prefect deploy --all                 # from the repository root, with the .venv active
 #   prefect worker start --pool affordance-process
 #
-# The train/evaluate pipeline is added here with its flows (a later issue).
+# Deployments: nightly dataset regeneration, the nightly train/evaluate pipeline, and ad hoc runs of each flow.
 name: affordance-factory
 prefect-version: 3.9.4
 
@@ -45,4 +45,43 @@ deployments:
       base_tools: [hammer, pencil]
       method: sweep
       dataset: default
+    work_pool: *process_pool
+
+  - name: nightly-train-evaluate
+    description: >-
+      The train/evaluate pipeline at 03:00, after the night's dataset: regenerate the default
+      dataset (stored variants are skipped), retrain the thesis' HO, HP+I and HP-I into the model
+      registry. Add -p tools_dir=... -p labels_csv=... -p out_dir=... to also write an evaluation report.
+    entrypoint: flows/pipeline.py:regenerate_train_evaluate
+    tags: [dataset, train, evaluate]
+    parameters:
+      base_tools: [hammer, pencil]
+      method: sweep
+      dataset: default
+    schedules:
+      - cron: "0 3 * * *"
+        timezone: UTC
+    work_pool: *process_pool
+
+  - name: train-adhoc
+    description: >-
+      train_predictors on demand, e.g. ours with class folds on the broad dataset:
+      prefect deployment run train-predictors/train-adhoc -p dataset=broad -p predictors='["MB+IM"]' -p folds=5
+    entrypoint: flows/train.py:train_predictors
+    tags: [train]
+    parameters:
+      dataset: default
+    work_pool: *process_pool
+
+  - name: evaluate-adhoc
+    description: >-
+      evaluate_predictors on demand, e.g. on ToolWeb:
+      prefect deployment run evaluate-predictors/evaluate-adhoc -p tools_dir=../shared/data/toolweb
+      -p labels_csv=../shared/data/toolweb/groundtruth_hammering_nail.csv -p out_dir=reports/toolweb
+    entrypoint: flows/evaluate.py:evaluate_predictors
+    tags: [evaluate]
+    parameters:
+      tools_dir: ../shared/data/toolweb
+      labels_csv: ../shared/data/toolweb/groundtruth_hammering_nail.csv
+      out_dir: reports/toolweb
     work_pool: *process_pool

@@ -67,6 +67,36 @@ def _load(tool: str, points: int, seed: int = 0):
     return resolve_tool(tool, n_points=points, seed=seed)
 
 
+def _quiet_prefect() -> None:
+    """No telemetry from an offline machine; an ephemeral server's shutdown noise is not the user's concern."""
+    import logging
+
+    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    if not os.environ.get("PREFECT_API_URL"):
+        os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
+    import prefect  # noqa: F401  (configures Prefect's loggers, so the level below sticks)
+
+    logging.getLogger("prefect.task_runs").setLevel(logging.WARNING)  # a flow's progress lines stay
+
+
+_STORE_OPTION = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
+                             help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
+
+
+def _labelled(cloud, resegment: bool):
+    """The cloud with part labels: its own, or from automatic segmentation (unlabelled, or --resegment)."""
+    if cloud.labels is not None and not resegment:
+        return cloud
+    from affordance_core.segmentation import segment
+
+    return cloud.replace(labels=segment(cloud, auto=True))
+
+
+def _builtin_parts(builtin, resegment: bool) -> dict | None:
+    """A built-in's own superquadrics by label (exact, so not fitted), unless it is to be re-segmented."""
+    return None if builtin is None or resegment else {p.label: p.superquadric for p in builtin.parts}
+
+
 def _builtin_or_none(tool: str):
     from affordance_core.tools import BUILTIN_TOOLS
 
@@ -150,13 +180,17 @@ def info(tool: str, points: int, as_json: bool) -> None:
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
 @click.option("--elev", default=None, type=float, help="view elevation, degrees (default: along the thinnest axis)")
 @click.option("--azim", default=None, type=float, help="view azimuth, degrees")
-def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, azim: float | None) -> None:
+@click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
+def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, azim: float | None,
+         resegment: bool) -> None:
     from affordance_core import render
 
     if out.suffix.lower() != ".png":
         raise ToolInputError(out, "the picture must be a .png file")
     cloud = _load(tool, points)
-    builtin = _builtin_or_none(tool)
+    builtin = None if resegment else _builtin_or_none(tool)
+    if draw_fit or resegment:
+        cloud = _labelled(cloud, resegment)
     superquadrics, title = (), None
     if draw_fit:
         from affordance_core.model import fit_parts
@@ -212,17 +246,20 @@ def _point(value: str | None, option: str) -> tuple[float, float, float] | None:
 @click.option("--action-point", help="x,y,z (m): the action part is the part nearest to it")
 @click.option("--mass", "mass_kg", type=float, help="measured mass, kg (sets the density)")
 @click.option("--material", help="material for the density (default: the built-in's own mass, else stainless_steel)")
+@click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_point: str | None,
-        action_point: str | None, mass_kg: float | None, material: str | None, points: int, as_json: bool) -> None:
+        action_point: str | None, mass_kg: float | None, material: str | None, resegment: bool, points: int,
+        as_json: bool) -> None:
     from affordance_core.model import VECTOR_NAMES, fit_tool_model, x_offset_m
 
     if grasp_label is not None and grasp_point is not None or action_label is not None and action_point is not None:
         raise click.UsageError("choose each part by label or by point, not both")
     cloud = _load(tool, points)
     builtin = _builtin_or_none(tool)
-    if builtin is not None:
+    cloud = _labelled(cloud, resegment)
+    if builtin is not None and not resegment:
         grasp_label = builtin.grasp_label if grasp_label is None and grasp_point is None else grasp_label
         action_label = builtin.action_label if action_label is None and action_point is None else action_label
     mass = _mass(cloud, builtin, mass_kg, material)
@@ -301,17 +338,61 @@ def export(tool: str, out: Path, points: int, seed: int) -> None:
     click.echo(f"wrote {out} ({len(cloud)} points, {len(cloud.part_labels)} parts)")
 
 
+@cli.command(help=f"Segment TOOL into parts from its geometry (CPC-style: supervoxels, concave boundaries, "
+                  f"planar cuts) and write a PLY with a segm label per point. TOOL is {TOOL_HELP}; its own "
+                  f"labels are ignored.")
+@click.argument("tool")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="PLY to write")
+@click.option("--png", "png", type=click.Path(dir_okay=False, path_type=Path), help="also draw the parts here")
+@click.option("--auto", "auto", is_flag=True, help="search the parameters for 2-4 meaningful parts")
+@click.option("--voxel", "voxel_m", type=float, help="voxel resolution, m (default: from the tool's size)")
+@click.option("--seed", "seed_m", type=float, help="supervoxel seed resolution, m (default: from the voxel)")
+@click.option("--concavity-tolerance", "concavity_tolerance_deg", type=float, help="degrees")
+@click.option("--min-cut-score", type=float, help="least share of concave edges along a cut")
+@click.option("--max-cuts", type=click.IntRange(0, 100), help="most planar cuts")
+@click.option("--min-segment-points", type=click.IntRange(0, 10_000_000), help="smaller segments merge (0: 2%%)")
+@click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
+def segment(tool: str, out: Path, png: Path | None, auto: bool, points: int, **params) -> None:
+    from affordance_core.io import save_ply
+    from affordance_core.segmentation import segment as segment_labels
+
+    if out.suffix.lower() != ".ply":
+        raise ToolInputError(out, "the labelled cloud must be a .ply file")
+    if png is not None and png.suffix.lower() != ".png":
+        raise ToolInputError(png, "the picture must be a .png file")
+    overrides = {k: v for k, v in params.items() if v is not None}
+    if auto and overrides:
+        raise click.UsageError("--auto searches the parameters itself; give it no parameter options")
+    cloud = _load(tool, points)
+    try:
+        labels = segment_labels(cloud, auto=auto, **overrides)
+    except ValueError as err:
+        raise click.UsageError(str(err)) from None
+    labelled = cloud.replace(labels=labels)
+    save_ply(labelled, out)
+    sizes = ", ".join(f"{int(label)}: {int((labels == label).sum())}" for label in labelled.part_labels)
+    click.echo(f"wrote {out}: {len(labelled.part_labels)} parts (points per part {sizes})")
+    if png is not None:
+        from affordance_core import render
+
+        render.render_tool_png(labelled, png, title=f"{cloud.name}: {len(labelled.part_labels)} segments")
+        click.echo(f"wrote {png}")
+
+
 @cli.command(help=f"Simulate TOOL hammering a nail in MuJoCo: ten randomised trials and their mode. "
-                  f"Without part labels every ordered (grasp, action) pair of the largest parts is tried and the "
-                  f"best reported. TOOL is {TOOL_HELP}; a file must carry part labels.")
+                  f"Without --grasp-label and --action-label the most plausible (grasp, action) pairs of the "
+                  f"largest parts are tried and the deepest reported; an unlabelled file is segmented first. "
+                  f"TOOL is {TOOL_HELP}.")
 @click.argument("tool")
 @click.option("--grasp-label", type=int, help="label of the part held")
 @click.option("--action-label", type=int, help="label of the part that strikes")
 @click.option("--mass", "mass_kg", type=float, help="measured mass, kg (sets the density)")
 @click.option("--material", help="material for the density (default: the built-in's own mass, else stainless_steel)")
 @click.option("--trials", "n_trials", default=10, show_default=True, type=click.IntRange(1, 1000))
-@click.option("--max-parts", default=4, show_default=True, type=click.IntRange(2, 12),
-              help="largest parts paired when no labels are given (a one-part tool is cut in two halves)")
+@click.option("--pairs", "n_pairs", default=4, show_default=True, type=click.IntRange(0, 132),
+              help="most plausible pairs tried when no labels are given (0: every ordered pair of the 4 largest "
+                   "parts; a one-part tool is cut in two halves)")
+@click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
 @click.option("--frames", "frames_dir", type=click.Path(file_okay=False, path_type=Path),
               help="write PNG frames of the best pair's first trial here")
@@ -319,13 +400,12 @@ def export(tool: str, out: Path, points: int, seed: int) -> None:
               help="write the best pair's MuJoCo world (MJCF) here")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_kg: float | None,
-             material: str | None, n_trials: int, max_parts: int, points: int, frames_dir: Path | None,
-             mjcf_path: Path | None, as_json: bool) -> None:
+             material: str | None, n_trials: int, n_pairs: int, resegment: bool, points: int,
+             frames_dir: Path | None, mjcf_path: Path | None, as_json: bool) -> None:
     import time
 
     from affordance_core import sim
-    from affordance_core.model import build_tool_model, fit_parts
-    from affordance_core.parts import candidate_pairs, pairable
+    from affordance_core.scoring import deepest, pair_models, simulate_pairs
 
     started = time.perf_counter()
     if (grasp_label is None) != (action_label is None):
@@ -334,21 +414,13 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
     builtin = _builtin_or_none(tool)
     mass = _mass(cloud, builtin, mass_kg, material)
     mass_source = mass.pop("source")
-    if grasp_label is None:
-        cloud = pairable(cloud)
-    parts, fits = fit_parts(cloud)
-    if grasp_label is not None:
-        require_parts(cloud.source or cloud.name, parts, grasp_label, action_label)
-        pairs = [(grasp_label, action_label)]
-    else:
-        pairs = candidate_pairs({label: fit.n_points for label, fit in fits.items()}, max_parts)
-    results = {}
-    for grasp, action in pairs:
-        model = build_tool_model(cloud, parts, grasp, action, **mass)
-        seed = f"{cloud.name}:{grasp}:{action}:{sim.SIM_VERSION}"
-        results[(grasp, action)] = (model, seed, sim.simulate_trials(model, n_trials=n_trials, seed=seed))
-    # Best: deepest mode; ties go to the deeper mean, then the first pair.
-    best = max(results, key=lambda k: (results[k][2].mode_m, float(np.mean(results[k][2].depths_m))))
+    pairs = pair_models(cloud, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
+                        max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), **mass)
+    cloud = pairs.cloud
+    simulated = simulate_pairs(pairs, n_trials)
+    results = {key: (pairs.models[key], f"{cloud.name}:{key[0]}:{key[1]}:{sim.SIM_VERSION}", result)
+               for key, result in simulated.items()}
+    best = deepest(simulated)
     model, seed, result = results[best]
     if mjcf_path is not None:
         sim.save_mjcf(model, mjcf_path)
@@ -393,12 +465,14 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
 
 
 def _check_base(base: str, grasp_label: int | None, action_label: int | None, points: int) -> None:
-    """A built-in (whose parts hold any labels given), or a readable tool file given with both part labels."""
+    """A built-in (whose parts hold any labels given), or a readable tool file (with both labels, or neither)."""
     builtin = _builtin_or_none(base)
     if builtin is None:
         cloud = _load(base, points)  # a missing or unreadable file says so first
-        if grasp_label is None or action_label is None:
-            raise click.UsageError("a tool file needs --grasp-label and --action-label")
+        if (grasp_label is None) != (action_label is None):
+            raise click.UsageError("a tool file needs both --grasp-label and --action-label, or neither")
+        if grasp_label is None:
+            return  # segmented if unlabelled, and held by its most plausible pair
         labels = set() if cloud.labels is None else {int(label) for label in cloud.part_labels}
     else:
         labels = {p.label for p in builtin.parts}
@@ -459,7 +533,8 @@ def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label:
 @cli.command(help="Simulate every variant of each --base tool (a sweep or a Sobol design, ten trials each) "
                   "through the Prefect flow generate_dataset and store the results in a Parquet dataset. "
                   "With no Prefect server configured it runs in Prefect's ephemeral mode. "
-                  f"A base is {TOOL_HELP}; files need --grasp-label and --action-label.")
+                  f"A base is {TOOL_HELP}; a file without --grasp-label and --action-label is segmented if "
+                  "unlabelled and held by its most plausible part pair.")
 @click.option("--base", "bases", multiple=True, required=True, help="a base tool (repeatable)")
 @_design_options
 @click.option("--dataset", default="default", show_default=True, help="dataset name")
@@ -472,6 +547,8 @@ def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label:
 @click.option("--grasp-label", type=int, help="label of the part held (files)")
 @click.option("--action-label", type=int, help="label of the part that strikes (files)")
 @click.option("--material", help="density of file bases (default: stainless_steel)")
+@click.option("--masses", "masses_csv", type=click.Path(dir_okay=False, path_type=Path),
+              help="CSV of file,mass_kg[,...] (ToolWeb's ground-truth CSVs as they are): measured masses of file bases")
 @click.option("--points", default=8000, show_default=True, type=click.IntRange(500, 1_000_000),
               help="cloud samples of each base tool")
 @click.option("--batch-rows", default=32, show_default=True, type=click.IntRange(1, 100_000),
@@ -479,28 +556,24 @@ def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label:
 @click.option("--json", "as_json", is_flag=True, help="print the summary as one JSON object")
 def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int, dataset: str, store: Path | None,
              runner: str, dask_address: str | None, workers: int | None, grasp_label: int | None,
-             action_label: int | None, material: str | None, points: int, batch_rows: int, as_json: bool) -> None:
-    import logging
-
+             action_label: int | None, material: str | None, masses_csv: Path | None, points: int, batch_rows: int,
+             as_json: bool) -> None:
+    from affordance_core.evaluation import read_masses
     from storage.dataset import dataset_path
 
     if dask_address and runner != "dask":
         raise click.UsageError("--dask-address needs --runner dask")
     dataset_path(dataset, store)
+    masses = read_masses(masses_csv) if masses_csv is not None else None
     for base in bases:  # a bad base fails before Prefect starts
         _check_base(base, grasp_label, action_label, points)
-    # No telemetry from an offline machine; an ephemeral server's shutdown noise is not the user's concern.
-    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
-    if not os.environ.get("PREFECT_API_URL"):
-        os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
+    _quiet_prefect()
     from flows.generate import generate_dataset
-
-    logging.getLogger("prefect.task_runs").setLevel(logging.WARNING)  # the flow's progress lines stay
     summary = generate_dataset(list(bases), method=method, n=n, steps=steps, seed=seed, dataset=dataset,
                                store=None if store is None else str(store), runner=runner,
                                dask_address=dask_address, workers=workers, grasp_label=grasp_label,
                                action_label=action_label, material=material, n_points=points,
-                               batch_rows=batch_rows)
+                               batch_rows=batch_rows, masses=masses)
     if as_json:
         click.echo(json.dumps(summary.as_dict()))
         return
@@ -552,6 +625,152 @@ def list_tools() -> None:
     for name, tool in BUILTIN_TOOLS.items():
         parts = ", ".join(f"{p.label} {p.name}" for p in tool.parts)
         click.echo(f"{name:<10} {tool.mass_kg:6.3f} kg  parts: {parts}  - {tool.description}")
+
+
+
+@cli.command(help="Train predictors on a stored dataset (Prefect flow train_predictors) into the model registry. "
+                  "Default: the thesis' HO, HP+I and HP-I on the default dataset. MB+IM, ours, learns from every "
+                  "base tool of its dataset; --folds K also trains K ensembles that each leave a K-th of the tool "
+                  "classes out, which `evaluate` uses to judge each tool by nets that never saw its class.")
+@click.option("--dataset", default="default", show_default=True, help="dataset to learn from")
+@click.option("--predictor", "predictors", multiple=True,
+              help="HO, HP+I, HP-I or MB+IM (repeatable; default: HO, HP+I, HP-I)")
+@click.option("--members", default=10, show_default=True, type=click.IntRange(1, 100), help="nets per ensemble")
+@click.option("--folds", default=0, show_default=True, type=click.IntRange(0, 50),
+              help="class folds for MB+IM's honest evaluation (0: none)")
+@_STORE_OPTION
+@click.option("--json", "as_json", is_flag=True, help="print the summaries as one JSON object")
+def train(dataset: str, predictors: tuple[str, ...], members: int, folds: int, store: Path | None,
+          as_json: bool) -> None:
+    from affordance_core.learning import PREDICTOR_SPECS
+    from storage.dataset import dataset_path
+
+    unknown = [p for p in predictors if p not in PREDICTOR_SPECS]
+    if unknown:
+        raise click.UsageError(f"unknown predictor {unknown[0]!r} (known: {', '.join(PREDICTOR_SPECS)})")
+    if not dataset_path(dataset, store).is_dir():
+        raise ToolInputError(dataset_path(dataset, store), "no such dataset; build it with 'affordance generate'")
+    _quiet_prefect()
+    from flows.train import train_predictors
+
+    try:
+        summaries = train_predictors(dataset, list(predictors) or None, None if store is None else str(store),
+                                     members, folds)
+    except ValueError as err:
+        raise ToolInputError(dataset_path(dataset, store), str(err)) from None
+    if as_json:
+        click.echo(json.dumps({"dataset": dataset, "predictors": summaries}))
+        return
+    for s in summaries:
+        click.echo(f"{s['predictor']}: {s['members']} nets on {s['rows']} rows; test RMSE {1e3 * s['rmse_m']:.2f} mm, "
+                   f"R^2 {s['r2']:.3f}, category exact {100 * s['category_exact']:.0f}% -> {s['path']}")
+
+
+@cli.command(help="List the predictors in the registry (stored, newest first) and those shipped in the package.")
+@_STORE_OPTION
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+def predictors(store: Path | None, as_json: bool) -> None:
+    from storage.registry import list_predictors
+
+    entries = list_predictors(store)
+    if as_json:
+        click.echo(json.dumps({"predictors": [
+            {"name": e.name, "model_id": e.model_id, "path": str(e.path), "created_at": e.created_at,
+             "shipped": e.shipped, "dataset": e.dataset, "test": e.test_metrics} for e in entries]}))
+        return
+    for e in entries:
+        rmse = e.test_metrics.get("rmse_m")
+        click.echo(f"{e.name:<14} {'shipped' if e.shipped else 'stored':<7} {e.model_id} {e.created_at:<25} "
+                   f"dataset {e.dataset}, test RMSE {'-' if rmse is None else f'{1e3 * rmse:.2f} mm'}")
+
+
+@cli.command(help=f"Predict how well TOOL hammers a nail: segment it if unlabelled, try its plausible "
+                  f"(grasp, action) part pairs, and keep each predictor's best. TOOL is {TOOL_HELP}.")
+@click.argument("tool")
+@click.option("--mass", "mass_kg", type=float, help="measured mass, kg (sets the density)")
+@click.option("--material", help="material for the density (default: the built-in's own mass, else stainless_steel)")
+@click.option("--predictor", "names", multiple=True, help="predictor name (repeatable; default: every shipped one)")
+@click.option("--grasp-label", type=int, help="label of the part held (with --action-label: only that pair)")
+@click.option("--action-label", type=int, help="label of the part that strikes")
+@click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
+@click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
+@_STORE_OPTION
+@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[str, ...], grasp_label: int | None,
+          action_label: int | None, resegment: bool, points: int, store: Path | None, as_json: bool) -> None:
+    import time
+
+    from affordance_core.scoring import best_pair, pair_models, predict_pairs
+    from storage.registry import load_predictor, shipped_names
+
+    started = time.perf_counter()
+    if (grasp_label is None) != (action_label is None):
+        raise click.UsageError("give both --grasp-label and --action-label, or neither")
+    cloud = _load(tool, points)
+    mass = _mass(cloud, _builtin_or_none(tool), mass_kg, material)
+    mass_source = mass.pop("source")
+    loaded = [load_predictor(n, store) for n in (names or shipped_names())]
+    builtin = _builtin_or_none(tool)
+    pairs = pair_models(cloud, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
+                        parts=_builtin_parts(builtin, resegment), **mass)
+    predictions = predict_pairs(pairs, loaded)
+    primary = loaded[-1].name if "MB+IM" not in [p.name for p in loaded] else "MB+IM"
+    chosen = best_pair(predictions, primary)
+    result = {"tool": cloud.name, "grasp_part": chosen[0], "action_part": chosen[1],
+              "mass_kg": pairs.models[chosen].mass_kg, "mass_source": mass_source, "segmented": pairs.segmented,
+              "pairs_tried": len(pairs.models), "predictions": {}}
+    for p in loaded:
+        pair = best_pair(predictions, p.name)
+        result["predictions"][p.name] = {**predictions[pair][p.name].as_dict(), "grasp_part": pair[0],
+                                         "action_part": pair[1]}
+    result["seconds"] = time.perf_counter() - started
+    if as_json:
+        click.echo(json.dumps(result))
+        return
+    from affordance_core.evaluation import CATEGORY_NAMES
+
+    click.echo(f"{cloud.name}: grasp part {chosen[0]}, action part {chosen[1]} (best for {primary} of "
+               f"{len(pairs.models)} pairs; mass {result['mass_kg']:.3f} kg, {mass_source}"
+               f"{'; segmented automatically' if pairs.segmented else ''})")
+    for name, p in result["predictions"].items():
+        click.echo(f"  {name:<6} {1e3 * p['depth_m']:6.1f} mm +- {1e3 * p['std_m']:.1f}  category {p['category']} "
+                   f"({CATEGORY_NAMES[p['category']]}), pair {p['grasp_part']}->{p['action_part']}")
+    click.echo(f"  {result['seconds']:.2f} s")
+
+
+@cli.command(help="Judge every tool of a labels CSV (file,mass_kg,rating; ToolWeb's CSVs as they are) with each "
+                  "predictor, the simulator and two baselines; write report.json, report.md and PNG charts "
+                  "(Prefect flow evaluate_predictors).")
+@click.option("--tools", "tools_dir", required=True, type=click.Path(path_type=Path), help="folder of tool files")
+@click.option("--labels", "labels_csv", required=True, type=click.Path(path_type=Path), help="file,mass_kg,rating CSV")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="folder for the report")
+@click.option("--predictor", "names", multiple=True, help="predictor name (repeatable; default: every shipped one)")
+@click.option("--trials", "n_trials", default=10, show_default=True, type=click.IntRange(1, 1000))
+@click.option("--limit", type=click.IntRange(1, 100_000), help="only the first N tools (a quick look)")
+@_STORE_OPTION
+def evaluate(tools_dir: Path, labels_csv: Path, out_dir: Path, names: tuple[str, ...], n_trials: int,
+             limit: int | None, store: Path | None) -> None:
+    from affordance_core.evaluation import read_labels
+    from storage.registry import load_predictor
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the flow warns about left-out rows itself
+        read_labels(labels_csv, tools_dir)  # bad labels fail before Prefect starts
+    for name in names:
+        load_predictor(name, store)
+    _quiet_prefect()
+    from flows.evaluate import evaluate_predictors
+
+    report = evaluate_predictors(str(tools_dir), str(labels_csv), str(out_dir), list(names) or None,
+                                 None if store is None else str(store), n_trials, limit)
+    click.echo(f"{len(report['tools'])} tools judged ({len(report['errors'])} could not be) -> {out_dir}/report.md")
+    click.echo(f"{'judge':<10} {'mean|diff|':>10} {'exact':>6} {'within1':>8} {'spearman':>9} {'vs sim':>7}")
+    for name in report["judges"]:
+        s = report["summary"][name]
+        vs = s.get("vs_simulator", {}).get("mean_abs_category_diff", float("nan"))
+        click.echo(f"{name:<10} {s['mean_abs_category_diff']:>10.2f} {100 * s['exact']:>5.0f}% "
+                   f"{100 * s['within_one']:>7.0f}% {s['spearman_depth_rating']:>9.2f} {vs:>7.2f}")
 
 
 def main() -> None:

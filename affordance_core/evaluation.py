@@ -23,6 +23,7 @@ import numpy as np
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import atomic_path
 
+BASELINES = ("majority", "mass-only")
 CATEGORY_NAMES = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
 _CLASS_SPELLING = {"fyingpan": "fryingpan"}  # ToolWeb's own spelling of one file
 
@@ -240,6 +241,15 @@ def report_markdown(report: Mapping) -> str:
         vs = s.get("vs_simulator", {}).get("mean_abs_category_diff", float("nan"))
         lines.append(f"| {name} | {s['mean_abs_category_diff']:.2f} | {100 * s['exact']:.0f}% | "
                      f"{100 * s['within_one']:.0f}% | {_fmt(s['spearman_depth_rating'])} | {_fmt(vs)} |")
+    thesis = [j for j in ("HO", "HP+I", "HP-I") if j in report["summary"]]
+    if len(thesis) == 3:
+        ranked = sorted(thesis, key=lambda j: report["summary"][j]["mean_abs_category_diff"])
+        mae = {j: report["summary"][j]["mean_abs_category_diff"] for j in thesis}
+        holds = mae["HO"] > max(mae["HP+I"], mae["HP-I"])
+        lines += ["", "The thesis' three, best first by mean abs category difference: "
+                  + " < ".join(f"{j} ({mae[j]:.2f})" for j in ranked)
+                  + f". The thesis found HO behind both HP predictors on other tools: "
+                  f"{'so here too' if holds else 'not so here'}."]
     lines += ["", "## Per class (mean abs category difference from the rating)", "",
               "| class | tools | " + " | ".join(judges) + " |", "| --- | --- | " + " | ".join("---" for _ in judges) + " |"]
     for c, row in report["per_class"].items():
@@ -259,27 +269,35 @@ def report_markdown(report: Mapping) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
-    """Grouped bars per tool: |category - rating| for each judge (thesis figures 7.5 and 7.11)."""
+def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str], tools_per_row: int = 27) -> Path:
+    """Grouped bars per tool: |category - rating| for each judge (thesis figures 7.5 and 7.11), in rows of
+    ``tools_per_row`` tools."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     tools = report["tools"]
+    rows = max(1, -(-len(tools) // tools_per_row))
     width = 0.8 / len(judges)
-    fig, ax = plt.subplots(figsize=(max(8.0, 0.28 * len(tools) * len(judges) ** 0.5), 4.2), dpi=110)
-    x = np.arange(len(tools))
-    for k, name in enumerate(judges):
-        diff = [abs(t["judges"][name]["category"] - t["rating"]) for t in tools]
-        mae = report["summary"][name]["mean_abs_category_diff"]
-        ax.bar(x + (k - (len(judges) - 1) / 2) * width, diff, width, label=f"{name} (mean {mae:.2f})")
-    ax.set_xticks(x, [t["tool"].removesuffix("_3dwh") for t in tools], rotation=90, fontsize=6)
-    ax.set_ylabel("|category - human rating|")
-    ax.set_yticks([0, 1, 2, 3])
-    ax.set_xlim(-0.6, len(tools) - 0.4)
-    ax.set_title("Per-tool category difference from the human rating (lower is better)")
-    ax.legend(fontsize=7, ncol=min(4, len(judges)), loc="upper right")
+    fig, axes = plt.subplots(rows, 1, figsize=(16, 2.4 * rows + 1.0), dpi=100, squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for row, ax in enumerate(axes[:, 0]):
+        chunk = tools[row * tools_per_row:(row + 1) * tools_per_row]
+        x = np.arange(len(chunk))
+        for k, name in enumerate(judges):
+            diff = [abs(t["judges"][name]["category"] - t["rating"]) for t in chunk]
+            mae = report["summary"][name]["mean_abs_category_diff"]
+            ax.bar(x + (k - (len(judges) - 1) / 2) * width, diff, width, color=colours[k % len(colours)],
+                   label=f"{name} (mean {mae:.2f})")
+        ax.set_xticks(x, [t["tool"].removesuffix("_3dwh") for t in chunk], rotation=60, ha="right", fontsize=7)
+        ax.set_yticks([0, 1, 2, 3])
+        ax.set_ylim(0, 3.2)
+        ax.set_xlim(-0.6, tools_per_row - 0.4)
+        ax.set_ylabel("|cat - rating|", fontsize=8)
+    axes[0, 0].legend(fontsize=7, ncol=len(judges), loc="upper left", bbox_to_anchor=(0, 1.35))
+    fig.suptitle(f"Per-tool category difference from the human rating, {len(tools)} tools (lower is better)",
+                 fontsize=10, y=0.995)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
@@ -298,7 +316,7 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
     names = list(judges)
     mae = [report["summary"][n]["mean_abs_category_diff"] for n in names]
     exact = [100 * report["summary"][n]["exact"] for n in names]
-    colours = ["#4c72b0" if n not in ("simulator", "majority", "mass-only") else "#999999" for n in names]
+    colours = ["#4c72b0" if n not in ("simulator",) + BASELINES else "#999999" for n in names]
     left.bar(names, mae, color=colours)
     left.set_ylabel("mean |category - rating|")
     left.set_title("Category difference (lower is better)")
@@ -327,6 +345,7 @@ def write_report(report: Mapping, out_dir: str | Path) -> dict[str, Path]:
         Path(tmp).write_text(json.dumps(report, indent=1, default=float) + "\n")
     with atomic_path(paths["md"]) as tmp:
         Path(tmp).write_text(report_markdown(report))
-    paths["per_tool_png"] = plot_per_tool(report, out_dir / "per_tool.png", report["judges"])
+    predictors_and_simulator = [j for j in report["judges"] if j not in BASELINES]
+    paths["per_tool_png"] = plot_per_tool(report, out_dir / "per_tool.png", predictors_and_simulator)
     paths["summary_png"] = plot_summary(report, out_dir / "summary.png", report["judges"])
     return paths

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from affordance_core.model import INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
 from affordance_core.sim import depth_category
 
 HIDDEN = 10
@@ -35,6 +35,9 @@ SPLIT = (0.70, 0.15, 0.15)
 VECTOR_INPUTS = tuple(VECTOR_NAMES)
 INERTIA_INPUTS = VECTOR_INPUTS + INERTIA_NAMES
 MASS_INPUTS = INERTIA_INPUTS + ("mass_kg",)
+SWING_INPUTS = MASS_INPUTS + COM_NAMES + ("x_offset_m",)
+"""Ours also reads where the mass sits and where the tool pivots: with the moments about the centre of mass
+they fix the moment about the pivot, which sets how fast the constant torque swings the tool."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,9 @@ class PredictorSpec:
     bases: tuple[str, ...] | None  # None: every base in the dataset
     members: int = 10
     description: str = ""
+    log_inputs: tuple[str, ...] = ()  # taken as log before standardising: sizes, moments, mass span decades
+    hidden: int = HIDDEN
+    log_depth: bool = False  # learn log(1 + depth in mm): the category edges 1, 5, 10 mm are near log-spaced
 
 
 OURS = "MB+IM"
@@ -56,16 +62,17 @@ PREDICTOR_SPECS: dict[str, PredictorSpec] = {
                           description="thesis: hammer and pencil variants, 10-vector + 3 principal inertia moments"),
     "HP-I": PredictorSpec("HP-I", VECTOR_INPUTS, ("hammer", "pencil"),
                           description="thesis: hammer and pencil variants, the 10-vector"),
-    OURS: PredictorSpec(OURS, MASS_INPUTS, None,
-                        description="ours: every base tool (built-ins and ToolWeb), Sobol variants, "
-                                    "10-vector + inertia + mass"),
+    OURS: PredictorSpec(OURS, SWING_INPUTS, None,
+                        description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
+                                    "inertia, mass, centre of mass and pivot X-offset; sizes and masses as logs",
+                        log_inputs=("a1", "a2", "a3", "dist_centers") + INERTIA_NAMES + ("mass_kg",), log_depth=True),
 }
-"""The thesis' three predictors and ours (multi-base, inertia and mass)."""
+"""The thesis' three predictors and ours (multi-base, inertia and mass: MB+IM)."""
 
 
 @dataclass(frozen=True)
 class Net:
-    """One trained MLP: ``w1`` (HIDDEN, n_in), ``b1`` (HIDDEN,), ``w2`` (HIDDEN,), ``b2`` (scalar)."""
+    """One trained MLP: ``w1`` (hidden, n_in), ``b1`` (hidden,), ``w2`` (hidden,), ``b2`` (scalar)."""
 
     w1: np.ndarray
     b1: np.ndarray
@@ -95,6 +102,8 @@ class Predictor:
     nets: tuple[Net, ...]
     metrics: Mapping[str, object] = field(default_factory=dict)
     meta: Mapping[str, object] = field(default_factory=dict)
+    log_inputs: tuple[str, ...] = ()
+    log_depth: bool = False
 
     def predict_members(self, x: np.ndarray) -> np.ndarray:
         """Depth (m) per member and row: (members, n)."""
@@ -102,8 +111,9 @@ class Predictor:
         if x.shape[1] != len(self.inputs):
             raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
                              f"got {x.shape[1]}")
-        z = (x - self.x_mean) / self.x_scale
-        return np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
+        z = (_logged(x, self.inputs, self.log_inputs) - self.x_mean) / self.x_scale
+        out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
+        return _depth_from_target(out) if self.log_depth else out
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean depth (m) and the ensemble's standard deviation (m) per row."""
@@ -115,7 +125,8 @@ class Predictor:
         return self.predict(np.array([[float(row[name]) for name in self.inputs] for row in rows]))
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "inputs": list(self.inputs),
+        return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
+                "log_depth": self.log_depth,
                 "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
                            "y_mean": self.y_mean, "y_scale": self.y_scale},
                 "nets": [{"w1": n.w1.tolist(), "b1": n.b1.tolist(), "w2": n.w2.tolist(), "b2": n.b2}
@@ -127,20 +138,48 @@ class Predictor:
         """The inverse of ``to_dict``; a malformed mapping raises ``KeyError``/``ValueError``."""
         scaler = data["scaler"]
         inputs = tuple(data["inputs"])
-        nets = tuple(Net(np.array(n["w1"], dtype=float).reshape(HIDDEN, len(inputs)),
-                         np.array(n["b1"], dtype=float).reshape(HIDDEN),
-                         np.array(n["w2"], dtype=float).reshape(HIDDEN), float(n["b2"])) for n in data["nets"])
+        nets = tuple(Net(np.array(n["w1"], dtype=float).reshape(-1, len(inputs)),
+                         np.array(n["b1"], dtype=float).reshape(-1),
+                         np.array(n["w2"], dtype=float).reshape(-1), float(n["b2"])) for n in data["nets"])
+        if any(not (len(n.b1) == len(n.w2) == len(n.w1)) for n in nets):
+            raise ValueError("hidden layer sizes disagree")
+        log_inputs = tuple(data.get("log_inputs", ()))
+        if set(log_inputs) - set(inputs):
+            raise ValueError("log_inputs must be inputs")
         if not nets:
             raise ValueError("a predictor needs at least one net")
         return cls(name=str(data["name"]), inputs=inputs,
                    x_mean=np.array(scaler["x_mean"], dtype=float).reshape(len(inputs)),
                    x_scale=np.array(scaler["x_scale"], dtype=float).reshape(len(inputs)),
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
-                   metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})))
+                   metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
+                   log_depth=bool(data.get("log_depth", False)))
 
 
 def _sigmoid(a):
     return 1.0 / (1.0 + np.exp(-a))
+
+
+_LOG_FLOOR = 1e-12
+
+
+def _target_from_depth(depth_m: np.ndarray) -> np.ndarray:
+    """log(1 + depth in mm), with depths below zero taken as zero."""
+    return np.log1p(1e3 * np.maximum(depth_m, 0.0))
+
+
+def _depth_from_target(target: np.ndarray) -> np.ndarray:
+    return np.expm1(target) / 1e3
+
+
+def _logged(x: np.ndarray, inputs: Sequence[str], log_inputs: Sequence[str]) -> np.ndarray:
+    """``x`` with the ``log_inputs`` columns replaced by their natural log (floored at 1e-12)."""
+    if not log_inputs:
+        return x
+    x = np.array(x, dtype=float)
+    cols = [inputs.index(name) for name in log_inputs]
+    x[:, cols] = np.log(np.maximum(x[:, cols], _LOG_FLOOR))
+    return x
 
 
 def split_indices(n: int, seed: int = 0, fractions: tuple[float, float, float] = SPLIT):
@@ -151,19 +190,20 @@ def split_indices(n: int, seed: int = 0, fractions: tuple[float, float, float] =
     return order[:n_train], order[n_train:n_train + n_val], order[n_train + n_val:]
 
 
-def _init(n_in: int, rng: np.random.Generator) -> np.ndarray:
+def _init(n_in: int, hidden: int, rng: np.random.Generator) -> np.ndarray:
     """Nguyen-Widrow-like start: hidden units spread over the standardised input range."""
-    w1 = rng.uniform(-1, 1, (HIDDEN, n_in))
-    w1 *= 0.7 * HIDDEN ** (1.0 / n_in) / np.linalg.norm(w1, axis=1, keepdims=True)
-    b1 = rng.uniform(-1, 1, HIDDEN) * np.linalg.norm(w1, axis=1)
-    w2 = rng.uniform(-0.5, 0.5, HIDDEN)
+    w1 = rng.uniform(-1, 1, (hidden, n_in))
+    w1 *= 0.7 * hidden ** (1.0 / n_in) / np.linalg.norm(w1, axis=1, keepdims=True)
+    b1 = rng.uniform(-1, 1, hidden) * np.linalg.norm(w1, axis=1)
+    w2 = rng.uniform(-0.5, 0.5, hidden)
     return np.concatenate([w1.ravel(), b1, w2, [0.0]])
 
 
 def _unpack(theta: torch.Tensor, n_in: int):
-    k = HIDDEN * n_in
-    return (theta[:k].reshape(HIDDEN, n_in), theta[k:k + HIDDEN], theta[k + HIDDEN:k + 2 * HIDDEN],
-            theta[k + 2 * HIDDEN])
+    hidden = (len(theta) - 1) // (n_in + 2)
+    k = hidden * n_in
+    return (theta[:k].reshape(hidden, n_in), theta[k:k + hidden], theta[k + hidden:k + 2 * hidden],
+            theta[k + 2 * hidden])
 
 
 def _forward(theta: torch.Tensor, z: torch.Tensor, n_in: int) -> torch.Tensor:
@@ -182,12 +222,12 @@ def _jacobian(theta: torch.Tensor, z: torch.Tensor, n_in: int) -> tuple[torch.Te
 
 
 def train_net(z_train: np.ndarray, y_train: np.ndarray, z_val: np.ndarray, y_val: np.ndarray,
-              seed: int) -> tuple[Net, dict]:
+              seed: int, hidden: int = HIDDEN) -> tuple[Net, dict]:
     """One net by Levenberg-Marquardt with early stopping on validation MSE (standardised data)."""
     n_in = z_train.shape[1]
     zt, yt = torch.as_tensor(z_train, dtype=torch.float64), torch.as_tensor(y_train, dtype=torch.float64)
     zv, yv = torch.as_tensor(z_val, dtype=torch.float64), torch.as_tensor(y_val, dtype=torch.float64)
-    theta = torch.as_tensor(_init(n_in, np.random.default_rng(seed)), dtype=torch.float64)
+    theta = torch.as_tensor(_init(n_in, hidden, np.random.default_rng(seed)), dtype=torch.float64)
     eye = torch.eye(len(theta), dtype=torch.float64)
     mu = MU_START
     out, jac = _jacobian(theta, zt, n_in)
@@ -242,11 +282,13 @@ def regression_metrics(depth_true_m: np.ndarray, depth_pred_m: np.ndarray) -> di
 
 
 def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.ndarray, *, members: int = 10,
-                    split_seed: int = 0, meta: Mapping[str, object] | None = None) -> Predictor:
-    """An ensemble of ``members`` nets on one seeded 70/15/15 split of (x, depth in m).
+                    split_seed: int = 0, meta: Mapping[str, object] | None = None,
+                    log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False) -> Predictor:
+    """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, depth in m).
 
-    Inputs are standardised on the training rows (constant columns get scale
-    1). Metrics: the ensemble's and each member's RMSE, R^2 and category
+    Inputs (the ``log_inputs`` as logs) are standardised on the training rows
+    (constant columns get scale 1); so is the target, depth in m or, with
+    ``log_depth``, log(1 + depth in mm). Metrics: the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
     """
     x, y_m = np.asarray(x, dtype=float), np.asarray(y_m, dtype=float)
@@ -256,18 +298,24 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.nda
         raise ValueError(f"{name}: {len(x)} rows are too few to train on (need at least 20)")
     if not (np.isfinite(x).all() and np.isfinite(y_m).all()):
         raise ValueError(f"{name}: the training rows hold NaN or infinite values")
+    inputs, log_inputs = tuple(inputs), tuple(log_inputs)
+    if set(log_inputs) - set(inputs):
+        raise ValueError(f"{name}: log inputs {sorted(set(log_inputs) - set(inputs))} are not inputs")
     train, val, test = split_indices(len(x), split_seed)
-    x_mean, x_scale = x[train].mean(axis=0), x[train].std(axis=0)
+    xl = _logged(x, inputs, log_inputs)
+    x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
-    y_mean, y_scale = float(y_m[train].mean()), float(y_m[train].std()) or 1.0
-    z, t = (x - x_mean) / x_scale, (y_m - y_mean) / y_scale
+    target = _target_from_depth(y_m) if log_depth else y_m
+    y_mean, y_scale = float(target[train].mean()), float(target[train].std()) or 1.0
+    z, t = (xl - x_mean) / x_scale, (target - y_mean) / y_scale
     torch.set_num_threads(1)  # tiny solves: threads only add overhead, and callers parallelise by predictor
     nets, runs = [], []
     for member in range(members):
-        net, run = train_net(z[train], t[train], z[val], t[val], seed=member)
+        net, run = train_net(z[train], t[train], z[val], t[val], seed=member, hidden=hidden)
         nets.append(net)
         runs.append(run)
-    predictor = Predictor(name, tuple(inputs), x_mean, x_scale, y_mean, y_scale, tuple(nets))
+    predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
+                          log_depth=log_depth)
     members_pred = predictor.predict_members(x[test])
     member_metrics = [regression_metrics(y_m[test], p) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
@@ -275,7 +323,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.nda
                "test_members_mean": {k: float(np.mean([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
-    return Predictor(name, tuple(inputs), x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}))
+    return Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}),
+                     log_inputs, log_depth)
 
 
 def table_hash(columns: Mapping[str, Sequence]) -> str:

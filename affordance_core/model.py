@@ -30,6 +30,8 @@ VECTOR_NAMES = ("a1", "a2", "a3", "e1", "e2", "kx", "ky", "angle_z", "angle_cent
 """The model vector's ten entries, in order (DESIGN.md)."""
 INERTIA_NAMES = ("inertia_1_kg_m2", "inertia_2_kg_m2", "inertia_3_kg_m2")
 """Names of the principal moments of inertia about the centre of mass, ascending (kg*m^2)."""
+COM_NAMES = ("com_x_m", "com_y_m", "com_z_m")
+"""Names of the centre of mass's coordinates in the positioned frame (m)."""
 DEMO_ACTION_VECTOR = np.array([1.0, 0.0, 0.0])
 
 

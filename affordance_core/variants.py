@@ -145,17 +145,22 @@ BASE_POINTS = 8000
 
 
 def base_model(spec: str, *, grasp_label: int | None = None, action_label: int | None = None,
-               material: str | None = None, n_points: int = BASE_POINTS) -> ToolModel:
-    """The positioned base tool of a variant design: a built-in name or a labelled tool file.
+               material: str | None = None, mass_kg: float | None = None,
+               n_points: int = BASE_POINTS) -> ToolModel:
+    """The positioned base tool of a variant design: a built-in name or a tool file.
 
     A built-in brings its parts, labels and mass (labels may be overridden); a
-    file's parts are fitted and need both labels, its density is ``material``'s
-    (default stainless steel). A built-in with ``material`` takes that density.
+    file's parts are fitted (an unlabelled file is segmented first) and, without
+    labels given, held and struck by ``parts.propose_pairs``' most plausible
+    pair. Mass: ``mass_kg`` (measured) if given, else ``material``'s density
+    (files: default stainless steel), else a built-in's own mass.
     """
     from affordance_core.materials import density_kg_m3
     from affordance_core.model import fit_parts
     from affordance_core.tools import BUILTIN_TOOLS, resolve_tool
 
+    if mass_kg is not None and material is not None:
+        raise ToolInputError(spec, "give a measured mass or a material, not both")
     cloud = resolve_tool(spec, n_points=n_points)
     builtin = BUILTIN_TOOLS.get(spec.lower())
     if builtin is not None:
@@ -163,11 +168,22 @@ def base_model(spec: str, *, grasp_label: int | None = None, action_label: int |
         action_label = builtin.action_label if action_label is None else action_label
         parts = {p.label: p.superquadric for p in builtin.parts}
     else:
-        if grasp_label is None or action_label is None:
-            raise ToolInputError(cloud.source or cloud.name, "a tool file needs its grasp and action part labels")
+        if (grasp_label is None) != (action_label is None):
+            raise ToolInputError(cloud.source or cloud.name, "give both the grasp and action part labels, or neither")
+        if cloud.labels is None:
+            from affordance_core.segmentation import segment
+
+            cloud = cloud.replace(labels=segment(cloud, auto=True))
+        if grasp_label is None:
+            from affordance_core.parts import pairable, propose_pairs
+
+            cloud = pairable(cloud)
+            grasp_label, action_label = propose_pairs(cloud)[0]
         parts, _ = fit_parts(cloud)
     require_parts(cloud.source or cloud.name, parts, grasp_label, action_label)
-    if builtin is not None and material is None:
+    if mass_kg is not None:
+        mass = {"mass_kg": mass_kg}
+    elif builtin is not None and material is None:
         mass = {"mass_kg": builtin.mass_kg}
     else:
         mass = {"density_kg_m3": density_kg_m3(material or "stainless_steel")}

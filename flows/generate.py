@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import time
+from pathlib import Path
 from dataclasses import asdict, dataclass
 from typing import Literal
 
@@ -67,12 +68,19 @@ def task_runner(runner: str = "threads", dask_address: str | None = None, worker
 
 
 def design_variants(model, name: str, method: str, *, n: int, steps: int, seed: int) -> list[design.Variant]:
-    """The variants of one base tool: a one-at-a-time sweep or a Sobol design over the shipped bounds."""
+    """The variants of one base tool: a one-at-a-time sweep, or the base itself and a Sobol design over the
+    shipped bounds."""
     if method == "sweep":
         return design.sweep(model, name, steps=steps)
     if method == "sobol":
-        return design.sobol(design.shipped_bounds(), n, seed, name, base=model)
+        itself = design.Variant(name, "sobol", None, tuple(design.clamp_vector(model.vector, model)))
+        return [itself] + design.sobol(design.shipped_bounds(), n, seed, name, base=model)
     raise ValueError(f"method is 'sweep' or 'sobol', got {method!r}")
+
+
+def base_mass(spec: str, masses: dict[str, float]) -> float | None:
+    """The measured mass (kg) ``masses`` gives a base, by its file stem in lower case, else None."""
+    return masses.get(Path(spec).stem.lower())
 
 
 def _artifact_key(dataset: str) -> str:
@@ -82,12 +90,17 @@ def _artifact_key(dataset: str) -> str:
 @flow(name="simulate-variants", log_prints=False)
 def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int, dataset: str, store: str | None,
               grasp_label: int | None, action_label: int | None, material: str | None, n_points: int,
-              n_trials: int, batch_rows: int) -> GenerateSummary:
+              n_trials: int, batch_rows: int, masses: dict[str, float] | None) -> GenerateSummary:
     logger = get_run_logger()
     started = time.perf_counter()
     params = method_params(method, steps=steps, n=n, seed=seed)
     stored = stored_ids(dataset, store)
-    bases = [build_base.submit(spec, grasp_label, action_label, material, n_points) for spec in base_tools]
+    masses = masses or {}
+    bases = []
+    for spec in base_tools:
+        mass_kg = base_mass(spec, masses)
+        bases.append(build_base.submit(spec, grasp_label, action_label, None if mass_kg else material, n_points,
+                                       mass_kg))
     jobs = {}  # future -> variant
     designed = skipped = 0
     for spec, future in zip(base_tools, bases):
@@ -147,15 +160,18 @@ def generate_dataset(base_tools: list[str], method: Literal["sweep", "sobol"] = 
                      steps: int = 18, seed: int = 0, grasp_label: int | None = None,
                      action_label: int | None = None, material: str | None = None, n_points: int = BASE_POINTS,
                      n_trials: int = N_TRIALS, workers: int | None = None,
-                     batch_rows: int = BATCH_ROWS) -> GenerateSummary:
+                     batch_rows: int = BATCH_ROWS, masses: dict[str, float] | None = None) -> GenerateSummary:
     """Simulate every variant of ``base_tools`` (built-in names or labelled files) into ``dataset``.
 
     ``method``: ``sweep`` (``steps`` each way per entry) or ``sobol`` (``n``
-    vectors, ``seed``). Labels and ``material`` apply to tool files. The store
+    vectors, ``seed``, plus the base itself). Labels and ``material`` apply to
+    tool files; a file without labels is segmented and held by its most
+    plausible pair. ``masses`` maps tool file stems (any case) to measured
+    masses in kg, which set those bases' density. The store
     root is ``store``, else ``$AFFORDANCE_HOME``, else ``~/.affordance``.
     Results are written every ``batch_rows`` variants (or ``BATCH_S`` seconds).
     """
     dataset_path(dataset, store)  # a bad name fails before any work
     return _simulate.with_options(task_runner=task_runner(runner, dask_address, workers))(
         base_tools, method, n, steps, seed, dataset, store, grasp_label, action_label, material, n_points, n_trials,
-        batch_rows)
+        batch_rows, masses)

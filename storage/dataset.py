@@ -29,13 +29,12 @@ import pyarrow.parquet as pq
 
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
-from affordance_core.model import INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
 from storage._parquet import read_table, schema_mismatch
 
 DEFAULT_HOME = Path("~/.affordance")
 """The store root when neither ``--store`` nor ``AFFORDANCE_HOME`` is given."""
 DEFAULT_DATASET = "default"
-COM_NAMES = ("com_x_m", "com_y_m", "com_z_m")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 DATASET_SCHEMA = pa.schema(

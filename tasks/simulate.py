@@ -72,10 +72,10 @@ def base_key(model: ToolModel) -> str:
 
 @task(cache_policy=NO_CACHE, timeout_seconds=600, task_run_name="build-base-{spec}")
 def build_base(spec: str, grasp_label: int | None = None, action_label: int | None = None,
-               material: str | None = None, n_points: int = BASE_POINTS) -> BaseTool:
-    """The base tool by built-in name or labelled file (``affordance_core.variants.base_model``)."""
+               material: str | None = None, n_points: int = BASE_POINTS, mass_kg: float | None = None) -> BaseTool:
+    """The base tool by built-in name or tool file (``affordance_core.variants.base_model``)."""
     model = base_model(spec, grasp_label=grasp_label, action_label=action_label, material=material,
-                       n_points=n_points)
+                       mass_kg=mass_kg, n_points=n_points)
     return BaseTool(model, base_key(model))
 
 

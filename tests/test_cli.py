@@ -118,7 +118,7 @@ def test_unwritable_output_is_one_line(tmp_path):
 
 
 def test_simulate_json_tries_every_pair_and_reports_the_best():
-    result = affordance("simulate", "hammer", "--trials", "3", "--max-parts", "3", "--json")
+    result = affordance("simulate", "hammer", "--trials", "3", "--pairs", "0", "--json")
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
     assert {"mode_m", "category", "trials_m", "trial_status", "grasp_part", "action_part", "pairs"} <= set(out)

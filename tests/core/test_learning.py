@@ -77,4 +77,18 @@ def test_the_thesis_predictors_have_the_thesis_inputs():
     assert len(PREDICTOR_SPECS["HO"].inputs) == 10 and PREDICTOR_SPECS["HO"].bases == ("hammer",)
     assert len(PREDICTOR_SPECS["HP+I"].inputs) == 13 and PREDICTOR_SPECS["HP+I"].bases == ("hammer", "pencil")
     assert PREDICTOR_SPECS["HP-I"].inputs == PREDICTOR_SPECS["HO"].inputs
-    assert PREDICTOR_SPECS["MB+IM"].inputs[-1] == "mass_kg" and PREDICTOR_SPECS["MB+IM"].bases is None
+    assert PREDICTOR_SPECS["MB+IM"].inputs[:14] == PREDICTOR_SPECS["HP+I"].inputs + ("mass_kg",)
+    assert PREDICTOR_SPECS["MB+IM"].bases is None
+
+
+def test_log_inputs_and_log_depth_round_trip_and_stay_non_negative():
+    x, y = smooth_data(n=200)
+    x[:, 2] = np.abs(x[:, 2]) + 1.0  # a positive scale input, learnt as its log
+    y = np.abs(y)
+    predictor = train_predictor("t", ("a", "b", "c"), x, y, members=2, log_inputs=("c",), log_depth=True)
+    assert predictor.log_depth and predictor.log_inputs == ("c",)
+    assert (predictor.predict_members(x) > -1e-3).all()  # depth = expm1(target) / 1000 > -1 mm
+    again = Predictor.from_dict(predictor.to_dict())
+    assert np.array_equal(again.predict(x)[0], predictor.predict(x)[0])
+    with pytest.raises(ValueError, match="not inputs"):
+        train_predictor("t", ("a", "b", "c"), x, y, log_inputs=("d",))

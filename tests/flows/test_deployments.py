@@ -12,7 +12,8 @@ from tests.conftest import REPO_ROOT
 def test_deployments_point_at_flows_with_valid_parameters():
     project = yaml.safe_load((REPO_ROOT / "prefect.yaml").read_text())
     deployments = project["deployments"]
-    assert {d["name"] for d in deployments} >= {"nightly-default", "adhoc"}
+    assert {d["name"] for d in deployments} >= {"nightly-default", "adhoc", "nightly-train-evaluate", "train-adhoc",
+                                               "evaluate-adhoc"}
     for deployment in deployments:
         path, name = deployment["entrypoint"].split(":")
         flow = getattr(importlib.import_module(path.removesuffix(".py").replace("/", ".")), name)

@@ -1,0 +1,66 @@
+"""Evaluation: every labelled tool in a folder judged by the predictors, the simulator and two baselines.
+
+One task per tool on a thread pool; the report (``report.json``, ``report.md``
+and two PNG charts) is written when all are in. Each predictor is taken from
+the registry (newest stored, else shipped); where a predictor has fold
+ensembles (``train --folds``), a tool is judged by the fold that held its
+class out, so no tool is scored by a net that saw variants of its own class.
+"""
+
+from __future__ import annotations
+
+import os
+from datetime import datetime, timezone
+from pathlib import Path
+
+from prefect import flow, get_run_logger
+from prefect.artifacts import create_markdown_artifact
+from prefect.futures import as_completed
+from prefect.task_runners import ThreadPoolTaskRunner
+
+from affordance_core.evaluation import BASELINES, per_class, read_labels, summarise, write_report
+from storage.registry import list_predictors, load_predictor, read_predictor, shipped_names
+from tasks.evaluate import judge_tool
+
+
+def predictor_groups(names: list[str], store: str | None) -> dict[str, list]:
+    """Per name: the predictor, then its stored fold ensembles (newest per fold)."""
+    groups = {}
+    entries = list_predictors(store, shipped=False)
+    for name in names:
+        folds = {}
+        for entry in entries:  # newest first per name
+            if entry.name.startswith(f"{name}@fold") and entry.name not in folds:
+                folds[entry.name] = read_predictor(entry.path)
+        groups[name] = [load_predictor(name, store)] + [folds[k] for k in sorted(folds)]
+    return groups
+
+
+@flow(name="evaluate-predictors", task_runner=ThreadPoolTaskRunner(max_workers=os.cpu_count() or 1))
+def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictors: list[str] | None = None,
+                        store: str | None = None, n_trials: int = 10, limit: int | None = None) -> dict:
+    """Judge every tool of ``labels_csv`` in ``tools_dir``; write the report to ``out_dir``; return it."""
+    logger = get_run_logger()
+    tools, unmatched = read_labels(labels_csv, tools_dir)
+    tools = tools[:limit]
+    names = list(predictors or shipped_names())
+    groups = predictor_groups(names, store)
+    primary = names[-1] if "MB+IM" not in names else "MB+IM"
+    futures = [judge_tool.submit(tool, groups, primary, n_trials) for tool in tools]
+    rows = []
+    for future in as_completed(futures):
+        rows.append(future.result())
+        logger.info("judged %d/%d tools", len(rows), len(tools))
+    judged = sorted((r for r in rows if "error" not in r), key=lambda r: r["tool"].lower())
+    errors = sorted(r["error"] for r in rows if "error" in r)
+    judges = names + ["simulator", *BASELINES]
+    report = {"tools_dir": str(tools_dir), "labels": str(labels_csv), "created_at":
+              datetime.now(timezone.utc).isoformat(timespec="seconds"), "judges": judges, "primary": primary,
+              "predictors": {n: {"models": [p.name for p in g], "dataset": g[0].meta.get("dataset"),
+                                 "created_at": g[0].meta.get("created_at")} for n, g in groups.items()},
+              "summary": summarise(judged, judges) if judged else {}, "per_class": per_class(judged, judges),
+              "tools": judged, "errors": errors, "unmatched_label_rows": unmatched}
+    paths = write_report(report, Path(out_dir))
+    create_markdown_artifact(paths["md"].read_text().split("\n## Per class")[0], key="evaluation",
+                             description=f"evaluation of {', '.join(names)} on {tools_dir}")
+    return report

@@ -1,0 +1,48 @@
+"""Training and its honest variant: predictors trained from a stored dataset into the model registry.
+
+``train_predictors`` trains each named predictor (one task each, on a
+thread pool). With ``folds`` it also trains, per predictor that learns from
+every base, one ensemble per fold of tool classes with that fold's ToolWeb
+bases left out; evaluation scores each tool with the fold that never saw its
+class.
+"""
+
+from __future__ import annotations
+
+import os
+
+from prefect import flow, get_run_logger
+from prefect.artifacts import create_table_artifact
+from prefect.task_runners import ThreadPoolTaskRunner
+
+from affordance_core.evaluation import class_folds
+from affordance_core.learning import PREDICTOR_SPECS
+from storage.dataset import DEFAULT_DATASET, read_dataset
+from tasks.learn import train_one
+
+THESIS_PREDICTORS = ("HO", "HP+I", "HP-I")
+
+
+@flow(name="train-predictors", task_runner=ThreadPoolTaskRunner(max_workers=os.cpu_count() or 1))
+def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | None = None, store: str | None = None,
+                     members: int = 10, folds: int = 0) -> list[dict]:
+    """Train ``predictors`` (default: the thesis' three) on ``dataset``; returns one summary per ensemble."""
+    logger = get_run_logger()
+    names = list(predictors or THESIS_PREDICTORS)
+    unknown = [n for n in names if n not in PREDICTOR_SPECS]
+    if unknown:
+        raise ValueError(f"unknown predictors: {', '.join(unknown)} (known: {', '.join(PREDICTOR_SPECS)})")
+    jobs = [train_one.submit(name, dataset, store, members) for name in names]
+    if folds:
+        bases = sorted(set(read_dataset(dataset, store).column("base").to_pylist()))
+        for name in names:
+            if PREDICTOR_SPECS[name].bases is None:
+                for fold, classes in enumerate(class_folds(bases, folds)):
+                    jobs.append(train_one.submit(name, dataset, store, members, tuple(classes), fold))
+    summaries = [job.result() for job in jobs]
+    for s in summaries:
+        logger.info("%s: %d rows, test RMSE %.2f mm, R^2 %.3f, category exact %.0f%%", s["predictor"], s["rows"],
+                    1e3 * s["rmse_m"], s["r2"], 100 * s["category_exact"])
+    create_table_artifact(summaries, key="train-" + dataset.lower().replace("_", "-").replace(".", "-"),
+                          description=f"predictors trained on dataset {dataset}")
+    return summaries

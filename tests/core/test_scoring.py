@@ -1,0 +1,57 @@
+"""Scoring a whole tool: plausible pairs, features named as the dataset's columns, predictions per pair."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from affordance_core.learning import PREDICTOR_SPECS
+from affordance_core.scoring import best_pair, deepest, features, pair_models, predict_pairs, simulate_pairs
+from affordance_core.tools import BUILTIN_TOOLS
+from storage.dataset import DATASET_SCHEMA
+from storage.registry import load_predictor
+
+
+@pytest.fixture(scope="module")
+def hammer_pairs():
+    tool = BUILTIN_TOOLS["hammer"]
+    parts = {p.label: p.superquadric for p in tool.parts}
+    return pair_models(tool.cloud(n_points=8000), mass_kg=tool.mass_kg, parts=parts)
+
+
+def test_features_are_dataset_columns_and_cover_every_predictor(hammer_pairs):
+    row = features(next(iter(hammer_pairs.models.values())))
+    assert set(row) <= set(DATASET_SCHEMA.names)
+    for spec in PREDICTOR_SPECS.values():
+        assert set(spec.inputs) <= set(row)
+    assert row["mass_kg"] == pytest.approx(BUILTIN_TOOLS["hammer"].mass_kg)
+
+
+def test_the_most_plausible_pair_comes_first_and_known_parts_are_not_refitted(hammer_pairs):
+    assert list(hammer_pairs.models)[0] == (1, 2)  # the handle held, the head striking
+    assert len(hammer_pairs.models) == 4 and not hammer_pairs.part_fits and not hammer_pairs.segmented
+
+
+def test_predictions_and_simulations_pick_their_deepest_pair(hammer_pairs):
+    predictors = [load_predictor(name, "/nonexistent-store") for name in ("HP-I", "MB+IM")]
+    predictions = predict_pairs(hammer_pairs, predictors)
+    for name in ("HP-I", "MB+IM"):
+        pair = best_pair(predictions, name)
+        assert predictions[pair][name].depth_m == max(p[name].depth_m for p in predictions.values())
+    results = simulate_pairs(hammer_pairs, n_trials=3)
+    assert results[deepest(results)].mode_m == max(r.mode_m for r in results.values())
+    assert results[(1, 2)].category >= 3
+
+
+def test_an_unlabelled_scan_is_segmented_and_paired(toolweb):
+    import warnings
+
+    from affordance_core.io import load_tool
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cloud = load_tool(toolweb / "tablefork_2_3dwh.ply")
+        pairs = pair_models(cloud, mass_kg=0.1)
+    assert cloud.labels is None and pairs.segmented
+    assert len(pairs.cloud.part_labels) >= 2 and 1 <= len(pairs.models) <= 4
+    assert np.isclose(next(iter(pairs.models.values())).mass_kg, 0.1)

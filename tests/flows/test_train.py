@@ -1,0 +1,58 @@
+"""train_predictors against a real Prefect server: the default dataset reproduces the shipped predictors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from affordance_core.learning import PREDICTOR_SPECS
+from flows.generate import generate_dataset
+from flows.train import train_predictors
+from storage.dataset import read_dataset
+from storage.registry import SHIPPED_DIR, list_predictors, load_predictor, read_predictor
+
+TOLERANCE_M = 0.5e-3
+"""Retrained and shipped predictions may differ by this much (mm-level: a category is 4-5 mm wide)."""
+
+
+@pytest.fixture(scope="module")
+def default_store(prefect_server, tmp_path_factory):
+    """The default dataset, built as the quickstart builds it: sweeps of the built-in hammer and pencil."""
+    store = tmp_path_factory.mktemp("store")
+    summary = generate_dataset(["hammer", "pencil"], "sweep", store=str(store))
+    assert summary.failed == 0
+    return store
+
+
+def test_retrained_thesis_predictors_agree_with_the_shipped_ones(default_store):
+    summaries = train_predictors("default", store=str(default_store))
+    assert [s["predictor"] for s in summaries] == ["HO", "HP+I", "HP-I"]
+    table = read_dataset("default", default_store)
+    for name in ("HO", "HP+I", "HP-I"):
+        fresh = load_predictor(name, default_store, shipped=False)
+        shipped = read_predictor(SHIPPED_DIR / f"{name}.json")
+        assert fresh.inputs == shipped.inputs == PREDICTOR_SPECS[name].inputs
+        assert fresh.meta["rows"] == shipped.meta["rows"]
+        x = np.column_stack([table.column(c).to_numpy() for c in fresh.inputs])
+        gap = np.abs(fresh.predict(x)[0] - shipped.predict(x)[0])
+        assert gap.max() < TOLERANCE_M, (name, gap.max(), fresh.meta["dataset_hash"], shipped.meta["dataset_hash"])
+        assert fresh.metrics["test"]["category_exact"] > 0.9
+
+
+def test_fold_ensembles_are_registered_with_their_held_out_classes(default_store):
+    summaries = train_predictors("default", ["MB+IM"], store=str(default_store), members=2, folds=2)
+    names = sorted(s["predictor"] for s in summaries)
+    assert names == ["MB+IM", "MB+IM@fold0", "MB+IM@fold1"]
+    held = {e.name: read_predictor(e.path).meta["held_out_classes"] for e in list_predictors(default_store, shipped=False)
+            if e.name.startswith("MB+IM@")}
+    assert sorted(c for classes in held.values() for c in classes) == ["hammer", "pencil"]
+    # built-in bases are the product's own canonical tools: a fold keeps them
+    assert read_predictor(next(e.path for e in list_predictors(default_store, shipped=False)
+                               if e.name == "MB+IM@fold0")).meta["rows"] == 601
+
+
+def test_unknown_predictor_and_empty_dataset_fail_clearly(default_store):
+    with pytest.raises(ValueError, match="unknown predictors: XX"):
+        train_predictors("default", ["XX"], store=str(default_store))
+    with pytest.raises(ValueError, match="0 usable rows"):
+        train_predictors("nothing", ["HO"], store=str(default_store))
