@@ -97,6 +97,16 @@ def save_ply(cloud: ToolCloud, path: str | os.PathLike[str]) -> Path:
     return path
 
 
+def _read_umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
+"""Read once at import: os.umask can only be read by setting it, which is unsafe once threads run."""
+
+
 class atomic_path:
     """Context manager yielding a temporary path that replaces ``path`` on success."""
 
@@ -112,6 +122,7 @@ class atomic_path:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
+            os.chmod(self.tmp, 0o666 & ~_UMASK)  # mkstemp's file is private (0600); give the usual mode
             os.replace(self.tmp, self.path)
         else:
             self.tmp.unlink(missing_ok=True)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The ToolWeb study behind the README's evaluation table: build the broad dataset (the default sweeps,
+# The ToolWeb study behind the README's evaluation table: build the broad dataset (sweeps of the three built-ins,
 # Sobol designs of the three built-ins and of every ToolWeb tool with its measured mass), train our MB+IM on
 # it with 5 class folds, and evaluate the thesis' three and MB+IM on ToolWeb's labelled tools.
 #
@@ -11,7 +11,7 @@ TOOLWEB="${TOOLWEB:-../shared/data/toolweb}"
 OUT="${1:-reports/toolweb}"
 A=.venv/bin/affordance
 $A generate --dataset default --method sweep --base hammer --base pencil
-$A generate --dataset broad --method sweep --base hammer --base pencil
+$A generate --dataset broad --method sweep --base hammer --base pencil --base fryingpan
 $A generate --dataset broad --method sobol --n 128 --base hammer --base pencil --base fryingpan
 bases=()
 for f in "$TOOLWEB"/*_3dwh.ply; do bases+=(--base "$f"); done
