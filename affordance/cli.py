@@ -16,7 +16,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import click  # noqa: E402
-import numpy as np  # noqa: E402
 
 from affordance_core.cloud import require_parts  # noqa: E402
 from affordance_core.errors import ToolInputError  # noqa: E402
@@ -262,6 +261,11 @@ def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_poin
     if builtin is not None and not resegment:
         grasp_label = builtin.grasp_label if grasp_label is None and grasp_point is None else grasp_label
         action_label = builtin.action_label if action_label is None and action_point is None else action_label
+    elif grasp_label is None and grasp_point is None and action_label is None and action_point is None:
+        from affordance_core.parts import pairable, propose_pairs
+
+        cloud = pairable(cloud)  # no choice given: the most plausible pair, as simulate and score take it
+        grasp_label, action_label = propose_pairs(cloud)[0]
     mass = _mass(cloud, builtin, mass_kg, material)
     mass_source = mass.pop("source")
     model = fit_tool_model(
@@ -350,7 +354,7 @@ def export(tool: str, out: Path, points: int, seed: int) -> None:
 @click.option("--concavity-tolerance", "concavity_tolerance_deg", type=float, help="degrees")
 @click.option("--min-cut-score", type=float, help="least share of concave edges along a cut")
 @click.option("--max-cuts", type=click.IntRange(0, 100), help="most planar cuts")
-@click.option("--min-segment-points", type=click.IntRange(0, 10_000_000), help="smaller segments merge (0: 2%%)")
+@click.option("--min-segment-points", type=click.IntRange(0, 10_000_000), help="smaller segments merge (0: 2% of the points)")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
 def segment(tool: str, out: Path, png: Path | None, auto: bool, points: int, **params) -> None:
     from affordance_core.io import save_ply
@@ -631,7 +635,8 @@ def list_tools() -> None:
 @cli.command(help="Train predictors on a stored dataset (Prefect flow train_predictors) into the model registry. "
                   "Default: the thesis' HO, HP+I and HP-I on the default dataset. MB+IM, ours, learns from every "
                   "base tool of its dataset; --folds K also trains K ensembles that each leave a K-th of the tool "
-                  "classes out, which `evaluate` uses to judge each tool by nets that never saw its class.")
+                  "families (ToolWeb classes and their near-synonyms) out, which `evaluate` uses to judge each tool "
+                  "by nets that never saw a ToolWeb tool of its family (the built-in tools stay in every fold).")
 @click.option("--dataset", default="default", show_default=True, help="dataset to learn from")
 @click.option("--predictor", "predictors", multiple=True,
               help="HO, HP+I, HP-I or MB+IM (repeatable; default: HO, HP+I, HP-I)")

@@ -34,10 +34,25 @@ def tool_class(name: str) -> str:
     return _CLASS_SPELLING.get(stem, stem)
 
 
+_FAMILIES = {"mallet": "hammer", "skillet": "fryingpan", "pen": "pencil", "tablespoon": "spoon",
+             "breadknife": "knife", "chineseknife": "knife", "kitchenknife": "knife", "tableknife": "knife",
+             "meshspatula": "spatula"}
+"""Classes that are the same kind of tool under another name: they are held out together."""
+
+
+def tool_family(name: str) -> str:
+    """The family a tool's class belongs to (``mallet`` -> ``hammer``), so near-synonyms fold together."""
+    cls = tool_class(name)
+    return _FAMILIES.get(cls, cls)
+
+
 def class_folds(names: Sequence[str], folds: int) -> list[list[str]]:
-    """Tool classes of ``names`` dealt into ``folds`` groups (sorted, round robin): whole classes held out."""
+    """Tool classes of ``names`` dealt into ``folds`` groups: whole families (``tool_family``) dealt round
+    robin in sorted order, so a class and its near-synonyms are held out together."""
+    families = sorted({tool_family(n) for n in names})
+    groups = [families[i::folds] for i in range(folds) if families[i::folds]]
     classes = sorted({tool_class(n) for n in names})
-    return [classes[i::folds] for i in range(folds) if classes[i::folds]]
+    return [[c for c in classes if _FAMILIES.get(c, c) in group] for group in groups]
 
 
 @dataclass(frozen=True)
@@ -67,12 +82,14 @@ def read_labels(csv_path: str | Path, tools_dir: str | Path) -> tuple[list[Label
         raise ToolInputError(csv_path, "no such labels file")
     if not tools_dir.is_dir():
         raise ToolInputError(tools_dir, "no such tools folder")
-    files = {p.name.lower(): p for p in tools_dir.iterdir() if p.is_file()}
+    from affordance_core.io import FORMATS
+
+    files = {p.name.lower(): p for p in tools_dir.iterdir() if p.is_file() and p.suffix.lower() in FORMATS}
     stems = {p.stem.lower(): p for p in files.values()}
     rows: dict[Path, LabelledTool] = {}
     unmatched: list[str] = []
     conflicting: set[Path] = set()
-    for number, line in enumerate(csv_path.read_text().splitlines(), start=1):
+    for number, line in enumerate(_csv_lines(csv_path), start=1):
         fields = [f.strip() for f in line.split(",")]
         if not fields[0] or (number == 1 and fields[0].lower() in ("file", "tool", "name")):
             continue
@@ -105,8 +122,15 @@ def read_labels(csv_path: str | Path, tools_dir: str | Path) -> tuple[list[Label
     return sorted(rows.values(), key=lambda t: t.path.name.lower()), unmatched
 
 
+def _csv_lines(csv_path: Path) -> list[str]:
+    try:
+        return csv_path.read_text().splitlines()
+    except UnicodeDecodeError:
+        raise ToolInputError(csv_path, "not a text CSV file") from None
+
+
 def read_masses(csv_path: str | Path) -> dict[str, float]:
-    """File stem (lower case, no extension) -> measured mass (kg), from rows ``file,mass_kg[,...]``.
+    """File stem (lower case, any extension dropped) -> measured mass (kg), from rows ``file,mass_kg[,...]``.
 
     A file listed with two different masses is left out, with a ``ToolDataWarning``.
     """
@@ -115,7 +139,7 @@ def read_masses(csv_path: str | Path) -> dict[str, float]:
         raise ToolInputError(csv_path, "no such masses file")
     masses: dict[str, float] = {}
     conflicting: set[str] = set()
-    for number, line in enumerate(csv_path.read_text().splitlines(), start=1):
+    for number, line in enumerate(_csv_lines(csv_path), start=1):
         fields = [f.strip() for f in line.split(",")]
         if not fields[0] or (number == 1 and fields[0].lower() in ("file", "tool", "name")):
             continue
@@ -125,7 +149,7 @@ def read_masses(csv_path: str | Path) -> dict[str, float]:
             raise ToolInputError(f"{csv_path}:{number}", "expected file,mass_kg with a number for the mass") from None
         if not mass > 0:
             raise ToolInputError(f"{csv_path}:{number}", f"mass must be > 0, got {mass}")
-        key = Path(fields[0]).stem.lower() if fields[0].lower().endswith(".ply") else fields[0].lower()
+        key = Path(fields[0]).stem.lower()
         if key in masses and masses[key] != mass:
             conflicting.add(key)
         masses[key] = mass
@@ -231,9 +255,13 @@ def _fmt(v) -> str:
 def report_markdown(report: Mapping) -> str:
     """The report's tables as Markdown: summary, per class, per tool."""
     judges = report["judges"]
+    seen = {n: p.get("tools_of_a_seen_family", 0) for n, p in report.get("predictors", {}).items()}
+    honesty = ("Every tool was judged by nets that never trained on a ToolWeb tool of its family." if not any(seen.values())
+               else "**Not held out:** " + ", ".join(f"{n} judged {c} tools with nets that trained on their family"
+                                                     for n, c in seen.items() if c) + ".")
     lines = [f"# Evaluation: {report['tools_dir']}", "",
              f"{len(report['tools'])} tools, labels {report['labels']}. Category difference: |judge - human rating|, "
-             "lower is better (the thesis' accuracy).", "",
+             "lower is better (the thesis' accuracy). " + honesty, "",
              "| judge | mean abs category diff | exact | within one | Spearman depth~rating | "
              "mean abs diff vs simulator |", "| --- | --- | --- | --- | --- | --- |"]
     for name in judges:
@@ -336,13 +364,26 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
     return path
 
 
+def _nan_to_none(value):
+    """NaN (an undefined Spearman) as JSON null, so the report is strict JSON."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, Mapping):
+        return {k: _nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_nan_to_none(v) for v in value]
+    if isinstance(value, np.generic):
+        return _nan_to_none(value.item())
+    return value
+
+
 def write_report(report: Mapping, out_dir: str | Path) -> dict[str, Path]:
     """``report.json``, ``report.md``, ``per_tool.png`` and ``summary.png`` in ``out_dir`` (atomic writes)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {"json": out_dir / "report.json", "md": out_dir / "report.md"}
     with atomic_path(paths["json"]) as tmp:
-        Path(tmp).write_text(json.dumps(report, indent=1, default=float) + "\n")
+        Path(tmp).write_text(json.dumps(_nan_to_none(report), indent=1, allow_nan=False) + "\n")
     with atomic_path(paths["md"]) as tmp:
         Path(tmp).write_text(report_markdown(report))
     predictors_and_simulator = [j for j in report["judges"] if j not in BASELINES]

@@ -146,6 +146,16 @@ class Predictor:
         log_inputs = tuple(data.get("log_inputs", ()))
         if set(log_inputs) - set(inputs):
             raise ValueError("log_inputs must be inputs")
+        if not all(isinstance(name, str) for name in inputs) or len(set(inputs)) != len(inputs):
+            raise ValueError("inputs must be distinct names")
+        if not isinstance(data.get("log_depth", False), bool):
+            raise ValueError("log_depth must be true or false")
+        numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
+                   np.asarray([scaler["y_mean"], scaler["y_scale"]], float)]
+        numbers += [a for n in nets for a in (n.w1, n.b1, n.w2, np.asarray([n.b2]))]
+        if not all(np.isfinite(a).all() for a in numbers) or not (np.asarray(scaler["x_scale"], float) > 0).all() \
+                or not float(scaler["y_scale"]) > 0:
+            raise ValueError("weights and scaler must be finite, scales positive")
         if not nets:
             raise ValueError("a predictor needs at least one net")
         return cls(name=str(data["name"]), inputs=inputs,

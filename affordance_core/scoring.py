@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from affordance_core.cloud import ToolCloud, require_parts
+from affordance_core.errors import ToolInputError
 from affordance_core.learning import Predictor
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, ToolModel, build_tool_model, fit_parts, x_offset_m
 from affordance_core.sim import depth_category
@@ -97,6 +98,9 @@ def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tup
     rows = [features(pairs.models[key]) for key in keys]
     out: dict[tuple[int, int], dict[str, Prediction]] = {key: {} for key in keys}
     for predictor in predictors:
+        unknown = sorted(set(predictor.inputs) - set(rows[0]))
+        if unknown:
+            raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
         depth, std = predictor.predict_named(rows)
         for key, d, s in zip(keys, depth, std):
             out[key][predictor.name] = Prediction(float(d), depth_category(float(d)), float(s))

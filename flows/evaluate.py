@@ -18,21 +18,26 @@ from prefect.artifacts import create_markdown_artifact
 from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
+from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import BASELINES, per_class, read_labels, summarise, write_report
 from storage.registry import list_predictors, load_predictor, read_predictor, shipped_names
 from tasks.evaluate import judge_tool
 
 
 def predictor_groups(names: list[str], store: str | None) -> dict[str, list]:
-    """Per name: the predictor, then its stored fold ensembles (newest per fold)."""
+    """Per name: the predictor, then the fold ensembles trained in the same run (``meta.run_id``)."""
     groups = {}
     entries = list_predictors(store, shipped=False)
     for name in names:
+        predictor = load_predictor(name, store)
+        run = predictor.meta.get("run_id")
         folds = {}
-        for entry in entries:  # newest first per name
-            if entry.name.startswith(f"{name}@fold") and entry.name not in folds:
-                folds[entry.name] = read_predictor(entry.path)
-        groups[name] = [load_predictor(name, store)] + [folds[k] for k in sorted(folds)]
+        for entry in entries:
+            if run and entry.name.startswith(f"{name}@fold") and entry.name not in folds:
+                fold = read_predictor(entry.path)
+                if fold.meta.get("run_id") == run:
+                    folds[entry.name] = fold
+        groups[name] = [predictor] + [folds[k] for k in sorted(folds)]
     return groups
 
 
@@ -53,11 +58,19 @@ def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictor
         logger.info("judged %d/%d tools", len(rows), len(tools))
     judged = sorted((r for r in rows if "error" not in r), key=lambda r: r["tool"].lower())
     errors = sorted(r["error"] for r in rows if "error" in r)
+    if not judged:
+        raise ToolInputError(labels_csv, "no tool could be judged: " + "; ".join(errors[:3]))
+    seen = {n: sum(not t["class_held_out"][n] for t in judged) for n in names}
+    for name, count in seen.items():
+        if count:
+            logger.warning("%s judged %d of %d tools with nets that trained on ToolWeb tools of their own family "
+                           "(train it with --folds for an honest figure)", name, count, len(judged))
     judges = names + ["simulator", *BASELINES]
     report = {"tools_dir": str(tools_dir), "labels": str(labels_csv), "created_at":
               datetime.now(timezone.utc).isoformat(timespec="seconds"), "judges": judges, "primary": primary,
               "predictors": {n: {"models": [p.name for p in g], "dataset": g[0].meta.get("dataset"),
-                                 "created_at": g[0].meta.get("created_at")} for n, g in groups.items()},
+                                 "created_at": g[0].meta.get("created_at"),
+                                 "tools_of_a_seen_family": seen[n]} for n, g in groups.items()},
               "summary": summarise(judged, judges) if judged else {}, "per_class": per_class(judged, judges),
               "tools": judged, "errors": errors, "unmatched_label_rows": unmatched}
     paths = write_report(report, Path(out_dir))

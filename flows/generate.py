@@ -24,6 +24,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 from prefect.utilities.annotations import quote
 
 from affordance_core import variants as design
+from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import BASE_POINTS
 from storage.dataset import DEFAULT_DATASET, dataset_path, stored_ids, write_batch
 from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
@@ -99,6 +100,9 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
     bases = []
     for spec in base_tools:
         mass_kg = base_mass(spec, masses)
+        if masses and mass_kg is None and spec.lower() not in BUILTIN_TOOLS:
+            logger.warning("%s: no measured mass in the masses given; its density is %s's", spec,
+                           material or "stainless_steel")
         bases.append(build_base.submit(spec, grasp_label, action_label, None if mass_kg else material, n_points,
                                        mass_kg))
     jobs = {}  # future -> variant

@@ -2,14 +2,16 @@
 
 ``train_predictors`` trains each named predictor (one task each, on a
 thread pool). With ``folds`` it also trains, per predictor that learns from
-every base, one ensemble per fold of tool classes with that fold's ToolWeb
-bases left out; evaluation scores each tool with the fold that never saw its
-class.
+every base, one ensemble per fold of tool families (``evaluation.class_folds``:
+a mallet folds with the hammers) with that fold's ToolWeb bases left out;
+evaluation scores each tool with the fold, of the same run, that never saw its
+family.
 """
 
 from __future__ import annotations
 
 import os
+import uuid
 
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_table_artifact
@@ -32,13 +34,16 @@ def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | Non
     unknown = [n for n in names if n not in PREDICTOR_SPECS]
     if unknown:
         raise ValueError(f"unknown predictors: {', '.join(unknown)} (known: {', '.join(PREDICTOR_SPECS)})")
-    jobs = [train_one.submit(name, dataset, store, members) for name in names]
+    if folds and all(PREDICTOR_SPECS[n].bases is not None for n in names):
+        raise ValueError(f"--folds applies to predictors that learn from every base (MB+IM), not {', '.join(names)}")
+    run_id = uuid.uuid4().hex[:12]  # ties a predictor to the fold ensembles trained with it
+    jobs = [train_one.submit(name, dataset, store, members, run_id=run_id) for name in names]
     if folds:
         bases = sorted(set(read_dataset(dataset, store).column("base").to_pylist()))
         for name in names:
             if PREDICTOR_SPECS[name].bases is None:
                 for fold, classes in enumerate(class_folds(bases, folds)):
-                    jobs.append(train_one.submit(name, dataset, store, members, tuple(classes), fold))
+                    jobs.append(train_one.submit(name, dataset, store, members, tuple(classes), fold, run_id))
     summaries = [job.result() for job in jobs]
     for s in summaries:
         logger.info("%s: %d rows, test RMSE %.2f mm, R^2 %.3f, category exact %.0f%%", s["predictor"], s["rows"],

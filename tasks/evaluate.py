@@ -9,26 +9,26 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from affordance_core.errors import ToolInputError
-from affordance_core.evaluation import LabelledTool, mass_category, tool_class
+from affordance_core.evaluation import LabelledTool, mass_category, tool_class, tool_family
 from affordance_core.io import load_tool
 from affordance_core.learning import Predictor
 from affordance_core.scoring import best_pair, deepest, pair_models, predict_pairs, simulate_pairs
 
 
 def choose_predictor(predictors: list[Predictor], cls: str) -> tuple[Predictor, bool]:
-    """Of a predictor and its fold ensembles, the one that never saw ``cls``'s tools, and whether one did.
+    """Of a predictor and its fold ensembles, the one that never saw ``cls``'s family, and whether it never did.
 
     ``predictors``: one name's stored predictor first, then its folds. When no
-    fold holds ``cls`` out, the full predictor is used and ``held_out`` is
-    False unless it never trained on ``cls`` (its bases say).
+    fold holds ``cls`` out, the full predictor is used, and the second value is
+    False if it trained on a ToolWeb tool of the same family (its bases say).
     """
     for fold in predictors[1:]:
         if cls in fold.meta.get("held_out_classes", []):
             return fold, True
     from affordance_core.tools import BUILTIN_TOOLS
 
-    seen = {tool_class(b) for b in predictors[0].meta.get("bases", []) if b not in BUILTIN_TOOLS}
-    return predictors[0], cls not in seen
+    seen = {tool_family(b) for b in predictors[0].meta.get("bases", []) if b not in BUILTIN_TOOLS}
+    return predictors[0], tool_family(cls) not in seen
 
 
 @task(cache_policy=NO_CACHE, task_run_name="judge-{tool.path.stem}")
@@ -39,11 +39,11 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
     cls = tool_class(tool.path.name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # re-estimated normals: the data's, not the user's concern here
-        cloud = load_tool(tool.path)
         try:
+            cloud = load_tool(tool.path)
             pairs = pair_models(cloud, mass_kg=tool.mass_kg)
-        except ToolInputError as err:
-            return {"tool": cloud.name, "error": str(err)}
+        except ValueError as err:  # ToolInputError among them: this tool is reported, the rest go on
+            return {"tool": tool.path.stem, "error": f"{tool.path}: {err}"}
     chosen = {name: choose_predictor(group, cls) for name, group in predictors.items()}
     predictions = predict_pairs(pairs, [p for p, _ in chosen.values()])
     judges, held_out = {}, {}

@@ -33,7 +33,8 @@ def training_rows(table, spec: PredictorSpec, held_out_classes: tuple[str, ...] 
     y = table.column("mode_depth_m").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
     mass = table.column("mass_kg").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
     finite = np.isfinite(x).all(axis=1) & np.isfinite(y) & np.isfinite(mass)
-    return x[finite], y[finite], mass[finite], sorted(set(table.column("base").to_pylist()))
+    bases = np.array(table.column("base").to_pylist(), dtype=object)
+    return x[finite], y[finite], mass[finite], sorted(set(bases[finite]))
 
 
 def baselines(depth_m: np.ndarray, mass_kg: np.ndarray) -> dict:
@@ -45,7 +46,7 @@ def baselines(depth_m: np.ndarray, mass_kg: np.ndarray) -> dict:
 
 @task(cache_policy=NO_CACHE, task_run_name="train-{name}")
 def train_one(name: str, dataset: str, store: str | None, members: int = 10,
-              held_out_classes: tuple[str, ...] = (), fold: int | None = None) -> dict:
+              held_out_classes: tuple[str, ...] = (), fold: int | None = None, run_id: str | None = None) -> dict:
     """Train predictor ``name`` (``learning.PREDICTOR_SPECS``) on ``dataset`` and save it; its summary."""
     spec = PREDICTOR_SPECS[name]
     table = read_dataset(dataset, store)
@@ -55,7 +56,8 @@ def train_one(name: str, dataset: str, store: str | None, members: int = 10,
                          f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
     columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"mode_depth_m": y}
     meta = {"dataset": dataset, "dataset_hash": table_hash(columns), "rows": int(len(x)), "bases": bases,
-            "held_out_classes": list(held_out_classes), "fold": fold, "description": spec.description,
+            "held_out_classes": list(held_out_classes), "fold": fold, "run_id": run_id,
+            "description": spec.description,
             "baselines": baselines(y, mass),
             "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     registered = name if fold is None else f"{name}@fold{fold}"

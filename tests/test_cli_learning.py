@@ -83,3 +83,19 @@ def test_fit_resegments_on_request(tmp_path, toolweb):
                         "--action-point", "-0.14,0,0", "--json")
     assert result.returncode == 0, result.stderr
     assert len(json.loads(result.stdout)["parts"]) >= 2
+
+
+def test_fit_an_unlabelled_scan_takes_its_most_plausible_pair(toolweb):
+    result = affordance("fit", str(toolweb / "tablefork_2_3dwh.ply"), "--mass", "0.1", "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert len(out["parts"]) >= 2 and out["grasp_part"] != out["action_part"]
+
+
+def test_a_binary_file_as_labels_or_masses_is_one_line(tmp_path, toolweb):
+    result = affordance("evaluate", "--tools", str(toolweb), "--labels", str(toolweb / "hammer_1_3dwh.ply"),
+                        "--out", str(tmp_path / "r"))
+    assert result.returncode == 2 and "not a text CSV" in result.stderr and result.stderr.count("\n") == 1
+    result = affordance("generate", "--base", "hammer", "--masses", str(toolweb / "hammer_1_3dwh.ply"),
+                        "--store", str(tmp_path))
+    assert result.returncode == 2 and "not a text CSV" in result.stderr

@@ -103,3 +103,13 @@ def test_report_files_are_written(tmp_path):
     assert "| P | 0.00 | 100% |" in text and "## Per tool" in text
     for key in ("per_tool_png", "summary_png"):
         assert paths[key].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_near_synonym_classes_fold_together():
+    names = ["hammer_1_3dwh", "mallet_1_3dwh", "fyingpan_1_3dwh", "skillet_2_3dwh", "spoon_1_3dwh",
+             "tablespoon_3_3dwh", "mug_1_3dwh", "kitchenknife_1_3dwh", "tableknife_2_3dwh"]
+    for folds in (2, 3, 5):
+        together = [set(f) for f in class_folds(names, folds)]
+        for pair in ({"hammer", "mallet"}, {"fryingpan", "skillet"}, {"spoon", "tablespoon"},
+                     {"kitchenknife", "tableknife"}):
+            assert any(pair <= f for f in together), (folds, pair)
