@@ -71,7 +71,7 @@ def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictor
               "predictors": {n: {"models": [p.name for p in g], "dataset": g[0].meta.get("dataset"),
                                  "created_at": g[0].meta.get("created_at"),
                                  "tools_of_a_seen_family": seen[n]} for n, g in groups.items()},
-              "summary": summarise(judged, judges) if judged else {}, "per_class": per_class(judged, judges),
+              "summary": summarise(judged, judges), "per_class": per_class(judged, judges),
               "tools": judged, "errors": errors, "unmatched_label_rows": unmatched}
     paths = write_report(report, Path(out_dir))
     create_markdown_artifact(paths["md"].read_text().split("\n## Per class")[0], key="evaluation",

@@ -9,18 +9,20 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
-from affordance_core.sim import depth_category
 from affordance_core.learning import PREDICTOR_SPECS, PredictorSpec, table_hash, train_predictor
+from affordance_core.sim import depth_category
 from storage.dataset import read_dataset
 from storage.registry import save_predictor
 
 
 def training_rows(table, spec: PredictorSpec, held_out_classes: tuple[str, ...] = ()):
-    """The spec's inputs, mode depths (m), masses (kg) and bases from a dataset table: its bases only, less held-out classes.
+    """The spec's inputs, mode depths (m), masses (kg) and bases from a dataset table.
 
-    A base is held out when its tool class (``evaluation.tool_class``) is in
-    ``held_out_classes`` and it is not a built-in, so a tool is never scored by
-    a predictor that saw variants of its own class's ToolWeb tools.
+    Only the spec's bases are kept, less the held-out ones: a base is held out
+    when its tool class (``evaluation.tool_class``) is in ``held_out_classes``
+    (``evaluation.class_folds`` puts near-synonyms in together) and it is not
+    a built-in, so a tool is never scored by a predictor that saw variants of
+    its own family's ToolWeb tools.
     """
     from affordance_core.tools import BUILTIN_TOOLS
 
