@@ -67,15 +67,12 @@ def _load(tool: str, points: int, seed: int = 0):
 
 
 def _quiet_prefect() -> None:
-    """No telemetry from an offline machine; an ephemeral server's shutdown noise is not the user's concern."""
-    import logging
-
+    """No telemetry from an offline machine; an ephemeral server's shutdown noise is not the user's concern;
+    one line per task run would bury a flow's progress lines. Set before Prefect configures its logging."""
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     if not os.environ.get("PREFECT_API_URL"):
         os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
-    import prefect  # noqa: F401  (configures Prefect's loggers, so the level below sticks)
-
-    logging.getLogger("prefect.task_runs").setLevel(logging.WARNING)  # a flow's progress lines stay
+    os.environ.setdefault("PREFECT_LOGGING_LOGGERS_PREFECT_TASK_RUNS_LEVEL", "WARNING")
 
 
 _STORE_OPTION = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
