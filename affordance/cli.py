@@ -259,10 +259,10 @@ def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_poin
         grasp_label = builtin.grasp_label if grasp_label is None and grasp_point is None else grasp_label
         action_label = builtin.action_label if action_label is None and action_point is None else action_label
     elif grasp_label is None and grasp_point is None and action_label is None and action_point is None:
-        from affordance_core.parts import pairable, propose_pairs
+        from affordance_core.parts import most_plausible_pair
 
-        cloud = pairable(cloud)  # no choice given: the most plausible pair, as simulate and score take it
-        grasp_label, action_label = propose_pairs(cloud)[0]
+        # no choice given: the most plausible pair, as simulate and score take it
+        cloud, (grasp_label, action_label) = most_plausible_pair(cloud)
     mass = _mass(cloud, builtin, mass_kg, material)
     mass_source = mass.pop("source")
     model = fit_tool_model(
@@ -406,7 +406,7 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
     import time
 
     from affordance_core import sim
-    from affordance_core.scoring import deepest, pair_models, simulate_pairs
+    from affordance_core.scoring import deepest, pair_models, simulate_pairs, trial_seed
 
     started = time.perf_counter()
     if (grasp_label is None) != (action_label is None):
@@ -419,7 +419,7 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
                         max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), **mass)
     cloud = pairs.cloud
     simulated = simulate_pairs(pairs, n_trials)
-    results = {key: (pairs.models[key], f"{cloud.name}:{key[0]}:{key[1]}:{sim.SIM_VERSION}", result)
+    results = {key: (pairs.models[key], trial_seed(cloud.name, key), result)
                for key, result in simulated.items()}
     best = deepest(simulated)
     model, seed, result = results[best]
@@ -608,11 +608,12 @@ def dataset_info(name: str, store: Path | None, as_json: bool) -> None:
     click.echo(f"dataset {name} at {info.path}: {payload['rows']} variants in {info.files} files")
     for base in sorted(set(info.rows_by_base) | set(info.failed_by_base)):
         click.echo(f"  {base}: {info.rows_by_base.get(base, 0)} rows, {info.failed_by_base.get(base, 0)} failed")
-    names = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
+    from affordance_core.sim import CATEGORY_NAMES
+
     click.echo("categories:")
     for category in (1, 2, 3, 4):
         count = info.categories.get(category, 0)
-        click.echo(f"  {category} {names[category]:<19} {count:5d} {'#' * round(40 * count / max(1, payload['rows']))}")
+        click.echo(f"  {category} {CATEGORY_NAMES[category]:<19} {count:5d} {'#' * round(40 * count / max(1, payload['rows']))}")
     click.echo("schema:")
     for field in DATASET_SCHEMA:
         click.echo(f"  {field.name}: {field.type}{'' if field.nullable else ' (required)'}")
@@ -702,7 +703,7 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
           action_label: int | None, resegment: bool, points: int, store: Path | None, as_json: bool) -> None:
     import time
 
-    from affordance_core.scoring import best_pair, pair_models, predict_pairs
+    from affordance_core.scoring import best_pair, pair_models, predict_pairs, primary_predictor
     from storage.registry import load_predictor, shipped_names
 
     started = time.perf_counter()
@@ -716,7 +717,7 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
     pairs = pair_models(cloud, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
                         parts=_builtin_parts(builtin, resegment), **mass)
     predictions = predict_pairs(pairs, loaded)
-    primary = loaded[-1].name if "MB+IM" not in [p.name for p in loaded] else "MB+IM"
+    primary = primary_predictor([p.name for p in loaded])
     chosen = best_pair(predictions, primary)
     result = {"tool": cloud.name, "grasp_part": chosen[0], "action_part": chosen[1],
               "mass_kg": pairs.models[chosen].mass_kg, "mass_source": mass_source, "segmented": pairs.segmented,
@@ -729,7 +730,7 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
     if as_json:
         click.echo(json.dumps(result))
         return
-    from affordance_core.evaluation import CATEGORY_NAMES
+    from affordance_core.sim import CATEGORY_NAMES
 
     click.echo(f"{cloud.name}: grasp part {chosen[0]}, action part {chosen[1]} (best for {primary} of "
                f"{len(pairs.models)} pairs; mass {result['mass_kg']:.3f} kg, {mass_source}"

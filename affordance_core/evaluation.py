@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import re
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,9 +22,9 @@ import numpy as np
 
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import atomic_path
+from affordance_core.sim import CATEGORY_NAMES
 
 BASELINES = ("majority", "mass-only")
-CATEGORY_NAMES = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
 _CLASS_SPELLING = {"fyingpan": "fryingpan"}  # ToolWeb's own spelling of one file
 
 
@@ -89,10 +89,7 @@ def read_labels(csv_path: str | Path, tools_dir: str | Path) -> tuple[list[Label
     rows: dict[Path, LabelledTool] = {}
     unmatched: list[str] = []
     conflicting: set[Path] = set()
-    for number, line in enumerate(_csv_lines(csv_path), start=1):
-        fields = [f.strip() for f in line.split(",")]
-        if not fields[0] or (number == 1 and fields[0].lower() in ("file", "tool", "name")):
-            continue
+    for number, fields in _csv_rows(csv_path):
         where = f"{csv_path}:{number}"
         if len(fields) < 3:
             raise ToolInputError(where, "expected file,mass_kg,rating")
@@ -122,11 +119,16 @@ def read_labels(csv_path: str | Path, tools_dir: str | Path) -> tuple[list[Label
     return sorted(rows.values(), key=lambda t: t.path.name.lower()), unmatched
 
 
-def _csv_lines(csv_path: Path) -> list[str]:
+def _csv_rows(csv_path: Path) -> Iterator[tuple[int, list[str]]]:
+    """(line number, stripped fields) of each row, less blank rows and a ``file``/``tool``/``name`` header."""
     try:
-        return csv_path.read_text().splitlines()
+        lines = csv_path.read_text().splitlines()
     except UnicodeDecodeError:
         raise ToolInputError(csv_path, "not a text CSV file") from None
+    for number, line in enumerate(lines, start=1):
+        fields = [f.strip() for f in line.split(",")]
+        if fields[0] and not (number == 1 and fields[0].lower() in ("file", "tool", "name")):
+            yield number, fields
 
 
 def read_masses(csv_path: str | Path) -> dict[str, float]:
@@ -139,10 +141,7 @@ def read_masses(csv_path: str | Path) -> dict[str, float]:
         raise ToolInputError(csv_path, "no such masses file")
     masses: dict[str, float] = {}
     conflicting: set[str] = set()
-    for number, line in enumerate(_csv_lines(csv_path), start=1):
-        fields = [f.strip() for f in line.split(",")]
-        if not fields[0] or (number == 1 and fields[0].lower() in ("file", "tool", "name")):
-            continue
+    for number, fields in _csv_rows(csv_path):
         try:
             mass = float(fields[1])
         except (IndexError, ValueError):
@@ -247,6 +246,8 @@ def per_class(tools: Sequence[Mapping], judges: Sequence[str]) -> dict[str, dict
 
 # ------------------------------------------------------------------ report
 def _fmt(v) -> str:
+    if v is None:  # a NaN read back from report.json
+        return "-"
     if isinstance(v, float):
         return "-" if np.isnan(v) else f"{v:.2f}"
     return str(v)
@@ -300,11 +301,9 @@ def report_markdown(report: Mapping) -> str:
 def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str], tools_per_row: int = 27) -> Path:
     """Grouped bars per tool: |category - rating| for each judge (thesis figures 7.5 and 7.11), in rows of
     ``tools_per_row`` tools."""
-    import matplotlib
+    from affordance_core.render import pyplot, save_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     tools = report["tools"]
     rows = max(1, -(-len(tools) // tools_per_row))
     width = 0.8 / len(judges)
@@ -327,19 +326,14 @@ def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str], tools_per_
     fig.suptitle(f"Per-tool category difference from the human rating, {len(tools)} tools (lower is better)",
                  fontsize=10, y=0.995)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
     """Bars per judge: mean absolute category difference and exact agreement with the human ratings."""
-    import matplotlib
+    from affordance_core.render import pyplot, save_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
     names = list(judges)
     mae = [report["summary"][n]["mean_abs_category_diff"] for n in names]
@@ -358,10 +352,7 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
         ax.tick_params(axis="x", rotation=30, labelsize=8)
     fig.suptitle(f"{len(report['tools'])} tools: predictors, the simulator and baselines", fontsize=10)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def _nan_to_none(value):

@@ -17,6 +17,27 @@ _PART_COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd",
                  "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"]
 
 
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_png(fig, path: str | os.PathLike[str]) -> Path:
+    """Write a figure as a PNG atomically and close it."""
+    from affordance_core.io import atomic_path
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    pyplot().close(fig)
+    return path
+
+
 def part_colour(index: int) -> str:
     """The colour of the ``index``-th part (in label order) in every picture."""
     return _PART_COLOURS[index % len(_PART_COLOURS)]
@@ -41,14 +62,9 @@ def render_tool_png(
     superquadrics: (label, superquadric) pairs drawn as wireframes over the
     points in their part's colour. The PNG is written atomically.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
     from matplotlib.colors import to_rgb
 
-    from affordance_core.io import atomic_path
-
+    plt = pyplot()
     points = cloud.points
     rng = np.random.default_rng(0)
     drawn = np.sort(rng.choice(len(points), _MAX_DRAWN_POINTS, replace=False)) if len(points) > _MAX_DRAWN_POINTS \
@@ -96,11 +112,7 @@ def render_tool_png(
         for handle in legend.legend_handles:
             handle.set_alpha(1.0)
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def default_view(points: np.ndarray) -> tuple[float, float]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from affordance_core.cloud import ToolCloud, require_parts
 from affordance_core.errors import ToolInputError
-from affordance_core.learning import Predictor
+from affordance_core.learning import OURS, Predictor
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, ToolModel, build_tool_model, fit_parts, x_offset_m
 from affordance_core.sim import depth_category
 
@@ -113,12 +113,24 @@ def best_pair(predictions: Mapping[tuple[int, int], Mapping[str, Prediction]], p
     return keys[int(np.argmax([predictions[k][predictor].depth_m for k in keys]))]
 
 
-def simulate_pairs(pairs: ToolPairs, n_trials: int = 10) -> dict[tuple[int, int], object]:
-    """The simulator's ten-trial result (``sim.SimResult``) for every pair, seeded by tool and pair."""
+def trial_seed(tool_name: str, pair: tuple[int, int]) -> str:
+    """The seed of a pair's trials: tool, pair and simulator version, so reruns repeat them exactly."""
     from affordance_core import sim
 
-    return {(g, a): sim.simulate_trials(model, n_trials=n_trials, seed=f"{pairs.cloud.name}:{g}:{a}:{sim.SIM_VERSION}")
-            for (g, a), model in pairs.models.items()}
+    return f"{tool_name}:{pair[0]}:{pair[1]}:{sim.SIM_VERSION}"
+
+
+def simulate_pairs(pairs: ToolPairs, n_trials: int = 10) -> dict[tuple[int, int], object]:
+    """The simulator's ten-trial result (``sim.SimResult``) for every pair, seeded by ``trial_seed``."""
+    from affordance_core import sim
+
+    return {pair: sim.simulate_trials(model, n_trials=n_trials, seed=trial_seed(pairs.cloud.name, pair))
+            for pair, model in pairs.models.items()}
+
+
+def primary_predictor(names: Sequence[str]) -> str:
+    """The predictor whose best pair is a tool's pair: ours when present, else the last named."""
+    return OURS if OURS in names else names[-1]
 
 
 def deepest(results: Mapping[tuple[int, int], object]) -> tuple[int, int]:

@@ -407,6 +407,10 @@ def mode_depth_m(depths_m: Sequence[float], n_trials: int | None = None) -> floa
     return float(values[np.argmax(counts)]) / 1000.0  # np.unique sorts, argmax takes the first (smallest) tie
 
 
+CATEGORY_NAMES = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
+"""Names of the depth categories (DESIGN.md), as the human ratings use them."""
+
+
 def depth_category(depth_m: float) -> int:
     """DESIGN.md depth category: >= 10 mm 4 (very good), > 5 mm 3, > 1 mm 2, else 1 (no good)."""
     mm = round(depth_m * 1000.0, 6)  # 0.01 m is 10 mm, not 9.999...

@@ -175,10 +175,9 @@ def base_model(spec: str, *, grasp_label: int | None = None, action_label: int |
 
             cloud = cloud.replace(labels=segment(cloud, auto=True))
         if grasp_label is None:
-            from affordance_core.parts import pairable, propose_pairs
+            from affordance_core.parts import most_plausible_pair
 
-            cloud = pairable(cloud)
-            grasp_label, action_label = propose_pairs(cloud)[0]
+            cloud, (grasp_label, action_label) = most_plausible_pair(cloud)
         parts, _ = fit_parts(cloud)
     require_parts(cloud.source or cloud.name, parts, grasp_label, action_label)
     if mass_kg is not None:

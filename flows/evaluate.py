@@ -20,6 +20,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import BASELINES, per_class, read_labels, summarise, write_report
+from affordance_core.scoring import primary_predictor
 from storage.registry import list_predictors, load_predictor, read_predictor, shipped_names
 from tasks.evaluate import judge_tool
 
@@ -50,7 +51,7 @@ def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictor
     tools = tools[:limit]
     names = list(predictors or shipped_names())
     groups = predictor_groups(names, store)
-    primary = names[-1] if "MB+IM" not in names else "MB+IM"
+    primary = primary_predictor(names)
     futures = [judge_tool.submit(tool, groups, primary, n_trials) for tool in tools]
     rows = []
     for future in as_completed(futures):

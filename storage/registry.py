@@ -116,10 +116,11 @@ def shipped_names() -> list[str]:
 def load_predictor(name: str, store: str | os.PathLike[str] | None = None, *,
                    shipped: bool = True) -> Predictor:
     """The newest stored predictor ``name``, else the shipped one (unless ``shipped`` is False)."""
-    _checked(name)
-    stored = [e for e in list_predictors(store, shipped=False) if e.name == name]
+    # only this name's folder is read, each file once: scoring loads a few predictors per call
+    stored = [p for p in map(read_predictor, sorted((models_path(store) / _checked(name)).glob("*.json")))
+              if p.name == name]
     if stored:
-        return read_predictor(max(stored, key=lambda e: e.created_at).path)
+        return max(stored, key=lambda p: str(p.meta.get("created_at", "")))
     path = SHIPPED_DIR / f"{name}.json"
     if shipped and path.is_file():
         return read_predictor(path)
