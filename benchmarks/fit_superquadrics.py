@@ -13,13 +13,19 @@ For each random superquadric (e1, e2 in [0.1, 1.9], semi-axes log-uniform in
 
 Reported per condition: median IoU (Monte Carlo with the inside-outside test,
 100,000 points in the union of both bounding boxes), share of fits with
-IoU >= 0.9, median symmetric Chamfer distance (mean of the two mean
-nearest-neighbour distances from 5,000 surface samples of each to
-50,000 of the other, m) and the median time per fit on one core, ms: the
-fitting thread's CPU time (``time.thread_time``), with OMP_NUM_THREADS and
-the other BLAS thread counts set to 1 before numpy is imported, so it counts
-one core's work and not the time spent waiting while other processes share
-the machine.
+IoU >= 0.9, how many of the misses (IoU < 0.9) are ambiguous, median
+symmetric Chamfer distance (mean of the two mean nearest-neighbour distances
+from 5,000 surface samples of each to 50,000 of the other, m) and the median
+time per fit on one core, ms: the fitting thread's CPU time
+(``time.thread_time``), with OMP_NUM_THREADS and the other BLAS thread counts
+set to 1 before numpy is imported, so it counts one core's work and not the
+time spent waiting while other processes share the machine.
+
+A miss is ambiguous when the fit lies as close to the points as the true
+shape does (RMS Euclidean point-to-surface distance, to 300,000 surface
+samples, within 1%; with outliers, of the 80% of points nearest each
+surface): the points do not favour the truth, so the miss is not
+a search failure of the fitter.
 
     PYTHONPATH=. python benchmarks/fit_superquadrics.py --n-shapes 60 --seed 0
 """
@@ -44,6 +50,8 @@ from affordance_core.superquadric import Superquadric  # noqa: E402
 
 N_POINTS = 2000
 CONDITIONS = ("clean", "noise 2%", "noise 5%", "outliers 20%", "one-sided + 2%")
+AMBIGUOUS_RMS = 1.01
+"""A miss is ambiguous when the fit lies as close to the points as the true shape (RMS within 1%)."""
 TARGET_IOU = {"clean": 0.98, "noise 2%": 0.98, "noise 5%": 0.96, "outliers 20%": 0.97, "one-sided + 2%": 0.95}
 
 
@@ -103,6 +111,13 @@ def chamfer(a: Superquadric, b: Superquadric, n: int = 5000, n_ref: int = 50_000
     return float(0.5 * (cKDTree(rb).query(qa)[0].mean() + cKDTree(ra).query(qb)[0].mean()))
 
 
+def rms_distance(sq: Superquadric, pts: np.ndarray, keep: float = 1.0, n: int = 300_000) -> float:
+    """RMS Euclidean distance (m) of the ``keep`` share of the points nearest the surface, to its
+    nearest of n dense samples."""
+    d = np.sort(cKDTree(sq.sample_surface(n, seed=1)).query(pts)[0])
+    return float(np.sqrt(np.mean(d[: max(1, int(round(keep * len(d))))] ** 2)))
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n-shapes", type=int, default=60, help="random shapes per condition")
@@ -126,7 +141,11 @@ def main(argv: list[str] | None = None) -> dict:
             ious.append(iou(sq, fit, c_rng))
             chamfers.append(chamfer(sq, fit))
             if ious[-1] < 0.9:
-                worst.append({"shape": i, "iou": round(ious[-1], 3), "true": repr(sq), "fit": repr(fit)})
+                keep = 0.8 if condition == "outliers 20%" else 1.0  # the outliers fit no surface
+                rms_true, rms_fit = rms_distance(sq, pts, keep), rms_distance(fit, pts, keep)
+                worst.append({"shape": i, "iou": round(ious[-1], 3), "true": repr(sq), "fit": repr(fit),
+                              "rms_true_m": rms_true, "rms_fit_m": rms_fit,
+                              "ambiguous": bool(rms_fit <= AMBIGUOUS_RMS * rms_true)})
         ious_arr = np.array(ious)
         results["conditions"][condition] = {
             "median_iou": float(np.median(ious_arr)),
@@ -138,6 +157,7 @@ def main(argv: list[str] | None = None) -> dict:
             "p90_ms": float(np.percentile(times, 90)),
             "target_median_iou": TARGET_IOU[condition],
             "below_0.9": worst,
+            "ambiguous_misses": sum(w["ambiguous"] for w in worst),
         }
     print_table(results)
     if args.out:
@@ -148,13 +168,15 @@ def main(argv: list[str] | None = None) -> dict:
 
 def print_table(results: dict) -> None:
     print(f"\n{results['n_shapes']} shapes, {results['n_points']} points each, seed {results['seed']}, one core\n")
-    print("| condition | median IoU (target) | IoU >= 0.9 | tapered: median IoU / >= 0.9 | median Chamfer (mm) | median ms (p90) |")
-    print("|---|---|---|---|---|---|")
+    print("| condition | median IoU (target) | IoU >= 0.9 | tapered: median IoU / >= 0.9 | median Chamfer (mm) "
+          "| median ms (p90) | misses: ambiguous |")
+    print("|---|---|---|---|---|---|---|")
     for name, r in results["conditions"].items():
         print(
             f"| {name} | {r['median_iou']:.3f} ({r['target_median_iou']:.2f}) | {100 * r['share_iou_ge_0.9']:.0f}% "
             f"| {r['median_iou_tapered']:.3f} / {100 * r['share_iou_ge_0.9_tapered']:.0f}% "
-            f"| {1e3 * r['median_chamfer_m']:.2f} | {r['median_ms']:.0f} ({r['p90_ms']:.0f}) |"
+            f"| {1e3 * r['median_chamfer_m']:.2f} | {r['median_ms']:.0f} ({r['p90_ms']:.0f}) "
+            f"| {r['ambiguous_misses']} of {len(r['below_0.9'])} |"
         )
 
 
