@@ -18,7 +18,9 @@ its LCCP merging (Stein et al., CVPR 2014), vectorised with numpy/scipy:
    convex edges is bisected along its spectral (Fiedler) ordering, with
    concave edges weighing little, where the cut's edges are mostly concave:
    the graph analogue of CPC's concavity-weighted planes;
-6. tiny segments merge into the neighbour they share most border with.
+6. tiny segments merge into the neighbour they share most border with;
+7. on a noisy cloud (0), the borders move to where the parts' fitted
+   superquadrics meet, point by point.
 
 ``segment(cloud, auto=True)`` runs stages 4-6 at several concavity
 tolerances, merges each result down through 4..1 segments (weakest border
@@ -42,6 +44,7 @@ from scipy.spatial import cKDTree
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
+from affordance_core.superquadric import Superquadric
 
 MIN_POINTS = 50
 """Clouds with fewer points are returned as one segment."""
@@ -66,6 +69,13 @@ AUTO_PART_PENALTY = 0.04  # mean clipped misfit an extra part must save
 PROFILE_ELONGATION = 2.5  # width-profile cuts only for tools this many times longer than wide
 PROFILE_BINS = 40
 PROFILE_MIN_BINS = 3  # the shortest end a profile cut leaves, in bins
+# noisy clouds: borders re-placed by superquadric fits
+REFINE_PASSES = 3  # fit, reassign; a border blurred by 1 cm settles within 2-3
+# Subsets fitted per part, the closer fit kept: a 400-point fit of a long part now and then lands in
+# a worse minimum (a hammer handle at 1% noise: 1.2 mm RMS instead of 0.55), which would move borders.
+REFINE_FIT_TRIES = 2
+REFINE_SPACING_VOXELS = 0.5  # a point on a surface sampled this finely is < 1/4 voxel (0.4 sigma) off a sample
+REFINE_MAX_SAMPLES = 20_000  # per part (a 24 cm pan at half its 6 mm voxels needs ~12,000)
 
 
 @dataclass(frozen=True)
@@ -124,7 +134,9 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     ...) replace fields of ``params`` (default :data:`DEFAULT_PARAMS`).
     The cloud's normals are used when it has them, else estimated. auto:
     search the concavity tolerance and the number of parts (1-4) and keep the
-    candidate superquadrics explain best (see :func:`_auto_labels`). A cloud
+    candidate superquadrics explain best (see :func:`_auto_labels`). On a
+    cloud flattened for its noise (step 0 above) the borders found at creases
+    are then re-placed by the parts' superquadric fits (:func:`_refined`). A cloud
     too small to segment, or with no concave crease closing around a part,
     comes back as one segment with a ``ToolDataWarning``. Bad parameters raise
     ``ToolInputError``.
@@ -150,10 +162,12 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
                       "one segment", ToolDataWarning, stacklevel=2)
         return np.zeros(len(cloud), dtype=np.int64)
     if auto:
-        sv_labels = _auto_labels(graph, params)
+        sv_labels, at_creases = _auto_labels(graph, params)
     else:
-        sv_labels = _segment_graph(graph, params)
+        sv_labels, at_creases = _segment_graph(graph, params), True
     labels = _compact(sv_labels[graph.point_sv])
+    if graph.noise_m > 0 and at_creases and labels.max() > 0:
+        labels = _refined(cloud.points, labels, params.voxel_m)
     if labels.max() == 0:
         reason = "no concave crease separates parts" if not graph.concave.any() else \
             "no concave crease closes around a part"
@@ -260,7 +274,7 @@ class SupervoxelGraph:
     > 0 where the join is convex (LCCP); valid (E,) passing the sanity and
     step checks. sample_m / sample_sv: a fixed subsample of points (m) and
     their supervoxels, for fitting parts. longest_m: the cloud's longest side.
-    noise_m: the estimated noise left in the points (0 for a clean cloud).
+    noise_m: the noise estimated in the cloud before it was flattened (0 for a clean cloud).
     """
 
     point_sv: np.ndarray
@@ -618,10 +632,23 @@ def _best_cut(graph, members, convex, params: SegmentationParams, min_points: fl
     e = e_local[inside]
     if len(e) == 0:
         return None
+    n = len(members)
+    piece = _components(n, e)
+    if piece.max() > 0:
+        # A segment in pieces (stray supervoxels of noise points off the surface, joined to it
+        # as islands) has no Fiedler vector: cut its largest piece, the others follow their
+        # nearest supervoxel there.
+        main = piece == np.bincount(piece, weights=graph.n_points[members]).argmax()
+        main_side = _best_cut(graph, members[main], convex, params, min_points)
+        if main_side is None:
+            return None
+        _, nearest = cKDTree(graph.centroid_m[members[main]]).query(graph.centroid_m[members[~main]])
+        side = np.empty(n, dtype=bool)
+        side[main], side[~main] = main_side, main_side[nearest]
+        return side
     concave = ~convex[inside]
     # Concave edges weigh little: the Fiedler vector then changes fast across them.
     weight = graph.contact[inside] * np.where(concave, 0.02, 1.0)
-    n = len(members)
     fiedler = _fiedler(e, weight, n)
     if fiedler is None:
         return None
@@ -656,9 +683,10 @@ def _best_cut(graph, members, convex, params: SegmentationParams, min_points: fl
 
 
 # ---------------------------------------------------------------- auto
-def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams) -> np.ndarray:
+def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams) -> tuple[np.ndarray, bool]:
     """The best of the candidate segmentations at several tolerances, each merged down to 1..4 parts,
-    or, when one part scores best, of that and a cut at the width profile's knee.
+    or, when one part scores best, of that and a cut at the width profile's knee; and whether its
+    borders lie at creases (not the knee's cut).
 
     Score (lower is better): the size-weighted mean misfit of one superquadric
     per part, clipped at 2% of the tool's length and divided by it, plus a
@@ -681,8 +709,8 @@ def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams) -> np.ndarr
         # crease (a pencil's sharpened tip, a table knife's blade) may part the tool.
         knee = _profile_cut(graph)
         if knee is not None and _auto_score(graph, knee, cache) < min(scores.values()):
-            return knee
-    return best
+            return knee, False
+    return best, True
 
 
 def _profile_cut(graph: SupervoxelGraph) -> np.ndarray | None:
@@ -787,6 +815,73 @@ def _part_misfit(points: np.ndarray, clip: float) -> float:
         return 0.0
     distance = np.abs(sq.radial_distance(points))
     return float(np.mean(np.minimum(np.nan_to_num(distance, nan=clip, posinf=clip), clip)) / clip)
+
+
+# ---------------------------------------------------------------- noisy clouds
+def _refined(points: np.ndarray, labels: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Point labels (N,) of the points (m) with the part borders moved to where the parts'
+    superquadrics meet.
+
+    Under noise the denoising rounds creases over its reach and supervoxels
+    place borders to half a seed (~1 cm on a hammer at 1% noise); the parts'
+    fits place them to the noise: each pass fits a superquadric per part and
+    gives each point to the part whose visible surface lies nearest.
+    """
+    labels = _compact(labels)
+    for _ in range(REFINE_PASSES):
+        nearest = np.argmin(_part_distances(points, labels, voxel_m), axis=1)
+        if np.array_equal(nearest, labels):
+            break
+        labels = _compact(nearest)
+    return labels
+
+
+def _first_order_distance(sq: Superquadric, points: np.ndarray) -> np.ndarray:
+    """Distances (N,), m, of points near a superquadric to its surface: the radial distance times
+    the cosine between the ray and the normal (at least 0.1, as the ray runs along a thin part)."""
+    ray = _unit(points - sq.translation)
+    cosine = np.abs(np.einsum("ij,ij->i", ray, sq.surface_normals(points)))
+    return np.abs(np.nan_to_num(sq.radial_distance(points), nan=np.inf)) * np.maximum(cosine, 0.1)
+
+
+def _part_distances(points: np.ndarray, labels: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Distances (N, k), m, of the points to each part's fitted superquadric where it lies outside the
+    others (the visible surface), sampled every half voxel.
+
+    A flat or collinear part (no fit) keeps its points and takes no others; one
+    of under 30 points, too few to fit, hands them to the nearest other part.
+    """
+    from affordance_core.fitting import fit_superquadric_report
+
+    fits: list[Superquadric | None] = []
+    for part in range(int(labels.max()) + 1):  # a loop over parts
+        member = np.flatnonzero(labels == part)
+        tries = []
+        for seed in range(REFINE_FIT_TRIES if len(member) >= 30 else 0):  # a few subsets, not points
+            subset = member if len(member) <= AUTO_FIT_POINTS else \
+                np.random.default_rng(seed + 1).choice(member, AUTO_FIT_POINTS, replace=False)
+            try:
+                sq = fit_superquadric_report(points[subset], taper=True, seed=0).superquadric
+            except ToolInputError:  # degenerate (flat or collinear)
+                continue
+            tries.append((float(np.median(_first_order_distance(sq, points[member]))), seed, sq))
+        fits.append(min(tries)[2] if tries else None)
+    distance = np.empty((len(points), len(fits)))
+    for part, sq in enumerate(fits):  # a loop over parts
+        if sq is None:
+            kept = np.count_nonzero(labels == part) >= 30
+            distance[:, part] = np.where((labels == part) & kept, 0.0, np.inf)
+            continue
+        n = int(np.clip(sq.surface_area_m2 / (REFINE_SPACING_VOXELS * voxel_m) ** 2, 100, REFINE_MAX_SAMPLES))
+        surface = sq.sample_surface(n, seed=0)
+        buried = np.zeros(len(surface), dtype=bool)
+        for other in fits:  # a loop over parts
+            if other is not None and other is not sq:
+                buried |= other.contains(surface)
+        if buried.all():  # a part swallowed by another: all of its surface
+            buried[:] = False
+        distance[:, part] = cKDTree(surface[~buried]).query(points)[0]
+    return distance
 
 
 def _check(params: SegmentationParams, cloud: ToolCloud) -> None:

@@ -8,8 +8,8 @@ import pytest
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import load_tool
-from affordance_core.segmentation import (DEFAULT_PARAMS, SegmentationParams, rand_index, segment,
-                                          segment_cloud)
+from affordance_core.segmentation import (DEFAULT_PARAMS, SegmentationParams, _refined, denoised, rand_index,
+                                          segment, segment_cloud)
 from affordance_core.tools import BUILTIN_TOOLS
 
 # The pencil's sharpened tip starts at the body's full width: the crease between
@@ -46,18 +46,25 @@ def test_rand_index_counts_agreeing_pairs():
         rand_index(a, a[:3])
 
 
+# Rand index over noise draws 0-5 (this test uses draw 0), with the claw merged into the head at most
+# 0.960: ~60 points within a noise sigma of the handle/head crease land on the wrong side.
+NOISY_MISSES = {
+    ("hammer", False): "1% noise is 3.0 mm on the claw's 12 mm thickness, under one 14 mm supervoxel: "
+                       "its crease is found on 3 of 6 noise draws (Rand 0.93-0.964, 0.964 on this one)",
+    ("hammer", True): "under 1% noise auto's part cost merges the claw into the head, even from the true "
+                      "labels (score 0.214 merged, 0.229 apart): Rand 0.944-0.947 on 6 noise draws",
+    ("pencil", True): "1% noise is 1.8 mm on a 3.6 mm radius: noisy normals crease the rod and auto splits "
+                      "it (Rand 0.37-0.58 on 5 of 6 noise draws, 0.944 on one), ahead of the profile's knee",
+}
+
+
 def _builtin_cases(auto: bool):
     for name in BUILTIN_TOOLS:
         for noise in (0.0, 0.01):
-            marks = []
             if name in CONVEX_JUNCTION and not auto:
                 continue  # only auto's width-profile cut can part it
-            if noise and name == "hammer":
-                marks = [pytest.mark.xfail(reason="under 1% noise (3.4 mm) the 6 mm thin claw merges into "
-                                                  "the head", strict=False)]
-            elif noise and name == "pencil":
-                marks = [pytest.mark.xfail(reason="1% noise is 1.8 mm on a 3.6 mm radius: the width "
-                                                  "profile's knee moves or the pencil splits", strict=False)]
+            reason = NOISY_MISSES.get((name, auto)) if noise else None
+            marks = [pytest.mark.xfail(reason=reason, strict=False)] if reason else []
             yield pytest.param(name, noise, marks=marks, id=f"{name}-noise{noise}")
 
 
@@ -74,6 +81,31 @@ def test_builtin_tools_come_apart_at_their_concave_joins(builtin_clouds, name, n
 @pytest.mark.parametrize("name, noise", list(_builtin_cases(auto=True)))
 def test_builtin_tools_come_apart_with_auto(builtin_clouds, name, noise):
     assert _segments_builtin(builtin_clouds[name], noise, auto=True) >= 0.95
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_noisy_fryingpan_comes_apart_on_other_noise_draws(builtin_clouds, seed):
+    pan = builtin_clouds["fryingpan"]
+    assert rand_index(quietly(noisy(pan, 0.01, seed)), pan.labels) >= 0.95
+
+
+def test_a_stray_point_does_not_stop_the_cuts(builtin_clouds):
+    hammer = builtin_clouds["hammer"]
+    stray = np.array([[0.0, 0.05, 0.15]])  # 3.4 cm off the handle's side: a supervoxel of its own
+    cloud = hammer.replace(points=np.vstack([hammer.points, stray]), normals=None, labels=None)
+    assert rand_index(quietly(cloud), np.r_[hammer.labels, 1]) >= 0.95
+
+
+def test_superquadric_fits_move_a_blurred_border_back(builtin_clouds):
+    hammer = builtin_clouds["hammer"]
+    points, noise_m = denoised(noisy(hammer, 0.01).points)
+    assert noise_m > 0.002
+    # The handle's top 2 cm (below its crease with the head at z = 0.272 m) given to the head, as a
+    # blurred crease does; the fits take ~400 points back, leaving ~80 within a noise sigma of the crease.
+    handle = hammer.labels == 1
+    labels = np.where(handle & (hammer.points[:, 2] > 0.252), 2, hammer.labels) - 1
+    refined = _refined(points, labels, voxel_m=1.5 * noise_m)
+    assert np.count_nonzero((refined == 0) != handle) < np.count_nonzero((labels == 0) != handle) / 3
 
 
 def test_true_normals_are_used_when_given(builtin_clouds):
