@@ -10,11 +10,17 @@ thread). For the hammers and the mallet it also checks that the head and the
 handle grip (labels read off the pictures, as in tests/core/test_model_fit.py)
 come apart: the grip mostly (60%) in one segment, the head mostly outside it.
 
+With ``--builtin-noise D`` it segments instead the three built-in tools
+(8,000 points, their parts known by construction) under Gaussian noise of 1%
+of each tool's longest side, on noise draws 0..D-1 (the tests use draw 0),
+and reports the Rand index range and how many draws reach 0.95.
+
 Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
 0.76 with voxel 3 mm / seed 15 mm, at 0.2-0.5 s per cloud.
 
     PYTHONPATH=. python benchmarks/segmentation.py --out /tmp/seg_bench.json
     PYTHONPATH=. python benchmarks/segmentation.py --limit 10
+    PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ import numpy as np  # noqa: E402
 from affordance_core.errors import ToolDataWarning  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.segmentation import rand_index, segment  # noqa: E402
+from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 # (grasp, action) = (handle grip, head) labels of the ToolWeb hammers, as in tests/core/test_model_fit.py.
@@ -44,6 +51,7 @@ HEAD_HANDLE = {
     "hammer_6": (5, 4), "hammer_7": (3, 2), "hammer_8": (1, 2), "hammer_9": (2, 1), "mallet_1": (1, 2),
 }
 MOSTLY = 0.6  # share of a part's points its dominant segment must hold
+NOISE_SHARE = 0.01  # built-in tools' noise, of the longest side (as tests/core/test_segmentation.py)
 
 
 def tool_class(name: str) -> str:
@@ -103,13 +111,40 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def builtin_noise_table(draws: int) -> str:
+    """Rand index of the built-in tools at 1% noise over noise draws 0..draws-1, per mode."""
+    lines = [f"| tool (noise sigma) | defaults: Rand, draws >= 0.95 of {draws} | auto: Rand, draws >= 0.95 |",
+             "|---|---|---|"]
+    for name, tool in BUILTIN_TOOLS.items():
+        truth = tool.cloud(n_points=8000, seed=1)
+        sigma = NOISE_SHARE * float(truth.extent_m.max())
+        cells = []
+        for auto in (False, True):
+            rands = []
+            for draw in range(draws):
+                points = truth.points + np.random.default_rng(draw).normal(0.0, sigma, truth.points.shape)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", ToolDataWarning)
+                    labels = segment(truth.replace(points=points, normals=None, labels=None), auto=auto)
+                rands.append(rand_index(labels, truth.labels))
+            cells.append(f"{min(rands):.3f}-{max(rands):.3f}, {sum(r >= 0.95 for r in rands)}")
+            print(f"{name} {'auto' if auto else 'default'}: " + " ".join(f"{r:.3f}" for r in rands), flush=True)
+        lines.append(f"| {name} ({1e3 * sigma:.1f} mm) | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=TOOLWEB, help="ToolWeb folder")
     parser.add_argument("--limit", type=int, default=None, help="only the first N labelled clouds")
     parser.add_argument("--only", default="", help="comma-separated name prefixes (e.g. hammer,mallet)")
     parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
+    parser.add_argument("--builtin-noise", type=int, metavar="D", default=0,
+                        help="instead: the built-in tools at 1%% noise on D noise draws")
     args = parser.parse_args()
+    if args.builtin_noise:
+        print("\n" + builtin_noise_table(args.builtin_noise))
+        return
 
     rows = []
     prefixes = [p for p in args.only.split(",") if p]
