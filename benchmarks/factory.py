@@ -1,11 +1,22 @@
 """The data factory end to end: Prefect's generate_dataset vs the same functions in a plain thread pool.
 
-One process, one run each, in this order: (1) a plain ``ThreadPoolExecutor``
-of the same size over ``tasks.simulate.variant_row``; (2) the flow into a
-fresh store with an empty task cache; (3) the flow into a second dataset,
-served from the task cache; (4) the flow into the first dataset again,
-served from the store. Prefect's home is a temporary folder; the ephemeral
-server is started by a warm-up flow and timed apart.
+One process; Prefect's home is a temporary folder, its ephemeral server is
+started by a warm-up flow and timed apart. ``--repeats R`` (default 3)
+interleaved pairs: (1) a plain ``ThreadPoolExecutor`` of the same size over
+``tasks.simulate.variant_row``; (2) the flow into a fresh dataset with an
+empty task cache (the cache key is the task's inputs and source, its records
+live in result storage, so each repeat gets a fresh
+``PREFECT_LOCAL_STORAGE_PATH``). Then once each: (3) the flow into a new
+dataset, served from the last repeat's task cache; (4) the flow into the last
+repeat's dataset again, served from the store.
+
+Wall time (s) is from the call to its return. CPU time (s) is this process's
+user+sys (``getrusage``) plus the ephemeral server's (``psutil``: it is a
+child process, reaped only at exit), counted from the call until the server
+has gone idle after it: the server records a run's task-run events behind
+it; "drain" is how long that took after the return (s). Every run starts on
+an idle server. Overhead is a run over its repeat's plain run; the median
+rows compare the medians.
 
     PYTHONPATH=. .venv/bin/python benchmarks/factory.py              # the default dataset
     PYTHONPATH=. .venv/bin/python benchmarks/factory.py --limit 20   # a quick look
@@ -15,9 +26,20 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
+import statistics
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
+
+import psutil
+
+IDLE_TICK_S = 0.5
+IDLE_CPU_S = 0.05
+"""A tick in which the server uses less CPU than this (s) is quiet; its periodic services use ~0.03 s/s."""
+IDLE_QUIET_S = 6.0
+"""Quiet this long is idle: longer than the server's flush interval for batched task-run events (5 s)."""
+IDLE_WAIT_MAX_S = 120.0
 
 
 def main() -> None:
@@ -26,7 +48,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=18, help="sweep steps each way per entry")
     parser.add_argument("--limit", type=int, help="only the first LIMIT variants of each base")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved plain and Prefect runs")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1")
     bases = args.base or ["hammer", "pencil"]
     work = tempfile.mkdtemp(prefix="factory-bench-")
     os.environ["PREFECT_HOME"] = os.path.join(work, "prefect")
@@ -35,6 +60,7 @@ def main() -> None:
     os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
 
     from prefect import flow
+    from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
 
     import flows.generate as generate
     from affordance_core.variants import base_model
@@ -44,26 +70,6 @@ def main() -> None:
         design = generate.design_variants
         generate.design_variants = lambda *a, **kw: design(*a, **kw)[: args.limit]
 
-    started = time.perf_counter()
-    jobs = []
-    for spec in bases:
-        model = base_model(spec)
-        jobs += [(model, v) for v in generate.design_variants(model, model.name, "sweep", n=0, steps=args.steps,
-                                                                seed=0)]
-    params = method_params("sweep", steps=args.steps)
-
-    def one(job):  # as the flow does: a failure is a row with its error
-        try:
-            return variant_row(job[0], job[1], params)
-        except Exception as err:
-            return failed_row(job[1], params, f"{type(err).__name__}: {err}")
-
-    with ThreadPoolExecutor(args.workers) as pool:
-        results = list(pool.map(one, jobs))
-    plain_s = time.perf_counter() - started
-    trials = sum(len(r["trial_depths_m"]) for r in results if r["error"] is None)
-    plain_failed = sum(r["error"] is not None for r in results)
-
     @flow
     def warm_up() -> None:
         pass
@@ -71,26 +77,101 @@ def main() -> None:
     t = time.perf_counter()
     warm_up()
     server_s = time.perf_counter() - t
+    server = psutil.Process().children(recursive=True)  # the ephemeral server, and nothing else yet
+
+    def cpu_s() -> tuple[float, float]:
+        """CPU seconds so far: this process's, the server's."""
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        return own.ru_utime + own.ru_stime, sum(p.cpu_times().user + p.cpu_times().system for p in server)
+
+    def settle() -> float:
+        """Wait until the server is idle; returns the seconds it was still busy."""
+        started = busy = time.perf_counter()
+        before = cpu_s()[1]
+        while time.perf_counter() - busy < IDLE_QUIET_S and time.perf_counter() - started < IDLE_WAIT_MAX_S:
+            time.sleep(IDLE_TICK_S)
+            now = cpu_s()[1]
+            if now - before >= IDLE_CPU_S:
+                busy = time.perf_counter()
+            before = now
+        return busy - started
+
+    def measured(run) -> dict:
+        """Wall, CPU (own + server) and server CPU seconds of ``run()``, and the server's drain after it; the
+        server is idle before (the previous run waited for it) and after."""
+        own0, server0 = cpu_s()
+        t = time.perf_counter()
+        out = run()
+        wall = time.perf_counter() - t
+        drain = settle()
+        own1, server1 = cpu_s()
+        return {"wall": wall, "cpu": own1 - own0 + server1 - server0, "server": server1 - server0,
+                "drain": drain, "out": out}
+
+    params = method_params("sweep", steps=args.steps)
+
+    def plain() -> list[dict]:
+        jobs = []
+        for spec in bases:
+            model = base_model(spec)
+            jobs += [(model, v) for v in generate.design_variants(model, model.name, "sweep", n=0,
+                                                                    steps=args.steps, seed=0)]
+
+        def one(job):  # as the flow does: a failure is a row with its error
+            try:
+                return variant_row(job[0], job[1], params)
+            except Exception as err:
+                return failed_row(job[1], params, f"{type(err).__name__}: {err}")
+
+        with ThreadPoolExecutor(args.workers) as pool:
+            return list(pool.map(one, jobs))
 
     store = os.path.join(work, "store")
-    runs = {}
-    for label, dataset in (("prefect, empty cache", "bench"), ("prefect, task cache", "bench-copy"),
-                           ("prefect, stored rows", "bench")):
-        t = time.perf_counter()
-        summary = generate.generate_dataset(bases, steps=args.steps, dataset=dataset, store=store,
-                                            workers=args.workers)
-        runs[label] = (time.perf_counter() - t, summary)
 
-    print(f"{len(jobs)} variants of {', '.join(bases)} ({trials} trials), {args.workers} workers; "
-          f"ephemeral server start {server_s:.1f} s\n")
-    print("| run | s | variants/s | trials/s | vs plain |")
-    print("|---|---:|---:|---:|---:|")
-    print(f"| plain thread pool | {plain_s:.1f} | {len(jobs) / plain_s:.1f} | {trials / plain_s:.0f} | | "
-          f"(failed {plain_failed})")
-    for label, (seconds, summary) in runs.items():
-        print(f"| {label} | {seconds:.1f} | {len(jobs) / seconds:.1f} | {trials / seconds:.0f} | "
-              f"{100 * (seconds / plain_s - 1):+.0f}% | (done {summary.done}, cached {summary.cached}, "
-              f"stored {summary.stored}, failed {summary.failed})")
+    def in_flow(dataset: str, results: str):
+        def run():
+            with temporary_settings({PREFECT_LOCAL_STORAGE_PATH: results}):
+                return generate.generate_dataset(bases, steps=args.steps, dataset=dataset, store=store,
+                                                 workers=args.workers)
+        return run
+
+    settle()
+    pairs = []
+    for i in range(1, args.repeats + 1):
+        results = os.path.join(work, f"results-{i}")
+        pairs.append((measured(plain), measured(in_flow(f"bench-{i}", results))))
+    last = f"bench-{args.repeats}"
+    cached = measured(in_flow("bench-cached", results))
+    stored = measured(in_flow(last, results))
+
+    rows = pairs[0][0]["out"]
+    n = len(rows)
+    trials = sum(len(r["trial_depths_m"]) for r in rows if r["error"] is None)
+    print(f"{n} variants of {', '.join(bases)} ({trials} trials), {args.workers} workers, {args.repeats} "
+          f"interleaved repeats; ephemeral server start {server_s:.1f} s\n")
+    print("| run | wall s | CPU s | server CPU s | drain s | variants/s | trials/s | vs plain, wall | "
+          "vs plain, CPU |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+
+    def line(label, m, ref=None, note=""):
+        vs = (f"{100 * (m['wall'] / ref['wall'] - 1):+.0f}% | {100 * (m['cpu'] / ref['cpu'] - 1):+.0f}%"
+              if ref else " | ")
+        print(f"| {label} | {m['wall']:.1f} | {m['cpu']:.1f} | {m['server']:.1f} | {m['drain']:.1f} | "
+              f"{n / m['wall']:.1f} | {trials / m['wall']:.0f} | {vs} | {note}")
+
+    def summary_note(m) -> str:
+        s = m["out"]
+        return f"(done {s.done}, cached {s.cached}, stored {s.stored}, failed {s.failed})"
+
+    for i, (p, f) in enumerate(pairs, 1):
+        line(f"plain thread pool, repeat {i}", p, note=f"(failed {sum(r['error'] is not None for r in p['out'])})")
+        line(f"Prefect, empty task cache, repeat {i}", f, p, summary_note(f))
+    medians = [{k: statistics.median(pair[j][k] for pair in pairs) for k in ("wall", "cpu", "server", "drain")}
+               for j in (0, 1)]
+    line(f"plain thread pool, median of {args.repeats}", medians[0])
+    line(f"Prefect, empty task cache, median of {args.repeats}", medians[1], medians[0])
+    line("Prefect, a new dataset served from the task cache", cached, note=summary_note(cached))
+    line("Prefect, the same dataset again (all rows stored)", stored, note=summary_note(stored))
 
 
 if __name__ == "__main__":

@@ -29,6 +29,12 @@ from affordance_core.variants import BASE_POINTS
 from storage.dataset import DEFAULT_DATASET, dataset_path, stored_ids, write_batch
 from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
 
+# An ephemeral server (one this process starts: the CLI's, the tests') records each task-run state event in
+# its own transaction by default, ~40 ms of its CPU per variant, taken from the trials. In batches, task runs
+# reach its database up to the flush interval (5 s) later; nothing in the flow reads them. A server started
+# elsewhere keeps its own settings.
+os.environ.setdefault("PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE", "100")
+
 BATCH_ROWS = 32
 """Rows per batch file, at most (default); a batch is also written once BATCH_S has passed."""
 BATCH_S = 20.0
