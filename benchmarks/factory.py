@@ -64,7 +64,7 @@ def main() -> None:
 
     import flows.generate as generate
     from affordance_core.variants import base_model
-    from tasks.simulate import failed_row, method_params, variant_row
+    from tasks.simulate import base_key, failed_row, method_params, variant_row
 
     if args.limit:
         design = generate.design_variants
@@ -114,14 +114,15 @@ def main() -> None:
         jobs = []
         for spec in bases:
             model = base_model(spec)
-            jobs += [(model, v) for v in generate.design_variants(model, model.name, "sweep", n=0,
-                                                                    steps=args.steps, seed=0)]
+            key = base_key(model)
+            jobs += [(model, key, v) for v in generate.design_variants(model, model.name, "sweep", n=0,
+                                                                         steps=args.steps, seed=0)]
 
         def one(job):  # as the flow does: a failure is a row with its error
             try:
-                return variant_row(job[0], job[1], params)
+                return variant_row(*job, params)
             except Exception as err:
-                return failed_row(job[1], params, f"{type(err).__name__}: {err}")
+                return failed_row(job[2], job[1], params, f"{type(err).__name__}: {err}")
 
         with ThreadPoolExecutor(args.workers) as pool:
             return list(pool.map(one, jobs))

@@ -26,7 +26,7 @@ from prefect.utilities.annotations import quote
 from affordance_core import variants as design
 from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import BASE_POINTS
-from storage.dataset import DEFAULT_DATASET, dataset_path, stored_ids, write_batch
+from storage.dataset import DEFAULT_DATASET, dataset_path, stored_variants, write_batch
 from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
 
 # An ephemeral server (one this process starts: the CLI's, the tests') records each task-run state event in
@@ -101,7 +101,7 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
     logger = get_run_logger()
     started = time.perf_counter()
     params = method_params(method, steps=steps, n=n, seed=seed)
-    stored = stored_ids(dataset, store)
+    stored = stored_variants(dataset, store)
     masses = masses or {}
     bases = []
     for spec in base_tools:
@@ -111,18 +111,23 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
                            material or "stainless_steel")
         bases.append(build_base.submit(spec, grasp_label, action_label, None if mass_kg else material, n_points,
                                        mass_kg))
-    jobs = {}  # future -> variant
+    jobs = {}  # future -> (variant, base key)
     designed = skipped = 0
     for spec, future in zip(base_tools, bases):
         base = future.result()
         variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed)
         designed += len(variants)
-        todo = [v for v in variants if v.variant_id not in stored]
+        # a row stored from another version of this base (its file, labels, mass or simulator) is redone
+        todo = [v for v in variants if stored.get(v.variant_id) != base.key]
+        stale = sum(v.variant_id in stored for v in todo)
         skipped += len(variants) - len(todo)
         logger.info("%s: %d %s variants, %d already stored", spec, len(variants), method, len(variants) - len(todo))
+        if stale:
+            logger.warning("%s: %d variants stored from another version of this base tool are simulated again",
+                           spec, stale)
         for v in todo:
             # quote: Prefect passes the tool model through as is, without walking it for futures (3x faster)
-            jobs[simulate_variant.submit(quote(base.model), base.key, v, params, n_trials)] = v
+            jobs[simulate_variant.submit(quote(base.model), base.key, v, params, n_trials)] = (v, base.key)
     progress = create_progress_artifact(0.0, key=_artifact_key(dataset) + "-progress",
                                         description=f"variants of dataset {dataset} simulated")
     done = cached = failed = 0
@@ -138,12 +143,12 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
                     failed, cached, finished / max(1e-9, time.perf_counter() - started))
 
     for future in as_completed(list(jobs)):
-        variant = jobs[future]
+        variant, key = jobs[future]
         try:
             row = future.result()
         except Exception as err:  # the task's final failure, after its retries: recorded, never fatal
             failed += 1
-            batch.append(failed_row(variant, params, f"{type(err).__name__}: {err}"))
+            batch.append(failed_row(variant, key, params, f"{type(err).__name__}: {err}"))
             logger.warning("variant %s failed: %s", variant.variant_id, err)
         else:
             done += 1

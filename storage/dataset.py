@@ -10,8 +10,11 @@ columns and units). Each batch file is written atomically (a temporary file
 renamed into place) and named by a hash of its variant ids, so a crash never
 leaves a half file and rewriting a batch replaces it. Reads check every
 file's schema and partition and raise ``ToolInputError`` naming the file;
-nothing is skipped silently. A variant stored twice (a failed try, then a
-success) reads back once: a success over a failure, then the newest.
+nothing is skipped silently. A variant stored twice reads back once: only
+the rows made from the base tool of its newest row count (``base_key``: a
+base whose file, labels, mass or simulator changed since is a new base, and
+its rows replace the old ones), and of those a success over a failure (a
+failed try, then a success), then the newest.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 DATASET_SCHEMA = pa.schema(
     [pa.field("variant_id", pa.string(), nullable=False),
      pa.field("base", pa.string(), nullable=False),
+     pa.field("base_key", pa.string(), nullable=False),         # the base's geometry, density, sim version
      pa.field("method", pa.string(), nullable=False),           # sweep | sobol
      pa.field("parameter", pa.string()),                         # the entry a sweep changed; null: base, Sobol
      pa.field("method_params", pa.string(), nullable=False),    # JSON: {"steps": 18} or {"n": 256, "seed": 0}
@@ -144,7 +148,12 @@ def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
     tables = [_read_file(path) for path in dataset_files(name, store)]
     table = pa.concat_tables(tables) if tables else DATASET_SCHEMA.empty_table()
     if table.num_rows:
-        # keep one row per id: a success over a failure, then the newest
+        # keep one row per id: of the rows of its newest row's base, a success over a failure, then the newest
+        newest = table.sort_by([("variant_id", "ascending"), ("created_at", "descending")])
+        ids, keys = newest.column("variant_id").to_pylist(), newest.column("base_key").to_pylist()
+        current = {vid: key for vid, key in zip(reversed(ids), reversed(keys))}  # the first row's key wins
+        table = table.filter(pa.array([current[vid] == key for vid, key in zip(
+            table.column("variant_id").to_pylist(), table.column("base_key").to_pylist())]))
         order = table.append_column("_failed", pc.is_valid(table.column("error"))).sort_by(
             [("variant_id", "ascending"), ("_failed", "ascending"), ("created_at", "descending")])
         ids = order.column("variant_id").to_pylist()
@@ -155,9 +164,10 @@ def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
     return table.sort_by([("base", "ascending"), ("variant_id", "ascending")])
 
 
-def stored_ids(name: str, store: str | os.PathLike[str] | None = None) -> set[str]:
-    """Ids of the variants stored with results (failures are not: a rerun tries them again)."""
-    return set(read_dataset(name, store).column("variant_id").to_pylist())
+def stored_variants(name: str, store: str | os.PathLike[str] | None = None) -> dict[str, str]:
+    """The variants stored with results, id -> base key (failures are not: a rerun tries them again)."""
+    table = read_dataset(name, store)
+    return dict(zip(table.column("variant_id").to_pylist(), table.column("base_key").to_pylist()))
 
 
 def dataset_info(name: str, store: str | os.PathLike[str] | None = None) -> DatasetInfo:

@@ -83,21 +83,24 @@ def _now() -> datetime:
     return datetime.now(timezone.utc)
 
 
-def _design(variant: Variant, method_params: str) -> dict:
-    return {"variant_id": variant.variant_id, "base": variant.base_name, "method": variant.method,
+def _design(variant: Variant, base_key: str, method_params: str) -> dict:
+    return {"variant_id": variant.variant_id, "base": variant.base_name, "base_key": base_key,
+            "method": variant.method,
             "parameter": variant.parameter, "method_params": method_params,
             "requested_vector": list(variant.vector), "sim_version": sim.SIM_VERSION}
 
 
-def variant_row(base: ToolModel, variant: Variant, method_params: str, n_trials: int = N_TRIALS) -> dict:
-    """Alter the base tool, build its scene, run the trials and score them: one dataset row."""
+def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params: str,
+                n_trials: int = N_TRIALS) -> dict:
+    """Alter the base tool (its key: :func:`base_key`), build its scene, run the trials and score them:
+    one dataset row."""
     started = time.perf_counter()
     model = apply_vector(base, variant.vector)
     scene = sim.build_scene(model)
     result = sim.simulate_trials(model, n_trials=n_trials, seed=variant.variant_id, scene=scene)
     inertia = [float(v) for v in model.principal_inertia_kg_m2]
     com = [float(v) for v in model.center_of_mass_m]
-    return {**_design(variant, method_params),
+    return {**_design(variant, base_key, method_params),
             **model.named_vector,
             "inertia_1_kg_m2": inertia[0], "inertia_2_kg_m2": inertia[1], "inertia_3_kg_m2": inertia[2],
             "mass_kg": float(model.mass_kg), "density_kg_m3": float(model.density_kg_m3),
@@ -109,9 +112,9 @@ def variant_row(base: ToolModel, variant: Variant, method_params: str, n_trials:
             "wall_time_s": time.perf_counter() - started, "created_at": _now(), "error": None}
 
 
-def failed_row(variant: Variant, method_params: str, error: str, wall_time_s: float = 0.0) -> dict:
+def failed_row(variant: Variant, base_key: str, method_params: str, error: str, wall_time_s: float = 0.0) -> dict:
     """The dataset row of a variant that failed: its design and error, results null."""
-    return {**_design(variant, method_params), "wall_time_s": float(wall_time_s), "created_at": _now(),
+    return {**_design(variant, base_key, method_params), "wall_time_s": float(wall_time_s), "created_at": _now(),
             "error": error}
 
 
@@ -127,4 +130,4 @@ def method_params(method: str, *, steps: int | None = None, n: int | None = None
 def simulate_variant(base: ToolModel, base_key: str, variant: Variant, method_params: str,
                      n_trials: int = N_TRIALS) -> dict:
     """One variant end to end (``variant_row``); cached on everything but ``base``, which ``base_key`` stands for."""
-    return variant_row(base, variant, method_params, n_trials)
+    return variant_row(base, base_key, variant, method_params, n_trials)

@@ -13,7 +13,7 @@ import pytest
 import flows.generate as generate
 import tasks.simulate as simulate
 from flows.generate import generate_dataset
-from storage.dataset import dataset_files, read_dataset, stored_ids
+from storage.dataset import dataset_files, read_dataset, stored_variants
 from tests.conftest import REPO_ROOT
 
 VOLATILE = ("created_at", "wall_time_s")
@@ -67,13 +67,13 @@ def test_a_task_that_raises_once_is_retried(prefect_server, tmp_path, first_vari
     first_variants(3)
     seen, lock, real = set(), threading.Lock(), simulate.variant_row
 
-    def flaky(base, variant, *args):
+    def flaky(base, key, variant, *args):
         with lock:
             first = variant.variant_id not in seen
             seen.add(variant.variant_id)
         if first:
             raise RuntimeError("transient")
-        return real(base, variant, *args)
+        return real(base, key, variant, *args)
 
     uncached.setattr(simulate, "variant_row", flaky)
     summary = generate_dataset(["hammer"], steps=1, dataset="flaky", store=str(tmp_path))
@@ -87,11 +87,11 @@ def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_serv
     calls, real = [], simulate.variant_row
     errors = {None: RuntimeError("the simulator crashed"), "a2": ValueError("this shape can't be realised")}
 
-    def broken(base, variant, *args):
+    def broken(base, key, variant, *args):
         calls.append(variant.parameter)
         if variant.parameter in errors:
             raise errors[variant.parameter]
-        return real(base, variant, *args)
+        return real(base, key, variant, *args)
 
     uncached.setattr(simulate, "variant_row", broken)
     summary = generate_dataset(["hammer"], steps=1, dataset="broken", store=str(tmp_path))
@@ -102,7 +102,26 @@ def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_serv
     assert failed[None]["error"] == "RuntimeError: the simulator crashed"
     assert failed["a2"]["error"] == "ValueError: this shape can't be realised"
     assert failed["a2"]["mode_depth_m"] is None
-    assert not {r["variant_id"] for r in failed.values()} & stored_ids("broken", tmp_path)  # a rerun tries again
+    assert not {r["variant_id"] for r in failed.values()} & set(stored_variants("broken", tmp_path))  # a rerun tries again
+
+
+def test_a_changed_base_is_simulated_again(prefect_server, tmp_path, first_variants):
+    first_variants(2)
+    from affordance_core.io import save_ply
+    from affordance_core.tools import BUILTIN_TOOLS
+
+    path = save_ply(BUILTIN_TOOLS["hammer"].cloud(n_points=4000), tmp_path / "myhammer.ply")
+    kwargs = dict(method="sobol", n=1, dataset="mine", store=str(tmp_path / "store"), grasp_label=1, action_label=2)
+    first = generate_dataset([str(path)], masses={"myhammer": 0.5}, **kwargs)
+    assert (first.done, first.stored) == (2, 0)
+    density = read_dataset("mine", tmp_path / "store").column("density_kg_m3").to_pylist()
+    again = generate_dataset([str(path)], masses={"myhammer": 0.5}, **kwargs)
+    assert (again.done, again.stored) == (0, 2)
+    heavier = generate_dataset([str(path)], masses={"myhammer": 0.8}, **kwargs)  # the same ids, a new base
+    assert (heavier.done, heavier.stored) == (2, 0)
+    table = read_dataset("mine", tmp_path / "store")
+    assert table.num_rows == 2  # the new rows replaced the old: a measured mass sets the density
+    assert table.column("density_kg_m3").to_pylist() == pytest.approx([1.6 * d for d in density])
 
 
 def test_a_timeout_stops_a_running_variant(prefect_server, tmp_path, first_variants, monkeypatch):

@@ -9,14 +9,14 @@ import pytest
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES
 from storage.dataset import (DATASET_SCHEMA, dataset_files, dataset_info, dataset_path, read_dataset, store_root,
-                             stored_ids, write_batch)
+                             stored_variants, write_batch)
 
 T0 = datetime(2026, 1, 1, tzinfo=timezone.utc)
 
 
 def row(vid: str, base: str = "hammer", *, error: str | None = None, depth_m: float = 0.012,
-        at: datetime = T0) -> dict:
-    design = {"variant_id": vid, "base": base, "method": "sweep", "parameter": "a1", "method_params": '{"steps": 18}',
+        at: datetime = T0, key: str = "k1") -> dict:
+    design = {"variant_id": vid, "base": base, "base_key": key, "method": "sweep", "parameter": "a1", "method_params": '{"steps": 18}',
               "requested_vector": [0.1] * 10, "sim_version": "2", "wall_time_s": 0.3, "created_at": at,
               "error": error}
     if error is not None:
@@ -61,12 +61,22 @@ def test_rewrites_neither_duplicate_nor_lose_rows(tmp_path):
 
 def test_failures_kept_apart_and_replaced_by_a_later_success(tmp_path):
     write_batch([row("a1"), row("a2", error="RuntimeError: boom")], "demo", tmp_path)
-    assert stored_ids("demo", tmp_path) == {"a1"}
+    assert stored_variants("demo", tmp_path) == {"a1": "k1"}
     failed = read_dataset("demo", tmp_path, include_failed=True).to_pylist()
     assert failed[1]["error"] == "RuntimeError: boom" and failed[1]["mode_depth_m"] is None
     assert dataset_info("demo", tmp_path).failed_by_base == {"hammer": 1}
     write_batch([row("a2", at=T0 - timedelta(1))], "demo", tmp_path)  # an older success still beats the failure
     assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [None, None]
+
+
+def test_rows_of_a_changed_base_replace_the_old_ones(tmp_path):
+    write_batch([row("a1"), row("a2")], "demo", tmp_path)
+    # the base changed (say its mass): a1 redone, a2 failed on the new base
+    write_batch([row("a1", at=T0 + timedelta(1), key="k2", depth_m=0.002),
+                 row("a2", at=T0 + timedelta(1), key="k2", error="ValueError: no")], "demo", tmp_path)
+    assert stored_variants("demo", tmp_path) == {"a1": "k2"}  # the old a2 is not the new base's
+    assert read_dataset("demo", tmp_path).column("mode_depth_m").to_pylist() == [0.002]
+    assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [None, "ValueError: no"]
 
 
 def test_rows_outside_the_schema_are_refused(tmp_path):
