@@ -166,10 +166,12 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     else:
         sv_labels, at_creases = _segment_graph(graph, params), True
     labels = _compact(sv_labels[graph.point_sv])
-    if graph.noise_m > 0 and at_creases and labels.max() > 0:
+    refine = graph.noise_m > 0 and at_creases and labels.max() > 0
+    if refine:
         labels = _refined(cloud.points, labels, params.voxel_m)
     if labels.max() == 0:
-        reason = "no concave crease separates parts" if not graph.concave.any() else \
+        reason = "the parts' superquadric fits took all points into one" if refine else \
+            "no concave crease separates parts" if not graph.concave.any() else \
             "no concave crease closes around a part"
         warnings.warn(f"{where}: {reason}; one segment", ToolDataWarning, stacklevel=2)
     return labels
@@ -636,8 +638,9 @@ def _best_cut(graph, members, convex, params: SegmentationParams, min_points: fl
     piece = _components(n, e)
     if piece.max() > 0:
         # A segment in pieces (stray supervoxels of noise points off the surface, joined to it
-        # as islands) has no Fiedler vector: cut its largest piece, the others follow their
-        # nearest supervoxel there.
+        # as islands) has no Fiedler vector: cut its largest piece. The islands take the side of
+        # their nearest supervoxel there for now; _cut splits them off again and the final
+        # merge of small segments gives them to a neighbour.
         main = piece == np.bincount(piece, weights=graph.n_points[members]).argmax()
         main_side = _best_cut(graph, members[main], convex, params, min_points)
         if main_side is None:

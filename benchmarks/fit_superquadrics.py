@@ -24,8 +24,8 @@ time spent waiting while other processes share the machine.
 A miss is ambiguous when the fit lies as close to the points as the true
 shape does (RMS Euclidean point-to-surface distance, to 300,000 surface
 samples, within 1%; with outliers, of the 80% of points nearest each
-surface): the points do not favour the truth, so the miss is not
-a search failure of the fitter.
+surface): the points barely favour the truth, if at all, so the miss is
+not a search failure of the fitter.
 
     PYTHONPATH=. python benchmarks/fit_superquadrics.py --n-shapes 60 --seed 0
 """

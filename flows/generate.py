@@ -13,8 +13,9 @@ from __future__ import annotations
 import os
 import re
 import time
-from pathlib import Path
 from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
+from pathlib import Path
 from typing import Literal
 
 from prefect import flow, get_run_logger
@@ -26,7 +27,7 @@ from prefect.utilities.annotations import quote
 from affordance_core import variants as design
 from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import BASE_POINTS
-from storage.dataset import DEFAULT_DATASET, dataset_path, stored_variants, write_batch
+from storage.dataset import DEFAULT_DATASET, base_keys, dataset_path, stored_variants, write_batch
 from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
 
 # An ephemeral server (one this process starts: the CLI's, the tests') records each task-run state event in
@@ -101,7 +102,7 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
     logger = get_run_logger()
     started = time.perf_counter()
     params = method_params(method, steps=steps, n=n, seed=seed)
-    stored = stored_variants(dataset, store)
+    stored, versions = stored_variants(dataset, store), base_keys(dataset, store)
     masses = masses or {}
     bases = []
     for spec in base_tools:
@@ -117,14 +118,12 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
         base = future.result()
         variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed)
         designed += len(variants)
-        # a row stored from another version of this base (its file, labels, mass or simulator) is redone
+        if versions.get(base.model.name, base.key) != base.key:
+            logger.warning("%s: the dataset holds rows of another version of this base tool (its file, labels, "
+                           "mass or the simulator changed): they are replaced by this version's", spec)
         todo = [v for v in variants if stored.get(v.variant_id) != base.key]
-        stale = sum(v.variant_id in stored for v in todo)
         skipped += len(variants) - len(todo)
         logger.info("%s: %d %s variants, %d already stored", spec, len(variants), method, len(variants) - len(todo))
-        if stale:
-            logger.warning("%s: %d variants stored from another version of this base tool are simulated again",
-                           spec, stale)
         for v in todo:
             # quote: Prefect passes the tool model through as is, without walking it for futures (3x faster)
             jobs[simulate_variant.submit(quote(base.model), base.key, v, params, n_trials)] = (v, base.key)
@@ -145,7 +144,9 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
     for future in as_completed(list(jobs)):
         variant, key = jobs[future]
         try:
-            row = future.result()
+            # stamped on arrival: a result from the task cache carries its first run's time, and the newest
+            # rows name the base version a dataset holds
+            row = {**future.result(), "created_at": datetime.now(timezone.utc)}
         except Exception as err:  # the task's final failure, after its retries: recorded, never fatal
             failed += 1
             batch.append(failed_row(variant, key, params, f"{type(err).__name__}: {err}"))

@@ -10,11 +10,12 @@ columns and units). Each batch file is written atomically (a temporary file
 renamed into place) and named by a hash of its variant ids, so a crash never
 leaves a half file and rewriting a batch replaces it. Reads check every
 file's schema and partition and raise ``ToolInputError`` naming the file;
-nothing is skipped silently. A variant stored twice reads back once: only
-the rows made from the base tool of its newest row count (``base_key``: a
-base whose file, labels, mass or simulator changed since is a new base, and
-its rows replace the old ones), and of those a success over a failure (a
-failed try, then a success), then the newest.
+nothing is skipped silently. Of each base tool, only the rows made from the
+version of its newest row count (``base_key``: a base whose file, labels,
+mass or simulator changed is a new version, whose rows replace the old
+ones; files written before rows carried the key read as ``LEGACY_BASE_KEY``).
+A variant stored twice reads back once: a success over a failure (a failed
+try, then a success), then the newest.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ from storage._parquet import read_table, schema_mismatch
 DEFAULT_HOME = Path("~/.affordance")
 """The store root when neither ``--store`` nor ``AFFORDANCE_HOME`` is given."""
 DEFAULT_DATASET = "default"
+LEGACY_BASE_KEY = ""
+"""The base key of rows from files written before rows carried one: stale once their base is generated again."""
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 DATASET_SCHEMA = pa.schema(
@@ -130,6 +133,9 @@ def dataset_files(name: str, store: str | os.PathLike[str] | None = None) -> lis
 
 def _read_file(path: Path) -> pa.Table:
     table = read_table(path)
+    if "base_key" not in table.schema.names and "base" in table.schema.names:
+        column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
+        table = table.add_column(table.schema.get_field_index("base") + 1, DATASET_SCHEMA.field("base_key"), column)
     detail = schema_mismatch(table, DATASET_SCHEMA)
     if detail:
         raise ToolInputError(path, f"does not match the dataset schema ({detail})")
@@ -148,12 +154,10 @@ def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
     tables = [_read_file(path) for path in dataset_files(name, store)]
     table = pa.concat_tables(tables) if tables else DATASET_SCHEMA.empty_table()
     if table.num_rows:
-        # keep one row per id: of the rows of its newest row's base, a success over a failure, then the newest
-        newest = table.sort_by([("variant_id", "ascending"), ("created_at", "descending")])
-        ids, keys = newest.column("variant_id").to_pylist(), newest.column("base_key").to_pylist()
-        current = {vid: key for vid, key in zip(reversed(ids), reversed(keys))}  # the first row's key wins
-        table = table.filter(pa.array([current[vid] == key for vid, key in zip(
-            table.column("variant_id").to_pylist(), table.column("base_key").to_pylist())]))
+        current = base_keys_of(table)
+        table = table.filter(pa.array([current[base] == key for base, key in zip(
+            table.column("base").to_pylist(), table.column("base_key").to_pylist())]))
+        # one row per id: a success over a failure, then the newest
         order = table.append_column("_failed", pc.is_valid(table.column("error"))).sort_by(
             [("variant_id", "ascending"), ("_failed", "ascending"), ("created_at", "descending")])
         ids = order.column("variant_id").to_pylist()
@@ -162,6 +166,20 @@ def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
     if not include_failed:
         table = table.filter(pc.is_null(table.column("error")))
     return table.sort_by([("base", "ascending"), ("variant_id", "ascending")])
+
+
+def base_keys_of(table: pa.Table) -> dict[str, str]:
+    """Base tool -> the base key of its newest row in a table of dataset rows."""
+    newest = table.sort_by([("created_at", "descending")])
+    keys: dict[str, str] = {}
+    for base, key in zip(newest.column("base").to_pylist(), newest.column("base_key").to_pylist()):
+        keys.setdefault(base, key)
+    return keys
+
+
+def base_keys(name: str, store: str | os.PathLike[str] | None = None) -> dict[str, str]:
+    """Base tool -> the key of the version of it whose rows the dataset holds (failures included)."""
+    return base_keys_of(read_dataset(name, store, include_failed=True))
 
 
 def stored_variants(name: str, store: str | os.PathLike[str] | None = None) -> dict[str, str]:

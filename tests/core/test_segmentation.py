@@ -48,9 +48,9 @@ def test_rand_index_counts_agreeing_pairs():
 
 # Rand index over noise draws 0-5 (this test uses draw 0), with the claw merged into the head at most
 # 0.960: ~60 points within a noise sigma of the handle/head crease land on the wrong side.
+# The hammer with default parameters passes on this draw (0.964), but reaches 0.95 on 2 of 6 only: 1% noise
+# is 3.0 mm on the claw's 12 mm thickness, under one 14 mm supervoxel.
 NOISY_MISSES = {
-    ("hammer", False): "1% noise is 3.0 mm on the claw's 12 mm thickness, under one 14 mm supervoxel: "
-                       "Rand >= 0.95 on 2 of 6 noise draws (0.929-0.964, 0.964 on this one)",
     ("hammer", True): "under 1% noise auto's part cost merges the claw into the head, even from the true "
                       "labels (score 0.214 merged, 0.229 apart): Rand 0.944-0.947 on 6 noise draws",
     ("pencil", True): "1% noise is 1.8 mm on a 3.6 mm radius: noisy normals crease the rod and auto splits "

@@ -105,23 +105,36 @@ def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_serv
     assert not {r["variant_id"] for r in failed.values()} & set(stored_variants("broken", tmp_path))  # a rerun tries again
 
 
-def test_a_changed_base_is_simulated_again(prefect_server, tmp_path, first_variants):
+def test_a_changed_base_replaces_its_rows(prefect_server, tmp_path, first_variants, caplog):
     first_variants(2)
-    from affordance_core.io import save_ply
+    from affordance_core.io import load_tool, save_ply
     from affordance_core.tools import BUILTIN_TOOLS
 
     path = save_ply(BUILTIN_TOOLS["hammer"].cloud(n_points=4000), tmp_path / "myhammer.ply")
-    kwargs = dict(method="sobol", n=1, dataset="mine", store=str(tmp_path / "store"), grasp_label=1, action_label=2)
-    first = generate_dataset([str(path)], masses={"myhammer": 0.5}, **kwargs)
-    assert (first.done, first.stored) == (2, 0)
-    density = read_dataset("mine", tmp_path / "store").column("density_kg_m3").to_pylist()
-    again = generate_dataset([str(path)], masses={"myhammer": 0.5}, **kwargs)
-    assert (again.done, again.stored) == (0, 2)
-    heavier = generate_dataset([str(path)], masses={"myhammer": 0.8}, **kwargs)  # the same ids, a new base
-    assert (heavier.done, heavier.stored) == (2, 0)
-    table = read_dataset("mine", tmp_path / "store")
-    assert table.num_rows == 2  # the new rows replaced the old: a measured mass sets the density
-    assert table.column("density_kg_m3").to_pylist() == pytest.approx([1.6 * d for d in density])
+    store = tmp_path / "store"
+    kwargs = dict(method="sobol", n=1, dataset="mine", store=str(store), grasp_label=1, action_label=2)
+
+    def run(mass_kg, batch_rows=1):
+        return generate_dataset([str(path)], masses={"myhammer": mass_kg}, batch_rows=batch_rows, **kwargs)
+
+    def densities():
+        return read_dataset("mine", store).column("density_kg_m3").to_pylist()
+
+    assert (run(0.5).done, run(0.5).stored) == (2, 2)
+    light = densities()
+    heavier = run(0.8, batch_rows=2)  # the same ids, a new version of the base
+    assert (heavier.done, heavier.stored) == (2, 0) and "another version of this base" in caplog.text
+    assert densities() == pytest.approx([1.6 * d for d in light])  # a measured mass sets the density
+    back = run(0.5)  # served from the task cache, and still the version the dataset now holds
+    assert (back.done, back.cached) == (2, 2) and densities() == pytest.approx(light)
+    assert run(0.5).stored == 2
+    # an edited file: a new base vector, so the base itself gets a new id; no row of the old file counts
+    cloud = load_tool(path)
+    save_ply(cloud.replace(points=1.1 * cloud.points), path)
+    old_keys = set(stored_variants("mine", store).values())
+    assert run(0.5).done == 2
+    table = read_dataset("mine", store, include_failed=True)
+    assert table.num_rows == 2 and not set(table.column("base_key").to_pylist()) & old_keys
 
 
 def test_a_timeout_stops_a_running_variant(prefect_server, tmp_path, first_variants, monkeypatch):

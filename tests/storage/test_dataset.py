@@ -8,8 +8,8 @@ import pytest
 
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES
-from storage.dataset import (DATASET_SCHEMA, dataset_files, dataset_info, dataset_path, read_dataset, store_root,
-                             stored_variants, write_batch)
+from storage.dataset import (DATASET_SCHEMA, LEGACY_BASE_KEY, base_keys, dataset_files, dataset_info, dataset_path,
+                             read_dataset, store_root, stored_variants, write_batch)
 
 T0 = datetime(2026, 1, 1, tzinfo=timezone.utc)
 
@@ -70,13 +70,27 @@ def test_failures_kept_apart_and_replaced_by_a_later_success(tmp_path):
 
 
 def test_rows_of_a_changed_base_replace_the_old_ones(tmp_path):
-    write_batch([row("a1"), row("a2")], "demo", tmp_path)
-    # the base changed (say its mass): a1 redone, a2 failed on the new base
+    write_batch([row("a0"), row("a1"), row("a2"), row("p1", "pencil")], "demo", tmp_path)
+    # the hammer changed (say its mass): a1 redone, a2 failed on the new version, a0 not redone yet
     write_batch([row("a1", at=T0 + timedelta(1), key="k2", depth_m=0.002),
                  row("a2", at=T0 + timedelta(1), key="k2", error="ValueError: no")], "demo", tmp_path)
-    assert stored_variants("demo", tmp_path) == {"a1": "k2"}  # the old a2 is not the new base's
-    assert read_dataset("demo", tmp_path).column("mode_depth_m").to_pylist() == [0.002]
-    assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [None, "ValueError: no"]
+    assert base_keys("demo", tmp_path) == {"hammer": "k2", "pencil": "k1"}
+    assert stored_variants("demo", tmp_path) == {"a1": "k2", "p1": "k1"}  # no row of the old hammer counts
+    assert read_dataset("demo", tmp_path).column("mode_depth_m").to_pylist() == [0.002, 0.012]
+    assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [
+        None, "ValueError: no", None]
+    # and back to the first version: its rows count again once one is newest
+    write_batch([row("a0", at=T0 + timedelta(2))], "demo", tmp_path)
+    assert stored_variants("demo", tmp_path) == {"a0": "k1", "a1": "k1", "a2": "k1", "p1": "k1"}
+
+
+def test_files_from_before_base_keys_read_as_legacy(tmp_path):
+    table = pa.Table.from_pylist([row("a1")], schema=DATASET_SCHEMA).drop_columns(["base_key"])
+    path = dataset_path("old", tmp_path) / "base=hammer" / "batch-0000000000000000.parquet"
+    path.parent.mkdir(parents=True)
+    pq.write_table(table, path)
+    assert stored_variants("old", tmp_path) == {"a1": LEGACY_BASE_KEY}
+    assert read_dataset("old", tmp_path).schema.equals(DATASET_SCHEMA)
 
 
 def test_rows_outside_the_schema_are_refused(tmp_path):
