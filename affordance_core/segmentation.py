@@ -804,18 +804,27 @@ def _misfit_clip_m(graph: SupervoxelGraph) -> float:
     return max(AUTO_MISFIT_SHARE * graph.longest_m, AUTO_NOISE_CLIP * graph.noise_m)
 
 
-def _part_misfit(points: np.ndarray, clip: float) -> float:
-    """Mean radial distance (clipped, over the clip ``clip`` m) of the points to their fitted superquadric, 0..1."""
+def _fit_part(points: np.ndarray, subset_seed: int = 1) -> tuple[Superquadric, np.ndarray] | None:
+    """A tapered superquadric fitted to at most ``AUTO_FIT_POINTS`` of a part's points (m), and those
+    points; None for a part of under 30 points or a degenerate (flat or collinear) one."""
     from affordance_core.fitting import fit_superquadric_report
 
     if len(points) < 30:
-        return 0.0
+        return None
     if len(points) > AUTO_FIT_POINTS:
-        points = points[np.random.default_rng(1).choice(len(points), AUTO_FIT_POINTS, replace=False)]
+        points = points[np.random.default_rng(subset_seed).choice(len(points), AUTO_FIT_POINTS, replace=False)]
     try:
-        sq = fit_superquadric_report(points, taper=True, seed=0).superquadric
-    except ToolInputError:  # degenerate (flat or collinear) part: a plane or a line fits it
+        return fit_superquadric_report(points, taper=True, seed=0).superquadric, points
+    except ToolInputError:
+        return None
+
+
+def _part_misfit(points: np.ndarray, clip: float) -> float:
+    """Mean radial distance (clipped, over the clip ``clip`` m) of the points to their fitted superquadric, 0..1."""
+    fitted = _fit_part(points)
+    if fitted is None:  # too small to judge, or a plane or a line fits it
         return 0.0
+    sq, points = fitted
     distance = np.abs(sq.radial_distance(points))
     return float(np.mean(np.minimum(np.nan_to_num(distance, nan=clip, posinf=clip), clip)) / clip)
 
@@ -854,20 +863,14 @@ def _part_distances(points: np.ndarray, labels: np.ndarray, voxel_m: float) -> n
     A flat or collinear part (no fit) keeps its points and takes no others; one
     of under 30 points, too few to fit, hands them to the nearest other part.
     """
-    from affordance_core.fitting import fit_superquadric_report
-
     fits: list[Superquadric | None] = []
     for part in range(int(labels.max()) + 1):  # a loop over parts
-        member = np.flatnonzero(labels == part)
+        member = points[labels == part]
         tries = []
-        for seed in range(REFINE_FIT_TRIES if len(member) >= 30 else 0):  # a few subsets, not points
-            subset = member if len(member) <= AUTO_FIT_POINTS else \
-                np.random.default_rng(seed + 1).choice(member, AUTO_FIT_POINTS, replace=False)
-            try:
-                sq = fit_superquadric_report(points[subset], taper=True, seed=0).superquadric
-            except ToolInputError:  # degenerate (flat or collinear)
-                continue
-            tries.append((float(np.median(_first_order_distance(sq, points[member]))), seed, sq))
+        for seed in range(REFINE_FIT_TRIES):  # a few subsets, not points
+            fitted = _fit_part(member, subset_seed=seed + 1)
+            if fitted is not None:
+                tries.append((float(np.median(_first_order_distance(fitted[0], member))), seed, fitted[0]))
         fits.append(min(tries)[2] if tries else None)
     distance = np.empty((len(points), len(fits)))
     for part, sq in enumerate(fits):  # a loop over parts

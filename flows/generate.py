@@ -27,7 +27,8 @@ from prefect.utilities.annotations import quote
 from affordance_core import variants as design
 from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import BASE_POINTS
-from storage.dataset import DEFAULT_DATASET, base_keys, dataset_path, stored_variants, write_batch
+from storage.dataset import (DEFAULT_DATASET, base_keys_of, dataset_path, read_dataset, stored_variants_of,
+                             write_batch)
 from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
 
 # An ephemeral server (one this process starts: the CLI's, the tests') records each task-run state event in
@@ -102,7 +103,8 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
     logger = get_run_logger()
     started = time.perf_counter()
     params = method_params(method, steps=steps, n=n, seed=seed)
-    stored, versions = stored_variants(dataset, store), base_keys(dataset, store)
+    held = read_dataset(dataset, store, include_failed=True)  # read once: what is done, and of which versions
+    stored, versions = stored_variants_of(held), base_keys_of(held)
     masses = masses or {}
     bases = []
     for spec in base_tools:

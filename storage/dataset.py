@@ -177,15 +177,21 @@ def base_keys_of(table: pa.Table) -> dict[str, str]:
     return keys
 
 
+def stored_variants_of(table: pa.Table) -> dict[str, str]:
+    """Of a table from :func:`read_dataset`, the variants stored with results, id -> base key (failures
+    are not: a rerun tries them again)."""
+    done = table.filter(pc.is_null(table.column("error")))
+    return dict(zip(done.column("variant_id").to_pylist(), done.column("base_key").to_pylist()))
+
+
 def base_keys(name: str, store: str | os.PathLike[str] | None = None) -> dict[str, str]:
     """Base tool -> the key of the version of it whose rows the dataset holds (failures included)."""
     return base_keys_of(read_dataset(name, store, include_failed=True))
 
 
 def stored_variants(name: str, store: str | os.PathLike[str] | None = None) -> dict[str, str]:
-    """The variants stored with results, id -> base key (failures are not: a rerun tries them again)."""
-    table = read_dataset(name, store)
-    return dict(zip(table.column("variant_id").to_pylist(), table.column("base_key").to_pylist()))
+    """The variants stored with results, id -> base key (see :func:`stored_variants_of`)."""
+    return stored_variants_of(read_dataset(name, store))
 
 
 def dataset_info(name: str, store: str | os.PathLike[str] | None = None) -> DatasetInfo:
