@@ -26,9 +26,15 @@ one-sided view's depth still off). All hypotheses run as one vectorised batch:
    one-sided views (each semi-axis shrunk with the centre moved to either
    side, the taper flipped), 4 iterations each on the 256 points, judged on
    the refinement points;
-4. the winner is refined on up to 2,000 points (fewer leave a one-sided
-   view's depth and noisy shapes' e off) and returned clamped to the valid
-   ranges (a > 0, e in [0.1, 2], |K| <= 1).
+4. the winner is refined on up to 1,500 points (fewer leave a one-sided
+   view's depth and noisy shapes' e off) with the closest-point (Euclidean)
+   distance instead of the first-order one, and returned clamped to the
+   valid ranges (a > 0, e in [0.1, 2], |K| <= 1). The first-order distance
+   is a good guide from far away but understates the distance of points
+   near edges and corners, by up to a fifth on thin noisy parts, and fits
+   exploit that: they come out rounder and larger (e towards 2). The
+   closest point is tracked from iteration to iteration (see
+   :func:`_euclidean`), which costs about twice a first-order iteration.
 
 Every step is projected into the data's support: the centre stays inside the
 box holding the points between their 1% and 99% quantiles along the cloud's
@@ -55,10 +61,10 @@ MIN_POINTS = 20
 """Fewest points accepted by :func:`fit_superquadric`."""
 
 _SEARCH_POINTS = 256  # points per start in the search stage
-_REFINE_POINTS = 2000  # points in the final refinement
+_REFINE_POINTS = 1500  # points in the final refinement
 _SEARCH_ITERS = 10  # iterations before pruning
 _SURVIVOR_ITERS = 10  # iterations of the survivors on the search subset
-_REFINE_ITERS = 6  # iterations of the winner on the refinement subset
+_REFINE_ITERS = 4  # iterations of the winner on the refinement subset (closest-point distances)
 _N_SURVIVORS = 3  # at most one per z axis
 _K_STARTS = ((0.0, 0.0), (0.5, 0.5), (-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5))  # (kx, ky) each survivor restarts from
 _TAPER_POINTS = 128  # points (the first of the search subset) for choosing each survivor's taper start
@@ -74,6 +80,8 @@ _TINY = 1e-9  # floor for coordinates and radii in normalised units
 _SIGMA_MIN = 1e-3  # floor for the noise scale in normalised units
 _OUTLIER_SHARE = (0.01, 0.5)  # bounds on the estimated outlier share
 _LOG_A = (np.log(2e-3), np.log(5.0))  # bounds on log semi-axes in normalised units
+_CLOSEST_STEP_SIZES = (1.0, 0.5)  # fractions of the tangent-plane step tried
+_CLOSEST_STEPS = 2  # tangent-plane steps of a closest-point search from scratch (one per call once warm)
 
 # Parameter vector: log a1..a3, e1, e2, kx, ky, rotation increment w (3), translation t (3).
 _N_PARAMS = 13
@@ -136,7 +144,7 @@ def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: i
     best = int(np.argmin(model.nll(search)))
     refine = x[_subset(len(x), _REFINE_POINTS, rng)]
     model = _escape(model.take(np.array([best])), search, refine, free, taper)
-    model.run(refine, free, _REFINE_ITERS, frozen=False)
+    model.run(refine, free, _REFINE_ITERS, frozen=False, euclidean=True)
 
     sq = _to_superquadric(model.theta[0], model.rot[0], centre0, unit)
     distance = sq.radial_distance(pts)
@@ -329,7 +337,8 @@ class _Model:
         log_in, log_out = self._log_densities(r)
         return -np.mean(np.logaddexp(log_in, log_out), axis=1)
 
-    def run(self, x: np.ndarray, free: np.ndarray, iters: int, frozen: bool = True, exact: bool = True) -> None:
+    def run(self, x: np.ndarray, free: np.ndarray, iters: int, frozen: bool = True, exact: bool = True,
+            euclidean: bool = False) -> None:
         """``iters`` EM iterations, each an E-step and one Levenberg-Marquardt step.
 
         frozen: the distance factors are held within a step (like IRLS weights),
@@ -339,9 +348,18 @@ class _Model:
         the factors' derivative the Gauss-Newton step is no descent direction of
         the exact cost near its minimum, and LM stalls there (damping at its cap)
         with e, a thin axis or the depth of a one-sided view still far off.
+        euclidean: the residual is the closest-point distance (:func:`_euclidean`)
+        instead of the first-order one; about twice the cost per iteration.
         """
         exact = exact and not frozen
-        d, factor, jac, reach = _residuals(self.theta, self.rot, x, exact=exact)
+
+        def evaluate(theta, rot, start):
+            if euclidean:
+                dist, jac, reach, start = _euclidean(theta, rot, x, start)
+                return dist, np.ones_like(dist), jac, reach, start
+            return (*_residuals(theta, rot, x, exact=exact), None)
+
+        d, factor, jac, reach, start = evaluate(self.theta, self.rot, None)
         eye = np.eye(len(free))
         for _ in range(iters):
             z = self._estep(d * factor)
@@ -358,11 +376,11 @@ class _Model:
             step = np.zeros_like(self.theta)
             step[:, free] = -np.linalg.solve(lhs, grad[:, :, None])[:, :, 0]
             theta_new, rot_new = _apply_step(self.theta, self.rot, step, self.box, support)
-            d_new, factor_new, jac_new, reach_new = _residuals(theta_new, rot_new, x, exact=exact)
+            d_new, factor_new, jac_new, reach_new, start_new = evaluate(theta_new, rot_new, start)
             new_factor = factor if frozen else factor_new
             better = np.sum(z * (new_factor * d_new) ** 2, axis=1) < cost
             if better.all():
-                self.theta, self.rot, d, factor, jac, reach = theta_new, rot_new, d_new, factor_new, jac_new, reach_new
+                self.theta, self.rot, d, factor, jac, reach, start = theta_new, rot_new, d_new, factor_new, jac_new, reach_new, start_new
             elif better.any():
                 self.theta = np.where(better[:, None], theta_new, self.theta)
                 self.rot = np.where(better[:, None, None], rot_new, self.rot)
@@ -370,6 +388,8 @@ class _Model:
                 factor = np.where(better[:, None], factor_new, factor)
                 jac = np.where(better[:, None, None], jac_new, jac)
                 reach = np.where(better[:, None, None], reach_new, reach)
+                if start is not None:
+                    start = np.where(better[:, None, None], start_new, start)
             self.damping = np.clip(np.where(better, self.damping / 3.0, self.damping * 4.0), 1e-7, 1e7)
 
 
@@ -409,12 +429,82 @@ def _rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
 
 
 def _canonical(theta: np.ndarray, rot: np.ndarray, x: np.ndarray):
-    """Part-frame points q (S, N, 3), z/a3, the raw taper factors and the untapered coordinates."""
-    q = (x[None] - theta[:, None, 10:13]) @ rot
+    """Part-frame points q (S, N, 3) of points x (N, 3) or (S, N, 3), z/a3, the raw taper
+    factors and the untapered coordinates."""
+    q = ((x[None] if x.ndim == 2 else x) - theta[:, None, 10:13]) @ rot
     tz = q[..., 2] / np.exp(theta[:, 2:3])
     fx_raw, fy_raw = theta[:, 5:6] * tz + 1.0, theta[:, 6:7] * tz + 1.0
     canonical = (q[..., 0] / np.maximum(fx_raw, 1e-6), q[..., 1] / np.maximum(fy_raw, 1e-6), q[..., 2])
     return q, tz, fx_raw, fy_raw, canonical
+
+
+def _surface_along_rays(theta: np.ndarray, rot: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Canonical coordinates (S, N, 3) of the surface points on the rays from each part's
+    centre through the points y (N, 3) or (S, N, 3), log F (S, N) at y and y's own
+    canonical coordinates (S, N, 3)."""
+    _, _, _, _, canonical = _canonical(theta, rot, y)
+    c = np.stack(canonical, axis=-1)
+    e1, e2 = theta[:, 3:4], theta[:, 4:5]
+    log_abs = np.log(np.abs(c) + _TINY) - theta[:, None, 0:3]
+    log_u = np.logaddexp((2.0 / e2) * log_abs[..., 0], (2.0 / e2) * log_abs[..., 1])
+    log_f = np.logaddexp((e2 / e1) * log_u, (2.0 / e1) * log_abs[..., 2])
+    return c * np.exp(-0.5 * e1 * log_f)[..., None], log_f, c
+
+
+def _deformed(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """World points (S, N, 3) of canonical points c (S, N, 3): tapered, rotated and placed."""
+    t = c[..., 2] / np.exp(theta[:, 2:3])
+    part = np.stack([c[..., 0] * (theta[:, 5:6] * t + 1.0), c[..., 1] * (theta[:, 6:7] * t + 1.0), c[..., 2]], axis=-1)
+    return part @ np.swapaxes(rot, 1, 2) + theta[:, None, 10:13]
+
+
+def _surface_normals(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Unit outward world normals (S, N, 3) at the surface points of canonical coordinates c (S, N, 3)."""
+    e1, e2, kx, ky = theta[:, 3:4], theta[:, 4:5], theta[:, 5:6], theta[:, 6:7]
+    a3 = np.exp(theta[:, 2:3])
+    abs_c = np.abs(c) + _TINY
+    log_abs = np.log(abs_c) - theta[:, None, 0:3]
+    lx, ly, lz = (2.0 / e2) * log_abs[..., 0], (2.0 / e2) * log_abs[..., 1], (2.0 / e1) * log_abs[..., 2]
+    log_u = np.logaddexp(lx, ly)
+    big_a = (e2 / e1) * log_u
+    w_a = np.exp(big_a - np.logaddexp(big_a, lz))
+    w_x = np.exp(lx - log_u)
+    sign = np.sign(c)
+    # (e1/2) grad log F in the canonical frame, then through the taper (as in _residuals).
+    gfx, gfy, gfz = w_a * w_x * sign[..., 0] / abs_c[..., 0], w_a * (1.0 - w_x) * sign[..., 1] / abs_c[..., 1], (1.0 - w_a) * sign[..., 2] / abs_c[..., 2]
+    fx, fy = np.maximum(kx * c[..., 2] / a3 + 1.0, 1e-6), np.maximum(ky * c[..., 2] / a3 + 1.0, 1e-6)
+    taper_z = gfx * (c[..., 0] / fx) * kx + gfy * (c[..., 1] / fy) * ky
+    g = np.stack([gfx / fx, gfy / fy, gfz - taper_z / a3], axis=-1) @ np.swapaxes(rot, 1, 2)
+    return g / np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), _TINY)
+
+
+def _euclidean(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, start: np.ndarray | None = None):
+    """Signed Euclidean distances (S, N) of points x (N, 3) to S superquadrics (> 0 outside),
+    their Jacobian (S, N, 13), the reach (as :func:`_residuals`) and the canonical closest
+    points (S, N, 3), the start of the next call.
+
+    The closest point is searched from the surface point on the ray through x (or from
+    ``start``, moved with the part and put back on its surface) by steps towards the foot
+    of x on the tangent plane, put back on the surface along the ray, each kept only if it
+    is closer: so the distance never understates the exact one, which the first-order
+    distance does near edges (and fits then exploit it). At the closest point p the
+    distance's derivative is that of the radial distance d at p, fixed in the world, over
+    |grad d| (envelope theorem).
+    """
+    foot, log_f, canonical = _surface_along_rays(theta, rot, x)
+    c = foot if start is None else _surface_along_rays(theta, rot, _deformed(theta, rot, start))[0]
+    p = _deformed(theta, rot, c)
+    dist = _norm(x[None] - p)
+    for _ in range(_CLOSEST_STEPS if start is None else 1):
+        normal = _surface_normals(theta, rot, c)
+        step = (x[None] - p) - np.sum((x[None] - p) * normal, axis=-1, keepdims=True) * normal
+        for cand in [_surface_along_rays(theta, rot, p + size * step)[0] for size in _CLOSEST_STEP_SIZES]:
+            p_new = _deformed(theta, rot, cand)
+            dist_new = _norm(x[None] - p_new)
+            closer = (dist_new < dist)[..., None]
+            c, p, dist = np.where(closer, cand, c), np.where(closer, p_new, p), np.minimum(dist, dist_new)
+    _, inv_norm, jac, _ = _residuals(theta, rot, p)
+    return np.where(log_f < 0.0, -dist, dist), jac * inv_norm[..., None], np.abs(canonical) + _TINY, c
 
 
 def _support(reach: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -429,6 +519,11 @@ def _support(reach: np.ndarray, z: np.ndarray) -> np.ndarray:
     """
     reach = np.where((z > 0.5)[..., None], reach, 0.0).max(axis=1)
     return np.where(reach > 0, np.log(np.maximum(reach, _TINY) * _SUPPORT_MARGIN), np.inf)
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norms along the last axis (S, N, 3) -> (S, N)."""
+    return np.sqrt(np.einsum("snk,snk->sn", v, v))
 
 
 def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:

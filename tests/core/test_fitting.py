@@ -170,6 +170,59 @@ def test_jacobian_of_the_factored_distance_matches_finite_differences():
         assert close.mean() > 0.99, k  # all but points at kinks (|x| = 0, clamped factors)
 
 
+def _random_hypotheses(seed: int):
+    """Three random fitter hypotheses (theta, rot) with the superquadrics they stand for."""
+    rng = np.random.default_rng(seed)
+    theta = np.zeros((3, 13))
+    theta[:, 0:3] = np.log(rng.uniform(0.3, 1.2, (3, 3)))
+    theta[:, 3:5] = rng.uniform(0.3, 1.8, (3, 2))
+    theta[:, 5:7] = rng.uniform(-0.6, 0.6, (3, 2))
+    theta[:, 10:13] = rng.normal(scale=0.1, size=(3, 3))
+    rot = Rotation.random(3, random_state=seed + 1).as_matrix()
+    shapes = [Superquadric(*np.exp(t[0:3]), e1=t[3], e2=t[4], kx=t[5], ky=t[6], rotation=r, translation=t[10:13])
+              for t, r in zip(theta, rot)]
+    return theta, rot, shapes
+
+
+def test_closest_point_distances_match_dense_samples():
+    from scipy.spatial import cKDTree
+
+    from affordance_core import fitting
+
+    theta, rot, shapes = _random_hypotheses(14)
+    for s, sq in enumerate(shapes):
+        x = sq.sample_surface(500, seed=s) + np.random.default_rng(s).normal(scale=0.05, size=(500, 3))
+        d = fitting._euclidean(theta[s:s + 1], rot[s:s + 1], x)[0][0]
+        exact = cKDTree(sq.sample_surface(400_000, seed=9)).query(x)[0]
+        assert np.array_equal(d < 0, sq.contains(x))
+        assert np.sqrt(np.mean(d**2)) <= 1.02 * np.sqrt(np.mean(exact**2))
+        assert np.all(np.abs(d) >= exact - 0.01)  # a point on the surface: never nearer than the nearest
+
+
+def test_jacobian_of_the_closest_point_distance_matches_finite_differences():
+    from affordance_core import fitting
+
+    theta, rot, shapes = _random_hypotheses(12)
+    h = 1e-6
+    for s, sq in enumerate(shapes):
+        th, r = theta[s:s + 1], rot[s:s + 1]
+        x = sq.sample_surface(200, seed=s) + np.random.default_rng(15).normal(scale=0.05, size=(200, 3))
+        start = fitting._euclidean(th, r, x)[3]
+        for _ in range(3):  # as in a fit, each call goes on from the last closest points
+            start = fitting._euclidean(th, r, x, start)[3]
+        d, jac, _, _ = fitting._euclidean(th, r, x, start)
+        for k in range(13):
+            step = np.zeros_like(th)
+            step[:, k] = h
+            if 7 <= k < 10:  # rotation columns are for rot @ exp([w]x)
+                d2 = fitting._euclidean(th, r @ fitting._rotvec_to_matrix(step[:, 7:10]), x, start)[0]
+            else:
+                d2 = fitting._euclidean(th + step, r, x, start)[0]
+            numeric = (d2 - d) / h
+            close = np.abs(jac[..., k] - numeric) <= 1e-2 * (1.0 + np.abs(numeric))
+            assert close.mean() > 0.9, (s, k)  # the closest point is found to a tolerance, not exactly
+
+
 def test_same_seed_same_result():
     pts = ROUNDED.sample_surface(600, seed=8)
     a, b = fit_superquadric(pts, seed=3), fit_superquadric(pts, seed=3)
