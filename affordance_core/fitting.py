@@ -26,8 +26,8 @@ one-sided view's depth still off). All hypotheses run as one vectorised batch:
    one-sided views (each semi-axis shrunk with the centre moved to either
    side, the taper flipped), 4 iterations each on the 256 points, judged on
    the refinement points;
-4. the winner is refined on up to 1,500 points (fewer leave a one-sided
-   view's depth and noisy shapes' e off) with the closest-point (Euclidean)
+4. the winner is refined on up to 1,500 points (a few hundred leave a
+   one-sided view's depth and noisy shapes' e off) with the closest-point (Euclidean)
    distance instead of the first-order one, and returned clamped to the
    valid ranges (a > 0, e in [0.1, 2], |K| <= 1). The first-order distance
    is a good guide from far away but understates the distance of points
@@ -81,7 +81,8 @@ _SIGMA_MIN = 1e-3  # floor for the noise scale in normalised units
 _OUTLIER_SHARE = (0.01, 0.5)  # bounds on the estimated outlier share
 _LOG_A = (np.log(2e-3), np.log(5.0))  # bounds on log semi-axes in normalised units
 _CLOSEST_STEP_SIZES = (1.0, 0.5)  # fractions of the tangent-plane step tried
-_CLOSEST_STEPS = 2  # tangent-plane steps of a closest-point search from scratch (one per call once warm)
+_AXIS_PASSES = 2  # Newton passes for the surface point straight along a tapered part's z axis
+_CLOSEST_STEPS = 1  # tangent-plane steps of a closest-point search from scratch (one per call once warm)
 
 # Parameter vector: log a1..a3, e1, e2, kx, ky, rotation increment w (3), translation t (3).
 _N_PARAMS = 13
@@ -349,7 +350,10 @@ class _Model:
         the exact cost near its minimum, and LM stalls there (damping at its cap)
         with e, a thin axis or the depth of a one-sided view still far off.
         euclidean: the residual is the closest-point distance (:func:`_euclidean`)
-        instead of the first-order one; about twice the cost per iteration.
+        instead of the first-order one, with its own Jacobian (``exact`` does not
+        apply); about twice the cost per iteration. A trial step's closest points
+        have had one more search step than the current ones, which favours the
+        step slightly.
         """
         exact = exact and not frozen
 
@@ -438,17 +442,62 @@ def _canonical(theta: np.ndarray, rot: np.ndarray, x: np.ndarray):
     return q, tz, fx_raw, fy_raw, canonical
 
 
-def _surface_along_rays(theta: np.ndarray, rot: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Canonical coordinates (S, N, 3) of the surface points on the rays from each part's
-    centre through the points y (N, 3) or (S, N, 3), log F (S, N) at y and y's own
-    canonical coordinates (S, N, 3)."""
-    _, _, _, _, canonical = _canonical(theta, rot, y)
-    c = np.stack(canonical, axis=-1)
+def _log_f(theta: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """log F (S, N) at canonical points c (S, N, 3)."""
     e1, e2 = theta[:, 3:4], theta[:, 4:5]
     log_abs = np.log(np.abs(c) + _TINY) - theta[:, None, 0:3]
     log_u = np.logaddexp((2.0 / e2) * log_abs[..., 0], (2.0 / e2) * log_abs[..., 1])
-    log_f = np.logaddexp((e2 / e1) * log_u, (2.0 / e1) * log_abs[..., 2])
-    return c * np.exp(-0.5 * e1 * log_f)[..., None], log_f, c
+    return np.logaddexp((e2 / e1) * log_u, (2.0 / e1) * log_abs[..., 2])
+
+
+def _onto_surface(theta: np.ndarray, c: np.ndarray, log_f: np.ndarray | None = None) -> np.ndarray:
+    """Canonical points c (S, N, 3) scaled onto the surface along their canonical rays from the
+    centre (a point at the centre goes to the end of the z axis)."""
+    at_centre = np.sum(c * c, axis=-1) < _TINY
+    c = np.where(at_centre[..., None], np.array([0.0, 0.0, 1.0]), c)
+    if log_f is None or at_centre.any():
+        log_f = _log_f(theta, c)
+    return c * np.exp(-0.5 * theta[:, 3:4] * log_f)[..., None]
+
+
+def _along_axes(theta: np.ndarray, q: np.ndarray, c: np.ndarray) -> list[np.ndarray]:
+    """The surface points (S, N, 3, canonical) reached from part-frame points q (S, N, 3), of
+    canonical coordinates c, along each part axis (NaN where that line misses the surface).
+
+    A point inside a thin part near its mid-plane sees the rim along its ray, where the
+    tangent-plane steps cannot move; the nearest face is straight along the thin axis.
+    Along x or y the taper factor stays put; along z it changes with z, so z is found by
+    Newton's method on log F from the untapered answer, and put back on the surface along
+    its ray.
+    """
+    e1, e2 = theta[:, 3:4], theta[:, 4:5]
+    a = np.exp(theta[:, None, 0:3])
+    exponent = np.stack([2.0 / e2, 2.0 / e2, 2.0 / e1], axis=-1)
+    feet = []
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        power = (np.abs(c) / a) ** exponent
+        room = np.maximum(1.0 - power[..., 2], 0.0) ** (e1 / e2)  # the xy term's share left by z
+        for axis in (0, 1):
+            end = a[..., axis] * (room - power[..., 1 - axis]) ** (0.5 * e2)
+            foot = c.copy()
+            foot[..., axis] = np.where(c[..., axis] < 0.0, -end, end)
+            feet.append(foot)
+        u = power[..., 0] + power[..., 1]
+        z = np.where(c[..., 2] < 0.0, -1.0, 1.0) * a[..., 2] * (1.0 - u ** (e2 / e1)) ** (0.5 * e1)
+        missed = np.isnan(z)
+        z = np.nan_to_num(z)
+        for _ in range(_AXIS_PASSES):  # Newton on log F along the part's z line through q
+            t = z / a[..., 2]
+            foot = np.stack([q[..., 0] / np.maximum(theta[:, 5:6] * t + 1.0, 1e-6),
+                             q[..., 1] / np.maximum(theta[:, 6:7] * t + 1.0, 1e-6), z], axis=-1)
+            slope = (2.0 / e1) * _log_f_gradient(theta, foot)[..., 2]
+            step = _log_f(theta, foot) / np.where(np.abs(slope) > _TINY, slope, np.inf)
+            z = np.clip(z - step, -a[..., 2], a[..., 2])
+    t = z / a[..., 2]
+    foot = np.stack([q[..., 0] / np.maximum(theta[:, 5:6] * t + 1.0, 1e-6),
+                     q[..., 1] / np.maximum(theta[:, 6:7] * t + 1.0, 1e-6), z], axis=-1)
+    feet.append(np.where(missed[..., None], np.nan, _onto_surface(theta, foot)))
+    return feet
 
 
 def _deformed(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -458,8 +507,9 @@ def _deformed(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.ndarray:
     return part @ np.swapaxes(rot, 1, 2) + theta[:, None, 10:13]
 
 
-def _surface_normals(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Unit outward world normals (S, N, 3) at the surface points of canonical coordinates c (S, N, 3)."""
+def _log_f_gradient(theta: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Gradient (S, N, 3) of (e1/2) log F in the (tapered) part frame at canonical points c (S, N, 3);
+    the chain through the taper is that of :func:`_residuals`."""
     e1, e2, kx, ky = theta[:, 3:4], theta[:, 4:5], theta[:, 5:6], theta[:, 6:7]
     a3 = np.exp(theta[:, 2:3])
     abs_c = np.abs(c) + _TINY
@@ -470,41 +520,63 @@ def _surface_normals(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.nd
     w_a = np.exp(big_a - np.logaddexp(big_a, lz))
     w_x = np.exp(lx - log_u)
     sign = np.sign(c)
-    # (e1/2) grad log F in the canonical frame, then through the taper (as in _residuals).
     gfx, gfy, gfz = w_a * w_x * sign[..., 0] / abs_c[..., 0], w_a * (1.0 - w_x) * sign[..., 1] / abs_c[..., 1], (1.0 - w_a) * sign[..., 2] / abs_c[..., 2]
     fx, fy = np.maximum(kx * c[..., 2] / a3 + 1.0, 1e-6), np.maximum(ky * c[..., 2] / a3 + 1.0, 1e-6)
     taper_z = gfx * (c[..., 0] / fx) * kx + gfy * (c[..., 1] / fy) * ky
-    g = np.stack([gfx / fx, gfy / fy, gfz - taper_z / a3], axis=-1) @ np.swapaxes(rot, 1, 2)
+    return np.stack([gfx / fx, gfy / fy, gfz - taper_z / a3], axis=-1)
+
+
+def _surface_normals(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Unit outward world normals (S, N, 3) at the surface points of canonical coordinates c (S, N, 3)."""
+    g = _log_f_gradient(theta, c) @ np.swapaxes(rot, 1, 2)
     return g / np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), _TINY)
 
 
 def _euclidean(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, start: np.ndarray | None = None):
     """Signed Euclidean distances (S, N) of points x (N, 3) to S superquadrics (> 0 outside),
-    their Jacobian (S, N, 13), the reach (as :func:`_residuals`) and the canonical closest
-    points (S, N, 3), the start of the next call.
+    in the units of x, their Jacobian (S, N, 13), the reach (as :func:`_residuals`) and the
+    canonical closest points (S, N, 3), the start of the next call.
 
-    The closest point is searched from the surface point on the ray through x (or from
-    ``start``, moved with the part and put back on its surface) by steps towards the foot
-    of x on the tangent plane, put back on the surface along the ray, each kept only if it
-    is closer: so the distance never understates the exact one, which the first-order
+    The closest point starts as the nearest of: the surface point on the canonical ray
+    from the centre through x, ``start`` (the last call's closest points, canonical, so
+    they move with the part) put back on the surface along its ray, and, on a cold call,
+    the surface points straight along each canonical axis from x. Then each step moves it
+    towards the foot of x on its tangent plane, puts it back on the surface along its
+    ray, and keeps it only if it is nearer (two steps cold, one warm). So the distance is
+    that to a surface point: it never understates the exact one, which the first-order
     distance does near edges (and fits then exploit it). At the closest point p the
-    distance's derivative is that of the radial distance d at p, fixed in the world, over
-    |grad d| (envelope theorem).
+    distance's derivative is that of the radial distance d at p, held fixed in the world,
+    over |grad d| (envelope theorem), here unclipped.
     """
-    foot, log_f, canonical = _surface_along_rays(theta, rot, x)
-    c = foot if start is None else _surface_along_rays(theta, rot, _deformed(theta, rot, start))[0]
-    p = _deformed(theta, rot, c)
-    dist = _norm(x[None] - p)
+    q, _, _, _, canonical = _canonical(theta, rot, x)
+    canonical = np.stack(canonical, axis=-1)
+    log_f = _log_f(theta, canonical)
+    candidates = [_onto_surface(theta, canonical, log_f)]
+    candidates += _along_axes(theta, q, canonical) if start is None else [_onto_surface(theta, start)]
+    c, p, dist = _nearest_of(theta, rot, x, candidates)
     for _ in range(_CLOSEST_STEPS if start is None else 1):
         normal = _surface_normals(theta, rot, c)
         step = (x[None] - p) - np.sum((x[None] - p) * normal, axis=-1, keepdims=True) * normal
-        for cand in [_surface_along_rays(theta, rot, p + size * step)[0] for size in _CLOSEST_STEP_SIZES]:
-            p_new = _deformed(theta, rot, cand)
-            dist_new = _norm(x[None] - p_new)
-            closer = (dist_new < dist)[..., None]
-            c, p, dist = np.where(closer, cand, c), np.where(closer, p_new, p), np.minimum(dist, dist_new)
-    _, inv_norm, jac, _ = _residuals(theta, rot, p)
+        steps = [_onto_surface(theta, np.stack(_canonical(theta, rot, p + size * step)[4], axis=-1))
+                 for size in _CLOSEST_STEP_SIZES]
+        c, p, dist = _nearest_of(theta, rot, x, steps, (c, p, dist))
+    _, inv_norm, jac, _ = _residuals(theta, rot, p, clip_factor=False)
     return np.where(log_f < 0.0, -dist, dist), jac * inv_norm[..., None], np.abs(canonical) + _TINY, c
+
+
+def _nearest_of(theta, rot, x, candidates, best=None):
+    """Of canonical surface points (each (S, N, 3), NaN where missing), and of ``best`` (c, p, dist)
+    if given, the nearest to x per point: canonical points, world points and distances."""
+    for cand in candidates:
+        p_new = _deformed(theta, rot, cand)
+        dist_new = _norm(x[None] - p_new)
+        if best is None:
+            best = cand, p_new, dist_new
+            continue
+        closer = dist_new < best[2]  # False where the candidate is NaN
+        best = (np.where(closer[..., None], cand, best[0]), np.where(closer[..., None], p_new, best[1]),
+                np.where(closer, dist_new, best[2]))
+    return best
 
 
 def _support(reach: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -533,10 +605,12 @@ def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
                      u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
 
 
-def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = True, exact: bool = False):
+def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = True, exact: bool = False,
+               clip_factor: bool = True):
     """Radial distances d (S, N) of points x (N, 3) to S superquadrics, the factors (S, N)
     turning them into first-order Euclidean distances, and the Jacobian (S, N, 13) of d,
-    or with exact of factor * d.
+    or with exact of factor * d. clip_factor: the factor is bounded as _OBLIQUITY says
+    (otherwise only kept finite: on the surface it is exactly 1/|grad d|).
 
     The Jacobian's rotation columns are for a small rotation ``rot @ exp([w]x)``.
     """
@@ -575,7 +649,7 @@ def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = Tr
     # it is constant along each ray); see _factor_jacobian for its derivative.
     tz_f = gfx * dfx * kx + gfy * dfy * ky
     obliquity = rho * np.sqrt((gfx / fx) ** 2 + (gfy / fy) ** 2 + (gfz - tz_f / a3) ** 2)
-    inv_norm = 1.0 / np.clip(obliquity, *_OBLIQUITY)
+    inv_norm = 1.0 / (np.clip(obliquity, *_OBLIQUITY) if clip_factor else np.maximum(obliquity, _TINY))
     reach = np.stack([ax, ay, az], axis=-1)
     if not jac:
         return d, inv_norm, None, reach

@@ -184,29 +184,51 @@ def _random_hypotheses(seed: int):
     return theta, rot, shapes
 
 
+def _thin_hypotheses():
+    """A thin plate and a thin blade tapered along its thin axis, as (theta, rot, shapes)."""
+    theta = np.zeros((2, 13))
+    theta[0, 0:5] = np.log(1.0), np.log(1.0), np.log(0.05), 0.3, 0.3
+    theta[1, 0:7] = np.log(1.0), np.log(0.15), np.log(0.02), 0.5, 0.5, 0.3, 0.0
+    rot = Rotation.random(2, random_state=3).as_matrix()
+    shapes = [Superquadric(*np.exp(t[0:3]), e1=t[3], e2=t[4], kx=t[5], ky=t[6], rotation=r, translation=t[10:13])
+              for t, r in zip(theta, rot)]
+    return theta, rot, shapes
+
+
 def test_closest_point_distances_match_dense_samples():
     from scipy.spatial import cKDTree
 
     from affordance_core import fitting
 
     theta, rot, shapes = _random_hypotheses(14)
+    thin, thin_rot, thin_shapes = _thin_hypotheses()
+    theta, rot, shapes = np.vstack([theta, thin]), np.concatenate([rot, thin_rot]), shapes + thin_shapes
     for s, sq in enumerate(shapes):
-        x = sq.sample_surface(500, seed=s) + np.random.default_rng(s).normal(scale=0.05, size=(500, 3))
-        d = fitting._euclidean(theta[s:s + 1], rot[s:s + 1], x)[0][0]
+        noise = 0.3 * min(sq.scale)  # on thin parts, inside points near the mid-plane see the rim along their ray
+        x = sq.sample_surface(500, seed=s) + np.random.default_rng(s).normal(scale=noise, size=(500, 3))
+        start = None
+        for _ in range(3):  # a cold call and two going on from it, as in the first iterations of a fit
+            d, _, _, start = fitting._euclidean(theta[s:s + 1], rot[s:s + 1], x, start)
+        d = d[0]
         exact = cKDTree(sq.sample_surface(400_000, seed=9)).query(x)[0]
         assert np.array_equal(d < 0, sq.contains(x))
-        assert np.sqrt(np.mean(d**2)) <= 1.02 * np.sqrt(np.mean(exact**2))
-        assert np.all(np.abs(d) >= exact - 0.01)  # a point on the surface: never nearer than the nearest
+        # Within 1% on the random shapes, 3% on the blade tapered along its 2 cm thickness.
+        assert np.sqrt(np.mean(d**2)) <= 1.05 * np.sqrt(np.mean(exact**2))
+        spacing = np.sqrt(sq.surface_area_m2 / 400_000)  # the samples' own error, about
+        assert np.all(np.abs(d) >= exact - 2.0 * spacing)  # a surface point: never nearer than the nearest
 
 
 def test_jacobian_of_the_closest_point_distance_matches_finite_differences():
     from affordance_core import fitting
 
     theta, rot, shapes = _random_hypotheses(12)
+    thin, thin_rot, thin_shapes = _thin_hypotheses()
+    theta, rot, shapes = np.vstack([theta, thin]), np.concatenate([rot, thin_rot]), shapes + thin_shapes
     h = 1e-6
     for s, sq in enumerate(shapes):
         th, r = theta[s:s + 1], rot[s:s + 1]
-        x = sq.sample_surface(200, seed=s) + np.random.default_rng(15).normal(scale=0.05, size=(200, 3))
+        noise = 0.3 * min(sq.scale)
+        x = sq.sample_surface(200, seed=s) + np.random.default_rng(15).normal(scale=noise, size=(200, 3))
         start = fitting._euclidean(th, r, x)[3]
         for _ in range(3):  # as in a fit, each call goes on from the last closest points
             start = fitting._euclidean(th, r, x, start)[3]
