@@ -48,13 +48,13 @@ def test_rand_index_counts_agreeing_pairs():
 
 # Rand index over noise draws 0-5 (this test uses draw 0), with the claw merged into the head at most
 # 0.960: ~60 points within a noise sigma of the handle/head crease land on the wrong side.
-# The hammer with default parameters passes on this draw (0.980), but reaches 0.95 on 3 of 6 only: 1% noise
+# The hammer with default parameters passes on this draw (0.979), but reaches 0.95 on 3 of 6 only: 1% noise
 # is 3.0 mm on the claw's 12 mm thickness, under one 14 mm supervoxel.
 NOISY_MISSES = {
     ("hammer", True): "under 1% noise auto's part cost merges the claw into the head, even from the true "
-                      "labels (score 0.216 merged, 0.234 apart): Rand 0.927-0.945 on 6 noise draws",
+                      "labels (score 0.216 merged, 0.234 apart): Rand 0.927-0.946 on 6 noise draws",
     ("pencil", True): "1% noise is 1.8 mm on a 3.6 mm radius: noisy normals crease the rod and auto splits "
-                      "it (Rand 0.37-0.66 on 5 of 6 noise draws, 0.982 on one), ahead of the profile's knee",
+                      "it (Rand 0.37-0.67 on 5 of 6 noise draws, 0.981 on one), ahead of the profile's knee",
 }
 
 
