@@ -82,7 +82,7 @@ _OUTLIER_SHARE = (0.01, 0.5)  # bounds on the estimated outlier share
 _LOG_A = (np.log(2e-3), np.log(5.0))  # bounds on log semi-axes in normalised units
 _CLOSEST_STEP_SIZES = (1.0, 0.5)  # fractions of the tangent-plane step tried
 _AXIS_PASSES = 2  # Newton passes for the surface point straight along a tapered part's z axis
-_CLOSEST_STEPS = 1  # tangent-plane steps of a closest-point search from scratch (one per call once warm)
+_CLOSEST_STEPS = 1  # tangent-plane steps per closest-point call (each LM iteration goes on from the last)
 
 # Parameter vector: log a1..a3, e1, e2, kx, ky, rotation increment w (3), translation t (3).
 _N_PARAMS = 13
@@ -542,7 +542,7 @@ def _euclidean(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, start: np.ndar
     they move with the part) put back on the surface along its ray, and, on a cold call,
     the surface points straight along each canonical axis from x. Then each step moves it
     towards the foot of x on its tangent plane, puts it back on the surface along its
-    ray, and keeps it only if it is nearer (two steps cold, one warm). So the distance is
+    ray, and keeps it only if it is nearer (_CLOSEST_STEPS a call). So the distance is
     that to a surface point: it never understates the exact one, which the first-order
     distance does near edges (and fits then exploit it). At the closest point p the
     distance's derivative is that of the radial distance d at p, held fixed in the world,
@@ -554,7 +554,7 @@ def _euclidean(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, start: np.ndar
     candidates = [_onto_surface(theta, canonical, log_f)]
     candidates += _along_axes(theta, q, canonical) if start is None else [_onto_surface(theta, start)]
     c, p, dist = _nearest_of(theta, rot, x, candidates)
-    for _ in range(_CLOSEST_STEPS if start is None else 1):
+    for _ in range(_CLOSEST_STEPS):
         normal = _surface_normals(theta, rot, c)
         step = (x[None] - p) - np.sum((x[None] - p) * normal, axis=-1, keepdims=True) * normal
         steps = [_onto_surface(theta, np.stack(_canonical(theta, rot, p + size * step)[4], axis=-1))
