@@ -482,21 +482,22 @@ def _along_axes(theta: np.ndarray, q: np.ndarray, c: np.ndarray) -> list[np.ndar
             foot = c.copy()
             foot[..., axis] = np.where(c[..., axis] < 0.0, -end, end)
             feet.append(foot)
+
+        def on_z_line(z: np.ndarray) -> np.ndarray:  # the canonical point of q's z line at part-frame z
+            t = z / a[..., 2]
+            return np.stack([q[..., 0] / np.maximum(theta[:, 5:6] * t + 1.0, 1e-6),
+                             q[..., 1] / np.maximum(theta[:, 6:7] * t + 1.0, 1e-6), z], axis=-1)
+
         u = power[..., 0] + power[..., 1]
         z = np.where(c[..., 2] < 0.0, -1.0, 1.0) * a[..., 2] * (1.0 - u ** (e2 / e1)) ** (0.5 * e1)
         missed = np.isnan(z)
         z = np.nan_to_num(z)
         for _ in range(_AXIS_PASSES):  # Newton on log F along the part's z line through q
-            t = z / a[..., 2]
-            foot = np.stack([q[..., 0] / np.maximum(theta[:, 5:6] * t + 1.0, 1e-6),
-                             q[..., 1] / np.maximum(theta[:, 6:7] * t + 1.0, 1e-6), z], axis=-1)
+            foot = on_z_line(z)
             slope = (2.0 / e1) * _log_f_gradient(theta, foot)[..., 2]
             step = _log_f(theta, foot) / np.where(np.abs(slope) > _TINY, slope, np.inf)
             z = np.clip(z - step, -a[..., 2], a[..., 2])
-    t = z / a[..., 2]
-    foot = np.stack([q[..., 0] / np.maximum(theta[:, 5:6] * t + 1.0, 1e-6),
-                     q[..., 1] / np.maximum(theta[:, 6:7] * t + 1.0, 1e-6), z], axis=-1)
-    feet.append(np.where(missed[..., None], np.nan, _onto_surface(theta, foot)))
+    feet.append(np.where(missed[..., None], np.nan, _onto_surface(theta, on_z_line(z))))
     return feet
 
 
