@@ -10,6 +10,10 @@ thread). For the hammers and the mallet it also checks that the head and the
 handle grip (labels read off the pictures, as in tests/core/test_model_fit.py)
 come apart: the grip mostly (60%) in one segment, the head mostly outside it.
 
+With ``--noise S`` each ToolWeb cloud first gets Gaussian noise of S times
+its longest side per coordinate (noise draw 0), as a scanner noisier than
+ToolWeb's would leave it.
+
 With ``--builtin-noise D`` it segments instead the three built-in tools
 (8,000 points, their parts known by construction) under Gaussian noise of 1%
 of each tool's longest side, on noise draws 0..D-1 (the tests use draw 0),
@@ -20,6 +24,7 @@ Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
 
     PYTHONPATH=. python benchmarks/segmentation.py --out /tmp/seg_bench.json
     PYTHONPATH=. python benchmarks/segmentation.py --limit 10
+    PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6
 """
 
@@ -70,13 +75,17 @@ def separated(predicted: np.ndarray, truth: np.ndarray, grasp: int, action: int)
     return bool(np.mean(predicted[truth == action] != grip.argmax()) >= MOSTLY)
 
 
-def run_one(path: Path) -> dict | None:
+def run_one(path: Path, noise_share: float = 0.0) -> dict | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToolDataWarning)
         cloud = load_tool(path)
         if cloud.labels is None:
             return None
         bare = cloud.replace(labels=None)
+        if noise_share:
+            sigma = noise_share * float(cloud.extent_m.max())
+            noise = np.random.default_rng(0).normal(0.0, sigma, cloud.points.shape)
+            bare = bare.replace(points=cloud.points + noise, normals=None)
         name = path.name.removesuffix("_3dwh.ply")
         row = {"name": name, "class": tool_class(name), "points": len(cloud),
                "true_segments": int(len(cloud.part_labels))}
@@ -139,9 +148,13 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=None, help="only the first N labelled clouds")
     parser.add_argument("--only", default="", help="comma-separated name prefixes (e.g. hammer,mallet)")
     parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
+    parser.add_argument("--noise", type=float, metavar="S", default=0.0,
+                        help="Gaussian noise added to each ToolWeb cloud, as a share of its longest side")
     parser.add_argument("--builtin-noise", type=int, metavar="D", default=0,
                         help="instead: the built-in tools at 1%% noise on D noise draws")
     args = parser.parse_args()
+    if args.builtin_noise and args.noise:
+        parser.error("--noise applies to the ToolWeb clouds; --builtin-noise sets the built-in tools' own")
     if args.builtin_noise:
         print("\n" + builtin_noise_table(args.builtin_noise))
         return
@@ -151,7 +164,7 @@ def main() -> None:
     for path in sorted(args.data.glob("*_3dwh.ply")):
         if prefixes and not any(path.name.startswith(p) for p in prefixes):
             continue
-        row = run_one(path)
+        row = run_one(path, args.noise)
         if row is None:
             continue
         rows.append(row)
@@ -176,7 +189,7 @@ def main() -> None:
     worst = max(r["auto"]["seconds"] for r in rows)
     print(f"\nslowest cloud, auto: {worst:.2f} s")
     if args.out:
-        args.out.write_text(json.dumps({"rows": rows}, indent=1))
+        args.out.write_text(json.dumps({"noise_share": args.noise, "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":
