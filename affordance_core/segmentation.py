@@ -25,8 +25,9 @@ its LCCP merging (Stein et al., CVPR 2014), vectorised with numpy/scipy:
 ``segment(cloud, auto=True)`` runs stages 4-6 at several concavity
 tolerances, merges each result down through 4..1 segments (weakest border
 first) and keeps the candidate whose parts superquadrics explain best per
-part used; where one part wins, a cut across the long axis at the width
-profile's knee gets a try.
+part used (on a noisy cloud: by squared closest-point misfit, with cuts of
+weaker concavity among the candidates); where one part wins, a cut across
+the long axis at the width profile's knee gets a try.
 Everything is vectorised over points; loops run over supervoxels, segments
 and candidates.
 """
@@ -34,6 +35,7 @@ and candidates.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -63,19 +65,28 @@ AUTO_MAX_SEGMENTS = 4  # more rarely are distinct tool parts
 AUTO_TOLERANCES_DEG = (10.0, 20.0, 35.0)  # concavity tolerances tried: ever sharper creases only
 AUTO_SAMPLE_POINTS = 4000  # points standing for the cloud when fitting parts
 AUTO_FIT_POINTS = 400  # points per part fitted when scoring (the fit's cost grows with them)
-AUTO_MISFIT_SHARE = 0.02  # misfit is clipped at this share of the tool's longest side
-AUTO_NOISE_CLIP = 4.0  # ... or at this many noise sigmas, if more
-AUTO_PART_PENALTY = 0.04  # mean clipped misfit an extra part must save
+AUTO_MISFIT_SHARE = 0.02  # misfit is clipped at this share of the tool's longest side, and measured in it
+AUTO_NOISE_CLIP = 4.0  # ... or clipped at this many noise sigmas, if more
+AUTO_PART_PENALTY = 0.04  # clean clouds: mean clipped misfit an extra part must save
+# Noisy clouds (see _part_misfit): the mean squared misfit, in (2% of the length)^2, an extra part must
+# save, chosen on the ToolWeb clouds under 1% noise (benchmarks/segmentation.py --noise 0.01), where
+# 0.016-0.030 score alike and lower costs split too often.
+AUTO_NOISY_PART_PENALTY = 0.020
+# Noisy clouds: the denoising rounds creases, so cuts with fewer concave edges are candidates too.
+AUTO_NOISY_CUT_SCORES = (0.45, 0.3)
 PROFILE_ELONGATION = 2.5  # width-profile cuts only for tools this many times longer than wide
 PROFILE_BINS = 40
 PROFILE_MIN_BINS = 3  # the shortest end a profile cut leaves, in bins
 # noisy clouds: borders re-placed by superquadric fits
 REFINE_PASSES = 3  # fit, reassign; a border blurred by 1 cm settles within 2-3
-# Subsets fitted per part, the closer fit kept: a 400-point fit of a long part now and then lands in
-# a worse minimum (a hammer handle at 1% noise: 1.2 mm RMS instead of 0.55), which would move borders.
-REFINE_FIT_TRIES = 2
-REFINE_SPACING_VOXELS = 0.5  # a point on a surface sampled this finely is < 1/4 voxel (0.4 sigma) off a sample
-REFINE_MAX_SAMPLES = 20_000  # per part (a 24 cm pan at half its 6 mm voxels needs ~12,000)
+# Subsets fitted per part of a noisy cloud, the closer fit kept: a 400-point fit of a long noisy part now
+# and then lands in a worse minimum (a hammer handle at 1% noise: 1.2 mm RMS instead of 0.55), which
+# would move borders and, when scoring candidates, rank them by luck.
+NOISY_FIT_TRIES = 2
+# Closest-point distances on noisy clouds are to a fit's surface sampled every half voxel: a point on
+# the surface is then < 1/4 voxel (0.4 sigma) off a sample.
+SURFACE_SPACING_VOXELS = 0.5
+SURFACE_MAX_SAMPLES = 20_000  # per part (a 24 cm pan at half its 6 mm voxels needs ~12,000)
 
 
 @dataclass(frozen=True)
@@ -133,8 +144,9 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     ``min_cut_score``, ``max_cuts``, ``min_segment_points``, ``smoothness``,
     ...) replace fields of ``params`` (default :data:`DEFAULT_PARAMS`).
     The cloud's normals are used when it has them, else estimated. auto:
-    search the concavity tolerance and the number of parts (1-4) and keep the
-    candidate superquadrics explain best (see :func:`_auto_labels`). On a
+    search the concavity tolerance (on a noisy cloud also the min cut score)
+    and the number of parts (1-4) and keep the candidate superquadrics explain
+    best (see :func:`_auto_labels`). On a
     cloud flattened for its noise (step 0 above) the borders found at creases
     are then re-placed by the parts' superquadric fits (:func:`_refined`). A cloud
     too small to segment, or with no concave crease closing around a part,
@@ -166,7 +178,7 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     else:
         sv_labels, at_creases = _segment_graph(graph, params), True
     labels = _compact(sv_labels[graph.point_sv])
-    refine = graph.noise_m > 0 and at_creases and labels.max() > 0
+    refine = graph.noisy and at_creases and labels.max() > 0
     if refine:
         labels = _refined(cloud.points, labels, params.voxel_m)
     if labels.max() == 0:
@@ -276,7 +288,8 @@ class SupervoxelGraph:
     > 0 where the join is convex (LCCP); valid (E,) passing the sanity and
     step checks. sample_m / sample_sv: a fixed subsample of points (m) and
     their supervoxels, for fitting parts. longest_m: the cloud's longest side.
-    noise_m: the noise estimated in the cloud before it was flattened (0 for a clean cloud).
+    voxel_m: the voxel side. noise_m: the noise estimated in the cloud before
+    it was flattened (0 for a clean cloud).
     """
 
     point_sv: np.ndarray
@@ -291,11 +304,17 @@ class SupervoxelGraph:
     sample_m: np.ndarray
     sample_sv: np.ndarray
     longest_m: float
+    voxel_m: float
     noise_m: float = 0.0
 
     @property
     def n_supervoxels(self) -> int:
         return len(self.n_points)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the cloud was flattened for its noise (see :func:`denoised`)."""
+        return self.noise_m > 0
 
     @property
     def concave(self) -> np.ndarray:
@@ -331,7 +350,8 @@ def build_graph(cloud: ToolCloud, params: SegmentationParams, noise_m: float = 0
     return SupervoxelGraph(point_sv=point_sv, centroid_m=sv_centroid, normal=sv_normal,
                            n_points=sv_points, edges=edges, contact=contact, angle_deg=angle,
                            convex_sign=sign, valid=valid, sample_m=cloud.points[sample],
-                           sample_sv=point_sv[sample], longest_m=float(cloud.extent_m.max()), noise_m=noise_m)
+                           sample_sv=point_sv[sample], longest_m=float(cloud.extent_m.max()),
+                           voxel_m=params.voxel_m, noise_m=noise_m)
 
 
 def _voxelise(points: np.ndarray, voxel_m: float):
@@ -687,23 +707,28 @@ def _best_cut(graph, members, convex, params: SegmentationParams, min_points: fl
 
 # ---------------------------------------------------------------- auto
 def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams) -> tuple[np.ndarray, bool]:
-    """The best of the candidate segmentations at several tolerances, each merged down to 1..4 parts,
+    """The best of the candidate segmentations at several tolerances (and, on a noisy cloud, min cut
+    scores), each merged down to 1..4 parts,
     or, when one part scores best, of that and a cut at the width profile's knee; and whether its
     borders lie at creases (not the knee's cut).
 
-    Score (lower is better): the size-weighted mean misfit of one superquadric
-    per part, clipped at 2% of the tool's length and divided by it, plus a
-    fixed cost per extra part. A tool's parts (a handle, a head, a blade) are
-    each close to a superquadric while their union is not, so the misfit drops
-    sharply when a true part boundary is cut and barely when a part is split;
-    the part cost keeps the latter from winning.
+    Score (lower is better): the size-weighted misfit of one superquadric per
+    part (see :func:`_part_misfit`), plus a fixed cost per extra part. A
+    tool's parts (a handle, a head, a blade) are each close to a superquadric
+    while their union is not, so the misfit drops sharply when a true part
+    boundary is cut and barely when a part is split; the part cost keeps the
+    latter from winning. On a noisy cloud the cuts also run at lower min cut
+    scores, as the denoising leaves fewer edges of a crease concave.
     """
+    weaker = [score for score in AUTO_NOISY_CUT_SCORES if score < params.min_cut_score] if graph.noisy else []
+    cut_scores = {params.min_cut_score, *weaker}
     candidates: dict[bytes, np.ndarray] = {}
     for tolerance in sorted({params.concavity_tolerance_deg, *AUTO_TOLERANCES_DEG}):
-        tuned = replace(params, concavity_tolerance_deg=tolerance)
-        labels = _segment_graph(graph, tuned)
-        for state in _merge_down(graph, labels, tuned):
-            candidates.setdefault(_canonical(state).tobytes(), state)
+        for cut_score in sorted(cut_scores):
+            tuned = replace(params, concavity_tolerance_deg=tolerance, min_cut_score=cut_score)
+            labels = _segment_graph(graph, tuned)
+            for state in _merge_down(graph, labels, tuned):
+                candidates.setdefault(_canonical(state).tobytes(), state)
     cache: dict[bytes, float] = {}
     scores = {key: _auto_score(graph, labels, cache) for key, labels in candidates.items()}
     best = candidates[min(scores, key=scores.get)]
@@ -789,12 +814,12 @@ def _merge_down(graph: SupervoxelGraph, labels: np.ndarray, params: Segmentation
 def _auto_score(graph: SupervoxelGraph, labels: np.ndarray, cache: dict[bytes, float]) -> float:
     sample_labels = labels[graph.sample_sv]
     total = len(sample_labels)
-    score = AUTO_PART_PENALTY * (labels.max())
+    score = (AUTO_NOISY_PART_PENALTY if graph.noisy else AUTO_PART_PENALTY) * labels.max()
     for label in np.unique(sample_labels):
         mask = sample_labels == label
         key = np.packbits(mask).tobytes()
         if key not in cache:
-            cache[key] = _part_misfit(graph.sample_m[mask], _misfit_clip_m(graph))
+            cache[key] = _part_misfit(graph.sample_m[mask], graph)
         score += cache[key] * mask.sum() / total
     return score
 
@@ -819,14 +844,51 @@ def _fit_part(points: np.ndarray, subset_seed: int = 1) -> tuple[Superquadric, n
         return None
 
 
-def _part_misfit(points: np.ndarray, clip: float) -> float:
-    """Mean radial distance (clipped, over the clip ``clip`` m) of the points to their fitted superquadric, 0..1."""
-    fitted = _fit_part(points)
-    if fitted is None:  # too small to judge, or a plane or a line fits it
-        return 0.0
-    sq, points = fitted
-    distance = np.abs(sq.radial_distance(points))
-    return float(np.mean(np.minimum(np.nan_to_num(distance, nan=clip, posinf=clip), clip)) / clip)
+def _part_misfit(points: np.ndarray, graph: SupervoxelGraph) -> float:
+    """How far a part's points (m) lie from a superquadric fitted to them, clipped at
+    :func:`_misfit_clip_m`; 0 for a part too small to fit or one the fitter refuses.
+
+    Clean cloud: the mean radial distance over the clip (0..1). Noisy cloud:
+    the mean squared closest-point distance over (2% of the tool's length)
+    squared, for the better of ``NOISY_FIT_TRIES`` fits to different subsets,
+    each judged on all of the points (the clip may exceed 2%, so this can
+    exceed 1). The radial distance multiplies noise by the obliquity of the
+    ray from the part's centre (on a noisy pencil's rod, many times over), so
+    splitting any long noisy part would look like a gain; noise of variance
+    s^2 adds s^2 to a squared distance whatever the partition, so savings in
+    it are the shape's alone.
+    """
+    clip = _misfit_clip_m(graph)
+    if not graph.noisy:
+        fitted = _fit_part(points)
+        if fitted is None:
+            return 0.0
+        sq, points = fitted
+        distance = np.abs(sq.radial_distance(points))
+        return float(np.mean(np.minimum(np.nan_to_num(distance, nan=clip, posinf=clip), clip)) / clip)
+    tries = NOISY_FIT_TRIES if len(points) > AUTO_FIT_POINTS else 1  # else every try fits all the points
+    misfits = []
+    for seed in range(tries):  # a few subsets, not points
+        fitted = _fit_part(points, subset_seed=seed + 1)
+        if fitted is not None:
+            distance = _surface_distance(fitted[0], points, SURFACE_SPACING_VOXELS * graph.voxel_m)
+            misfits.append(float(np.mean(np.minimum(distance, clip) ** 2)))
+    return min(misfits) / (AUTO_MISFIT_SHARE * graph.longest_m) ** 2 if misfits else 0.0
+
+
+def _surface_distance(sq: Superquadric, points: np.ndarray, spacing_m: float,
+                      buried: Sequence[Superquadric] = ()) -> np.ndarray:
+    """Distances (N,), m, of the points to the superquadric's surface sampled every ``spacing_m``
+    (at most ``SURFACE_MAX_SAMPLES`` samples), leaving out where it lies inside any of ``buried``
+    (unless that is all of it)."""
+    n = int(np.clip(sq.surface_area_m2 / spacing_m ** 2, 100, SURFACE_MAX_SAMPLES))
+    surface = sq.sample_surface(n, seed=0)
+    hidden = np.zeros(len(surface), dtype=bool)
+    for other in buried:  # a loop over parts
+        hidden |= other.contains(surface)
+    if hidden.all():  # a part swallowed by another: all of its surface
+        hidden[:] = False
+    return cKDTree(surface[~hidden]).query(points)[0]
 
 
 # ---------------------------------------------------------------- noisy clouds
@@ -867,7 +929,7 @@ def _part_distances(points: np.ndarray, labels: np.ndarray, voxel_m: float) -> n
     for part in range(int(labels.max()) + 1):  # a loop over parts
         member = points[labels == part]
         tries = []
-        for seed in range(REFINE_FIT_TRIES):  # a few subsets, not points
+        for seed in range(NOISY_FIT_TRIES):  # a few subsets, not points
             fitted = _fit_part(member, subset_seed=seed + 1)
             if fitted is not None:
                 tries.append((float(np.median(_first_order_distance(fitted[0], member))), seed, fitted[0]))
@@ -878,15 +940,8 @@ def _part_distances(points: np.ndarray, labels: np.ndarray, voxel_m: float) -> n
             kept = np.count_nonzero(labels == part) >= 30
             distance[:, part] = np.where((labels == part) & kept, 0.0, np.inf)
             continue
-        n = int(np.clip(sq.surface_area_m2 / (REFINE_SPACING_VOXELS * voxel_m) ** 2, 100, REFINE_MAX_SAMPLES))
-        surface = sq.sample_surface(n, seed=0)
-        buried = np.zeros(len(surface), dtype=bool)
-        for other in fits:  # a loop over parts
-            if other is not None and other is not sq:
-                buried |= other.contains(surface)
-        if buried.all():  # a part swallowed by another: all of its surface
-            buried[:] = False
-        distance[:, part] = cKDTree(surface[~buried]).query(points)[0]
+        others = [other for other in fits if other is not None and other is not sq]
+        distance[:, part] = _surface_distance(sq, points, SURFACE_SPACING_VOXELS * voxel_m, others)
     return distance
 
 

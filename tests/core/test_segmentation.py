@@ -8,8 +8,8 @@ import pytest
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import load_tool
-from affordance_core.segmentation import (DEFAULT_PARAMS, SegmentationParams, _refined, denoised, rand_index,
-                                          segment, segment_cloud)
+from affordance_core.segmentation import (AUTO_NOISY_PART_PENALTY, DEFAULT_PARAMS, SegmentationParams, _auto_score,
+                                          _refined, build_graph, denoised, rand_index, segment, segment_cloud)
 from affordance_core.tools import BUILTIN_TOOLS
 
 # The pencil's sharpened tip starts at the body's full width: the crease between
@@ -46,15 +46,14 @@ def test_rand_index_counts_agreeing_pairs():
         rand_index(a, a[:3])
 
 
-# Rand index over noise draws 0-5 (this test uses draw 0), with the claw merged into the head at most
-# 0.960: ~60 points within a noise sigma of the handle/head crease land on the wrong side.
-# The hammer with default parameters passes on this draw (0.979), but reaches 0.95 on 3 of 6 only: 1% noise
-# is 3.0 mm on the claw's 12 mm thickness, under one 14 mm supervoxel.
+# Rand index over noise draws 0-5 (these tests use draw 0; see the README's table). 1% noise is 3.0 mm on the
+# hammer claw's 12 mm thickness, under one 14 mm supervoxel; with the claw merged into the head the Rand
+# index is at most 0.960. The hammer with default parameters passes on this draw (0.979; 3 of 6 draws).
 NOISY_MISSES = {
-    ("hammer", True): "under 1% noise auto's part cost merges the claw into the head, even from the true "
-                      "labels (score 0.216 merged, 0.234 apart): Rand 0.927-0.946 on 6 noise draws",
-    ("pencil", True): "1% noise is 1.8 mm on a 3.6 mm radius: noisy normals crease the rod and auto splits "
-                      "it (Rand 0.37-0.67 on 5 of 6 noise draws, 0.981 on one), ahead of the profile's knee",
+    ("hammer", True): "under 1% noise the claw's split saves about what a part costs: auto keeps it on 3 of 6 "
+                      "noise draws (Rand 0.951-0.973) and merges it into the head on this one (0.946)",
+    ("pencil", True): "1% noise is 1.8 mm on a 3.6 mm radius: the tip (6% of the points) saves less misfit "
+                      "than a part costs, and the pencil stays whole on all 6 noise draws (Rand 0.880)",
 }
 
 
@@ -87,6 +86,21 @@ def test_builtin_tools_come_apart_with_auto(builtin_clouds, name, noise):
 def test_noisy_fryingpan_comes_apart_on_other_noise_draws(builtin_clouds, seed):
     pan = builtin_clouds["fryingpan"]
     assert rand_index(quietly(noisy(pan, 0.01, seed)), pan.labels) >= 0.95
+
+
+def test_noisy_misfit_does_not_reward_halving_a_rod(builtin_clouds):
+    # The radial distance multiplies noise by the ray's obliquity along a thin rod, so halving a noisy
+    # pencil looked like a gain (0.40 with its part cost against 0.56 whole); squared closest-point misfit does not.
+    pencil = noisy(builtin_clouds["pencil"], 0.01)
+    points, noise_m = denoised(pencil.points)
+    flat = pencil.replace(points=points)
+    graph = build_graph(flat, DEFAULT_PARAMS.resolved(flat, noise_m), noise_m)
+    assert graph.noise_m > 0
+    whole = np.zeros(graph.n_supervoxels, dtype=np.int64)
+    halves = (graph.centroid_m[:, 2] > 0.08).astype(np.int64)
+    cache: dict = {}
+    # Misfit alone, the part cost taken out: the halves fit no closer than the whole.
+    assert _auto_score(graph, halves, cache) - AUTO_NOISY_PART_PENALTY > _auto_score(graph, whole, cache) > 0
 
 
 def test_a_stray_point_does_not_stop_the_cuts(builtin_clouds):
