@@ -442,12 +442,22 @@ def _canonical(theta: np.ndarray, rot: np.ndarray, x: np.ndarray):
     return q, tz, fx_raw, fy_raw, canonical
 
 
+def _log_terms(theta: np.ndarray, cx: np.ndarray, cy: np.ndarray, cz: np.ndarray):
+    """At canonical coordinates (S, N) each: |c| + tiny per axis, the exponent-scaled logs
+    lx, ly, lz of |c|/a, log u = log(e^lx + e^ly), A = (e2/e1) log u and log F = log(e^A + e^lz)."""
+    e1, e2 = theta[:, 3:4], theta[:, 4:5]
+    ax, ay, az = np.abs(cx) + _TINY, np.abs(cy) + _TINY, np.abs(cz) + _TINY
+    lx = (2.0 / e2) * (np.log(ax) - theta[:, 0:1])
+    ly = (2.0 / e2) * (np.log(ay) - theta[:, 1:2])
+    lz = (2.0 / e1) * (np.log(az) - theta[:, 2:3])
+    log_u = np.logaddexp(lx, ly)
+    big_a = (e2 / e1) * log_u
+    return (ax, ay, az), (lx, ly, lz), log_u, big_a, np.logaddexp(big_a, lz)
+
+
 def _log_f(theta: np.ndarray, c: np.ndarray) -> np.ndarray:
     """log F (S, N) at canonical points c (S, N, 3)."""
-    e1, e2 = theta[:, 3:4], theta[:, 4:5]
-    log_abs = np.log(np.abs(c) + _TINY) - theta[:, None, 0:3]
-    log_u = np.logaddexp((2.0 / e2) * log_abs[..., 0], (2.0 / e2) * log_abs[..., 1])
-    return np.logaddexp((e2 / e1) * log_u, (2.0 / e1) * log_abs[..., 2])
+    return _log_terms(theta, c[..., 0], c[..., 1], c[..., 2])[4]
 
 
 def _onto_surface(theta: np.ndarray, c: np.ndarray, log_f: np.ndarray | None = None) -> np.ndarray:
@@ -511,17 +521,13 @@ def _deformed(theta: np.ndarray, rot: np.ndarray, c: np.ndarray) -> np.ndarray:
 def _log_f_gradient(theta: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Gradient (S, N, 3) of (e1/2) log F in the (tapered) part frame at canonical points c (S, N, 3);
     the chain through the taper is that of :func:`_residuals`."""
-    e1, e2, kx, ky = theta[:, 3:4], theta[:, 4:5], theta[:, 5:6], theta[:, 6:7]
+    kx, ky = theta[:, 5:6], theta[:, 6:7]
     a3 = np.exp(theta[:, 2:3])
-    abs_c = np.abs(c) + _TINY
-    log_abs = np.log(abs_c) - theta[:, None, 0:3]
-    lx, ly, lz = (2.0 / e2) * log_abs[..., 0], (2.0 / e2) * log_abs[..., 1], (2.0 / e1) * log_abs[..., 2]
-    log_u = np.logaddexp(lx, ly)
-    big_a = (e2 / e1) * log_u
-    w_a = np.exp(big_a - np.logaddexp(big_a, lz))
+    (ax, ay, az), (lx, _, _), log_u, big_a, log_f = _log_terms(theta, c[..., 0], c[..., 1], c[..., 2])
+    w_a = np.exp(big_a - log_f)
     w_x = np.exp(lx - log_u)
     sign = np.sign(c)
-    gfx, gfy, gfz = w_a * w_x * sign[..., 0] / abs_c[..., 0], w_a * (1.0 - w_x) * sign[..., 1] / abs_c[..., 1], (1.0 - w_a) * sign[..., 2] / abs_c[..., 2]
+    gfx, gfy, gfz = w_a * w_x * sign[..., 0] / ax, w_a * (1.0 - w_x) * sign[..., 1] / ay, (1.0 - w_a) * sign[..., 2] / az
     fx, fy = np.maximum(kx * c[..., 2] / a3 + 1.0, 1e-6), np.maximum(ky * c[..., 2] / a3 + 1.0, 1e-6)
     taper_z = gfx * (c[..., 0] / fx) * kx + gfy * (c[..., 1] / fy) * ky
     return np.stack([gfx / fx, gfy / fy, gfz - taper_z / a3], axis=-1)
@@ -616,18 +622,12 @@ def _residuals(theta: np.ndarray, rot: np.ndarray, x: np.ndarray, jac: bool = Tr
     The Jacobian's rotation columns are for a small rotation ``rot @ exp([w]x)``.
     """
     a = np.exp(theta[:, 0:3])[:, None, :]
-    e1, e2 = theta[:, 3:4], theta[:, 4:5]
+    e1 = theta[:, 3:4]
     kx, ky = theta[:, 5:6], theta[:, 6:7]
     a3 = a[..., 2]
     q, tz, fx_raw, fy_raw, (cx, cy, cz) = _canonical(theta, rot, x)
     fx, fy = np.maximum(fx_raw, 1e-6), np.maximum(fy_raw, 1e-6)
-    ax, ay, az = np.abs(cx) + _TINY, np.abs(cy) + _TINY, np.abs(cz) + _TINY
-    lx = (2.0 / e2) * (np.log(ax) - theta[:, 0:1])
-    ly = (2.0 / e2) * (np.log(ay) - theta[:, 1:2])
-    lz = (2.0 / e1) * (np.log(az) - theta[:, 2:3])
-    log_u = np.logaddexp(lx, ly)
-    big_a = (e2 / e1) * log_u
-    log_f = np.logaddexp(big_a, lz)
+    (ax, ay, az), (lx, ly, lz), log_u, big_a, log_f = _log_terms(theta, cx, cy, cz)
     rho = np.sqrt(cx**2 + cy**2 + cz**2 + _TINY**2)
     h = rho * np.exp(-0.5 * e1 * log_f)  # distance from the centre to the surface along the ray
     d = rho - h
