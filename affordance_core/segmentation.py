@@ -866,14 +866,23 @@ def _part_misfit(points: np.ndarray, graph: SupervoxelGraph) -> float:
         sq, points = fitted
         distance = np.abs(sq.radial_distance(points))
         return float(np.mean(np.minimum(np.nan_to_num(distance, nan=clip, posinf=clip), clip)) / clip)
-    tries = NOISY_FIT_TRIES if len(points) > AUTO_FIT_POINTS else 1  # else every try fits all the points
-    misfits = []
-    for seed in range(tries):  # a few subsets, not points
+    spacing = SURFACE_SPACING_VOXELS * graph.voxel_m
+    best = _best_fit(points, lambda sq: float(np.mean(np.minimum(_surface_distance(sq, points, spacing), clip) ** 2)))
+    return best[0] / (AUTO_MISFIT_SHARE * graph.longest_m) ** 2 if best else 0.0
+
+
+def _best_fit(points: np.ndarray, misfit) -> tuple[float, Superquadric] | None:
+    """Of ``NOISY_FIT_TRIES`` fits to different subsets of a noisy part's points (m), the one of
+    least ``misfit(sq)``, with that misfit; None where none fits (see :func:`_fit_part`)."""
+    tries = []
+    for seed in range(NOISY_FIT_TRIES if len(points) > AUTO_FIT_POINTS else 1):  # else each try fits all points
         fitted = _fit_part(points, subset_seed=seed + 1)
         if fitted is not None:
-            distance = _surface_distance(fitted[0], points, SURFACE_SPACING_VOXELS * graph.voxel_m)
-            misfits.append(float(np.mean(np.minimum(distance, clip) ** 2)))
-    return min(misfits) / (AUTO_MISFIT_SHARE * graph.longest_m) ** 2 if misfits else 0.0
+            tries.append((misfit(fitted[0]), seed, fitted[0]))
+    if not tries:
+        return None
+    least, _, sq = min(tries)
+    return least, sq
 
 
 def _surface_distance(sq: Superquadric, points: np.ndarray, spacing_m: float,
@@ -928,12 +937,8 @@ def _part_distances(points: np.ndarray, labels: np.ndarray, voxel_m: float) -> n
     fits: list[Superquadric | None] = []
     for part in range(int(labels.max()) + 1):  # a loop over parts
         member = points[labels == part]
-        tries = []
-        for seed in range(NOISY_FIT_TRIES):  # a few subsets, not points
-            fitted = _fit_part(member, subset_seed=seed + 1)
-            if fitted is not None:
-                tries.append((float(np.median(_first_order_distance(fitted[0], member))), seed, fitted[0]))
-        fits.append(min(tries)[2] if tries else None)
+        best = _best_fit(member, lambda sq: float(np.median(_first_order_distance(sq, member))))
+        fits.append(best[1] if best else None)
     distance = np.empty((len(points), len(fits)))
     for part, sq in enumerate(fits):  # a loop over parts
         if sq is None:
