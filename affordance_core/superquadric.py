@@ -31,7 +31,7 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 from scipy.special import gammaln
 
-from affordance_core.triangles import triangle_areas, uniform_in_triangles
+from affordance_core.triangles import corner_areas, triangle_areas, uniform_in_triangles
 
 E_MIN = 0.1
 """Smallest shape exponent accepted: e -> 0 is a degenerate box."""
@@ -40,6 +40,8 @@ E_MAX = 2.0
 K_MAX = 1.0
 """Largest absolute tapering factor: beyond 1 the part pinches through zero width."""
 
+# The two triangles of each cell of a surface grid, as (eta, omega) index offsets of their corners.
+_CELL_TRIANGLES = np.array([[(0, 0), (1, 0), (1, 1)], [(0, 0), (1, 1), (0, 1)]])
 _LOG_F_MAX = 700.0  # exp(700) is near float64's limit; farther points are just "outside".
 
 
@@ -288,23 +290,25 @@ class Superquadric:
             return np.zeros((0, 3))
         rng = np.random.default_rng(seed)
         n_eta = int(np.clip(np.sqrt(n) * 2, 32, 256))
-        eta, omega = self._grid_angles(n_eta, 2 * n_eta)
-        grid_eta, grid_omega = np.meshgrid(eta, omega, indexing="ij")
-        params = np.stack([grid_eta, grid_omega], axis=-1)
-        xyz = self.surface_points(grid_eta.ravel(), grid_omega.ravel()).reshape(*grid_eta.shape, 3)
-        # Two triangles per grid cell, as (3, 2) parameter corners and (3, 3) points.
-        corner_sets = ([(0, 0), (1, 0), (1, 1)], [(0, 0), (1, 1), (0, 1)])
         n_omega = 2 * n_eta
+        eta, omega = self._grid_angles(n_eta, n_omega)
+        grid_eta, grid_omega = np.meshgrid(eta, omega, indexing="ij")
+        xyz = self.surface_points(grid_eta.ravel(), grid_omega.ravel()).reshape(*grid_eta.shape, 3)
 
-        def triangles(grid: np.ndarray) -> np.ndarray:
-            cells = [np.stack([grid[i:i + n_eta, j:j + n_omega] for i, j in c], axis=2) for c in corner_sets]
-            return np.stack(cells, axis=2).reshape(-1, 3, grid.shape[-1])
+        def corner(offset: np.ndarray) -> np.ndarray:  # that corner of every cell, (n_eta, n_omega, 3)
+            return xyz[offset[0]:offset[0] + n_eta, offset[1]:offset[1] + n_omega]
 
-        tri_params, tri_xyz = triangles(params), triangles(xyz)
-        cumulative = np.cumsum(triangle_areas(tri_xyz))
+        # Only the chosen triangles' corners are gathered; the cumulative area needs just the areas,
+        # in grid order (cell, then triangle).
+        areas = np.stack([corner_areas(*(corner(c) for c in t)) for t in _CELL_TRIANGLES], axis=-1).ravel()
+        cumulative = np.cumsum(areas)
         targets = (np.arange(n) + rng.random()) / n * cumulative[-1]
         chosen = np.minimum(np.searchsorted(cumulative, targets), len(cumulative) - 1)
-        sample = uniform_in_triangles(tri_params[chosen], rng)
+        cell, triangle = np.divmod(chosen, 2)
+        row, col = np.divmod(cell, n_omega)
+        offsets = _CELL_TRIANGLES[triangle]  # (n, 3 corners, 2)
+        i, j = row[:, None] + offsets[..., 0], col[:, None] + offsets[..., 1]
+        sample = uniform_in_triangles(np.stack([grid_eta[i, j], grid_omega[i, j]], axis=-1), rng)
         return self.surface_points(sample[:, 0], sample[:, 1])
 
     # ---------------------------------------------------- mass properties

@@ -7,7 +7,12 @@ import numpy as np
 
 def triangle_areas(corners: np.ndarray) -> np.ndarray:
     """Areas (T,) of triangles given as corners (T, 3, 3), m^2."""
-    return 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    return corner_areas(corners[:, 0], corners[:, 1], corners[:, 2])
+
+
+def corner_areas(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Areas (...) of the triangles with corners a, b, c (..., 3), m^2."""
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=-1)
 
 
 def uniform_in_triangles(corners: np.ndarray, rng: np.random.Generator) -> np.ndarray:
