@@ -37,6 +37,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from scipy import ndimage, sparse
@@ -50,6 +51,9 @@ from affordance_core.superquadric import Superquadric
 
 MIN_POINTS = 50
 """Clouds with fewer points are returned as one segment."""
+# A segment merged into its nearest neighbour is looked up in one tree of all supervoxels while it
+# has fewer members than this; a larger one in a tree of the others (k nearest grows with it).
+ISLAND_QUERY_MAX = 64
 # Default grid, from the tool's size and sampling (see SegmentationParams).
 VOXELS_PER_LENGTH = 160.0
 VOXEL_RANGE_M = (0.0008, 0.003)
@@ -310,6 +314,10 @@ class SupervoxelGraph:
     @property
     def n_supervoxels(self) -> int:
         return len(self.n_points)
+
+    @cached_property
+    def centroid_tree(self) -> cKDTree:
+        return cKDTree(self.centroid_m)
 
     @property
     def noisy(self) -> bool:
@@ -580,12 +588,18 @@ def _merge_small(graph: SupervoxelGraph, labels: np.ndarray, min_points: float) 
 
 def _join_nearest(graph: SupervoxelGraph, labels: np.ndarray, victim: int) -> np.ndarray:
     """Labels with segment ``victim`` merged into the segment of the nearest other supervoxel."""
-    inside = labels == victim
-    others = np.flatnonzero(~inside)
-    _, nearest = cKDTree(graph.centroid_m[others]).query(graph.centroid_m[inside])
-    gap = np.linalg.norm(graph.centroid_m[others[nearest]] - graph.centroid_m[inside], axis=1)
+    members = np.flatnonzero(labels == victim)
+    if len(members) < ISLAND_QUERY_MAX:
+        # The k nearest supervoxels of each member, k one more than the members, include another.
+        gap, near = graph.centroid_tree.query(graph.centroid_m[members], k=len(members) + 1)
+        first = np.argmax(labels[near] != victim, axis=1)
+        gap, near = gap[np.arange(len(members)), first], near[np.arange(len(members)), first]
+    else:
+        others = np.flatnonzero(labels != victim)
+        gap, nearest = cKDTree(graph.centroid_m[others]).query(graph.centroid_m[members])
+        near = others[nearest]
     labels = labels.copy()
-    labels[inside] = labels[others[nearest[np.argmin(gap)]]]
+    labels[members] = labels[near[np.argmin(gap)]]
     return _compact(labels)
 
 
