@@ -12,7 +12,9 @@ come apart: the grip mostly (60%) in one segment, the head mostly outside it.
 
 With ``--noise S`` each ToolWeb cloud first gets Gaussian noise of S times
 its longest side per coordinate (noise draw 0), as a scanner noisier than
-ToolWeb's would leave it.
+ToolWeb's would leave it; with ``--noise-draws D`` on draws 0..D-1, and the
+table then averages over clouds and draws, and the spread between draws
+is reported: how far one draw's mean Rand can move by luck.
 
 With ``--builtin-noise D`` it segments instead the three built-in tools
 (8,000 points, their parts known by construction) under Gaussian noise of 1%
@@ -25,6 +27,7 @@ Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
     PYTHONPATH=. python benchmarks/segmentation.py --out /tmp/seg_bench.json
     PYTHONPATH=. python benchmarks/segmentation.py --limit 10
     PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01
+    PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01 --noise-draws 2
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6
 """
 
@@ -75,7 +78,7 @@ def separated(predicted: np.ndarray, truth: np.ndarray, grasp: int, action: int)
     return bool(np.mean(predicted[truth == action] != grip.argmax()) >= MOSTLY)
 
 
-def run_one(path: Path, noise_share: float = 0.0) -> dict | None:
+def run_one(path: Path, noise_share: float = 0.0, draw: int = 0) -> dict | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToolDataWarning)
         cloud = load_tool(path)
@@ -84,10 +87,10 @@ def run_one(path: Path, noise_share: float = 0.0) -> dict | None:
         bare = cloud.replace(labels=None)
         if noise_share:
             sigma = noise_share * float(cloud.extent_m.max())
-            noise = np.random.default_rng(0).normal(0.0, sigma, cloud.points.shape)
+            noise = np.random.default_rng(draw).normal(0.0, sigma, cloud.points.shape)
             bare = bare.replace(points=cloud.points + noise, normals=None)
         name = path.name.removesuffix("_3dwh.ply")
-        row = {"name": name, "class": tool_class(name), "points": len(cloud),
+        row = {"name": name, "class": tool_class(name), "points": len(cloud), "draw": draw,
                "true_segments": int(len(cloud.part_labels))}
         for mode, auto in (("default", False), ("auto", True)):
             start = time.process_time()
@@ -120,6 +123,20 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def draw_spread(rows: list[dict], mode: str) -> str:
+    """Each draw's mean Rand, and the standard deviation of a cloud's Rand change from draw to draw
+    over the square root of the number of clouds: the standard error that luck alone gives a
+    difference of two runs' means on different draws."""
+    draws = sorted({r["draw"] for r in rows})
+    by_draw = {d: {r["name"]: r[mode]["rand"] for r in rows if r["draw"] == d} for d in draws}
+    means = ", ".join(f"draw {d}: {np.mean(list(v.values())):.3f}" for d, v in by_draw.items())
+    names = sorted(by_draw[draws[0]])
+    change = np.concatenate([[by_draw[b][n] - by_draw[a][n] for n in names] for a, b in zip(draws, draws[1:])])
+    return f"{mode}: mean Rand {means}; a cloud's change between draws has SD {np.std(change):.3f}, " \
+           f"so one draw's mean carries luck of SE {np.std(change) / np.sqrt(2 * len(names)):.3f} " \
+           f"and a difference of two draws' means {np.std(change) / np.sqrt(len(names)):.3f}"
+
+
 def builtin_noise_table(draws: int) -> str:
     """Rand index of the built-in tools at 1% noise over noise draws 0..draws-1, per mode."""
     lines = [f"| tool (noise sigma) | defaults: Rand, draws >= 0.95 of {draws} | auto: Rand, draws >= 0.95 |",
@@ -150,11 +167,15 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
     parser.add_argument("--noise", type=float, metavar="S", default=0.0,
                         help="Gaussian noise added to each ToolWeb cloud, as a share of its longest side")
+    parser.add_argument("--noise-draws", type=int, metavar="D", default=1,
+                        help="with --noise: noise draws 0..D-1 of each cloud")
     parser.add_argument("--builtin-noise", type=int, metavar="D", default=0,
                         help="instead: the built-in tools at 1%% noise on D noise draws")
     args = parser.parse_args()
     if args.builtin_noise and args.noise:
         parser.error("--noise applies to the ToolWeb clouds; --builtin-noise sets the built-in tools' own")
+    if args.noise_draws < 1 or (args.noise_draws > 1 and not args.noise):
+        parser.error("--noise-draws needs --noise and at least 1 draw")
     if args.builtin_noise:
         print("\n" + builtin_noise_table(args.builtin_noise))
         return
@@ -164,16 +185,17 @@ def main() -> None:
     for path in sorted(args.data.glob("*_3dwh.ply")):
         if prefixes and not any(path.name.startswith(p) for p in prefixes):
             continue
-        row = run_one(path, args.noise)
-        if row is None:
-            continue
-        rows.append(row)
-        print(f"{row['name']:16s} true {row['true_segments']}  "
-              f"default {row['default']['rand']:.3f} ({row['default']['segments']})  "
-              f"auto {row['auto']['rand']:.3f} ({row['auto']['segments']})  "
-              f"{row['default']['seconds']:.2f}/{row['auto']['seconds']:.2f} s", flush=True)
-        if args.limit and len(rows) >= args.limit:
+        if args.limit and len(rows) >= args.limit * args.noise_draws:
             break
+        for draw in range(args.noise_draws):
+            row = run_one(path, args.noise, draw)
+            if row is None:
+                break
+            rows.append(row)
+            print(f"{row['name']:16s} {f'draw {draw} ' if args.noise_draws > 1 else ''}true {row['true_segments']}  "
+                  f"default {row['default']['rand']:.3f} ({row['default']['segments']})  "
+                  f"auto {row['auto']['rand']:.3f} ({row['auto']['segments']})  "
+                  f"{row['default']['seconds']:.2f}/{row['auto']['seconds']:.2f} s", flush=True)
     if not rows:
         raise SystemExit(f"no labelled clouds under {args.data}")
     print()
@@ -182,14 +204,21 @@ def main() -> None:
     if hammers:
         print()
         for mode in ("default", "auto"):
-            ok = [r["name"] for r in hammers if r[mode]["head_handle_separated"]]
-            missed = [r["name"] for r in hammers if not r[mode]["head_handle_separated"]]
+            ok = [r for r in hammers if r[mode]["head_handle_separated"]]
+            missed = [r["name"] + (f" (draw {r['draw']})" if args.noise_draws > 1 else "")
+                      for r in hammers if not r[mode]["head_handle_separated"]]
             print(f"head/handle separated ({mode}): {len(ok)}/{len(hammers)}"
+                  + (" clouds x draws" if args.noise_draws > 1 else "")
                   + (f"; missed: {', '.join(missed)}" if missed else ""))
+    if args.noise_draws > 1:
+        print()
+        for mode in ("default", "auto"):
+            print(draw_spread(rows, mode))
     worst = max(r["auto"]["seconds"] for r in rows)
     print(f"\nslowest cloud, auto: {worst:.2f} s")
     if args.out:
-        args.out.write_text(json.dumps({"noise_share": args.noise, "rows": rows}, indent=1))
+        args.out.write_text(json.dumps({"noise_share": args.noise, "noise_draws": args.noise_draws, "rows": rows},
+                                       indent=1))
 
 
 if __name__ == "__main__":
