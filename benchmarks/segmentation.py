@@ -124,9 +124,8 @@ def table(rows: list[dict]) -> str:
 
 
 def draw_spread(rows: list[dict], mode: str) -> str:
-    """Each draw's mean Rand, and the standard deviation of a cloud's Rand change from draw to draw
-    over the square root of the number of clouds: the standard error that luck alone gives a
-    difference of two runs' means on different draws."""
+    """Each draw's mean Rand and, from the SD of a cloud's Rand change between draws, the standard
+    errors that luck alone gives one draw's mean and a difference of two draws' means."""
     draws = sorted({r["draw"] for r in rows})
     by_draw = {d: {r["name"]: r[mode]["rand"] for r in rows if r["draw"] == d} for d in draws}
     means = ", ".join(f"draw {d}: {np.mean(list(v.values())):.3f}" for d, v in by_draw.items())
