@@ -47,6 +47,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.errors import ToolDataWarning  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.segmentation import rand_index, segment  # noqa: E402
@@ -78,17 +79,21 @@ def separated(predicted: np.ndarray, truth: np.ndarray, grasp: int, action: int)
     return bool(np.mean(predicted[truth == action] != grip.argmax()) >= MOSTLY)
 
 
+def with_noise(cloud: ToolCloud, share: float, draw: int) -> ToolCloud:
+    """The cloud with Gaussian noise of ``share`` of its longest side per coordinate (noise draw
+    ``draw``), labels and normals dropped."""
+    sigma = share * float(cloud.extent_m.max())
+    points = cloud.points + np.random.default_rng(draw).normal(0.0, sigma, cloud.points.shape)
+    return cloud.replace(points=points, normals=None, labels=None)
+
+
 def run_one(path: Path, noise_share: float = 0.0, draw: int = 0) -> dict | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToolDataWarning)
         cloud = load_tool(path)
         if cloud.labels is None:
             return None
-        bare = cloud.replace(labels=None)
-        if noise_share:
-            sigma = noise_share * float(cloud.extent_m.max())
-            noise = np.random.default_rng(draw).normal(0.0, sigma, cloud.points.shape)
-            bare = bare.replace(points=cloud.points + noise, normals=None)
+        bare = with_noise(cloud, noise_share, draw) if noise_share else cloud.replace(labels=None)
         name = path.name.removesuffix("_3dwh.ply")
         row = {"name": name, "class": tool_class(name), "points": len(cloud), "draw": draw,
                "true_segments": int(len(cloud.part_labels))}
@@ -147,10 +152,9 @@ def builtin_noise_table(draws: int) -> str:
         for auto in (False, True):
             rands = []
             for draw in range(draws):
-                points = truth.points + np.random.default_rng(draw).normal(0.0, sigma, truth.points.shape)
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", ToolDataWarning)
-                    labels = segment(truth.replace(points=points, normals=None, labels=None), auto=auto)
+                    labels = segment(with_noise(truth, NOISE_SHARE, draw), auto=auto)
                 rands.append(rand_index(labels, truth.labels))
             cells.append(f"{min(rands):.3f}-{max(rands):.3f}, {sum(r >= 0.95 for r in rands)}")
             print(f"{name} {'auto' if auto else 'default'}: " + " ".join(f"{r:.3f}" for r in rands), flush=True)
