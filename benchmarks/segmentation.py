@@ -18,8 +18,9 @@ is reported: how far one draw's mean Rand can move by luck.
 
 With ``--builtin-noise D`` it segments instead the three built-in tools
 (8,000 points, their parts known by construction) under Gaussian noise of 1%
-of each tool's longest side, on noise draws 0..D-1 (the tests use draw 0),
-and reports the Rand index range and how many draws reach 0.95.
+of each tool's longest side (``--builtin-shares`` for other levels), on
+noise draws 0..D-1 (the tests use draw 0), and reports the Rand index range
+and how many draws reach 0.95.
 
 Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
 0.76 with voxel 3 mm / seed 15 mm, at 0.2-0.5 s per cloud.
@@ -29,6 +30,7 @@ Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
     PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01
     PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01 --noise-draws 2
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6
+    PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ HEAD_HANDLE = {
     "hammer_6": (5, 4), "hammer_7": (3, 2), "hammer_8": (1, 2), "hammer_9": (2, 1), "mallet_1": (1, 2),
 }
 MOSTLY = 0.6  # share of a part's points its dominant segment must hold
-NOISE_SHARE = 0.01  # built-in tools' noise, of the longest side (as tests/core/test_segmentation.py)
+BUILTIN_SHARES = (0.01,)  # built-in tools' noise, of the longest side (as tests/core/test_segmentation.py)
 
 
 def tool_class(name: str) -> str:
@@ -141,24 +143,26 @@ def draw_spread(rows: list[dict], mode: str) -> str:
            f"and a difference of two draws' means {np.std(change) / np.sqrt(len(names)):.3f}"
 
 
-def builtin_noise_table(draws: int) -> str:
-    """Rand index of the built-in tools at 1% noise over noise draws 0..draws-1, per mode."""
-    lines = [f"| tool (noise sigma) | defaults: Rand, draws >= 0.95 of {draws} | auto: Rand, draws >= 0.95 |",
+def builtin_noise_table(draws: int, shares: tuple[float, ...] = BUILTIN_SHARES) -> str:
+    """Rand index of the built-in tools at each noise share over noise draws 0..draws-1, per mode."""
+    lines = [f"| tool, noise (sigma) | defaults: Rand, draws >= 0.95 of {draws} | auto: Rand, draws >= 0.95 |",
              "|---|---|---|"]
     for name, tool in BUILTIN_TOOLS.items():
         truth = tool.cloud(n_points=8000, seed=1)
-        sigma = NOISE_SHARE * float(truth.extent_m.max())
-        cells = []
-        for auto in (False, True):
-            rands = []
-            for draw in range(draws):
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", ToolDataWarning)
-                    labels = segment(with_noise(truth, NOISE_SHARE, draw), auto=auto)
-                rands.append(rand_index(labels, truth.labels))
-            cells.append(f"{min(rands):.3f}-{max(rands):.3f}, {sum(r >= 0.95 for r in rands)}")
-            print(f"{name} {'auto' if auto else 'default'}: " + " ".join(f"{r:.3f}" for r in rands), flush=True)
-        lines.append(f"| {name} ({1e3 * sigma:.1f} mm) | {cells[0]} | {cells[1]} |")
+        for share in shares:
+            cells = []
+            for auto in (False, True):
+                rands = []
+                for draw in range(draws):
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", ToolDataWarning)
+                        labels = segment(with_noise(truth, share, draw), auto=auto)
+                    rands.append(rand_index(labels, truth.labels))
+                cells.append(f"{min(rands):.3f}-{max(rands):.3f}, {sum(r >= 0.95 for r in rands)}")
+                print(f"{name} {100 * share:g}% {'auto' if auto else 'default'}: "
+                      + " ".join(f"{r:.3f}" for r in rands), flush=True)
+            sigma_mm = 1e3 * share * float(truth.extent_m.max())
+            lines.append(f"| {name}, {100 * share:g}% ({sigma_mm:.1f} mm) | {cells[0]} | {cells[1]} |")
     return "\n".join(lines)
 
 
@@ -174,13 +178,21 @@ def main() -> None:
                         help="with --noise: noise draws 0..D-1 of each cloud")
     parser.add_argument("--builtin-noise", type=int, metavar="D", default=0,
                         help="instead: the built-in tools at 1%% noise on D noise draws")
+    parser.add_argument("--builtin-shares", default=",".join(map(str, BUILTIN_SHARES)), metavar="S,...",
+                        help="with --builtin-noise: the noise levels, as shares of the longest side")
     args = parser.parse_args()
     if args.builtin_noise and args.noise:
         parser.error("--noise applies to the ToolWeb clouds; --builtin-noise sets the built-in tools' own")
     if args.noise_draws < 1 or (args.noise_draws > 1 and not args.noise):
         parser.error("--noise-draws needs --noise and at least 1 draw")
+    try:
+        shares = tuple(float(s) for s in args.builtin_shares.split(","))
+    except ValueError:
+        parser.error(f"--builtin-shares: not a comma-separated list of numbers: {args.builtin_shares}")
+    if not all(0 < s < 1 for s in shares):
+        parser.error(f"--builtin-shares: each share must lie in (0, 1): {args.builtin_shares}")
     if args.builtin_noise:
-        print("\n" + builtin_noise_table(args.builtin_noise))
+        print("\n" + builtin_noise_table(args.builtin_noise, shares))
         return
 
     rows = []
