@@ -3,8 +3,9 @@
 The pipeline follows Constrained Planar Cuts (Schoeler et al., CVPR 2015) and
 its LCCP merging (Stein et al., CVPR 2014), vectorised with numpy/scipy:
 
-0. a cloud whose noise exceeds its point spacing is flattened (each point
-   projected on its neighbours' plane) and gets voxels wider than the noise;
+0. a cloud whose noise exceeds its point spacing and about half a voxel is
+   flattened (each point projected on its neighbours' plane) and gets voxels
+   wider than the noise;
 1. a voxel grid of side ``voxel_m``: one centroid and one normal per voxel
    (normals estimated from the points of each 3x3x3 voxel block when the
    cloud has none, oriented outward by a flood fill of the outside and
@@ -64,6 +65,11 @@ NOISY_VARIATION = 0.02
 DENOISE_NEIGHBOURS = 48
 DENOISE_PASSES = 5
 NOISE_VOXELS = 1.5  # voxels at least this many noise sigmas wide
+# A noisy cloud is flattened and judged for noise once its noise (as estimated) reaches this share of the
+# default voxel: clean ToolWeb scans that look noisy read 0.19-0.54 and keep the clean path (and its
+# speed); under 0.5-1% noise they read 0.36-1.04, and below 2/3 (where voxels need no coarsening) the
+# unflattened noisy normals split a pencil's rod or fuse a pan into one part.
+FLATTEN_NOISE_VOXELS = 0.55
 # auto
 AUTO_MAX_SEGMENTS = 4  # more rarely are distinct tool parts
 AUTO_TOLERANCES_DEG = (10.0, 20.0, 35.0)  # concavity tolerances tried: ever sharper creases only
@@ -165,8 +171,9 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
         return np.zeros(len(cloud), dtype=np.int64)
     cloud = cloud.replace(labels=None)
     points, noise_m = denoised(cloud.points)
-    if params.voxel_m is None and NOISE_VOXELS * noise_m > params.resolved(cloud.replace(points=points)).voxel_m:
-        # Noise the voxels would not average out: segment the flattened points at a coarser grid.
+    default_voxel_m = params.resolved(cloud.replace(points=points)).voxel_m
+    if params.voxel_m is None and noise_m >= FLATTEN_NOISE_VOXELS * default_voxel_m:
+        # Segment the flattened points on a grid wider than the noise, and judge parts for noise.
         cloud = cloud.replace(points=points)
         params = params.resolved(cloud, noise_m)
     else:

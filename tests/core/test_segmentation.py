@@ -50,19 +50,21 @@ def test_rand_index_counts_agreeing_pairs():
 # hammer claw's 12 mm thickness, under one 14 mm supervoxel; with the claw merged into the head the Rand
 # index is at most 0.960. The hammer with default parameters passes on this draw (0.979; 3 of 6 draws).
 NOISY_MISSES = {
-    ("hammer", True): "under 1% noise the claw's split saves about what a part costs: auto keeps it on 3 of 6 "
-                      "noise draws (Rand 0.951-0.973) and merges it into the head on this one (0.946)",
-    ("pencil", True): "1% noise is 1.8 mm on a 3.6 mm radius: the tip (6% of the points) saves less misfit "
-                      "than a part costs, and the pencil stays whole on all 6 noise draws (Rand 0.880)",
+    ("hammer", True, 0.01): "under 1% noise the claw's split saves about what a part costs: auto keeps it on 3 of "
+                            "6 noise draws (Rand 0.951-0.973) and merges it into the head on this one (0.946)",
+    ("pencil", True, 0.005): "0.5% noise is 0.9 mm on a 3.6 mm radius: the tip (6% of the points) saves less "
+                             "misfit than a part costs, and the pencil stays whole on all 6 noise draws (0.880)",
+    ("pencil", True, 0.01): "1% noise is 1.8 mm on a 3.6 mm radius: the tip (6% of the points) saves less misfit "
+                            "than a part costs, and the pencil stays whole on all 6 noise draws (Rand 0.880)",
 }
 
 
 def _builtin_cases(auto: bool):
     for name in BUILTIN_TOOLS:
-        for noise in (0.0, 0.01):
+        for noise in (0.0, 0.005, 0.01):
             if name in CONVEX_JUNCTION and not auto:
                 continue  # only auto's width-profile cut can part it
-            reason = NOISY_MISSES.get((name, auto)) if noise else None
+            reason = NOISY_MISSES.get((name, auto, noise))
             marks = [pytest.mark.xfail(reason=reason, strict=False)] if reason else []
             yield pytest.param(name, noise, marks=marks, id=f"{name}-noise{noise}")
 
@@ -86,6 +88,15 @@ def test_builtin_tools_come_apart_with_auto(builtin_clouds, name, noise):
 def test_noisy_fryingpan_comes_apart_on_other_noise_draws(builtin_clouds, seed):
     pan = builtin_clouds["fryingpan"]
     assert rand_index(quietly(noisy(pan, 0.01, seed)), pan.labels) >= 0.95
+
+
+# 0.5% noise reads 0.58 of a voxel on the pan, 0.67 on the pencil: too little to need coarser voxels, enough to
+# tilt their normals. Segmented unflattened, auto fused the pan into one part on this draw (0.827) and cut
+# the pencil's rod in four (0.380); the pencil may stay whole (0.880: its tip is the xfail above).
+@pytest.mark.parametrize("name, seed, least", [("fryingpan", 4, 0.95), ("pencil", 7, 0.88)])
+def test_noise_under_a_voxel_is_flattened_too(builtin_clouds, name, seed, least):
+    truth = builtin_clouds[name]
+    assert rand_index(quietly(noisy(truth, 0.005, seed), auto=True), truth.labels) >= least
 
 
 def test_noisy_misfit_does_not_reward_halving_a_rod(builtin_clouds):
