@@ -62,7 +62,7 @@ HEAD_HANDLE = {
     "hammer_6": (5, 4), "hammer_7": (3, 2), "hammer_8": (1, 2), "hammer_9": (2, 1), "mallet_1": (1, 2),
 }
 MOSTLY = 0.6  # share of a part's points its dominant segment must hold
-BUILTIN_SHARES = (0.01,)  # built-in tools' noise, of the longest side (as tests/core/test_segmentation.py)
+BUILTIN_SHARES = (0.01,)  # built-in tools' noise, of the longest side (the tests use 0.5% and 1%)
 
 
 def tool_class(name: str) -> str:
@@ -177,7 +177,7 @@ def main() -> None:
     parser.add_argument("--noise-draws", type=int, metavar="D", default=1,
                         help="with --noise: noise draws 0..D-1 of each cloud")
     parser.add_argument("--builtin-noise", type=int, metavar="D", default=0,
-                        help="instead: the built-in tools at 1%% noise on D noise draws")
+                        help="instead: the built-in tools on D noise draws (at 1%% noise or --builtin-shares)")
     parser.add_argument("--builtin-shares", default=",".join(map(str, BUILTIN_SHARES)), metavar="S,...",
                         help="with --builtin-noise: the noise levels, as shares of the longest side")
     args = parser.parse_args()
@@ -191,6 +191,8 @@ def main() -> None:
         parser.error(f"--builtin-shares: not a comma-separated list of numbers: {args.builtin_shares}")
     if not all(0 < s < 1 for s in shares):
         parser.error(f"--builtin-shares: each share must lie in (0, 1): {args.builtin_shares}")
+    if shares != BUILTIN_SHARES and not args.builtin_noise:
+        parser.error("--builtin-shares needs --builtin-noise")
     if args.builtin_noise:
         print("\n" + builtin_noise_table(args.builtin_noise, shares))
         return
