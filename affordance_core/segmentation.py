@@ -171,13 +171,14 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
         return np.zeros(len(cloud), dtype=np.int64)
     cloud = cloud.replace(labels=None)
     points, noise_m = denoised(cloud.points)
-    default_voxel_m = params.resolved(cloud.replace(points=points)).voxel_m
-    if params.voxel_m is None and noise_m >= FLATTEN_NOISE_VOXELS * default_voxel_m:
+    flat = cloud.replace(points=points)
+    resolved = params.resolved(flat)
+    if params.voxel_m is None and noise_m >= FLATTEN_NOISE_VOXELS * resolved.voxel_m:
         # Segment the flattened points on a grid wider than the noise, and judge parts for noise.
-        cloud = cloud.replace(points=points)
-        params = params.resolved(cloud, noise_m)
+        cloud, params = flat, params.resolved(flat, noise_m)
     else:
-        params, noise_m = params.resolved(cloud), 0.0
+        # A clean cloud's points come back from denoised as they were, and so are resolved already.
+        params, noise_m = (resolved if points is cloud.points else params.resolved(cloud)), 0.0
     _check(params, cloud)
     graph = build_graph(cloud, params, noise_m)
     if graph.n_supervoxels < 3:
