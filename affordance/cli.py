@@ -20,8 +20,6 @@ import click  # noqa: E402
 from affordance_core.cloud import require_parts  # noqa: E402
 from affordance_core.errors import ToolInputError  # noqa: E402
 
-DEFAULT_MATERIAL = "stainless_steel"
-"""The thesis' assumption for tools of unknown material; said in every output that uses it."""
 TOOL_HELP = "a built-in tool name (hammer, pencil, fryingpan) or a tool file (.ply .pcd .obj .stl .off)"
 
 
@@ -207,20 +205,19 @@ def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, 
     click.echo(f"wrote {out}")
 
 
-def _mass(cloud, builtin, mass_kg: float | None, material: str | None) -> dict:
-    """``mass_kg`` or ``density_kg_m3`` for the tool model, and a ``source`` saying which."""
-    from affordance_core.materials import density_kg_m3
+def _mass(cloud, builtin, mass_kg: float | None, material: str | None):
+    """The tool's ``mass.ToolMass``; a guessed one is warned about, naming the file."""
+    from affordance_core.errors import ToolDataWarning
+    from affordance_core.mass import tool_mass
 
     if mass_kg is not None and material is not None:
         raise click.UsageError("give --mass or --material, not both")
-    if mass_kg is not None:
-        if not mass_kg > 0:
-            raise ToolInputError(cloud.source or cloud.name, f"mass must be positive, got {mass_kg}")
-        return {"mass_kg": mass_kg, "source": "measured (--mass)"}
-    if material is None and builtin is not None:
-        return {"mass_kg": builtin.mass_kg, "source": "the built-in's mass"}
-    material = material or DEFAULT_MATERIAL
-    return {"density_kg_m3": density_kg_m3(material), "source": f"material {material}"}
+    mass = tool_mass(cloud, mass_kg=mass_kg, material=material,
+                     builtin_mass_kg=None if builtin is None else builtin.mass_kg)
+    if mass.guessed:
+        warnings.warn(f"{cloud.source or cloud.name}: no measured mass given; {mass.mass_kg:.3f} kg is a guess "
+                      f"({mass.source.removeprefix('guessed: ')}); give --mass for a measured one", ToolDataWarning)
+    return mass
 
 
 def _point(value: str | None, option: str) -> tuple[float, float, float] | None:
@@ -264,12 +261,11 @@ def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_poin
         # no choice given: the most plausible pair, as simulate and score take it
         cloud, (grasp_label, action_label) = most_plausible_pair(cloud)
     mass = _mass(cloud, builtin, mass_kg, material)
-    mass_source = mass.pop("source")
     model = fit_tool_model(
         cloud,
         grasp_label=grasp_label, action_label=action_label,
         grasp_point=_point(grasp_point, "--grasp-point"), action_point=_point(action_point, "--action-point"),
-        **mass,
+        mass_kg=mass.mass_kg,
     )
     parts = []
     for label, sq in model.parts.items():
@@ -295,7 +291,7 @@ def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_poin
         "inertia": model.principal_inertia_kg_m2.tolist(),
         "mass_kg": model.mass_kg,
         "density_kg_m3": model.density_kg_m3,
-        "mass_source": mass_source,
+        "mass_source": mass.source, "mass_guessed": mass.guessed,
         "center_of_mass": model.center_of_mass_m.tolist(),
         "x_offset_m": x_offset_m(model),
     }
@@ -319,7 +315,7 @@ def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_poin
         unit = "rad" if name.startswith("angle") else ("" if name[0] in "ek" else "m")
         click.echo(f"    {name:<14} {value:10.5f} {unit}")
     inertia = result["inertia"]
-    click.echo(f"  mass {model.mass_kg:.4f} kg ({mass_source}; density {model.density_kg_m3:.0f} kg/m^3)")
+    click.echo(f"  mass {model.mass_kg:.4f} kg ({mass.source}; density {model.density_kg_m3:.0f} kg/m^3)")
     click.echo(f"  centre of mass ({', '.join(f'{c:.4f}' for c in result['center_of_mass'])}) m")
     click.echo(f"  principal inertia ({', '.join(f'{i:.3e}' for i in inertia)}) kg*m^2")
 
@@ -415,9 +411,8 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
     cloud = _load(tool, points)
     builtin = _builtin_or_none(tool)
     mass = _mass(cloud, builtin, mass_kg, material)
-    mass_source = mass.pop("source")
     pairs = pair_models(cloud, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
-                        max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), **mass)
+                        max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), mass_kg=mass.mass_kg)
     cloud = pairs.cloud
     simulated = simulate_pairs(pairs, n_trials)
     results = {key: (pairs.models[key], trial_seed(cloud.name, key), result)
@@ -444,7 +439,7 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
         "pairs": [{"grasp_part": g, "action_part": a, "mode_m": r.mode_m, "category": r.category}
                   for (g, a), (_, _, r) in results.items()],
         "mass_kg": model.mass_kg,
-        "mass_source": mass_source,
+        "mass_source": mass.source, "mass_guessed": mass.guessed,
         "sim_version": sim.SIM_VERSION,
         "seconds": time.perf_counter() - started,
     }
@@ -455,7 +450,7 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
         return
     click.echo(f"{cloud.name}: nail depth (mode of {n_trials} trials) {result.mode_m * 1000:.0f} mm, "
                f"category {result.category}; grasp part {best[0]}, action part {best[1]}, {summary['pair_choice']} "
-               f"(mass {model.mass_kg:.3f} kg, {mass_source})")
+               f"(mass {model.mass_kg:.3f} kg, {mass.source})")
     click.echo("  trials (mm): " + " ".join(f"{d * 1000:.1f}" if s == "ok" else s
                                            for d, s in zip(result.depths_m, result.statuses)))
     if len(results) > 1:
@@ -716,17 +711,17 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
     if (grasp_label is None) != (action_label is None):
         raise click.UsageError("give both --grasp-label and --action-label, or neither")
     cloud = _load(tool, points)
-    mass = _mass(cloud, _builtin_or_none(tool), mass_kg, material)
-    mass_source = mass.pop("source")
-    loaded = [load_predictor(n, store) for n in (names or shipped_names())]
     builtin = _builtin_or_none(tool)
+    mass = _mass(cloud, builtin, mass_kg, material)
+    loaded = [load_predictor(n, store) for n in (names or shipped_names())]
     pairs = pair_models(cloud, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
-                        max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), **mass)
+                        max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), mass_kg=mass.mass_kg)
     predictions = predict_pairs(pairs, loaded)
     primary = primary_predictor([p.name for p in loaded])
     chosen = best_pair(predictions, primary)
     result = {"tool": cloud.name, "grasp_part": chosen[0], "action_part": chosen[1],
-              "mass_kg": pairs.models[chosen].mass_kg, "mass_source": mass_source, "segmented": pairs.segmented,
+              "mass_kg": pairs.models[chosen].mass_kg, "mass_source": mass.source, "mass_guessed": mass.guessed,
+              "segmented": pairs.segmented,
               "pairs_tried": len(pairs.models),
               "pair_choice": pair_choice(len(pairs.models), labels_given=grasp_label is not None),
               "predictions": {}}
@@ -742,7 +737,7 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
 
     best_for = f", best for {primary}" if len(pairs.models) > 1 else ""
     click.echo(f"{cloud.name}: grasp part {chosen[0]}, action part {chosen[1]} ({result['pair_choice']}{best_for}; "
-               f"mass {result['mass_kg']:.3f} kg, {mass_source}"
+               f"mass {result['mass_kg']:.3f} kg, {mass.source}"
                f"{'; segmented automatically' if pairs.segmented else ''})")
     for name, p in result["predictions"].items():
         click.echo(f"  {name:<6} {1e3 * p['depth_m']:6.1f} mm +- {1e3 * p['std_m']:.1f}  category {p['category']} "

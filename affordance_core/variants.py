@@ -152,15 +152,13 @@ def base_model(spec: str, *, grasp_label: int | None = None, action_label: int |
     A built-in brings its parts, labels and mass (labels may be overridden); a
     file's parts are fitted (an unlabelled file is segmented first) and, without
     labels given, held and struck by ``parts.propose_pairs``' most plausible
-    pair. Mass: ``mass_kg`` (measured) if given, else ``material``'s density
-    (files: default stainless steel), else a built-in's own mass.
+    pair. Mass: ``mass.tool_mass`` (measured, a built-in's own, or the volume
+    the file's points enclose times ``material``'s density).
     """
-    from affordance_core.materials import density_kg_m3
+    from affordance_core.mass import tool_mass
     from affordance_core.model import fit_parts
     from affordance_core.tools import BUILTIN_TOOLS, resolve_tool
 
-    if mass_kg is not None and material is not None:
-        raise ToolInputError(spec, "give a measured mass or a material, not both")
     cloud = resolve_tool(spec, n_points=n_points)
     builtin = BUILTIN_TOOLS.get(spec.lower())
     if builtin is not None:
@@ -180,13 +178,9 @@ def base_model(spec: str, *, grasp_label: int | None = None, action_label: int |
             cloud, (grasp_label, action_label) = most_plausible_pair(cloud)
         parts, _ = fit_parts(cloud)
     require_parts(cloud.source or cloud.name, parts, grasp_label, action_label)
-    if mass_kg is not None:
-        mass = {"mass_kg": mass_kg}
-    elif builtin is not None and material is None:
-        mass = {"mass_kg": builtin.mass_kg}
-    else:
-        mass = {"density_kg_m3": density_kg_m3(material or "stainless_steel")}
-    return build_tool_model(cloud, parts, grasp_label, action_label, **mass)
+    mass = tool_mass(cloud, mass_kg=mass_kg, material=material,
+                     builtin_mass_kg=None if builtin is None else builtin.mass_kg)
+    return build_tool_model(cloud, parts, grasp_label, action_label, mass_kg=mass.mass_kg)
 
 
 # ---------------------------------------------------------------- clamping

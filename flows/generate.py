@@ -25,6 +25,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 from prefect.utilities.annotations import quote
 
 from affordance_core import variants as design
+from affordance_core.mass import DEFAULT_MATERIAL
 from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import BASE_POINTS
 from storage.dataset import (DEFAULT_DATASET, base_keys_of, dataset_path, read_dataset, stored_variants_of,
@@ -110,8 +111,8 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
     for spec in base_tools:
         mass_kg = base_mass(spec, masses)
         if masses and mass_kg is None and spec.lower() not in BUILTIN_TOOLS:
-            logger.warning("%s: no measured mass in the masses given; its density is %s's", spec,
-                           material or "stainless_steel")
+            logger.warning("%s: no measured mass in the masses given; its mass is guessed from the volume its "
+                           "scan encloses times %s's density", spec, material or DEFAULT_MATERIAL)
         bases.append(build_base.submit(spec, grasp_label, action_label, None if mass_kg else material, n_points,
                                        mass_kg))
     jobs = {}  # future -> (variant, base key)

@@ -159,7 +159,9 @@ def test_simulate_with_labels_frames_and_mjcf(tmp_path, toolweb):
     (["simulate", "hammer", "--grasp-label", "1", "--action-label", "9"], "has no part 9"),
     (["simulate", "hammer", "--mass", "1", "--material", "wood"], "give --mass or --material, not both"),
     (["simulate", "hammer", "--material", "cheese"], "unknown material 'cheese'"),
-    (["fit", "hammer", "--mass", "-1"], "mass must be positive"),
+    (["fit", "hammer", "--mass", "-1"], "mass must be a positive, finite number of kg"),
+    (["simulate", "hammer", "--mass", "inf"], "mass must be a positive, finite number of kg"),
+    (["score", "hammer", "--mass", "nan"], "mass must be a positive, finite number of kg"),
     (["fit", "hammer", "--grasp-point", "1,2"], "expected x,y,z in metres"),
 ])
 def test_simulate_and_fit_bad_input(args, message):
@@ -200,3 +202,16 @@ def test_variants_sweep_and_sobol(tmp_path):
     assert len(read_variants(sobol_path)) == 128
     result = affordance("variants", "hammer", "--out", str(tmp_path / "v.csv"))
     assert result.returncode == 2 and "must be a .parquet file" in result.stderr
+
+
+def test_without_a_measured_mass_the_guess_is_said_and_warned_about(toolweb):
+    result = affordance("fit", str(toolweb / "spoon_3_3dwh.ply"), "--json")
+    assert result.returncode == 0, result.stderr
+    fitted = json.loads(result.stdout)
+    assert fitted["mass_guessed"] and fitted["mass_source"].startswith("guessed: ")
+    assert "stainless_steel" in fitted["mass_source"]
+    assert 0.5 <= fitted["mass_kg"] / 0.055 <= 2.0  # measured 55 g
+    warning = [line for line in result.stderr.splitlines() if line.startswith("warning: ")]
+    assert any("spoon_3_3dwh.ply: no measured mass given" in line and "give --mass" in line for line in warning)
+    measured = json.loads(affordance("fit", str(toolweb / "spoon_3_3dwh.ply"), "--mass", "0.055", "--json").stdout)
+    assert not measured["mass_guessed"] and measured["mass_source"] == "measured"
