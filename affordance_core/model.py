@@ -213,19 +213,22 @@ def fit_parts(cloud: ToolCloud, *, taper: bool = True, seed: int = 0) -> tuple[d
     from scipy.spatial import cKDTree
 
     from affordance_core.fitting import fit_superquadric_report
+    from affordance_core.preprocess import in_principal_frame
 
     if cloud.labels is None:
         raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")
     tree = cKDTree(cloud.points)
     spacing = float(np.median(tree.query(cloud.points[:: max(1, len(cloud) // 2000)], k=2)[0][:, 1]))
+    # Fitted in the tool's own frame and moved back, so that a turned scan gets the same parts.
+    own, centre, axes = in_principal_frame(cloud)
     superquadrics, fits = {}, {}
     for label in cloud.part_labels:
-        part = cloud.part(int(label))
+        part = own.part(int(label))
         try:
             report = fit_superquadric_report(part.points, part.normals, taper=taper, seed=seed)
         except ToolInputError as err:
             raise ToolInputError(cloud.source or cloud.name, f"part {label} can't be fitted: {err.problem}") from None
-        sq = report.superquadric
+        sq = report.superquadric.transformed(axes, centre)
         tolerance = max(4.0 * spacing, 0.05 * float(np.min(sq.scale)))
         gap, _ = tree.query(sq.sample_surface(_COVERAGE_SAMPLES, seed=seed))
         superquadrics[int(label)] = sq

@@ -16,6 +16,36 @@ THESIS_MIN_LONGEST_M = 0.25
 THESIS_MAX_LONGEST_M = 0.40
 
 
+def principal_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The points' own frame: their centroid (3,), m, and a rotation (3, 3) whose columns are their
+    principal axes by descending spread, each turned towards the side the points reach farther (the
+    sign of the third moment), right-handed.
+
+    Points in it, ``(points - centre) @ rotation``, are the same whatever rigid motion the input
+    had, so work done there (segmentation's voxel grid, a fit's starts) does not depend on the pose.
+    """
+    points = np.asarray(points, dtype=float)
+    centre = points.mean(axis=0)
+    offsets = points - centre
+    _, vectors = np.linalg.eigh(offsets.T @ offsets)
+    axes = vectors[:, ::-1]
+    skew = np.sum((offsets @ axes) ** 3, axis=0)
+    axes = axes * np.where(skew < 0.0, -1.0, 1.0)
+    axes[:, 2] = np.cross(axes[:, 0], axes[:, 1])
+    return centre, axes
+
+
+def in_principal_frame(cloud: ToolCloud) -> tuple[ToolCloud, np.ndarray, np.ndarray]:
+    """The cloud moved into its :func:`principal_frame` (points and normals; labels kept), with the
+    frame's centre and rotation: ``x -> rotation @ x + centre`` moves it back."""
+    centre, axes = principal_frame(cloud.points)
+    # Rounded to the nanometre: a turned input leaves differences in the last bits, and downstream
+    # choices on a knife edge (a voxel size from the spacing, a point on a cell wall) must not see them.
+    own = cloud.replace(points=np.round((cloud.points - centre) @ axes, 9),
+                        normals=None if cloud.normals is None else cloud.normals @ axes)
+    return own, centre, axes
+
+
 def longest_dimension_m(cloud: ToolCloud) -> float:
     """Longest side of the axis-aligned bounding box, m."""
     return float(cloud.extent_m.max())

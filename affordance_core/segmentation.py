@@ -45,12 +45,19 @@ from scipy import ndimage, sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import eigsh
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
+from affordance_core.preprocess import in_principal_frame
 from affordance_core.superquadric import Superquadric
 
 MIN_POINTS = 50
+GRID_TURN = Rotation.from_rotvec(np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)).as_matrix()
+"""A fixed turn, 1 rad about (1, 2, 3), from the cloud's principal axes to the voxel grid's. The cloud
+is segmented in its own frame, so a turned scan gets the same segments; a grid along those axes lies
+along a tool's flat faces, and one off by a hair aliases them (the built-in hammer: Rand 0.95,
+against 0.98-0.99 in random poses)."""
 """Clouds with fewer points are returned as one segment."""
 # A segment merged into its nearest neighbour is looked up in one tree of all supervoxels while it
 # has fewer members than this; a larger one in a tree of the others (k nearest grows with it).
@@ -169,7 +176,8 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
         warnings.warn(f"{where}: {len(cloud)} points are too few to segment; one segment",
                       ToolDataWarning, stacklevel=2)
         return np.zeros(len(cloud), dtype=np.int64)
-    cloud = cloud.replace(labels=None)
+    own, _, _ = in_principal_frame(cloud.replace(labels=None))
+    cloud = own.replace(points=own.points @ GRID_TURN, normals=None if own.normals is None else own.normals @ GRID_TURN)
     points, noise_m = denoised(cloud.points)
     flat = cloud.replace(points=points)
     resolved = params.resolved(flat)

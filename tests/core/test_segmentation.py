@@ -50,6 +50,9 @@ def test_rand_index_counts_agreeing_pairs():
 # hammer claw's 12 mm thickness, under one 14 mm supervoxel; with the claw merged into the head the Rand
 # index is at most 0.960. The hammer with default parameters passes on this draw (0.979; 3 of 6 draws).
 NOISY_MISSES = {
+    ("hammer", False, 0.01): "default parameters under 1% noise: Rand 0.936 in the cloud's own frame (any pose). "
+                             "Segmented in the input's frame it was 0.979 in the built-in's axis-aligned pose but "
+                             "0.937-0.955 in 6 random poses: the pass belonged to the pose",
     ("hammer", True, 0.01): "under 1% noise the claw's split saves about what a part costs: auto keeps it on 3 of "
                             "6 noise draws (Rand 0.951-0.973) and merges it into the head on this one (0.946)",
     ("pencil", True, 0.005): "0.5% noise is 0.9 mm on a 3.6 mm radius: the tip (6% of the points) saves less "
