@@ -21,6 +21,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from affordance_core.preprocess import principal_frame
+
 VOXEL_M = 0.00125
 """Voxel edge, m: the thinnest wall a scan is taken to have (cross-validated; see the module docstring)."""
 BOUNDARY_WEIGHT = 1.0
@@ -44,12 +46,14 @@ def enclosed_volume_m3(points: np.ndarray, voxel_m: float = VOXEL_M,
                        boundary_weight: float = BOUNDARY_WEIGHT) -> float:
     """Volume enclosed by the surface the points sample, m^3 (see the module docstring).
 
-    points: (N, 3) surface samples, m. The voxel edge grows past ``voxel_m``
+    points: (N, 3) surface samples, m, voxelised in their principal frame. The voxel edge grows past ``voxel_m``
     where the tool's bounding box would need more than ``MAX_VOXELS``.
     """
     points = np.asarray(points, dtype=float)
     if len(points) < 4:
         return 0.0
+    centre, axes = principal_frame(points)
+    points = (points - centre) @ axes  # the tool's own frame: the same grid in any pose, and a tight one
     low = points.min(axis=0)
     extent = points.max(axis=0) - low
     voxel_m = max(voxel_m, float(np.prod(extent + voxel_m) / MAX_VOXELS) ** (1.0 / 3.0))

@@ -55,7 +55,7 @@ def test_the_guess_does_not_depend_on_the_pose(toolweb):
     volume = enclosed_volume_m3(points)
     for seed in range(3):
         turned = points @ Rotation.random(random_state=seed).as_matrix().T + [0.3, -1.0, 2.0]
-        assert enclosed_volume_m3(turned) == pytest.approx(volume, rel=0.15)
+        assert enclosed_volume_m3(turned) == pytest.approx(volume, rel=1e-6)
 
 
 def test_memory_is_bounded_by_a_coarser_grid():
