@@ -605,7 +605,7 @@ def dataset_info(name: str, store: Path | None, as_json: bool) -> None:
     click.echo(f"dataset {name} at {info.path}: {payload['rows']} variants in {info.files} files")
     for base in sorted(set(info.rows_by_base) | set(info.failed_by_base)):
         click.echo(f"  {base}: {info.rows_by_base.get(base, 0)} rows, {info.failed_by_base.get(base, 0)} failed")
-    from affordance_core.sim import CATEGORY_NAMES
+    from affordance_core.categories import CATEGORY_NAMES
 
     click.echo("categories:")
     for category in (1, 2, 3, 4):
@@ -733,7 +733,7 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
     if as_json:
         click.echo(json.dumps(result))
         return
-    from affordance_core.sim import CATEGORY_NAMES
+    from affordance_core.categories import CATEGORY_NAMES
 
     best_for = f", best for {primary}" if len(pairs.models) > 1 else ""
     click.echo(f"{cloud.name}: grasp part {chosen[0]}, action part {chosen[1]} ({result['pair_choice']}{best_for}; "

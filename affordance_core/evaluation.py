@@ -22,7 +22,7 @@ import numpy as np
 
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import atomic_path
-from affordance_core.sim import CATEGORY_NAMES
+from affordance_core.categories import CATEGORY_NAMES
 
 BASELINES = ("majority", "mass-only")
 _CLASS_SPELLING = {"fyingpan": "fryingpan"}  # ToolWeb's own spelling of one file

@@ -19,12 +19,15 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
+from affordance_core.categories import depth_category
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
-from affordance_core.sim import depth_category
+
+if TYPE_CHECKING:
+    import torch  # training only: prediction is numpy, so scoring never waits seconds for torch to import
 
 HIDDEN = 10
 MAX_EPOCHS = 1000
@@ -217,12 +220,16 @@ def _unpack(theta: torch.Tensor, n_in: int):
 
 
 def _forward(theta: torch.Tensor, z: torch.Tensor, n_in: int) -> torch.Tensor:
+    import torch
+
     w1, b1, w2, b2 = _unpack(theta, n_in)
     return torch.sigmoid(z @ w1.T + b1) @ w2 + b2
 
 
 def _jacobian(theta: torch.Tensor, z: torch.Tensor, n_in: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Outputs (n,) and their Jacobian (n, n_params) with respect to theta, analytically."""
+    import torch
+
     w1, b1, w2, b2 = _unpack(theta, n_in)
     h = torch.sigmoid(z @ w1.T + b1)
     dh = h * (1 - h) * w2  # d out / d pre-activation
@@ -234,6 +241,8 @@ def _jacobian(theta: torch.Tensor, z: torch.Tensor, n_in: int) -> tuple[torch.Te
 def train_net(z_train: np.ndarray, y_train: np.ndarray, z_val: np.ndarray, y_val: np.ndarray,
               seed: int, hidden: int = HIDDEN) -> tuple[Net, dict]:
     """One net by Levenberg-Marquardt with early stopping on validation MSE (standardised data)."""
+    import torch
+
     n_in = z_train.shape[1]
     zt, yt = torch.as_tensor(z_train, dtype=torch.float64), torch.as_tensor(y_train, dtype=torch.float64)
     zv, yv = torch.as_tensor(z_val, dtype=torch.float64), torch.as_tensor(y_val, dtype=torch.float64)
@@ -318,6 +327,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.nda
     target = _target_from_depth(y_m) if log_depth else y_m
     y_mean, y_scale = float(target[train].mean()), float(target[train].std()) or 1.0
     z, t = (xl - x_mean) / x_scale, (target - y_mean) / y_scale
+    import torch
+
     torch.set_num_threads(1)  # tiny solves: threads only add overhead, and callers parallelise by predictor
     nets, runs = [], []
     for member in range(members):

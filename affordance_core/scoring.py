@@ -18,7 +18,7 @@ from affordance_core.cloud import ToolCloud, require_parts
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS, Predictor
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, ToolModel, build_tool_model, fit_parts, x_offset_m
-from affordance_core.sim import depth_category
+from affordance_core.categories import depth_category
 
 NATURAL_PAIRS = 1
 """Pairs judged per tool by default: the most plausible one (``parts.propose_pairs``), as a person holds it

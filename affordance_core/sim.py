@@ -38,6 +38,7 @@ import mujoco
 import numpy as np
 
 from affordance_core.arm import Arm, hill_torque_n_m
+from affordance_core.categories import depth_category
 from affordance_core.materials import density_kg_m3
 from affordance_core.model import ToolModel
 
@@ -567,17 +568,3 @@ def mode_depth_m(depths_m: Sequence[float], n_trials: int | None = None) -> floa
     return float(values[np.argmax(counts)]) / 1000.0  # np.unique sorts, argmax takes the first (smallest) tie
 
 
-CATEGORY_NAMES = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
-"""Names of the depth categories (DESIGN.md), as the human ratings use them."""
-
-
-def depth_category(depth_m: float) -> int:
-    """DESIGN.md depth category: >= 10 mm 4 (very good), > 5 mm 3, > 1 mm 2, else 1 (no good)."""
-    mm = round(depth_m * 1000.0, 6)  # 0.01 m is 10 mm, not 9.999...
-    if mm >= 10.0:
-        return 4
-    if mm > 5.0:
-        return 3
-    if mm > 1.0:
-        return 2
-    return 1

@@ -24,12 +24,12 @@ conserves volume only to first order in ``bend_k``).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from numpy.polynomial import polynomial as P
-from scipy.special import gammaln
 
 from affordance_core.triangles import corner_areas, triangle_areas, uniform_in_triangles
 
@@ -343,8 +343,8 @@ class Superquadric:
         if p % 2 or q % 2 or r % 2:
             return 0.0
         e1, e2 = self.e1, self.e2
-        log_c2 = (gammaln((p + 1) * e2 / 2) + gammaln((q + 1) * e2 / 2)
-                  - 2 * np.log(2 / e2) - gammaln((p + q + 2) * e2 / 2 + 1))
+        log_c2 = (math.lgamma((p + 1) * e2 / 2) + math.lgamma((q + 1) * e2 / 2)
+                  - 2 * np.log(2 / e2) - math.lgamma((p + q + 2) * e2 / 2 + 1))
         log_beta_z = _log_beta((r + 1) * e1 / 2, (p + q + 2) * e1 / 2 + 1)
         unit = 8.0 * (e1 / 2) * np.exp(log_c2 + log_beta_z)
         return float(unit * self.a1 ** (p + 1) * self.a2 ** (q + 1) * self.a3 ** (r + 1))
@@ -398,7 +398,7 @@ def _angle_center_to_param(theta: np.ndarray, e: float) -> np.ndarray:
 
 
 def _log_beta(x: float, y: float) -> float:
-    return float(gammaln(x) + gammaln(y) - gammaln(x + y))
+    return float(math.lgamma(x) + math.lgamma(y) - math.lgamma(x + y))
 
 
 def _signed_mesh_volume(vertices: np.ndarray, faces: np.ndarray) -> float:

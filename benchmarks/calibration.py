@@ -43,6 +43,7 @@ import numpy as np  # noqa: E402
 from scipy.stats import spearmanr  # noqa: E402
 
 from affordance_core import sim  # noqa: E402
+from affordance_core.categories import depth_category  # noqa: E402
 from affordance_core.evaluation import read_labels, tool_class, tool_family  # noqa: E402
 from affordance_core.io import atomic_path, load_tool  # noqa: E402
 from affordance_core.scoring import pair_models, trial_seed  # noqa: E402
@@ -91,7 +92,7 @@ def simulate_tool(job: tuple) -> dict:
 
 
 def scores(depths_m: np.ndarray, ratings: np.ndarray) -> dict:
-    categories = np.array([sim.depth_category(d) for d in depths_m])
+    categories = np.array([depth_category(d) for d in depths_m])
     rho = spearmanr(depths_m, ratings).statistic if len(ratings) > 2 and np.ptp(depths_m) > 0 else float("nan")
     return {"exact": float(np.mean(categories == ratings)),
             "within_one": float(np.mean(abs(categories - ratings) <= 1)),
@@ -204,7 +205,7 @@ def main() -> None:
     for family in sorted(set(families)):
         inside = families == family
         f_cv, f_fit = scores(held_out[inside], ratings[inside]), scores(depths[in_sample, inside], ratings[inside])
-        cats = "".join(str(sim.depth_category(d)) for d in held_out[inside])
+        cats = "".join(str(depth_category(d)) for d in held_out[inside])
         mm = held_out[inside] * 1000
         lines.append(f"| {family} | {inside.sum()} | {', '.join(f'{v:g}' for v in chosen_for[family])} | "
                      f"{f_cv['exact']:.0%} | {f_fit['exact']:.0%} | {cats} | {''.join(map(str, ratings[inside]))} | "
@@ -215,7 +216,7 @@ def main() -> None:
         pair = r["pairs"][r["pair_index"][grid.index(chosen_for[r["family"]])]]
         segmented = " (segmented)" if r["segmented"] else ""
         lines.append(f"| {r['tool']} | {r['mass_kg']:.3f} | {pair[0]} -> {pair[1]}{segmented} | "
-                     f"{d * 1000:.0f} | {sim.depth_category(d)} | {r['rating']} |")
+                     f"{d * 1000:.0f} | {depth_category(d)} | {r['rating']} |")
     for r in failed:
         lines.append(f"| {r['tool']} | | | failed: {r['error']} | | |")
     if unmatched:

@@ -10,7 +10,7 @@ from prefect.cache_policies import NO_CACHE
 
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
 from affordance_core.learning import PREDICTOR_SPECS, PredictorSpec, table_hash, train_predictor
-from affordance_core.sim import depth_category
+from affordance_core.categories import depth_category
 from storage.dataset import read_dataset
 from storage.registry import save_predictor
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from affordance_core import arm, sim
+from affordance_core.categories import depth_category
 from affordance_core.model import build_tool_model
 from affordance_core.tools import BUILTIN_TOOLS
 
@@ -223,13 +224,13 @@ def test_mode_with_epsilon_one_millimetre(depths_mm, n_trials, expected_mm):
     (25.0, 4), (10.0, 4), (9.0, 3), (6.0, 3), (5.0, 2), (2.0, 2), (1.0, 1), (0.0, 1),
 ])
 def test_depth_categories(depth_mm, category):
-    assert sim.depth_category(depth_mm / 1000.0) == category
+    assert depth_category(depth_mm / 1000.0) == category
 
 
 def test_results_score_their_trials(results):
     for result in results.values():
         assert result.mode_m == sim.mode_depth_m(result.depths_m, N_TRIALS)
-        assert result.category == sim.depth_category(result.mode_m)
+        assert result.category == depth_category(result.mode_m)
         assert len(result.depths_m) == len(result.statuses) == N_TRIALS
 
 
