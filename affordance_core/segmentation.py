@@ -136,6 +136,7 @@ class SegmentationParams:
     min_cut_score: float = 0.6
     max_cuts: int = 6
     min_segment_points: int = 0  # 0: 2% of the cloud's points
+    part_cost: float | None = None  # auto's cost of an extra part; None: AUTO_PART_PENALTY, or the noisy one
 
     def resolved(self, cloud: ToolCloud, noise_m: float = 0.0) -> "SegmentationParams":
         """These parameters with voxel_m and seed_m filled in for this cloud (of this noise, m)."""
@@ -170,12 +171,22 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     comes back as one segment with a ``ToolDataWarning``. Bad parameters raise
     ``ToolInputError``.
     """
-    params = replace(params or DEFAULT_PARAMS, **overrides)
+    return _segmented(cloud, auto, replace(params or DEFAULT_PARAMS, **overrides), (None,))[None]
+
+
+def segment_by_part_cost(cloud: ToolCloud, part_costs, params: SegmentationParams | None = None,
+                         **overrides) -> dict[float, np.ndarray]:
+    """``segment(cloud, auto=True)`` at each of several part costs (see ``SegmentationParams.part_cost``),
+    the graph, the candidates and their fits shared: what cross-validating the cost needs."""
+    return _segmented(cloud, True, replace(params or DEFAULT_PARAMS, **overrides), tuple(part_costs))
+
+
+def _segmented(cloud: ToolCloud, auto: bool, params: SegmentationParams, part_costs: tuple) -> dict:
     where = cloud.source or cloud.name
     if len(cloud) < MIN_POINTS:
         warnings.warn(f"{where}: {len(cloud)} points are too few to segment; one segment",
-                      ToolDataWarning, stacklevel=2)
-        return np.zeros(len(cloud), dtype=np.int64)
+                      ToolDataWarning, stacklevel=3)
+        return {cost: np.zeros(len(cloud), dtype=np.int64) for cost in part_costs}
     own, _, _ = in_principal_frame(cloud.replace(labels=None))
     cloud = own.replace(points=own.points @ GRID_TURN, normals=None if own.normals is None else own.normals @ GRID_TURN)
     points, noise_m = denoised(cloud.points)
@@ -191,22 +202,27 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     graph = build_graph(cloud, params, noise_m)
     if graph.n_supervoxels < 3:
         warnings.warn(f"{where}: the cloud spans fewer than 3 supervoxels at seed {params.seed_m} m; "
-                      "one segment", ToolDataWarning, stacklevel=2)
-        return np.zeros(len(cloud), dtype=np.int64)
-    if auto:
-        sv_labels, at_creases = _auto_labels(graph, params)
-    else:
-        sv_labels, at_creases = _segment_graph(graph, params), True
-    labels = _compact(sv_labels[graph.point_sv])
-    refine = graph.noisy and at_creases and labels.max() > 0
-    if refine:
-        labels = _refined(cloud.points, labels, params.voxel_m)
-    if labels.max() == 0:
-        reason = "the parts' superquadric fits took all points into one" if refine else \
-            "no concave crease separates parts" if not graph.concave.any() else \
-            "no concave crease closes around a part"
-        warnings.warn(f"{where}: {reason}; one segment", ToolDataWarning, stacklevel=2)
-    return labels
+                      "one segment", ToolDataWarning, stacklevel=3)
+        return {cost: np.zeros(len(cloud), dtype=np.int64) for cost in part_costs}
+    cache: dict[bytes, float] = {}
+    out = {}
+    for cost in part_costs:
+        if auto:
+            tuned = params if cost is None else replace(params, part_cost=cost)
+            sv_labels, at_creases = _auto_labels(graph, tuned, cache)
+        else:
+            sv_labels, at_creases = _segment_graph(graph, params), True
+        labels = _compact(sv_labels[graph.point_sv])
+        refine = graph.noisy and at_creases and labels.max() > 0
+        if refine:
+            labels = _refined(cloud.points, labels, params.voxel_m)
+        if labels.max() == 0 and len(part_costs) == 1:
+            reason = "the parts' superquadric fits took all points into one" if refine else \
+                "no concave crease separates parts" if not graph.concave.any() else \
+                "no concave crease closes around a part"
+            warnings.warn(f"{where}: {reason}; one segment", ToolDataWarning, stacklevel=3)
+        out[cost] = labels
+    return out
 
 
 def segment_cloud(cloud: ToolCloud, *, auto: bool = False, **kwargs) -> ToolCloud:
@@ -736,7 +752,8 @@ def _best_cut(graph, members, convex, params: SegmentationParams, min_points: fl
 
 
 # ---------------------------------------------------------------- auto
-def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams) -> tuple[np.ndarray, bool]:
+def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams,
+                 cache: dict[bytes, float] | None = None) -> tuple[np.ndarray, bool]:
     """The best of the candidate segmentations at several tolerances (and, on a noisy cloud, min cut
     scores), each merged down to 1..4 parts,
     or, when one part scores best, of that and a cut at the width profile's knee; and whether its
@@ -759,14 +776,14 @@ def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams) -> tuple[np
             labels = _segment_graph(graph, tuned)
             for state in _merge_down(graph, labels, tuned):
                 candidates.setdefault(_canonical(state).tobytes(), state)
-    cache: dict[bytes, float] = {}
-    scores = {key: _auto_score(graph, labels, cache) for key, labels in candidates.items()}
+    cache = {} if cache is None else cache  # part misfits, by the part's sample mask
+    scores = {key: _auto_score(graph, labels, cache, params.part_cost) for key, labels in candidates.items()}
     best = candidates[min(scores, key=scores.get)]
     if best.max() == 0:
         # No concave cut pays off: try the shoulder of the width profile, where a convex
         # crease (a pencil's sharpened tip, a table knife's blade) may part the tool.
         knee = _profile_cut(graph)
-        if knee is not None and _auto_score(graph, knee, cache) < min(scores.values()):
+        if knee is not None and _auto_score(graph, knee, cache, params.part_cost) < min(scores.values()):
             return knee, False
     return best, True
 
@@ -841,10 +858,13 @@ def _merge_down(graph: SupervoxelGraph, labels: np.ndarray, params: Segmentation
         labels = _compact(labels)
 
 
-def _auto_score(graph: SupervoxelGraph, labels: np.ndarray, cache: dict[bytes, float]) -> float:
+def _auto_score(graph: SupervoxelGraph, labels: np.ndarray, cache: dict[bytes, float],
+                part_cost: float | None = None) -> float:
     sample_labels = labels[graph.sample_sv]
     total = len(sample_labels)
-    score = (AUTO_NOISY_PART_PENALTY if graph.noisy else AUTO_PART_PENALTY) * labels.max()
+    if part_cost is None:
+        part_cost = AUTO_NOISY_PART_PENALTY if graph.noisy else AUTO_PART_PENALTY
+    score = part_cost * labels.max()
     for label in np.unique(sample_labels):
         mask = sample_labels == label
         key = np.packbits(mask).tobytes()
@@ -989,3 +1009,5 @@ def _check(params: SegmentationParams, cloud: ToolCloud) -> None:
         raise ToolInputError(where, f"seed_m ({params.seed_m}) must be at least voxel_m ({params.voxel_m})")
     if params.max_cuts < 0:
         raise ToolInputError(where, f"max_cuts must be non-negative, got {params.max_cuts}")
+    if params.part_cost is not None and not params.part_cost >= 0:
+        raise ToolInputError(where, f"part_cost must be non-negative, got {params.part_cost}")

@@ -22,6 +22,13 @@ of each tool's longest side (``--builtin-shares`` for other levels), on
 noise draws 0..D-1 (the tests use draw 0), and reports the Rand index range
 and how many draws reach 0.95.
 
+With ``--part-costs C,...`` each cloud is also segmented with ``auto`` at
+each extra-part cost (``segment_by_part_cost``: one graph, shared fits), and
+the cost is chosen by leaving one tool family out (``evaluation.tool_family``):
+the cost with the best mean Rand on the other families is judged on the
+held-out one. The table gives each family's held-out mean and the pooled
+held-out mean, the figure to quote.
+
 Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
 0.76 with voxel 3 mm / seed 15 mm, at 0.2-0.5 s per cloud.
 
@@ -30,6 +37,7 @@ Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
     PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01
     PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01 --noise-draws 2
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6
+    PYTHONPATH=. python benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075
 """
 
@@ -52,7 +60,8 @@ import numpy as np  # noqa: E402
 from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.errors import ToolDataWarning  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
-from affordance_core.segmentation import rand_index, segment  # noqa: E402
+from affordance_core.evaluation import tool_family  # noqa: E402
+from affordance_core.segmentation import rand_index, segment, segment_by_part_cost  # noqa: E402
 from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
@@ -89,7 +98,7 @@ def with_noise(cloud: ToolCloud, share: float, draw: int) -> ToolCloud:
     return cloud.replace(points=points, normals=None, labels=None)
 
 
-def run_one(path: Path, noise_share: float = 0.0, draw: int = 0) -> dict | None:
+def run_one(path: Path, noise_share: float = 0.0, draw: int = 0, part_costs: tuple[float, ...] = ()) -> dict | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToolDataWarning)
         cloud = load_tool(path)
@@ -107,7 +116,31 @@ def run_one(path: Path, noise_share: float = 0.0, draw: int = 0) -> dict | None:
                          "seconds": seconds}
             if name in HEAD_HANDLE:
                 row[mode]["head_handle_separated"] = separated(labels, cloud.labels, *HEAD_HANDLE[name])
+        if part_costs:
+            by_cost = segment_by_part_cost(bare, part_costs)
+            row["rand_by_part_cost"] = [rand_index(by_cost[c], cloud.labels) for c in part_costs]
     return row
+
+
+def part_cost_folds(rows: list[dict], part_costs: tuple[float, ...]) -> str:
+    """Leave one tool family out: the part cost with the best mean Rand on the other families, judged on the
+    held-out one; the table of held-out means per family, pooled, and the in-sample best beside it."""
+    families = np.array([tool_family(r["name"]) for r in rows])
+    rand = np.array([r["rand_by_part_cost"] for r in rows])
+    held_out = np.empty(len(rows))
+    lines = ["| family | clouds | part cost chosen without it | held-out mean Rand |", "|---|---|---|---|"]
+    for family in sorted(set(families)):
+        mine = families == family
+        choice = int(np.argmax(rand[~mine].mean(axis=0)))
+        held_out[mine] = rand[mine, choice]
+        lines.append(f"| {family} | {mine.sum()} | {part_costs[choice]:g} | {held_out[mine].mean():.3f} |")
+    best = int(np.argmax(rand.mean(axis=0)))
+    lines.append(f"| **all, held out** | {len(rows)} | | **{held_out.mean():.3f}** |")
+    lines.append(f"| all, in sample | {len(rows)} | {part_costs[best]:g} | {rand[:, best].mean():.3f} |")
+    lines.append("")
+    lines.append("Mean Rand at each part cost: " + ", ".join(f"{c:g}: {m:.3f}" for c, m in
+                                                              zip(part_costs, rand.mean(axis=0))))
+    return "\n".join(lines)
 
 
 def table(rows: list[dict]) -> str:
@@ -178,6 +211,9 @@ def main() -> None:
                         help="with --noise: noise draws 0..D-1 of each cloud")
     parser.add_argument("--builtin-noise", type=int, metavar="D", default=0,
                         help="instead: the built-in tools on D noise draws (at 1%% noise or --builtin-shares)")
+    parser.add_argument("--part-costs", default="", metavar="C,...",
+                        help="also segment with auto at each of these part costs and choose one by leaving one "
+                             "tool family out")
     parser.add_argument("--builtin-shares", default=",".join(map(str, BUILTIN_SHARES)), metavar="S,...",
                         help="with --builtin-noise: the noise levels, as shares of the longest side")
     args = parser.parse_args()
@@ -196,6 +232,10 @@ def main() -> None:
     if args.builtin_noise:
         print("\n" + builtin_noise_table(args.builtin_noise, shares))
         return
+    try:
+        part_costs = tuple(float(c) for c in args.part_costs.split(",") if c)
+    except ValueError:
+        parser.error(f"--part-costs: not a comma-separated list of numbers: {args.part_costs}")
 
     rows = []
     prefixes = [p for p in args.only.split(",") if p]
@@ -205,7 +245,7 @@ def main() -> None:
         if args.limit and len(rows) >= args.limit * args.noise_draws:
             break
         for draw in range(args.noise_draws):
-            row = run_one(path, args.noise, draw)
+            row = run_one(path, args.noise, draw, part_costs)
             if row is None:
                 break
             rows.append(row)
@@ -231,6 +271,8 @@ def main() -> None:
         print()
         for mode in ("default", "auto"):
             print(draw_spread(rows, mode))
+    if part_costs:
+        print("\n" + part_cost_folds(rows, part_costs))
     worst = max(r["auto"]["seconds"] for r in rows)
     print(f"\nslowest cloud, auto: {worst:.2f} s")
     if args.out:
