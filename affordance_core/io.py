@@ -97,6 +97,47 @@ def save_ply(cloud: ToolCloud, path: str | os.PathLike[str]) -> Path:
     return path
 
 
+def save_mesh(path: str | os.PathLike[str], vertices: np.ndarray, faces: np.ndarray,
+              vertex_labels: np.ndarray | None = None, *, name: str = "tool") -> Path:
+    """Write a triangle mesh by the path's suffix: ``.ply`` (binary little-endian; x, y, z double,
+    optional int ``segm`` per vertex, int32 face indices) or ``.obj`` (text; OBJ has no per-vertex
+    labels, so they are not written). Vertices (V, 3) m, faces (F, 3) indices. Atomic, like ``save_ply``.
+    """
+    path = Path(path)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise ToolInputError(path, f"a mesh needs (V, 3) vertices and (F, 3) faces, got {vertices.shape} "
+                                   f"and {faces.shape}")
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise ToolInputError(path, "faces index vertices that do not exist")
+    if vertex_labels is not None and len(vertex_labels) != len(vertices):
+        raise ToolInputError(path, f"{len(vertex_labels)} labels for {len(vertices)} vertices")
+    suffix = path.suffix.lower()
+    if suffix == ".ply":
+        from plyfile import PlyData, PlyElement
+
+        fields = [("x", "f8"), ("y", "f8"), ("z", "f8")] + ([("segm", "i4")] if vertex_labels is not None else [])
+        vertex = np.empty(len(vertices), dtype=fields)
+        vertex["x"], vertex["y"], vertex["z"] = vertices.T
+        if vertex_labels is not None:
+            vertex["segm"] = vertex_labels
+        face = np.empty(len(faces), dtype=[("vertex_indices", "i4", (3,))])
+        face["vertex_indices"] = faces
+        data = PlyData([PlyElement.describe(vertex, "vertex"), PlyElement.describe(face, "face")], text=False,
+                       byte_order="<", comments=[f"affordance-factory mesh {name}"])
+        with atomic_path(path) as tmp:
+            data.write(str(tmp))
+    elif suffix == ".obj":
+        with atomic_path(path) as tmp, open(tmp, "w", encoding="ascii") as out:
+            out.write(f"# affordance-factory mesh {name}\n")
+            np.savetxt(out, vertices, fmt="v %.9g %.9g %.9g")
+            np.savetxt(out, faces + 1, fmt="f %d %d %d")  # OBJ counts vertices from 1
+    else:
+        raise ToolInputError(path, f"meshes are written as .ply or .obj, not '{path.suffix or '(none)'}'")
+    return path
+
+
 def _read_umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
