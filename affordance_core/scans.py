@@ -215,6 +215,8 @@ class ScanSpec:
             raise ToolInputError(where, f"n_holes must be 0-100, got {self.n_holes}")
         if not 0 <= self.thin_loss <= 1:
             raise ToolInputError(where, f"thin_loss must lie in [0, 1], got {self.thin_loss}")
+        if not (isinstance(self.seed, (int, np.integer)) and self.seed >= 0):
+            raise ToolInputError(where, f"seed must be a non-negative integer, got {self.seed}")
         if self.up is not None:
             up = np.asarray(self.up, dtype=np.float64)
             if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) < 1e-9:
@@ -249,7 +251,7 @@ def scan_mesh(cloud: ToolCloud, spec: ScanSpec) -> tuple[np.ndarray, np.ndarray,
     (:data:`MESH_JUMP_PX` pixel footprints plus :data:`MESH_JUMP_SIGMAS` noise sigmas). The grid is as
     fine as ``n_points`` asks (no resampling: a mesh keeps its grid); unused pixels are dropped.
     """
-    views, supersampling = _views_for_density(cloud, spec)
+    views, _ = _views_for_density(cloud, spec)
     scanner = spec.scanner
     vertices, faces, labels, offset = [], [], [], 0
     for view in views:

@@ -169,7 +169,7 @@ def test_the_mesh_round_trips_through_load_tool(hammer, tmp_path):
 @pytest.mark.parametrize("changes", [
     {"n_views": 0}, {"n_views": 5}, {"distance_m": 0.2}, {"distance_m": 9.0}, {"elevation_deg": 0.0},
     {"elevation_deg": 95.0}, {"n_points": 10}, {"hole_share": 0.6}, {"n_holes": -1}, {"thin_loss": 1.5},
-    {"scanner": "lidar"}, {"up": (0.0, 0.0, 0.0)}, {"azimuth_deg": float("nan")},
+    {"scanner": "lidar"}, {"up": (0.0, 0.0, 0.0)}, {"azimuth_deg": float("nan")}, {"seed": -1}, {"seed": 1.5},
 ])
 def test_bad_specs_raise(changes):
     with pytest.raises(ToolInputError, match="scan spec"):

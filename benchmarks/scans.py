@@ -1,0 +1,232 @@
+"""Benchmark the pipeline on scan-like copies of the labelled ToolWeb clouds (affordance_core.scans).
+
+Each of the 88 ToolWeb clouds with ``segm`` labels is scanned under a few
+seeded presets (below; the seed of a cloud is the CRC-32 of its name, so
+every preset looks from the same azimuths), and each copy, its labels
+dropped, goes through the product's own steps:
+
+- segmentation, ``segment(..., auto=True)``: the Rand index against the
+  labels the scan carried from the source, the number of segments, and CPU
+  seconds (``time.process_time``, one BLAS/OpenMP thread);
+- pair choice: the most plausible (grasp, action) pair of the segmented copy
+  (``scoring.pair_models``, natural grip), each segment named by the source
+  label most of its points carry, against the pair the clean cloud's own
+  labels give;
+- MB+IM (the shipped predictor, ``storage.registry.load_predictor``) at that
+  pair, with the tool's measured mass from ToolWeb's hammering CSV: its
+  category against the clean cloud's (file labels), for the tools the CSV
+  rates.
+
+``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
+baseline the scans lose against). Scan seconds are CPU seconds too.
+
+    PYTHONPATH=. python benchmarks/scans.py --out /tmp/scans_bench.json
+    PYTHONPATH=. python benchmarks/scans.py --limit 10 --presets clean,sl_1v
+    PYTHONPATH=. python benchmarks/scans.py --no-predictor   # segmentation and pairs only
+    PYTHONPATH=. python benchmarks/scans.py --shard 0/2 --out /tmp/s0.json &   # two processes ...
+    PYTHONPATH=. python benchmarks/scans.py --shard 1/2 --out /tmp/s1.json
+    PYTHONPATH=. python benchmarks/scans.py --merge /tmp/s0.json,/tmp/s1.json   # ... one table
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+import zlib  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from affordance_core.cloud import ToolCloud  # noqa: E402
+from affordance_core.evaluation import read_labels  # noqa: E402
+from affordance_core.io import load_tool  # noqa: E402
+from affordance_core.learning import OURS  # noqa: E402
+from affordance_core.scans import ScanSpec, scan  # noqa: E402
+from affordance_core.scoring import pair_models, predict_pairs  # noqa: E402
+from affordance_core.segmentation import rand_index, segment  # noqa: E402
+
+TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
+PRESETS: dict[str, dict | None] = {
+    "clean": None,
+    "ideal_3v": {"scanner": "ideal", "n_views": 3, "n_points": 20_000},  # occlusion and resampling only
+    "sl_1v": {"scanner": "structured_light", "n_views": 1},
+    "sl_3v": {"scanner": "structured_light", "n_views": 3, "n_points": 20_000},
+    "tof_2v": {"scanner": "time_of_flight", "n_views": 2, "n_points": 20_000},
+    "sl_2v_5k": {"scanner": "structured_light", "n_views": 2, "n_points": 5_000},
+    "sl_2v_30k": {"scanner": "structured_light", "n_views": 2, "n_points": 30_000},
+}
+"""Every scan at 0.7 m, 60 degrees above the table, 2% of the surface in 3 holes. sl_1v keeps the camera's
+own density (a Kinect v1 gives a big tool 20k points, a fork 2k); the merged views are resampled to
+20,000 points (a merged scan is thinned in practice; three views would give up to 70k), or to 5k and 30k."""
+DISTANCE_M = 0.7
+
+
+def cloud_seed(name: str) -> int:
+    return zlib.crc32(name.encode())
+
+
+def spec_for(preset: str, name: str) -> ScanSpec | None:
+    settings = PRESETS[preset]
+    return None if settings is None else ScanSpec(distance_m=DISTANCE_M, seed=cloud_seed(name), **settings)
+
+
+def true_pair(pairs, truth: np.ndarray) -> tuple[int, int]:
+    """The natural pair of a segmented copy, each segment named by the source label most of it carries."""
+    grasp, action = next(iter(pairs.models))
+    labels = pairs.cloud.labels
+
+    def majority(segment_label):
+        values, counts = np.unique(truth[labels == segment_label], return_counts=True)
+        return int(values[np.argmax(counts)])
+
+    return majority(grasp), majority(action)
+
+
+def judge(cloud: ToolCloud, mass_kg: float | None, predictor) -> dict:
+    """The natural pair of a labelled cloud and MB+IM's category there (None without a mass)."""
+    pairs = pair_models(cloud, mass_kg=mass_kg, density_kg_m3=None if mass_kg else 7900.0)
+    pair = next(iter(pairs.models))
+    out = {"pair": pair, "pairs": pairs}
+    if predictor is not None and mass_kg is not None:
+        p = predict_pairs(pairs, [predictor])[pair][predictor.name]
+        out.update(category=p.category, depth_m=p.depth_m)
+    return out
+
+
+def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor) -> dict | None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # re-estimated normals and one-segment clouds: counted, not shown
+        clean = load_tool(path)
+        if clean.labels is None:
+            return None
+        name = path.name.removesuffix("_3dwh.ply")
+        mass = masses.get(path.stem)
+        reference = judge(clean, mass, predictor)
+        row = {"name": name, "points": len(clean), "true_segments": int(len(clean.part_labels)),
+               "mass_kg": mass, "clean_pair": list(reference["pair"]), "clean_category": reference.get("category"),
+               "presets": {}}
+        for preset in presets:
+            spec = spec_for(preset, name)
+            start = time.process_time()
+            scanned = clean if spec is None else scan(clean, spec)
+            scan_s = time.process_time() - start
+            start = time.process_time()
+            labels = segment(scanned.replace(labels=None), auto=True)
+            seg_s = time.process_time() - start
+            result = {"points": len(scanned), "scan_s": scan_s, "seg_s": seg_s,
+                      "rand": rand_index(labels, scanned.labels), "segments": int(labels.max() + 1),
+                      "true_segments": int(len(scanned.part_labels))}
+            try:
+                verdict = judge(scanned.replace(labels=labels + 1), mass, predictor)
+                result["pair"] = list(true_pair(verdict["pairs"], scanned.labels))
+                result["pair_agrees"] = result["pair"] == row["clean_pair"]
+                if "category" in verdict:
+                    result.update(category=verdict["category"], depth_m=verdict["depth_m"],
+                                  category_agrees=verdict["category"] == row["clean_category"])
+            except ValueError as err:  # a copy the fit cannot model counts as a disagreement, and says why
+                result.update(error=str(err), pair_agrees=False)
+                if mass is not None and predictor is not None:
+                    result["category_agrees"] = False
+            row["presets"][preset] = result
+    return row
+
+
+def table(rows: list[dict], presets: list[str]) -> str:
+    lines = ["| preset | clouds | points (median) | true parts seen | Rand auto | segments | pair agrees | "
+             "MB+IM category agrees (rated) | mean abs category change | scan s | segment s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for preset in presets:
+        results = [r["presets"][preset] for r in rows]
+        rated = [(res, r) for res, r in zip(results, rows) if "category_agrees" in res]
+        change = [abs(res["category"] - r["clean_category"]) for res, r in rated if "category" in res]
+        agree = (f"{100 * np.mean([res['category_agrees'] for res, _ in rated]):.0f}% ({len(rated)})"
+                 if rated else "-")
+        lines.append(_row(preset, results, rated, change, agree))
+    return "\n".join(lines)
+
+
+def _row(preset, results, rated, change, agree) -> str:
+    def mean(key):
+        return np.mean([x[key] for x in results])
+
+    return (f"| {preset} | {len(results)} | {np.median([x['points'] for x in results]):.0f} | "
+            f"{mean('true_segments'):.2f} | {mean('rand'):.3f} | {mean('segments'):.2f} | "
+            f"{100 * mean('pair_agrees'):.0f}% | {agree} | {np.mean(change) if change else float('nan'):.2f} | "
+            f"{mean('scan_s'):.2f} | {mean('seg_s'):.2f} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, default=TOOLWEB, help="ToolWeb folder")
+    parser.add_argument("--limit", type=int, default=None, help="only the first N labelled clouds")
+    parser.add_argument("--only", default="", help="comma-separated name prefixes (e.g. hammer,mallet)")
+    parser.add_argument("--presets", default=",".join(PRESETS), help=f"comma-separated, of {', '.join(PRESETS)}")
+    parser.add_argument("--no-predictor", action="store_true", help="skip MB+IM's categories")
+    parser.add_argument("--shard", default="0/1", metavar="I/N", help="only every N-th labelled file from the I-th")
+    parser.add_argument("--merge", default="", metavar="A.json,B.json", help="instead: the table of saved runs")
+    parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
+    args = parser.parse_args()
+    if args.merge:
+        runs = [json.loads(Path(p).read_text()) for p in args.merge.split(",") if p]
+        rows = sorted((r for run in runs for r in run["rows"]), key=lambda r: r["name"])
+        presets = [p for p in runs[0]["presets"] if all(p in r["presets"] for r in rows)]
+        print(table(rows, presets))
+        print(f"\n{len(rows)} clouds x {len(presets)} presets")
+        return
+    try:
+        shard, shards = (int(x) for x in args.shard.split("/"))
+        if not 0 <= shard < shards:
+            raise ValueError
+    except ValueError:
+        parser.error(f"--shard: expected I/N with 0 <= I < N, got {args.shard}")
+    presets = [p for p in args.presets.split(",") if p]
+    unknown = [p for p in presets if p not in PRESETS]
+    if unknown:
+        parser.error(f"unknown presets: {', '.join(unknown)} (known: {', '.join(PRESETS)})")
+    predictor = None
+    masses: dict[str, float] = {}
+    if not args.no_predictor:
+        from storage.registry import load_predictor
+
+        predictor = load_predictor(OURS)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the CSV's eight misnamed rows: left out, as the evaluation does
+            tools, _ = read_labels(args.data / "groundtruth_hammering_nail.csv", args.data)
+        masses = {t.path.stem: t.mass_kg for t in tools}
+
+    prefixes = [p for p in args.only.split(",") if p]
+    rows, started = [], time.perf_counter()
+    for index, path in enumerate(sorted(args.data.glob("*_3dwh.ply"))):
+        if prefixes and not any(path.name.startswith(p) for p in prefixes):
+            continue
+        if index % shards != shard:
+            continue
+        if args.limit and len(rows) >= args.limit:
+            break
+        row = run_one(path, presets, masses, predictor)
+        if row is None:
+            continue
+        rows.append(row)
+        print(f"{row['name']:16s} " + "  ".join(
+            f"{p} {r['rand']:.3f}/{r['segments']}{'' if r['pair_agrees'] else ' pair!'}"
+            f"{' cat!' if r.get('category_agrees') is False else ''}" for p, r in row["presets"].items()),
+            flush=True)
+    if not rows:
+        raise SystemExit(f"no labelled clouds under {args.data}")
+    print()
+    print(table(rows, presets))
+    print(f"\n{len(rows)} clouds x {len(presets)} presets in {time.perf_counter() - started:.0f} s wall")
+    if args.out:
+        args.out.write_text(json.dumps({"presets": {p: PRESETS[p] for p in presets}, "distance_m": DISTANCE_M,
+                                        "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
