@@ -11,7 +11,8 @@ dropped, goes through the product's own steps:
 - pair choice: the most plausible (grasp, action) pair of the segmented copy
   (``scoring.pair_models``, natural grip), each segment named by the source
   label most of its points carry, against the pair the clean cloud's own
-  labels give;
+  labels give (a one-part tool's pair is of its halves: a segment is named
+  by the half of the clean cloud most of it lies in);
 - MB+IM (the shipped predictor, ``storage.registry.load_predictor``) at that
   pair, with the tool's measured mass from ToolWeb's hammering CSV: its
   category against the clean cloud's (file labels), for the tools the CSV
@@ -43,11 +44,13 @@ import zlib  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
 
 from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.evaluation import read_labels  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
+from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scans import ScanSpec, scan  # noqa: E402
 from affordance_core.scoring import pair_models, predict_pairs  # noqa: E402
 from affordance_core.segmentation import rand_index, segment  # noqa: E402
@@ -89,6 +92,16 @@ def true_pair(pairs, truth: np.ndarray) -> tuple[int, int]:
     return majority(grasp), majority(action)
 
 
+def pair_truth(clean: ToolCloud, scanned: ToolCloud) -> np.ndarray:
+    """The labels a scanned copy's pair is named by: the source's parts, or for a one-part tool the halves
+    its clean cloud's pair was chosen from (``parts.split_single_part``), at each point's nearest source
+    point."""
+    if len(clean.part_labels) > 1:
+        return scanned.labels
+    _, nearest = cKDTree(clean.points).query(scanned.points)
+    return split_single_part(clean).labels[nearest]
+
+
 def judge(cloud: ToolCloud, mass_kg: float | None, predictor) -> dict:
     """The natural pair of a labelled cloud and MB+IM's category there (None without a mass)."""
     pairs = pair_models(cloud, mass_kg=mass_kg, density_kg_m3=None if mass_kg else 7900.0)
@@ -125,7 +138,7 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor)
                       "true_segments": int(len(scanned.part_labels))}
             try:
                 verdict = judge(scanned.replace(labels=labels + 1), mass, predictor)
-                result["pair"] = list(true_pair(verdict["pairs"], scanned.labels))
+                result["pair"] = list(true_pair(verdict["pairs"], pair_truth(clean, scanned)))
                 result["pair_agrees"] = result["pair"] == row["clean_pair"]
                 if "category" in verdict:
                     result.update(category=verdict["category"], depth_m=verdict["depth_m"],
