@@ -27,7 +27,9 @@ each extra-part cost (``segment_by_part_cost``: one graph, shared fits), and
 the cost is chosen by leaving one tool family out (``evaluation.tool_family``):
 the cost with the best mean Rand on the other families is judged on the
 held-out one. The table gives each family's held-out mean and the pooled
-held-out mean, the figure to quote.
+held-out mean, the figure to quote. With ``--scan PRESET`` each cloud is
+first turned into a scan-like copy (``benchmarks/scans.py``'s presets, seeded
+by the cloud's name), judged against the labels the scan carried.
 
 Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
 0.76 with voxel 3 mm / seed 15 mm, at 0.2-0.5 s per cloud.
@@ -38,6 +40,7 @@ Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
     PYTHONPATH=. python benchmarks/segmentation.py --noise 0.01 --noise-draws 2
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6
     PYTHONPATH=. python benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08
+    PYTHONPATH=. python benchmarks/segmentation.py --scan sl_2v_30k --part-costs 0.02,0.03,0.04,0.06,0.08
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075
 """
 
@@ -51,6 +54,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
 import argparse  # noqa: E402
 import json  # noqa: E402
 import re  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -61,8 +65,12 @@ from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.errors import ToolDataWarning  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.evaluation import tool_family  # noqa: E402
+from affordance_core.scans import scan  # noqa: E402
 from affordance_core.segmentation import rand_index, segment, segment_by_part_cost  # noqa: E402
 from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scans import PRESETS as SCAN_PRESETS, spec_for  # noqa: E402  (benchmarks/scans.py)
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 # (grasp, action) = (handle grip, head) labels of the ToolWeb hammers, as in tests/core/test_model_fit.py.
@@ -98,12 +106,15 @@ def with_noise(cloud: ToolCloud, share: float, draw: int) -> ToolCloud:
     return cloud.replace(points=points, normals=None, labels=None)
 
 
-def run_one(path: Path, noise_share: float = 0.0, draw: int = 0, part_costs: tuple[float, ...] = ()) -> dict | None:
+def run_one(path: Path, noise_share: float = 0.0, draw: int = 0, part_costs: tuple[float, ...] = (),
+            scan_preset: str | None = None) -> dict | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToolDataWarning)
         cloud = load_tool(path)
         if cloud.labels is None:
             return None
+        if scan_preset:  # judged against the labels the scan carried from the source
+            cloud = scan(cloud, spec_for(scan_preset, path.name.removesuffix("_3dwh.ply")))
         bare = with_noise(cloud, noise_share, draw) if noise_share else cloud.replace(labels=None)
         name = path.name.removesuffix("_3dwh.ply")
         row = {"name": name, "class": tool_class(name), "points": len(cloud), "draw": draw,
@@ -211,6 +222,8 @@ def main() -> None:
                         help="with --noise: noise draws 0..D-1 of each cloud")
     parser.add_argument("--builtin-noise", type=int, metavar="D", default=0,
                         help="instead: the built-in tools on D noise draws (at 1%% noise or --builtin-shares)")
+    parser.add_argument("--scan", choices=[p for p in SCAN_PRESETS if SCAN_PRESETS[p]],
+                        help="segment a scan-like copy of each cloud (benchmarks/scans.py's presets) instead")
     parser.add_argument("--part-costs", default="", metavar="C,...",
                         help="also segment with auto at each of these part costs and choose one by leaving one "
                              "tool family out")
@@ -245,7 +258,7 @@ def main() -> None:
         if args.limit and len(rows) >= args.limit * args.noise_draws:
             break
         for draw in range(args.noise_draws):
-            row = run_one(path, args.noise, draw, part_costs)
+            row = run_one(path, args.noise, draw, part_costs, args.scan)
             if row is None:
                 break
             rows.append(row)
@@ -276,7 +289,8 @@ def main() -> None:
     worst = max(r["auto"]["seconds"] for r in rows)
     print(f"\nslowest cloud, auto: {worst:.2f} s")
     if args.out:
-        args.out.write_text(json.dumps({"noise_share": args.noise, "noise_draws": args.noise_draws, "rows": rows},
+        args.out.write_text(json.dumps({"noise_share": args.noise, "noise_draws": args.noise_draws, "scan": args.scan,
+                                        "part_costs": part_costs, "rows": rows},
                                        indent=1))
 
 
