@@ -18,12 +18,18 @@ dropped, goes through the product's own steps:
   category against the clean cloud's (file labels), for the tools the CSV
   rates.
 
+With ``--simulate`` each rated copy is also simulated (10 trials) at the
+pair it was judged at, and the table says how often MB+IM's category equals
+the simulator's there: whether the predictor follows its simulator off the
+clouds it was trained beside.
+
 ``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
 baseline the scans lose against). Scan seconds are CPU seconds too.
 
     PYTHONPATH=. python benchmarks/scans.py --out /tmp/scans_bench.json
     PYTHONPATH=. python benchmarks/scans.py --limit 10 --presets clean,sl_1v
     PYTHONPATH=. python benchmarks/scans.py --no-predictor   # segmentation and pairs only
+    PYTHONPATH=. python benchmarks/scans.py --presets clean,sl_2v_30k --simulate   # MB+IM against the simulator
     PYTHONPATH=. python benchmarks/scans.py --shard 0/2 --out /tmp/s0.json &   # two processes ...
     PYTHONPATH=. python benchmarks/scans.py --shard 1/2 --out /tmp/s1.json
     PYTHONPATH=. python benchmarks/scans.py --merge /tmp/s0.json,/tmp/s1.json   # ... one table
@@ -52,7 +58,7 @@ from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scans import ScanSpec, scan  # noqa: E402
-from affordance_core.scoring import pair_models, predict_pairs  # noqa: E402
+from affordance_core.scoring import pair_models, predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import rand_index, segment  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
@@ -102,18 +108,22 @@ def pair_truth(clean: ToolCloud, scanned: ToolCloud) -> np.ndarray:
     return split_single_part(clean).labels[nearest]
 
 
-def judge(cloud: ToolCloud, mass_kg: float | None, predictor) -> dict:
-    """The natural pair of a labelled cloud and MB+IM's category there (None without a mass)."""
+def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = False) -> dict:
+    """The natural pair of a labelled cloud and MB+IM's category there (None without a mass), and with
+    ``simulate`` the simulator's category at that pair (``scoring.simulate_pairs``, 10 trials)."""
     pairs = pair_models(cloud, mass_kg=mass_kg, density_kg_m3=None if mass_kg else 7900.0)
     pair = next(iter(pairs.models))
     out = {"pair": pair, "pairs": pairs}
     if predictor is not None and mass_kg is not None:
         p = predict_pairs(pairs, [predictor])[pair][predictor.name]
         out.update(category=p.category, depth_m=p.depth_m)
+        if simulate:
+            out["sim_category"] = simulate_pairs(pairs)[pair].category
     return out
 
 
-def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor) -> dict | None:
+def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor,
+            simulate: bool = False) -> dict | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # re-estimated normals and one-segment clouds: counted, not shown
         clean = load_tool(path)
@@ -121,7 +131,7 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor)
             return None
         name = path.name.removesuffix("_3dwh.ply")
         mass = masses.get(path.stem)
-        reference = judge(clean, mass, predictor)
+        reference = judge(clean, mass, predictor, simulate)
         row = {"name": name, "points": len(clean), "true_segments": int(len(clean.part_labels)),
                "mass_kg": mass, "clean_pair": list(reference["pair"]), "clean_category": reference.get("category"),
                "presets": {}}
@@ -137,42 +147,50 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor)
                       "rand": rand_index(labels, scanned.labels), "segments": int(labels.max() + 1),
                       "true_segments": int(len(scanned.part_labels))}
             try:
-                verdict = judge(scanned.replace(labels=labels + 1), mass, predictor)
+                verdict = judge(scanned.replace(labels=labels + 1), mass, predictor, simulate)
                 result["pair"] = list(true_pair(verdict["pairs"], pair_truth(clean, scanned)))
                 result["pair_agrees"] = result["pair"] == row["clean_pair"]
                 if "category" in verdict:
                     result.update(category=verdict["category"], depth_m=verdict["depth_m"],
                                   category_agrees=verdict["category"] == row["clean_category"])
+                if "sim_category" in verdict:
+                    result.update(sim_category=verdict["sim_category"],
+                                  follows_simulator=verdict["category"] == verdict["sim_category"])
             except ValueError as err:  # a copy the fit cannot model counts as a disagreement, and says why
                 result.update(error=str(err), pair_agrees=False)
                 if mass is not None and predictor is not None:
                     result["category_agrees"] = False
+                    if simulate:
+                        result["follows_simulator"] = False
             row["presets"][preset] = result
     return row
 
 
 def table(rows: list[dict], presets: list[str]) -> str:
     lines = ["| preset | clouds | points (median) | true parts seen | Rand auto | segments | pair agrees | "
-             "MB+IM category agrees (rated) | mean abs category change | scan s | segment s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "MB+IM category agrees (rated) | mean abs category change | MB+IM = simulator (rated) | scan s | "
+             "segment s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for preset in presets:
         results = [r["presets"][preset] for r in rows]
         rated = [(res, r) for res, r in zip(results, rows) if "category_agrees" in res]
         change = [abs(res["category"] - r["clean_category"]) for res, r in rated if "category" in res]
         agree = (f"{100 * np.mean([res['category_agrees'] for res, _ in rated]):.0f}% ({len(rated)})"
                  if rated else "-")
-        lines.append(_row(preset, results, rated, change, agree))
+        simulated = [res["follows_simulator"] for res in results if "follows_simulator" in res]
+        follows = f"{100 * np.mean(simulated):.0f}% ({len(simulated)})" if simulated else "-"
+        lines.append(_row(preset, results, rated, change, agree, follows))
     return "\n".join(lines)
 
 
-def _row(preset, results, rated, change, agree) -> str:
+def _row(preset, results, rated, change, agree, follows) -> str:
     def mean(key):
         return np.mean([x[key] for x in results])
 
     return (f"| {preset} | {len(results)} | {np.median([x['points'] for x in results]):.0f} | "
             f"{mean('true_segments'):.2f} | {mean('rand'):.3f} | {mean('segments'):.2f} | "
             f"{100 * mean('pair_agrees'):.0f}% | {agree} | {np.mean(change) if change else float('nan'):.2f} | "
-            f"{mean('scan_s'):.2f} | {mean('seg_s'):.2f} |")
+            f"{follows} | {mean('scan_s'):.2f} | {mean('seg_s'):.2f} |")
 
 
 def main() -> None:
@@ -182,6 +200,8 @@ def main() -> None:
     parser.add_argument("--only", default="", help="comma-separated name prefixes (e.g. hammer,mallet)")
     parser.add_argument("--presets", default=",".join(PRESETS), help=f"comma-separated, of {', '.join(PRESETS)}")
     parser.add_argument("--no-predictor", action="store_true", help="skip MB+IM's categories")
+    parser.add_argument("--simulate", action="store_true",
+                        help="also simulate each rated copy at its pair: how often MB+IM's category is the simulator's")
     parser.add_argument("--shard", default="0/1", metavar="I/N", help="only every N-th labelled file from the I-th")
     parser.add_argument("--merge", default="", metavar="A.json,B.json", help="instead: the table of saved runs")
     parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
@@ -223,7 +243,7 @@ def main() -> None:
             continue
         if args.limit and len(rows) >= args.limit:
             break
-        row = run_one(path, presets, masses, predictor)
+        row = run_one(path, presets, masses, predictor, args.simulate)
         if row is None:
             continue
         rows.append(row)
