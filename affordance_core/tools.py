@@ -178,10 +178,20 @@ def builtin_tool(name: str) -> BuiltinTool:
         raise ToolInputError(name, f"no built-in tool of that name (built-ins: {', '.join(BUILTIN_TOOLS)})") from None
 
 
-def resolve_tool(spec: str, *, n_points: int = 30_000, seed: int = 0) -> ToolCloud:
-    """A built-in tool's cloud by name, or a tool file loaded by path."""
+def resolve_tool(spec: str, *, n_points: int = 30_000, seed: int = 0, units: str = "m",
+                 scale: float | None = None, how: str = "rerun with {fix}") -> ToolCloud:
+    """A built-in tool's cloud by name, or a tool file loaded by path and taken in as a scan.
+
+    A file's coordinates are in ``units`` (m, cm, mm) or ``scale`` metres per unit; its far
+    outliers and a table left under the tool are cut, each with a ``ToolDataWarning``, and a size
+    no hand tool has is refused naming the likely unit (``how``: the advice, with ``{fix}`` the
+    option to give; see :func:`affordance_core.preprocess.prepare_scan`). Built-ins are in metres.
+    """
     from affordance_core.io import load_tool
+    from affordance_core.preprocess import prepare_scan
 
     if spec.lower() in BUILTIN_TOOLS:
+        if units != "m" or scale is not None:
+            raise ToolInputError(spec, "a built-in tool is in metres; units and scale apply to tool files")
         return BUILTIN_TOOLS[spec.lower()].cloud(n_points=n_points, seed=seed)
-    return load_tool(spec, n_points=n_points, seed=seed)
+    return prepare_scan(load_tool(spec, n_points=n_points, seed=seed), units=units, scale=scale, how=how)
