@@ -1,7 +1,8 @@
 """Part segmentation of a tool cloud at its concave creases (CPC/LCCP-style).
 
 The pipeline follows Constrained Planar Cuts (Schoeler et al., CVPR 2015) and
-its LCCP merging (Stein et al., CVPR 2014), vectorised with numpy/scipy:
+its LCCP merging (Stein et al., CVPR 2014), vectorised with numpy/scipy
+(far outliers are left out first, so that no grid spans their bounding box):
 
 0. a cloud whose noise exceeds its point spacing and about half a voxel is
    flattened (each point projected on its neighbours' plane) and gets voxels
@@ -97,6 +98,12 @@ NOISY_FIT_TRIES = 2
 # the surface is then < 1/4 voxel (0.4 sigma) off a sample.
 SURFACE_SPACING_VOXELS = 0.5
 SURFACE_MAX_SAMPLES = 20_000  # per part (a 24 cm pan at half its 6 mm voxels needs ~12,000)
+# Memory: the normal orientation's flood fill is the one dense grid, over the cloud's bounding box at
+# voxel_m plus margins (~9 bytes a cell at its peak: the grid, its dilation, labels of the empty space).
+# At the default voxels a hand tool needs at most ~5 million cells (160 along its longest side); a
+# grid over more than this (~300 MB) is refused rather than allowed to exhaust memory.
+ORIENT_MAX_CELLS = 1 << 25
+PROBE_CHUNK = 20_000  # voxels marched outward at a time (60 steps x 3 coordinates each)
 
 
 @dataclass(frozen=True)
@@ -160,8 +167,11 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     cloud flattened for its noise (step 0 above) the borders found at creases
     are then re-placed by the parts' superquadric fits (:func:`_refined`). A cloud
     too small to segment, or with no concave crease closing around a part,
-    comes back as one segment with a ``ToolDataWarning``. Bad parameters raise
-    ``ToolInputError``.
+    comes back as one segment with a ``ToolDataWarning``. Far outliers
+    (:func:`~affordance_core.preprocess.far_outliers`) are left out, with a
+    ``ToolDataWarning``, and take the label of their nearest point, so that no
+    grid spans their bounding box. Bad parameters, or a grid too fine for
+    memory (``ORIENT_MAX_CELLS``), raise ``ToolInputError``.
     """
     params = replace(params or DEFAULT_PARAMS, **overrides)
     where = cloud.source or cloud.name
@@ -169,6 +179,20 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
         warnings.warn(f"{where}: {len(cloud)} points are too few to segment; one segment",
                       ToolDataWarning, stacklevel=2)
         return np.zeros(len(cloud), dtype=np.int64)
+    from affordance_core.preprocess import far_outliers
+
+    # Far stray points would stretch the grids (and the default voxel) over their bounding box:
+    # segment the tool's body alone; each stray point takes the label of the body's nearest point.
+    far = far_outliers(cloud.points)[0]
+    if far.any():
+        warnings.warn(f"{where}: {int(far.sum())} far outlier points left out of the segmentation "
+                      "(labelled as their nearest point)", ToolDataWarning, stacklevel=2)
+        body = np.flatnonzero(~far)
+        body_labels = segment(cloud.select(body), auto=auto, params=params)  # the body has no far points
+        nearest = cKDTree(cloud.points[body]).query(cloud.points[far])[1]
+        labels = np.empty(len(cloud), dtype=np.int64)
+        labels[body], labels[far] = body_labels, body_labels[nearest]
+        return labels
     cloud = cloud.replace(labels=None)
     points, noise_m = denoised(cloud.points)
     flat = cloud.replace(points=points)
@@ -347,12 +371,12 @@ def build_graph(cloud: ToolCloud, params: SegmentationParams, noise_m: float = 0
     n_vox = len(voxel_key)
     counts = np.bincount(point_voxel, minlength=n_vox).astype(np.float64)
     centroid = _group_sum(point_voxel, cloud.points, n_vox) / counts[:, None]
-    vedges = _voxel_adjacency(voxel_key)
+    vedges = _voxel_adjacency(voxel_key, cloud.source or cloud.name)
     if cloud.normals is not None:
         normal = _voxel_normals(point_voxel, cloud.normals, n_vox)
     else:
         normal = _estimated_normals(point_voxel, cloud.points, vedges, n_vox, centroid)
-        normal = _orient(voxel_key, centroid, normal, vedges, params.voxel_m)
+        normal = _orient(voxel_key, centroid, normal, vedges, params.voxel_m, cloud.source or cloud.name)
     voxel_sv = _supervoxels(centroid, normal, counts, vedges, params)
     n_sv = int(voxel_sv.max()) + 1
     sv_points = np.bincount(voxel_sv, weights=counts, minlength=n_sv)
@@ -381,10 +405,13 @@ def _linear(keys: np.ndarray, dims: np.ndarray) -> np.ndarray:
     return (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
 
 
-def _voxel_adjacency(voxel_key: np.ndarray) -> np.ndarray:
+def _voxel_adjacency(voxel_key: np.ndarray, where: str | None = None) -> np.ndarray:
     """(E, 2) pairs of 26-connected voxels, each pair once."""
     shifted = voxel_key + 1  # a one-voxel margin keeps neighbour keys in range
     dims = shifted.max(axis=0) + 2
+    if float(np.prod(dims.astype(float))) >= 2.0 ** 62:  # linear keys would overflow int64
+        raise ToolInputError(where, f"the cloud spans {' x '.join(map(str, dims))} voxels; "
+                                    "use a coarser voxel_m")
     lin = _linear(shifted, dims)  # sorted, as np.unique sorts keys lexicographically
     offsets = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
                         if (i, j, k) > (0, 0, 0)])
@@ -436,8 +463,18 @@ def _estimated_normals(point_voxel, points, vedges, n_vox, centroid) -> np.ndarr
     return np.linalg.eigh(cov)[1][:, :, 0]
 
 
+def _check_grid(shape: np.ndarray, voxel_m: float, where: str | None) -> None:
+    """Refuse a dense grid of more than ``ORIENT_MAX_CELLS`` cells (``shape``, of side ``voxel_m``)."""
+    cells = float(np.prod(np.asarray(shape, dtype=float)))
+    if cells > ORIENT_MAX_CELLS:
+        size = " x ".join(f"{n * voxel_m:.3g}" for n in shape)
+        raise ToolInputError(where, f"orienting normals over {size} m at voxel_m {voxel_m:.3g} m needs "
+                                    f"{cells:.3g} grid cells (at most {ORIENT_MAX_CELLS:.3g}): use a coarser "
+                                    "voxel_m, or cut the cloud to the tool")
+
+
 def _orient(voxel_key: np.ndarray, centroid: np.ndarray, normal: np.ndarray, vedges: np.ndarray,
-            voxel_m: float) -> np.ndarray:
+            voxel_m: float, where: str | None = None) -> np.ndarray:
     """Flip voxel normals (V, 3) outward, and consistently across walls thinner than a few voxels.
 
     As in :func:`~affordance_core.preprocess.orient_normals_outward`, the empty
@@ -450,6 +487,7 @@ def _orient(voxel_key: np.ndarray, centroid: np.ndarray, normal: np.ndarray, ved
     margin = 4
     grid_key = voxel_key + margin
     shape = voxel_key.max(axis=0) + 2 * margin + 1
+    _check_grid(shape, voxel_m, where)
     occupied = np.zeros(shape, dtype=bool)
     occupied[tuple(grid_key.T)] = True
     # Two dilations close the holes of a sparse random sampling (up to ~4 voxels wide):
@@ -461,10 +499,14 @@ def _orient(voxel_key: np.ndarray, centroid: np.ndarray, normal: np.ndarray, ved
     local = (centroid - centroid.min(axis=0)) / voxel_m + margin
 
     def first_outside(direction):
-        probe = local[:, None, :] + steps[None, :, None] * direction[:, None, :]
-        cell = np.clip(np.floor(probe).astype(np.int64), 0, shape - 1)
-        hit = outside[cell[..., 0], cell[..., 1], cell[..., 2]]
-        return np.where(hit.any(axis=1), hit.argmax(axis=1), len(steps))
+        found = np.empty(len(local), dtype=np.int64)
+        for start in range(0, len(local), PROBE_CHUNK):  # chunks bound the probes' memory
+            part = slice(start, start + PROBE_CHUNK)
+            probe = local[part, None, :] + steps[None, :, None] * direction[part, None, :]
+            cell = np.clip(np.floor(probe).astype(np.int64), 0, shape - 1)
+            hit = outside[cell[..., 0], cell[..., 1], cell[..., 2]]
+            found[part] = np.where(hit.any(axis=1), hit.argmax(axis=1), len(steps))
+        return found
 
     forward, backward = first_outside(normal), first_outside(-normal)
     sign = np.where(np.abs(backward - forward) >= 3, np.sign(backward - forward), 0).astype(np.float64)

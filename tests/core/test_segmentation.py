@@ -193,3 +193,21 @@ def test_toolweb_hammer_head_and_handle_come_apart(toolweb, name):
     assert counts.max() >= 0.6 * counts.sum(), counts  # the grip lies in one segment...
     assert np.mean(labels[cloud.labels == head] != counts.argmax()) >= 0.6  # ...and the head outside it
     assert 2 <= labels.max() + 1 <= 4
+
+
+def test_far_outliers_are_left_out_of_the_grids(builtin_clouds):
+    # 50 points 2 m off in all directions would stretch every grid over a 4 m box (and the default
+    # voxel with it); the body is segmented alone and each stray point takes its nearest point's label.
+    hammer = builtin_clouds["hammer"].replace(normals=None, labels=None)
+    direction = np.random.default_rng(0).normal(size=(50, 3))
+    stray = hammer.points.mean(axis=0) + 2.0 * direction / np.linalg.norm(direction, axis=1, keepdims=True)
+    cloud = hammer.replace(points=np.vstack([hammer.points, stray]))
+    with pytest.warns(ToolDataWarning, match="50 far outlier points left out"):
+        labels = segment(cloud)
+    assert np.array_equal(labels[:len(hammer)], quietly(hammer))
+
+
+def test_a_grid_too_fine_for_memory_is_refused(builtin_clouds):
+    hammer = builtin_clouds["hammer"].replace(normals=None, labels=None)
+    with pytest.raises(ToolInputError, match="grid cells .*use a coarser voxel_m"):
+        segment(hammer, voxel_m=1e-5, seed_m=1e-4)  # a 2.4e12-cell flood fill
