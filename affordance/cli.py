@@ -6,6 +6,7 @@ Bad input prints one line, ``error: <file>: <problem>``, and exits with 2.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -60,10 +61,23 @@ def cli() -> None:
     """Affordance Factory: how well can a tool hammer a nail, from its 3D shape."""
 
 
-def _load(tool: str, points: int, seed: int = 0):
+def _load(tool: str, points: int, seed: int = 0, units: str = "m", scale: float | None = None,
+          how: str = "rerun with {fix}"):
+    """TOOL's cloud: a built-in, or a file in ``units`` (or ``scale`` m per unit) taken in as a scan
+    (far outliers and a table under the tool cut with a warning, a size no hand tool has refused)."""
     from affordance_core.tools import resolve_tool
 
-    return resolve_tool(tool, n_points=points, seed=seed)
+    if (units != "m" or scale is not None) and _builtin_or_none(tool) is not None:
+        raise click.UsageError("--units and --scale apply to tool files; the built-in tools are in metres")
+    return resolve_tool(tool, n_points=points, seed=seed, units=units, scale=scale, how=how)
+
+
+def _units_options(command):
+    """``--units`` and ``--scale``: what a tool file's coordinates are in (scanners write mm or cm too)."""
+    command = click.option("--scale", "scale", type=float,
+                           help="metres per unit of the tool file's coordinates (instead of --units)")(command)
+    return click.option("--units", type=click.Choice(["m", "cm", "mm"]), default="m", show_default=True,
+                        help="unit of the tool file's coordinates")(command)
 
 
 def _quiet_prefect() -> None:
@@ -99,8 +113,8 @@ def _builtin_or_none(tool: str):
     return BUILTIN_TOOLS.get(tool.lower())
 
 
-def _tool_summary(tool: str, points: int) -> dict:
-    cloud = _load(tool, points)
+def _tool_summary(tool: str, points: int, units: str = "m", scale: float | None = None) -> dict:
+    cloud = _load(tool, points, units=units, scale=scale)
     builtin = _builtin_or_none(tool)
     lo, hi = cloud.points.min(axis=0), cloud.points.max(axis=0)
     summary = {
@@ -139,9 +153,10 @@ def _tool_summary(tool: str, points: int) -> dict:
 @cli.command(help=f"Describe TOOL: points, size and its parts. TOOL is {TOOL_HELP}.")
 @click.argument("tool")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
+@_units_options
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
-def info(tool: str, points: int, as_json: bool) -> None:
-    summary = _tool_summary(tool, points)
+def info(tool: str, points: int, units: str, scale: float | None, as_json: bool) -> None:
+    summary = _tool_summary(tool, points, units, scale)
     if as_json:
         click.echo(json.dumps(summary))
         return
@@ -177,13 +192,14 @@ def info(tool: str, points: int, as_json: bool) -> None:
 @click.option("--elev", default=None, type=float, help="view elevation, degrees (default: along the thinnest axis)")
 @click.option("--azim", default=None, type=float, help="view azimuth, degrees")
 @click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
+@_units_options
 def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, azim: float | None,
-         resegment: bool) -> None:
+         resegment: bool, units: str, scale: float | None) -> None:
     from affordance_core import render
 
     if out.suffix.lower() != ".png":
         raise ToolInputError(out, "the picture must be a .png file")
-    cloud = _load(tool, points)
+    cloud = _load(tool, points, units=units, scale=scale)
     builtin = None if resegment else _builtin_or_none(tool)
     if draw_fit or resegment:
         cloud = _labelled(cloud, resegment)
@@ -214,8 +230,8 @@ def _mass(cloud, builtin, mass_kg: float | None, material: str | None) -> dict:
     if mass_kg is not None and material is not None:
         raise click.UsageError("give --mass or --material, not both")
     if mass_kg is not None:
-        if not mass_kg > 0:
-            raise ToolInputError(cloud.source or cloud.name, f"mass must be positive, got {mass_kg}")
+        if not (math.isfinite(mass_kg) and mass_kg > 0):  # inf passes "> 0" and breaks the inertia
+            raise ToolInputError(cloud.source or cloud.name, f"mass must be a positive number of kg, got {mass_kg}")
         return {"mass_kg": mass_kg, "source": "measured (--mass)"}
     if material is None and builtin is not None:
         return {"mass_kg": builtin.mass_kg, "source": "the built-in's mass"}
@@ -244,15 +260,16 @@ def _point(value: str | None, option: str) -> tuple[float, float, float] | None:
 @click.option("--material", help="material for the density (default: the built-in's own mass, else stainless_steel)")
 @click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
+@_units_options
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_point: str | None,
         action_point: str | None, mass_kg: float | None, material: str | None, resegment: bool, points: int,
-        as_json: bool) -> None:
+        units: str, scale: float | None, as_json: bool) -> None:
     from affordance_core.model import VECTOR_NAMES, fit_tool_model, x_offset_m
 
     if grasp_label is not None and grasp_point is not None or action_label is not None and action_point is not None:
         raise click.UsageError("choose each part by label or by point, not both")
-    cloud = _load(tool, points)
+    cloud = _load(tool, points, units=units, scale=scale)
     builtin = _builtin_or_none(tool)
     cloud = _labelled(cloud, resegment)
     if builtin is not None and not resegment:
@@ -329,12 +346,13 @@ def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_poin
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="PLY to write")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
 @click.option("--seed", default=0, show_default=True, help="sampling seed")
-def export(tool: str, out: Path, points: int, seed: int) -> None:
+@_units_options
+def export(tool: str, out: Path, points: int, seed: int, units: str, scale: float | None) -> None:
     from affordance_core.io import save_ply
 
     if out.suffix.lower() != ".ply":
         raise ToolInputError(out, "the export must be a .ply file")
-    cloud = _load(tool, points, seed)
+    cloud = _load(tool, points, seed, units, scale)
     save_ply(cloud, out)
     click.echo(f"wrote {out} ({len(cloud)} points, {len(cloud.part_labels)} parts)")
 
@@ -353,7 +371,9 @@ def export(tool: str, out: Path, points: int, seed: int) -> None:
 @click.option("--max-cuts", type=click.IntRange(0, 100), help="most planar cuts")
 @click.option("--min-segment-points", type=click.IntRange(0, 10_000_000), help="smaller segments merge (0: 2% of the points)")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
-def segment(tool: str, out: Path, png: Path | None, auto: bool, points: int, **params) -> None:
+@_units_options
+def segment(tool: str, out: Path, png: Path | None, auto: bool, points: int, units: str, scale: float | None,
+            **params) -> None:
     from affordance_core.io import save_ply
     from affordance_core.segmentation import segment as segment_labels
 
@@ -364,9 +384,11 @@ def segment(tool: str, out: Path, png: Path | None, auto: bool, points: int, **p
     overrides = {k: v for k, v in params.items() if v is not None}
     if auto and overrides:
         raise click.UsageError("--auto searches the parameters itself; give it no parameter options")
-    cloud = _load(tool, points)
+    cloud = _load(tool, points, units=units, scale=scale)
     try:
         labels = segment_labels(cloud, auto=auto, **overrides)
+    except ToolInputError:
+        raise  # one line naming the file, as every command's bad input
     except ValueError as err:
         raise click.UsageError(str(err)) from None
     labelled = cloud.replace(labels=labels)
@@ -400,10 +422,12 @@ def segment(tool: str, out: Path, png: Path | None, auto: bool, points: int, **p
               help="write PNG frames of the best pair's first trial here")
 @click.option("--mjcf", "mjcf_path", type=click.Path(dir_okay=False, path_type=Path),
               help="write the best pair's MuJoCo world (MJCF) here")
+@_units_options
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_kg: float | None,
              material: str | None, n_trials: int, n_pairs: int, resegment: bool, points: int,
-             frames_dir: Path | None, mjcf_path: Path | None, as_json: bool) -> None:
+             frames_dir: Path | None, mjcf_path: Path | None, units: str, scale: float | None,
+             as_json: bool) -> None:
     import time
 
     from affordance_core import sim
@@ -412,7 +436,7 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
     started = time.perf_counter()
     if (grasp_label is None) != (action_label is None):
         raise click.UsageError("give both --grasp-label and --action-label, or neither")
-    cloud = _load(tool, points)
+    cloud = _load(tool, points, units=units, scale=scale)
     builtin = _builtin_or_none(tool)
     mass = _mass(cloud, builtin, mass_kg, material)
     mass_source = mass.pop("source")
@@ -471,7 +495,10 @@ def _check_base(base: str, grasp_label: int | None, action_label: int | None, po
     """A built-in (whose parts hold any labels given), or a readable tool file (with both labels, or neither)."""
     builtin = _builtin_or_none(base)
     if builtin is None:
-        cloud = _load(base, points)  # a missing or unreadable file says so first
+        # A missing or unreadable file says so first. The variant flows read files in metres.
+        named = base.replace("{", "{{").replace("}", "}}")  # the advice is a format string
+        cloud = _load(base, points, how=f"convert it to metres first (affordance export {named} {{fix}} "
+                                        "--out COPY.ply)")
         if (grasp_label is None) != (action_label is None):
             raise click.UsageError("a tool file needs both --grasp-label and --action-label, or neither")
         if grasp_label is None:
@@ -703,10 +730,11 @@ def predictors(store: Path | None, as_json: bool) -> None:
 @click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
 @click.option("--points", default=30_000, show_default=True, help="samples for built-ins and mesh files")
 @_STORE_OPTION
+@_units_options
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[str, ...], grasp_label: int | None,
           action_label: int | None, n_pairs: int, resegment: bool, points: int, store: Path | None,
-          as_json: bool) -> None:
+          units: str, scale: float | None, as_json: bool) -> None:
     import time
 
     from affordance_core.scoring import best_pair, pair_choice, pair_models, predict_pairs, primary_predictor
@@ -715,7 +743,7 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
     started = time.perf_counter()
     if (grasp_label is None) != (action_label is None):
         raise click.UsageError("give both --grasp-label and --action-label, or neither")
-    cloud = _load(tool, points)
+    cloud = _load(tool, points, units=units, scale=scale)
     mass = _mass(cloud, _builtin_or_none(tool), mass_kg, material)
     mass_source = mass.pop("source")
     loaded = [load_predictor(n, store) for n in (names or shipped_names())]

@@ -24,7 +24,13 @@ def split_single_part(cloud: ToolCloud) -> ToolCloud:
     axis = np.linalg.eigh(centred.T @ centred)[1][:, -1]
     along = centred @ axis
     middle = 0.5 * (along.min() + along.max())
-    return cloud.replace(labels=np.where(along < middle, 1, 2))
+    labels = np.where(along < middle, 1, 2)
+    if labels.min() == labels.max():  # one point, or all of them at one spot: no halves
+        raise ToolInputError(cloud.source or cloud.name,
+                             "the cloud is a single point; it can't be held and struck with" if len(cloud) == 1
+                             else f"all {len(cloud)} points coincide; the tool can't be cut in two to hold and "
+                                  "strike with")
+    return cloud.replace(labels=labels)
 
 
 def pairable(cloud: ToolCloud) -> ToolCloud:
@@ -106,6 +112,9 @@ def propose_pairs(cloud: ToolCloud, max_pairs: int | None = None,
     if cloud.labels is None:
         raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")
     labels, counts = np.unique(cloud.labels, return_counts=True)
+    if len(labels) < 2:
+        raise ToolInputError(cloud.source or cloud.name, "the tool has one part: no (grasp, action) pair to "
+                                                         "try (halve it with pairable)")
     largest = labels[np.lexsort((labels, -counts))][:max_parts]
     shapes = part_shapes(cloud, largest)
     longest = max(float(cloud.extent_m.max()), 1e-9)

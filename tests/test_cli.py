@@ -200,3 +200,109 @@ def test_variants_sweep_and_sobol(tmp_path):
     assert len(read_variants(sobol_path)) == 128
     result = affordance("variants", "hammer", "--out", str(tmp_path / "v.csv"))
     assert result.returncode == 2 and "must be a .parquet file" in result.stderr
+
+
+# ---------------------------------------------------------------- scans as they come
+def write_cloud(path, points, labels=None):
+    from affordance_core.cloud import ToolCloud
+    from affordance_core.io import save_ply
+
+    save_ply(ToolCloud(points=points, labels=labels, name=path.stem), path)
+    return path
+
+
+def test_segment_with_far_outliers_runs_in_4_gib(tmp_path, toolweb):
+    import resource
+
+    from affordance_core.io import load_tool
+    from affordance_core.segmentation import rand_index, segment
+
+    # A ToolWeb scan as a scanner gives it (no labels, no normals) with 50 stray points 2 m off in all
+    # directions: a dense grid over their 4 m box needed 4.6-20.9 GiB.
+    chopstick = load_tool(toolweb / "chopstick_1_3dwh.ply").replace(normals=None)
+    direction = np.random.default_rng(0).normal(size=(50, 3))
+    stray = chopstick.points.mean(axis=0) + 2.0 * direction / np.linalg.norm(direction, axis=1, keepdims=True)
+    scan = write_cloud(tmp_path / "scan.ply", np.vstack([chopstick.points, stray]))
+    limit = 4 << 30
+
+    def within_4_gib():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    out = tmp_path / "parts.ply"
+    result = subprocess.run([sys.executable, "-m", "affordance", "segment", str(scan), "--auto", "--out", str(out)],
+                            capture_output=True, text=True, timeout=300, preexec_fn=within_4_gib)
+    assert result.returncode == 0, result.stderr
+    assert f"warning: {scan}: cut 50 far outlier points" in result.stderr
+    parts = load_tool(out)
+    np.testing.assert_allclose(parts.points, chopstick.points)  # the strays are gone, the rest in order
+    assert rand_index(parts.labels, segment(chopstick, auto=True)) >= 0.95
+
+
+def test_a_millimetre_scan_is_refused_then_scored_with_units_mm(tmp_path, toolweb):
+    from affordance_core.io import load_tool
+
+    hammer = load_tool(toolweb / "hammer_1_3dwh.ply")
+    scan = write_cloud(tmp_path / "scan_mm.ply", hammer.points * 1000.0, hammer.labels)
+    refused = affordance("score", str(scan))
+    assert refused.returncode == 2 and refused.stdout == ""
+    assert refused.stderr.strip() == (f"error: {scan}: longest side 425.3 m is implausible for a hand tool "
+                                      "(1 cm - 3 m); it looks like millimetres: rerun with --units mm")
+    scored = json.loads(affordance("score", str(scan), "--units", "mm", "--json").stdout)
+    original = json.loads(affordance("score", str(toolweb / "hammer_1_3dwh.ply"), "--json").stdout)
+    assert scored["mass_kg"] == pytest.approx(original["mass_kg"], rel=1e-9)
+    for name, prediction in original["predictions"].items():
+        assert scored["predictions"][name]["depth_m"] == pytest.approx(prediction["depth_m"], rel=1e-6)
+        assert scored["predictions"][name]["category"] == prediction["category"]
+    # The variant commands read metres only: they say how to convert.
+    variants = affordance("variants", str(scan), "--out", str(tmp_path / "v.parquet"))
+    assert variants.returncode == 2
+    assert f"convert it to metres first (affordance export {scan} --units mm --out COPY.ply)" in variants.stderr
+
+
+def test_a_table_left_in_the_scan_is_removed_with_a_warning(tmp_path, toolweb):
+    from scipy.spatial import cKDTree
+
+    from affordance_core.io import load_tool
+
+    hammer = load_tool(toolweb / "hammer_1_3dwh.ply")
+    centred = hammer.points - hammer.points.mean(axis=0)
+    tool = centred @ np.linalg.eigh(centred.T @ centred)[1][:, ::-1]  # lying flat: thinnest axis up
+    tool[:, 2] -= tool[:, 2].min()
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.3, 0.3, (20_000, 2)), rng.normal(0.0, 0.001, 20_000)])
+    table = table[cKDTree(tool[:, :2]).query(table[:, :2])[0] > 0.003]  # hidden under the tool
+    scan = write_cloud(tmp_path / "on_table.ply", np.vstack([tool, table]))
+    result = affordance("info", str(scan), "--json")
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.startswith(f"warning: {scan}: removed ") and "plane under the tool" in result.stderr
+    info = json.loads(result.stdout)
+    assert len(tool) <= info["points"] <= len(tool) + 0.01 * len(table)
+    np.testing.assert_allclose(info["extent_m"], np.ptp(tool, axis=0), atol=0.005)
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("one point", "the cloud is a single point; it has no size"),
+    ("identical points", "all 300 points coincide; the cloud has no size"),
+    ("two points", "part 1 can't be fitted: need at least 20 points"),
+    ("collinear points", "points are degenerate: all points lie on one line"),
+    ("too few to segment", "part 1 can't be fitted: need at least 20 points"),
+])
+def test_degenerate_clouds_are_one_line_and_exit_2(tmp_path, kind, message):
+    rng = np.random.default_rng(0)
+    points = {"one point": [[0.0, 0.0, 0.0]], "identical points": np.full((300, 3), 0.1),
+              "two points": [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]],
+              "collinear points": np.linspace(0.0, 0.3, 400)[:, None] * [[0.6, 0.0, 0.8]],
+              "too few to segment": rng.random((30, 3)) * 0.1}[kind]
+    cloud = write_cloud(tmp_path / "cloud.ply", np.asarray(points, dtype=float))
+    result = affordance("fit", str(cloud))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    errors = [line for line in result.stderr.splitlines() if not line.startswith("warning: ")]
+    assert len(errors) == 1 and errors[0].startswith(f"error: {cloud}: ") and message in errors[0]
+
+
+@pytest.mark.parametrize("mass", ["inf", "nan", "0"])
+def test_a_mass_that_is_no_mass_is_one_line_and_exit_2(mass):
+    result = affordance("fit", "hammer", f"--mass={mass}")
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr.startswith("error: built-in hammer: mass must be a positive number of kg, got ")
+    assert len(result.stderr.strip().splitlines()) == 1
