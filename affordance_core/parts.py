@@ -112,9 +112,6 @@ def propose_pairs(cloud: ToolCloud, max_pairs: int | None = None,
     if cloud.labels is None:
         raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")
     labels, counts = np.unique(cloud.labels, return_counts=True)
-    if len(labels) < 2:
-        raise ToolInputError(cloud.source or cloud.name, "the tool has one part: no (grasp, action) pair to "
-                                                         "try (halve it with pairable)")
     largest = labels[np.lexsort((labels, -counts))][:max_parts]
     shapes = part_shapes(cloud, largest)
     longest = max(float(cloud.extent_m.max()), 1e-9)

@@ -75,3 +75,13 @@ def test_part_shapes_measure_the_handle():
     handle = part_shapes(hammer)[1]
     assert handle["extent_m"][0] == pytest.approx(0.27, abs=0.03)
     assert abs(handle["axis"][2]) > 0.99
+
+
+def test_a_cloud_that_cannot_be_halved_is_refused_in_one_line():
+    from affordance_core.cloud import ToolCloud
+    from affordance_core.parts import most_plausible_pair
+
+    # Halving a point, or points at one spot, left one part and most_plausible_pair an IndexError.
+    for points, problem in (([[0.0, 0.0, 0.0]], "a single point"), (np.full((40, 3), 0.1), "all 40 points coincide")):
+        with pytest.raises(ToolInputError, match=rf"dot\.ply: .*{problem}"):
+            most_plausible_pair(ToolCloud(points=points, labels=np.ones(len(points), int), source="dot.ply"))
