@@ -27,7 +27,6 @@ Sources of the numbers (docs/strike.md has the reasoning):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

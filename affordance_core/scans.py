@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from pathlib import Path
 from dataclasses import dataclass
 
 import numpy as np
@@ -557,7 +558,7 @@ def _flying_pixels(rows, cols, depth, shape, origin, camera: _Camera, cloud: Too
     return np.where(mixed, depth + share * (np.where(np.isfinite(far), far, depth) - depth), depth)
 
 
-def save_scan_mesh(cloud: ToolCloud, spec: ScanSpec, path) -> "Path":
+def save_scan_mesh(cloud: ToolCloud, spec: ScanSpec, path) -> Path:
     """Scan the cloud as a mesh (:func:`scan_mesh`) and write it (``.ply`` with labels, or ``.obj``)."""
     from affordance_core.io import save_mesh
 

@@ -8,7 +8,6 @@ import warnings
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import LabelledTool, mass_category, tool_class, tool_family
 from affordance_core.io import load_tool
 from affordance_core.learning import Predictor

@@ -1,7 +1,6 @@
 """Scan-like copies: seeded, labels carried, noise as the cameras' published fits, one-sided views, meshes."""
 
 import dataclasses
-import warnings
 
 import numpy as np
 import pytest
