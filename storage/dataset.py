@@ -1,29 +1,47 @@
-"""The simulated-variant dataset: a Parquet store partitioned by dataset name and base tool.
+"""The simulated-variant dataset: a Parquet store any Parquet reader opens as it is.
 
 Layout under the store root (``--store DIR``, else ``$AFFORDANCE_HOME``, else
 ``~/.affordance``)::
 
-    datasets/<dataset>/base=<base tool>/batch-<16 hex>.parquet
+    datasets/<dataset>/<base tool>/<16 hex>.parquet         the dataset: what counts, nothing else
+    datasets-aside/<dataset>/failed/<base tool>/<16 hex>.parquet      failures of the current versions
+    datasets-aside/<dataset>/resolved/<base tool>/<16 hex>.parquet    failures whose variants later succeeded
+    datasets-aside/<dataset>/versions/<base tool>/<base key>/{rows,failed}/<16 hex>.parquet
+    datasets-aside/<dataset>/legacy/base=<base tool>/...    files of the layout before 2026-12-17
+    datasets-aside/<dataset>/locks/                         the writers' locks
 
-One row per variant, keyed by ``variant_id`` (see ``DATASET_SCHEMA`` for the
-columns and units). Each batch file is written atomically (a temporary file
-renamed into place) and named by a hash of its variant ids, so a crash never
-leaves a half file and rewriting a batch replaces it. Reads check every
-file's schema and partition and raise ``ToolInputError`` naming the file;
-nothing is skipped silently. Of each base tool, only the rows made from the
-version of its newest row count (``base_key``: a base whose file, labels,
-mass or simulator changed is a new version, whose rows replace the old
-ones; files written before rows carried the key read as ``LEGACY_BASE_KEY``).
-A variant stored twice reads back once: a success over a failure (a failed
-try, then a success), then the newest.
+The dataset folder holds exactly one row per variant of each base tool's
+current version, each with results, so ``pandas.read_parquet(folder)``,
+``pyarrow.dataset`` or DuckDB (``'<folder>/*/*.parquet'``) give the rows
+``read_dataset`` gives. Everything else is kept beside it, where a plain
+reader does not look: failed variants (their design and ``error``; a rerun
+tries them again, and a later success makes them no longer count) and the
+rows of earlier versions of a base tool (``base_key``: its file, labels,
+mass or the simulator changed), which come back if that version is
+generated again.
+
+Every write holds the dataset's write lock (``fcntl.flock``, released by the
+kernel when a process dies, so a kill leaves no stale lock), rows of a variant
+already stored are dropped rather than written twice, and each file is written
+atomically (a temporary file renamed into place), named by a hash of its ids.
+``claim_bases`` lets one generate run at a time work on a base tool of a
+dataset, so concurrent runs never redo each other's work. Reads check every
+file's schema and folder and raise ``ToolInputError`` naming the file;
+nothing is skipped silently. A dataset of the old layout (``base=<tool>``
+folders, failures and old versions mixed in) reads as before and is rewritten
+in the new layout by the next write or ``upgrade_layout`` (the old files are
+moved to ``legacy/``, never deleted).
 """
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import re
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +60,8 @@ DEFAULT_DATASET = "default"
 LEGACY_BASE_KEY = ""
 """The base key of rows from files written before rows carried one: stale once their base is generated again."""
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+CLAIM_POLL_S = 0.2
+"""How often a run waiting for another run's claim on a base tool looks again."""
 
 DATASET_SCHEMA = pa.schema(
     [pa.field("variant_id", pa.string(), nullable=False),
@@ -71,13 +91,15 @@ DATASET_SCHEMA = pa.schema(
 
 @dataclass(frozen=True)
 class DatasetInfo:
-    """Counts of a stored dataset: rows per base tool, failures, category histogram, files."""
+    """Counts of a stored dataset: rows per base tool, failures, category histogram, files, and where the
+    failures are kept."""
 
     path: Path
     rows_by_base: dict[str, int]
     failed_by_base: dict[str, int]
     categories: dict[int, int]
     files: int
+    failed_path: Path
 
 
 def store_root(store: str | os.PathLike[str] | None = None) -> Path:
@@ -93,45 +115,122 @@ def _checked_name(name: str, what: str) -> str:
 
 
 def dataset_path(name: str, store: str | os.PathLike[str] | None = None) -> Path:
-    """The folder of dataset ``name`` in the store."""
+    """The folder of dataset ``name`` in the store: its current rows and nothing else."""
     return store_root(store) / "datasets" / _checked_name(name, "dataset")
 
 
-def write_batch(rows: Sequence[dict], name: str, store: str | os.PathLike[str] | None = None) -> list[Path]:
-    """Write result rows as one atomic batch file per base tool; returns the files written.
+def aside_path(name: str, store: str | os.PathLike[str] | None = None) -> Path:
+    """The folder beside the dataset for its failed rows, earlier base versions, old-layout files and locks."""
+    return store_root(store) / "datasets-aside" / _checked_name(name, "dataset")
 
-    Rows are checked against ``DATASET_SCHEMA`` before anything is written.
-    """
-    if not rows:
-        return []
-    ids = [r["variant_id"] for r in rows]
-    if len(set(ids)) != len(ids):
-        raise ValueError("variant ids in a batch must be unique")
-    try:
-        table = pa.Table.from_pylist(list(rows), schema=DATASET_SCHEMA)
-    except (pa.ArrowInvalid, pa.ArrowTypeError, KeyError) as err:
-        raise ValueError(f"rows do not fit the dataset schema: {err}") from None
-    extra = set().union(*(r.keys() for r in rows)) - set(DATASET_SCHEMA.names)
-    if extra:
-        raise ValueError(f"rows carry columns outside the dataset schema: {', '.join(sorted(extra))}")
-    root = dataset_path(name, store)
-    written = []
-    for base in sorted(set(table.column("base").to_pylist())):
-        part = table.filter(pc.equal(table.column("base"), base))
-        digest = hashlib.sha256("\n".join(sorted(part.column("variant_id").to_pylist())).encode()).hexdigest()
-        path = root / f"base={_checked_name(base, 'base tool')}" / f"batch-{digest[:16]}.parquet"
-        with atomic_path(path) as tmp:
-            pq.write_table(part, tmp)
-        written.append(path)
-    return written
+
+def failed_path(name: str, store: str | os.PathLike[str] | None = None) -> Path:
+    """Where the failed variants of the current base versions are kept (their rows carry the ``error``)."""
+    return aside_path(name, store) / "failed"
+
+
+def _versions_path(name: str, store, base: str, key: str) -> Path:
+    return aside_path(name, store) / "versions" / base / (key or "legacy")
+
+
+# --- locks -------------------------------------------------------------------------------------------------
+
+def _lock_file(name: str, store, lock: str) -> Path:
+    return aside_path(name, store) / "locks" / f"{lock}.lock"
+
+
+@contextmanager
+def _flock(path: Path, mode: int, open_mode: str = "a") -> Iterator[None]:
+    with open(path, open_mode) as handle:
+        fcntl.flock(handle, mode)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+@contextmanager
+def _write_lock(name: str, store) -> Iterator[None]:
+    path = _lock_file(name, store, "write")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with _flock(path, fcntl.LOCK_EX):
+        yield
+
+
+@contextmanager
+def _read_lock(name: str, store) -> Iterator[None]:
+    """Shared with other readers, apart from a write in progress; none where no writer ever made the lock
+    (a read creates nothing) or it cannot be opened (a read-only store)."""
+    with ExitStack() as stack:
+        try:
+            stack.enter_context(_flock(_lock_file(name, store, "write"), fcntl.LOCK_SH, "r"))
+        except OSError:
+            pass
+        yield
+
+
+@contextmanager
+def claim_bases(name: str, bases: Sequence[str], store: str | os.PathLike[str] | None = None,
+                on_wait: Callable[[str], None] | None = None) -> Iterator[None]:
+    """Hold the dataset's claim on each base tool for a run: a second run on a claimed base waits (calling
+    ``on_wait(base)`` once) until the first ends, then finds its rows stored. Claims are taken in sorted
+    order (no deadlock) and released when the block ends or the process dies."""
+    with ExitStack() as stack:
+        for base in sorted(set(bases)):
+            path = _lock_file(name, store, f"claim-{_checked_name(base, 'base tool')}")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            handle = stack.enter_context(open(path, "a"))
+            told = False
+            while True:
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if not told and on_wait is not None:
+                        on_wait(base)
+                    told = True
+                    time.sleep(CLAIM_POLL_S)  # polled, so Ctrl-C lands at once
+        yield
+
+
+# --- files -------------------------------------------------------------------------------------------------
+
+def _digest(ids: Sequence[str]) -> str:
+    return hashlib.sha256("\n".join(sorted(ids)).encode()).hexdigest()[:16]
+
+
+def _parquet_files(folder: Path) -> list[Path]:
+    """A folder's Parquet files (temporary files of interrupted writes, dot-prefixed, aside), sorted."""
+    return sorted(p for p in folder.glob("*.parquet") if not p.name.startswith(".")) if folder.is_dir() else []
 
 
 def dataset_files(name: str, store: str | os.PathLike[str] | None = None) -> list[Path]:
-    """The dataset's batch files (temporary files of interrupted writes aside), sorted."""
-    return sorted(dataset_path(name, store).glob("base=*/*.parquet"))
+    """The dataset's files (each base tool's folder; old-layout ``base=`` folders too), sorted."""
+    root = dataset_path(name, store)
+    if not root.is_dir():
+        return []
+    return [f for folder in sorted(p for p in root.iterdir() if p.is_dir()) for f in _parquet_files(folder)]
 
 
-def _read_file(path: Path) -> pa.Table:
+def _legacy_files(name: str, store) -> list[Path]:
+    root = dataset_path(name, store)
+    return [f for f in dataset_files(name, store) if f.parent.name.startswith("base=") and f.parent.parent == root]
+
+
+def _current_files(name: str, store) -> list[Path]:
+    return [f for f in dataset_files(name, store) if not f.parent.name.startswith("base=")]
+
+
+def _failed_files(name: str, store) -> list[Path]:
+    root = failed_path(name, store)
+    if not root.is_dir():
+        return []
+    return [f for folder in sorted(p for p in root.iterdir() if p.is_dir()) for f in _parquet_files(folder)]
+
+
+def _read_file(path: Path, base: str | None = None) -> pa.Table:
+    """One checked file: the dataset schema (old files without ``base_key`` get the legacy key), and only
+    rows of the base tool its folder names."""
     table = read_table(path)
     if "base_key" not in table.schema.names and "base" in table.schema.names:
         column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
@@ -139,33 +238,63 @@ def _read_file(path: Path) -> pa.Table:
     detail = schema_mismatch(table, DATASET_SCHEMA)
     if detail:
         raise ToolInputError(path, f"does not match the dataset schema ({detail})")
-    base = path.parent.name.removeprefix("base=")
+    base = base if base is not None else path.parent.name.removeprefix("base=")
     if table.num_rows and set(table.column("base").to_pylist()) != {base}:
-        raise ToolInputError(path, f"holds rows of another base tool than its partition '{base}'")
-    return table
+        raise ToolInputError(path, f"holds rows of another base tool than its folder '{base}'")
+    return table.cast(DATASET_SCHEMA)
 
 
-def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
-                 include_failed: bool = False) -> pa.Table:
-    """The dataset as one table, one row per variant id, sorted by base and id (empty if none).
+def _concat(tables: list[pa.Table]) -> pa.Table:
+    return pa.concat_tables(tables) if tables else DATASET_SCHEMA.empty_table()
 
-    Failed variants are left out unless ``include_failed``.
-    """
-    tables = [_read_file(path) for path in dataset_files(name, store)]
-    table = pa.concat_tables(tables) if tables else DATASET_SCHEMA.empty_table()
+
+def _one_per_id(table: pa.Table) -> pa.Table:
+    """One row per id: a success over a failure, then the newest."""
+    if not table.num_rows:
+        return table
+    order = table.append_column("_failed", pc.is_valid(table.column("error"))).sort_by(
+        [("variant_id", "ascending"), ("_failed", "ascending"), ("created_at", "descending")])
+    ids = order.column("variant_id").to_pylist()
+    first = [i for i, vid in enumerate(ids) if i == 0 or vid != ids[i - 1]]
+    return order.take(first).drop_columns(["_failed"])
+
+
+def _sorted(table: pa.Table) -> pa.Table:
+    return table.sort_by([("base", "ascending"), ("variant_id", "ascending")])
+
+
+def _read_legacy(files: list[Path]) -> pa.Table:
+    """Rows of the old layout as they counted: of each base, its newest row's version; one row per id."""
+    table = _concat([_read_file(path) for path in files])
     if table.num_rows:
         current = base_keys_of(table)
         table = table.filter(pa.array([current[base] == key for base, key in zip(
             table.column("base").to_pylist(), table.column("base_key").to_pylist())]))
-        # one row per id: a success over a failure, then the newest
-        order = table.append_column("_failed", pc.is_valid(table.column("error"))).sort_by(
-            [("variant_id", "ascending"), ("_failed", "ascending"), ("created_at", "descending")])
-        ids = order.column("variant_id").to_pylist()
-        first = [i for i, vid in enumerate(ids) if i == 0 or vid != ids[i - 1]]
-        table = order.take(first).drop_columns(["_failed"])
-    if not include_failed:
-        table = table.filter(pc.is_null(table.column("error")))
-    return table.sort_by([("base", "ascending"), ("variant_id", "ascending")])
+    return _one_per_id(table)
+
+
+def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
+                 include_failed: bool = False) -> pa.Table:
+    """The dataset as one table, one row per variant id, sorted by base and id (empty if none): exactly
+    the rows of the dataset folder.
+
+    With ``include_failed``, also the failed variants of the current base versions that have no success
+    (their newest failure), from beside the dataset.
+    """
+    with _read_lock(name, store):
+        legacy = _legacy_files(name, store)
+        current = _concat([_read_file(path) for path in _current_files(name, store)])
+        failed = _concat([_read_file(path) for path in _failed_files(name, store)]) if include_failed else None
+    if legacy:  # not yet rewritten in the new layout: read as it counted
+        table = _one_per_id(_concat([_read_legacy(legacy).cast(DATASET_SCHEMA), current]))
+        if not include_failed:
+            table = table.filter(pc.is_null(table.column("error")))
+        return _sorted(table)
+    if include_failed and failed.num_rows:
+        done = current.column("variant_id").combine_chunks() if current.num_rows else pa.array([], pa.string())
+        failed = _one_per_id(failed.filter(pc.invert(pc.is_in(failed.column("variant_id"), value_set=done))))
+        current = _concat([current, failed])
+    return _sorted(current)
 
 
 def base_keys_of(table: pa.Table) -> dict[str, str]:
@@ -194,6 +323,158 @@ def stored_variants(name: str, store: str | os.PathLike[str] | None = None) -> d
     return stored_variants_of(read_dataset(name, store))
 
 
+def version_ids(name: str, base: str, key: str, store: str | os.PathLike[str] | None = None) -> set[str]:
+    """Ids of ``base``'s variants stored with results for version ``key`` but set aside (another version is
+    current); a write of that version brings them back."""
+    rows = _versions_path(name, store, base, key) / "rows"
+    return {vid for path in _parquet_files(rows) for vid in _read_file(path, base).column("variant_id").to_pylist()}
+
+
+# --- writes ------------------------------------------------------------------------------------------------
+
+def _move_files(source: Path, target: Path) -> None:
+    """Move a folder's Parquet files into another (each rename atomic), then drop the empty folder."""
+    for path in _parquet_files(source):
+        target.mkdir(parents=True, exist_ok=True)
+        os.replace(path, target / path.name)
+    if source.is_dir() and not any(source.iterdir()):
+        source.rmdir()
+
+
+def _current_key(name: str, store, base: str) -> str | None:
+    """The version of ``base`` the dataset holds (rows or failures), else None."""
+    for path in _parquet_files(dataset_path(name, store) / base) + _parquet_files(failed_path(name, store) / base):
+        keys = _read_file(path, base).column("base_key").to_pylist()
+        if keys:
+            return keys[0]
+    return None
+
+
+def _switch_version(name: str, store, base: str, old: str, new: str) -> None:
+    """Set ``base``'s rows and failures of version ``old`` aside, and bring back those of ``new`` if any."""
+    kept = _versions_path(name, store, base, old)
+    _move_files(dataset_path(name, store) / base, kept / "rows")
+    _move_files(failed_path(name, store) / base, kept / "failed")
+    back = _versions_path(name, store, base, new)
+    _move_files(back / "rows", dataset_path(name, store) / base)
+    _move_files(back / "failed", failed_path(name, store) / base)
+    if back.is_dir() and not any(back.iterdir()):
+        back.rmdir()
+
+
+def _write_file(table: pa.Table, folder: Path) -> Path:
+    path = folder / f"{_digest(table.column('variant_id').to_pylist())}.parquet"
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+    return path
+
+
+def _write_base(part: pa.Table, name: str, store, base: str) -> list[Path]:
+    """Write one base tool's rows of one version (under the write lock): successes into the dataset, less
+    ids it already holds; failures beside it."""
+    key = part.column("base_key")[0].as_py()
+    current = _current_key(name, store, base)
+    if current is not None and current != key:
+        _switch_version(name, store, base, current, key)
+    elif current is None:
+        _switch_version(name, store, base, key, key)  # a version set aside and now generated again comes back
+    folder = dataset_path(name, store) / base
+    held = [vid for path in _parquet_files(folder) for vid in _read_file(path, base).column("variant_id").to_pylist()]
+    new = pc.invert(pc.is_in(part.column("variant_id"), value_set=pa.array(held, pa.string())))
+    part = part.filter(new)
+    failed = pc.is_valid(part.column("error"))
+    written = []
+    ok, bad = part.filter(pc.invert(failed)), part.filter(failed)
+    if ok.num_rows:
+        written.append(_write_file(ok, folder))
+        _set_aside_resolved(name, store, base, set(held) | set(ok.column("variant_id").to_pylist()))
+    if bad.num_rows:
+        written.append(_write_file(bad, failed_path(name, store) / base))
+    return written
+
+
+def _set_aside_resolved(name: str, store, base: str, done: set[str]) -> None:
+    """Move failure files whose every variant has since succeeded out of ``failed/``, into ``resolved/``."""
+    for path in _parquet_files(failed_path(name, store) / base):
+        if set(_read_file(path, base).column("variant_id").to_pylist()) <= done:
+            target = aside_path(name, store) / "resolved" / base
+            target.mkdir(parents=True, exist_ok=True)
+            os.replace(path, target / path.name)
+
+
+def _checked_rows(rows: Sequence[dict]) -> pa.Table:
+    ids = [r["variant_id"] for r in rows]
+    if len(set(ids)) != len(ids):
+        raise ValueError("variant ids in a batch must be unique")
+    try:
+        table = pa.Table.from_pylist(list(rows), schema=DATASET_SCHEMA)
+    except (pa.ArrowInvalid, pa.ArrowTypeError, KeyError) as err:
+        raise ValueError(f"rows do not fit the dataset schema: {err}") from None
+    extra = set().union(*(r.keys() for r in rows)) - set(DATASET_SCHEMA.names)
+    if extra:
+        raise ValueError(f"rows carry columns outside the dataset schema: {', '.join(sorted(extra))}")
+    for base in set(table.column("base").to_pylist()):
+        _checked_name(base, "base tool")
+        keys = set(table.filter(pc.equal(table.column("base"), base)).column("base_key").to_pylist())
+        if len(keys) > 1:
+            raise ValueError(f"a batch holds rows of one version of each base tool, {base} has {len(keys)}")
+    return table
+
+
+def write_batch(rows: Sequence[dict], name: str, store: str | os.PathLike[str] | None = None) -> list[Path]:
+    """Write result rows (one version of each base tool) under the dataset's write lock; returns the files
+    written.
+
+    Rows are checked against ``DATASET_SCHEMA`` before anything is written. Successes go into the dataset
+    folder, one file per base tool, less variants it already holds; failures beside it. A row of a new
+    version of a base tool sets the old version's rows aside first.
+    """
+    if not rows:
+        return []
+    table = _checked_rows(rows)
+    dataset_path(name, store).mkdir(parents=True, exist_ok=True)
+    written = []
+    with _write_lock(name, store):
+        _upgrade_locked(name, store)
+        for base in sorted(set(table.column("base").to_pylist())):
+            written += _write_base(table.filter(pc.equal(table.column("base"), base)), name, store, base)
+    return written
+
+
+def _upgrade_locked(name: str, store) -> bool:
+    """Rewrite an old-layout dataset (``base=`` folders) in the new one; the old files go to ``legacy/``."""
+    legacy = _legacy_files(name, store)
+    if not legacy:
+        return False
+    table = _concat([_read_file(path) for path in legacy])
+    current = base_keys_of(table)
+    for base in sorted(current):
+        of_base = table.filter(pc.equal(table.column("base"), base))
+        for key in sorted(set(of_base.column("base_key").to_pylist())):
+            rows = _one_per_id(of_base.filter(pc.equal(of_base.column("base_key"), key)))
+            failed = pc.is_valid(rows.column("error"))
+            ok, bad = rows.filter(pc.invert(failed)), rows.filter(failed)
+            if key == current[base]:
+                targets = dataset_path(name, store) / base, failed_path(name, store) / base
+            else:
+                kept = _versions_path(name, store, base, key)
+                targets = kept / "rows", kept / "failed"
+            for part, folder in zip((ok, bad), targets):
+                if part.num_rows:
+                    _write_file(part, folder)
+    for folder in sorted({path.parent for path in legacy}):
+        _move_files(folder, aside_path(name, store) / "legacy" / folder.name)
+    return True
+
+
+def upgrade_layout(name: str, store: str | os.PathLike[str] | None = None) -> bool:
+    """Rewrite dataset ``name`` in the current layout if it is of the old one; whether it was."""
+    if not _legacy_files(name, store):
+        return False
+    with _write_lock(name, store):
+        return _upgrade_locked(name, store)
+
+
 def dataset_info(name: str, store: str | os.PathLike[str] | None = None) -> DatasetInfo:
     """Row counts per base tool, failures per base tool and the category histogram."""
     path = dataset_path(name, store)
@@ -208,4 +489,5 @@ def dataset_info(name: str, store: str | os.PathLike[str] | None = None) -> Data
         if not bad:
             categories[category] = categories.get(category, 0) + 1
     return DatasetInfo(path=path, rows_by_base=rows, failed_by_base=fails,
-                       categories=dict(sorted(categories.items())), files=len(dataset_files(name, store)))
+                       categories=dict(sorted(categories.items())), files=len(dataset_files(name, store)),
+                       failed_path=failed_path(name, store))

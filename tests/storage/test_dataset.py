@@ -1,15 +1,20 @@
-"""The Parquet dataset store: round trip, idempotent rewrites, failures, bad files reported by path."""
+"""The Parquet dataset store: round trip, idempotent rewrites, failures and old versions kept beside the
+dataset, plain Parquet readers, locks, old-layout datasets, bad files reported by path."""
 
+import multiprocessing
 from datetime import datetime, timedelta, timezone
 
+import pandas as pd
 import pyarrow as pa
+import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 import pytest
 
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES
-from storage.dataset import (DATASET_SCHEMA, LEGACY_BASE_KEY, base_keys, dataset_files, dataset_info, dataset_path,
-                             read_dataset, store_root, stored_variants, write_batch)
+from storage.dataset import (DATASET_SCHEMA, LEGACY_BASE_KEY, aside_path, base_keys, claim_bases, dataset_files,
+                             dataset_info, dataset_path, failed_path, read_dataset, store_root, stored_variants,
+                             upgrade_layout, version_ids, write_batch)
 
 T0 = datetime(2026, 1, 1, tzinfo=timezone.utc)
 
@@ -35,10 +40,17 @@ def test_store_root_precedence(tmp_path, monkeypatch):
     assert store_root().name == ".affordance"
 
 
-def test_round_trip_partitioned_by_dataset_and_base(tmp_path):
+def plain_ids(folder) -> list[str]:
+    """The variant ids any Parquet reader finds in a folder, as it is: pandas, then pyarrow.dataset."""
+    by_pandas = sorted(pd.read_parquet(folder)["variant_id"])
+    assert sorted(pads.dataset(folder).to_table().column("variant_id").to_pylist()) == by_pandas
+    return by_pandas
+
+
+def test_round_trip_one_folder_per_base(tmp_path):
     rows = [row("a1"), row("a2"), row("p1", "pencil")]
     files = write_batch(rows, "demo", tmp_path)
-    assert sorted(f.parent.name for f in files) == ["base=hammer", "base=pencil"]
+    assert sorted(f.parent.name for f in files) == ["hammer", "pencil"]
     assert all(f.parent.parent == tmp_path / "datasets" / "demo" for f in files)
     table = read_dataset("demo", tmp_path)
     assert table.schema.equals(DATASET_SCHEMA)
@@ -47,29 +59,37 @@ def test_round_trip_partitioned_by_dataset_and_base(tmp_path):
     assert back["trial_depths_m"] == [0.012] * 10 and back["created_at"] == T0 and back["category"] == 4
     info = dataset_info("demo", tmp_path)
     assert info.rows_by_base == {"hammer": 2, "pencil": 1} and info.categories == {4: 3} and info.files == 2
+    frame = pd.read_parquet(dataset_path("demo", tmp_path))  # the base column is the rows' own, a string
+    assert sorted(frame["base"]) == ["hammer", "hammer", "pencil"] and not isinstance(frame["base"].dtype, pd.CategoricalDtype)
 
 
 def test_rewrites_neither_duplicate_nor_lose_rows(tmp_path):
     write_batch([row("a1"), row("a2")], "demo", tmp_path)
-    write_batch([row("a1"), row("a2")], "demo", tmp_path)  # the same batch again: replaced, same file
+    assert write_batch([row("a1"), row("a2")], "demo", tmp_path) == []  # the same batch again: nothing new
     write_batch([row("a2", at=T0 + timedelta(1)), row("a3")], "demo", tmp_path)
     assert len(dataset_files("demo", tmp_path)) == 2
     table = read_dataset("demo", tmp_path)
     assert table.column("variant_id").to_pylist() == ["a1", "a2", "a3"]
-    assert table.column("created_at").to_pylist()[1] == T0 + timedelta(1)  # the newest row of a2
+    assert table.column("created_at").to_pylist()[1] == T0  # a2 as first stored, never a second copy
+    assert plain_ids(dataset_path("demo", tmp_path)) == ["a1", "a2", "a3"]
 
 
-def test_failures_kept_apart_and_replaced_by_a_later_success(tmp_path):
+def test_failures_kept_beside_the_dataset_and_replaced_by_a_later_success(tmp_path):
     write_batch([row("a1"), row("a2", error="RuntimeError: boom")], "demo", tmp_path)
     assert stored_variants("demo", tmp_path) == {"a1": "k1"}
+    assert plain_ids(dataset_path("demo", tmp_path)) == ["a1"]  # a plain reader sees no failed row
+    assert plain_ids(failed_path("demo", tmp_path)) == ["a2"]
     failed = read_dataset("demo", tmp_path, include_failed=True).to_pylist()
     assert failed[1]["error"] == "RuntimeError: boom" and failed[1]["mode_depth_m"] is None
     assert dataset_info("demo", tmp_path).failed_by_base == {"hammer": 1}
     write_batch([row("a2", at=T0 - timedelta(1))], "demo", tmp_path)  # an older success still beats the failure
     assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [None, None]
+    assert plain_ids(dataset_path("demo", tmp_path)) == ["a1", "a2"]
+    assert not list(failed_path("demo", tmp_path).rglob("*.parquet"))  # resolved, kept further aside
+    assert dataset_info("demo", tmp_path).failed_by_base == {}
 
 
-def test_rows_of_a_changed_base_replace_the_old_ones(tmp_path):
+def test_rows_of_a_changed_base_are_set_aside_and_come_back_with_their_version(tmp_path):
     write_batch([row("a0"), row("a1"), row("a2"), row("p1", "pencil")], "demo", tmp_path)
     # the hammer changed (say its mass): a1 redone, a2 failed on the new version, a0 not redone yet
     write_batch([row("a1", at=T0 + timedelta(1), key="k2", depth_m=0.002),
@@ -77,20 +97,47 @@ def test_rows_of_a_changed_base_replace_the_old_ones(tmp_path):
     assert base_keys("demo", tmp_path) == {"hammer": "k2", "pencil": "k1"}
     assert stored_variants("demo", tmp_path) == {"a1": "k2", "p1": "k1"}  # no row of the old hammer counts
     assert read_dataset("demo", tmp_path).column("mode_depth_m").to_pylist() == [0.002, 0.012]
+    assert plain_ids(dataset_path("demo", tmp_path)) == ["a1", "p1"]
     assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [
         None, "ValueError: no", None]
-    # and back to the first version: its rows count again once one is newest
-    write_batch([row("a0", at=T0 + timedelta(2))], "demo", tmp_path)
-    assert stored_variants("demo", tmp_path) == {"a0": "k1", "a1": "k1", "a2": "k1", "p1": "k1"}
+    assert version_ids("demo", "hammer", "k1", tmp_path) == {"a0", "a1", "a2"}
+    # and back to the first version: its rows come back, the second version's go aside
+    write_batch([row("a3", at=T0 + timedelta(2))], "demo", tmp_path)
+    assert stored_variants("demo", tmp_path) == {"a0": "k1", "a1": "k1", "a2": "k1", "a3": "k1", "p1": "k1"}
+    assert plain_ids(dataset_path("demo", tmp_path)) == ["a0", "a1", "a2", "a3", "p1"]
+    assert version_ids("demo", "hammer", "k2", tmp_path) == {"a1"}
+    with pytest.raises(ValueError, match="one version of each base"):
+        write_batch([row("a5", key="k1"), row("a6", key="k3")], "demo", tmp_path)
+
+
+def _old_layout(store, rows, drop_key=False):
+    table = pa.Table.from_pylist(rows, schema=DATASET_SCHEMA)
+    if drop_key:
+        table = table.drop_columns(["base_key"])
+    path = dataset_path("old", store) / "base=hammer" / "batch-0000000000000000.parquet"
+    path.parent.mkdir(parents=True)
+    pq.write_table(table, path)
+    return path
 
 
 def test_files_from_before_base_keys_read_as_legacy(tmp_path):
-    table = pa.Table.from_pylist([row("a1")], schema=DATASET_SCHEMA).drop_columns(["base_key"])
-    path = dataset_path("old", tmp_path) / "base=hammer" / "batch-0000000000000000.parquet"
-    path.parent.mkdir(parents=True)
-    pq.write_table(table, path)
+    _old_layout(tmp_path, [row("a1")], drop_key=True)
     assert stored_variants("old", tmp_path) == {"a1": LEGACY_BASE_KEY}
     assert read_dataset("old", tmp_path).schema.equals(DATASET_SCHEMA)
+
+
+def test_an_old_layout_dataset_is_rewritten_for_plain_readers(tmp_path):
+    old = _old_layout(tmp_path, [row("a1"), row("a2", error="RuntimeError: x"), row("a3", key="k0"),
+                                 row("a1", at=T0 - timedelta(1), error="RuntimeError: y")])
+    with pytest.raises(pa.ArrowTypeError):  # why: the base= folder clashes with the base column
+        pd.read_parquet(dataset_path("old", tmp_path))
+    before = read_dataset("old", tmp_path, include_failed=True)
+    assert before.column("variant_id").to_pylist() == ["a1", "a2"]
+    assert upgrade_layout("old", tmp_path) and not upgrade_layout("old", tmp_path)
+    assert read_dataset("old", tmp_path, include_failed=True).equals(before)
+    assert plain_ids(dataset_path("old", tmp_path)) == ["a1"]
+    assert version_ids("old", "hammer", "k0", tmp_path) == {"a3"}
+    assert (aside_path("old", tmp_path) / "legacy" / "base=hammer" / old.name).is_file()  # kept, never deleted
 
 
 def test_rows_outside_the_schema_are_refused(tmp_path):
@@ -100,31 +147,67 @@ def test_rows_outside_the_schema_are_refused(tmp_path):
         write_batch([row("a1"), row("a1")], "demo", tmp_path)
     with pytest.raises(ToolInputError, match="dataset name"):
         dataset_path("../escape", tmp_path)
+    with pytest.raises(ToolInputError, match="base tool name"):
+        write_batch([row("a1", "_hidden")], "demo", tmp_path)  # a folder plain readers would skip
     assert not (tmp_path / "datasets").exists()
 
 
 def test_corrupt_and_mismatched_files_are_reported_with_their_path(tmp_path):
     write_batch([row("a1")], "demo", tmp_path)
-    corrupt = dataset_path("demo", tmp_path) / "base=hammer" / "batch-corrupt.parquet"
+    corrupt = dataset_path("demo", tmp_path) / "hammer" / "corrupt.parquet"
     corrupt.write_bytes(b"PAR1 not really")
-    with pytest.raises(ToolInputError, match="batch-corrupt.parquet: not a readable Parquet file"):
+    with pytest.raises(ToolInputError, match="hammer/corrupt.parquet: not a readable Parquet file"):
         read_dataset("demo", tmp_path)
+    with pytest.raises(ToolInputError, match="corrupt.parquet"):  # never written over
+        write_batch([row("a2")], "demo", tmp_path)
     corrupt.unlink()
-    other = dataset_path("demo", tmp_path) / "base=hammer" / "batch-other.parquet"
+    other = dataset_path("demo", tmp_path) / "hammer" / "other.parquet"
     pq.write_table(pa.table({"variant_id": ["x"], "colour": ["red"]}), other)
-    with pytest.raises(ToolInputError, match=r"batch-other.parquet: does not match the dataset schema \(missing"):
+    with pytest.raises(ToolInputError, match=r"other.parquet: does not match the dataset schema \(missing"):
         read_dataset("demo", tmp_path)
     assert other.exists()  # reported, never removed
     other.unlink()
-    misplaced = dataset_path("demo", tmp_path) / "base=pencil" / "batch-x.parquet"
+    misplaced = dataset_path("demo", tmp_path) / "pencil" / "x.parquet"
     misplaced.parent.mkdir()
     pq.write_table(pa.Table.from_pylist([row("a9")], schema=DATASET_SCHEMA), misplaced)
-    with pytest.raises(ToolInputError, match="base=pencil/batch-x.parquet: holds rows of another base tool"):
+    with pytest.raises(ToolInputError, match="pencil/x.parquet: holds rows of another base tool"):
         read_dataset("demo", tmp_path)
 
 
 def test_interrupted_writes_leave_no_visible_file(tmp_path):
     write_batch([row("a1")], "demo", tmp_path)
-    leftover = dataset_path("demo", tmp_path) / "base=hammer" / ".batch-0123.parquet.abc.tmp"
+    leftover = dataset_path("demo", tmp_path) / "hammer" / ".0123.parquet.abc.tmp"
     leftover.write_bytes(b"half a file")
     assert read_dataset("demo", tmp_path).num_rows == 1
+    assert plain_ids(dataset_path("demo", tmp_path)) == ["a1"]
+
+
+def _write_many(args):
+    store, start = args
+    for i in range(start, start + 40, 4):  # overlapping ranges from each writer
+        write_batch([row(f"v{j:03d}") for j in range(i, i + 8)], "demo", store)
+
+
+def test_concurrent_writers_leave_one_row_per_id(tmp_path):
+    with multiprocessing.get_context("spawn").Pool(3) as pool:
+        pool.map(_write_many, [(str(tmp_path), 0), (str(tmp_path), 2), (str(tmp_path), 4)])
+    ids = plain_ids(dataset_path("demo", tmp_path))
+    assert ids == sorted(set(ids)) and len(ids) == 48  # v000 .. v047
+
+
+def _claim_then_report(args):
+    store, queue = args
+    with claim_bases("demo", ["hammer"], store, on_wait=lambda base: queue.put(f"waiting for {base}")):
+        queue.put("claimed")
+
+
+def test_a_claimed_base_waits_for_its_claimant(tmp_path):
+    context = multiprocessing.get_context("spawn")
+    queue = context.Manager().Queue()
+    with claim_bases("demo", ["pencil", "hammer"], tmp_path):
+        child = context.Process(target=_claim_then_report, args=((str(tmp_path), queue),))
+        child.start()
+        assert queue.get(timeout=60) == "waiting for hammer"  # hang guard
+        assert queue.empty()
+    child.join(60)
+    assert queue.get(timeout=60) == "claimed"
