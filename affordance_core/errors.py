@@ -16,6 +16,11 @@ class ToolInputError(ValueError):
         self.problem = " ".join(problem.split())
         super().__init__(self.problem if self.source is None else f"{self.source}: {self.problem}")
 
+    def __reduce__(self):
+        # why: an exception unpickles as cls(*args), and args holds the joined message only; a Dask worker
+        # process sends its task's errors back pickled
+        return type(self), (self.source, self.problem)
+
 
 class ToolDataWarning(UserWarning):
     """Tool data that is usable but not as given (e.g. degenerate normals that are dropped)."""

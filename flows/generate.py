@@ -3,9 +3,14 @@
 Variants already stored with results are skipped; the rest fan out on a
 thread pool sized to the cores (MuJoCo releases the GIL) or on a Dask
 cluster (``DaskTaskRunner``: a scheduler address, or a local cluster of one
-process per core), with no change to the task code. Results are written in
-atomic batches, so a killed run keeps what it finished and a rerun completes
-it. A progress artifact follows the run; a table artifact summarises it.
+process per core), with no change to the task code: tasks are sent plain
+picklable data. Results are written in atomic batches, so a killed run keeps
+what it finished and a rerun completes it. A run claims its base tools in
+the dataset (``storage.dataset.claim_bases``), so a second run into the same
+dataset waits for the first and then finds its rows stored instead of
+simulating them again. Interrupted (Ctrl-C, SIGTERM), a run writes the rows
+already finished, cancels what has not started and re-raises. A progress
+artifact follows the run; a table artifact summarises it.
 """
 
 from __future__ import annotations
@@ -19,16 +24,16 @@ from pathlib import Path
 from typing import Literal
 
 from prefect import flow, get_run_logger
+from prefect.exceptions import TerminationSignal
 from prefect.artifacts import create_progress_artifact, create_table_artifact, update_progress_artifact
 from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
-from prefect.utilities.annotations import quote
 
 from affordance_core import variants as design
 from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import BASE_POINTS
-from storage.dataset import (DEFAULT_DATASET, base_keys_of, dataset_path, read_dataset, stored_variants_of,
-                             write_batch)
+from storage.dataset import (DEFAULT_DATASET, aside_path, claim_bases, dataset_path, failed_path, read_dataset,
+                             stored_variants_of, upgrade_layout, use_version, write_batch)
 from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
 
 # An ephemeral server (one this process starts: the CLI's, the tests') records each task-run state event in
@@ -45,7 +50,8 @@ BATCH_S = 20.0
 @dataclass(frozen=True)
 class GenerateSummary:
     """What a generate run did: variants designed, skipped as already stored, simulated, served from
-    the task cache, failed; trials simulated per second of wall time; the dataset's folder."""
+    the task cache, failed after their retries; trials simulated per second of wall time; the dataset's
+    folder and the folder that keeps failed variants with their errors."""
 
     dataset: str
     path: str
@@ -56,6 +62,7 @@ class GenerateSummary:
     failed: int
     seconds: float
     trials_per_s: float
+    failed_path: str
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -74,6 +81,17 @@ def task_runner(runner: str = "threads", dask_address: str | None = None, worker
         return DaskTaskRunner(cluster_kwargs={"n_workers": workers, "threads_per_worker": 1, "processes": True,
                                               "dashboard_address": None})
     raise ValueError(f"runner is 'threads' or 'dask', got {runner!r}")
+
+
+def _cancel(jobs) -> None:
+    """Cancel the tasks that have not started (a thread pool's queue, a Dask cluster's pending work)."""
+    for future in jobs:
+        wrapped = getattr(future, "wrapped_future", None)
+        if wrapped is not None:
+            try:
+                wrapped.cancel()  # a finished one stays finished
+            except Exception:  # a cluster already gone: nothing left to cancel there
+                pass
 
 
 def design_variants(model, name: str, method: str, *, n: int, steps: int, seed: int) -> list[design.Variant]:
@@ -103,32 +121,49 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
     logger = get_run_logger()
     started = time.perf_counter()
     params = method_params(method, steps=steps, n=n, seed=seed)
-    held = read_dataset(dataset, store, include_failed=True)  # read once: what is done, and of which versions
-    stored, versions = stored_variants_of(held), base_keys_of(held)
     masses = masses or {}
-    bases = []
+    futures = []
     for spec in base_tools:
         mass_kg = base_mass(spec, masses)
         if masses and mass_kg is None and spec.lower() not in BUILTIN_TOOLS:
             logger.warning("%s: no measured mass in the masses given; its density is %s's", spec,
                            material or "stainless_steel")
-        bases.append(build_base.submit(spec, grasp_label, action_label, None if mass_kg else material, n_points,
-                                       mass_kg))
+        futures.append(build_base.submit(spec, grasp_label, action_label, None if mass_kg else material, n_points,
+                                         mass_kg))
+    bases = [future.result() for future in futures]
+    names = [base.model.name for base in bases]
+    with claim_bases(dataset, names, store, on_wait=lambda name: logger.info(
+            "%s: another run is generating it into dataset %s; waiting for it to finish", name, dataset)):
+        return _simulate_claimed(base_tools, bases, method, n, steps, seed, dataset, store, n_trials, batch_rows,
+                                 params, started)
+
+
+def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, steps: int, seed: int, dataset: str,
+                      store: str | None, n_trials: int, batch_rows: int, params: str,
+                      started: float) -> GenerateSummary:
+    """The rest of a run, its base tools claimed: what is stored is read only now, so a run that waited
+    for another finds that one's rows."""
+    logger = get_run_logger()
+    if upgrade_layout(dataset, store):
+        logger.info("dataset %s: rewritten in the current layout (old files kept in %s)", dataset,
+                    aside_path(dataset, store) / "legacy")
+    for spec, base in zip(base_tools, bases):
+        if use_version(dataset, base.model.name, base.key, store):
+            logger.warning("%s: the dataset held rows of another version of this base tool (its file, labels, "
+                           "mass or the simulator changed): they are set aside, and this version's rows are "
+                           "the dataset's", spec)
+    stored = stored_variants_of(read_dataset(dataset, store))  # read once: what is done
     jobs = {}  # future -> (variant, base key)
     designed = skipped = 0
-    for spec, future in zip(base_tools, bases):
-        base = future.result()
+    for spec, base in zip(base_tools, bases):
         variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed)
         designed += len(variants)
-        if versions.get(base.model.name, base.key) != base.key:
-            logger.warning("%s: the dataset holds rows of another version of this base tool (its file, labels, "
-                           "mass or the simulator changed): they are replaced by this version's", spec)
         todo = [v for v in variants if stored.get(v.variant_id) != base.key]
         skipped += len(variants) - len(todo)
         logger.info("%s: %d %s variants, %d already stored", spec, len(variants), method, len(variants) - len(todo))
+        model_pickle = base.model_pickle  # pickled once per base; each task is sent the same bytes
         for v in todo:
-            # quote: Prefect passes the tool model through as is, without walking it for futures (3x faster)
-            jobs[simulate_variant.submit(quote(base.model), base.key, v, params, n_trials)] = (v, base.key)
+            jobs[simulate_variant.submit(model_pickle, base.key, v, params, n_trials)] = (v, base.key)
     progress = create_progress_artifact(0.0, key=_artifact_key(dataset) + "-progress",
                                         description=f"variants of dataset {dataset} simulated")
     done = cached = failed = 0
@@ -143,28 +178,36 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
         logger.info("progress: %d/%d variants (%d failed, %d cached), %.1f variants/s", finished, len(jobs),
                     failed, cached, finished / max(1e-9, time.perf_counter() - started))
 
-    for future in as_completed(list(jobs)):
-        variant, key = jobs[future]
-        try:
-            # stamped on arrival: a result from the task cache carries its first run's time, and the newest
-            # rows name the base version a dataset holds
-            row = {**future.result(), "created_at": datetime.now(timezone.utc)}
-        except Exception as err:  # the task's final failure, after its retries: recorded, never fatal
-            failed += 1
-            batch.append(failed_row(variant, key, params, f"{type(err).__name__}: {err}"))
-            logger.warning("variant %s failed: %s", variant.variant_id, err)
-        else:
-            done += 1
-            cached += future.state.name == "Cached"
-            batch.append(row)
-        if len(batch) >= batch_rows or time.perf_counter() - last_write >= BATCH_S:
-            flush()
+    try:
+        for future in as_completed(list(jobs)):
+            variant, key = jobs[future]
+            try:
+                # stamped on arrival: a result from the task cache carries its first run's time, and the newest
+                # rows name the base version a dataset holds
+                row = {**future.result(), "created_at": datetime.now(timezone.utc)}
+            except Exception as err:  # the task's final failure, after its retries: recorded, never fatal
+                failed += 1
+                batch.append(failed_row(variant, key, params, f"{type(err).__name__}: {err}"))
+                logger.warning("variant %s failed: %s", variant.variant_id, err)
+            else:
+                done += 1
+                cached += future.state.name == "Cached"
+                batch.append(row)
+            if len(batch) >= batch_rows or time.perf_counter() - last_write >= BATCH_S:
+                flush()
+    except (KeyboardInterrupt, TerminationSignal):  # Ctrl-C, SIGTERM: keep what finished, start nothing more
+        _cancel(jobs)
+        write_batch(batch, dataset, store)
+        logger.warning("interrupted: %d variants written this run, %d not simulated; a rerun completes the "
+                       "dataset", done + failed, len(jobs) - done - failed)
+        raise
     if batch or not jobs:
         flush()
     seconds = time.perf_counter() - started
     summary = GenerateSummary(dataset=dataset, path=str(dataset_path(dataset, store)), designed=designed,
                               stored=skipped, done=done, cached=cached, failed=failed, seconds=seconds,
-                              trials_per_s=(done - cached) * n_trials / seconds)
+                              trials_per_s=(done - cached) * n_trials / seconds,
+                              failed_path=str(failed_path(dataset, store)))
     create_table_artifact([summary.as_dict()], key=_artifact_key(dataset),
                           description=f"generate {method} of {', '.join(base_tools)}")
     logger.info("summary: %s", summary.as_dict())

@@ -362,6 +362,23 @@ def _switch_version(name: str, store, base: str, old: str, new: str) -> None:
         back.rmdir()
 
 
+def _use_version_locked(name: str, store, base: str, key: str) -> None:
+    current = _current_key(name, store, base)
+    if current != key:
+        # a version never held before brings nothing back; one set aside earlier comes back whole
+        _switch_version(name, store, base, key if current is None else current, key)
+
+
+def use_version(name: str, base: str, key: str, store: str | os.PathLike[str] | None = None) -> bool:
+    """Make version ``key`` of ``base`` the one the dataset holds: the rows and failures of another version
+    are set aside, this version's own come back if they were set aside before. Whether it changed."""
+    with _write_lock(name, store):
+        _upgrade_locked(name, store)
+        changed = _current_key(name, store, base) not in (None, key)
+        _use_version_locked(name, store, base, key)
+    return changed
+
+
 def _write_file(table: pa.Table, folder: Path) -> Path:
     path = folder / f"{_digest(table.column('variant_id').to_pylist())}.parquet"
     with atomic_path(path) as tmp:
@@ -372,12 +389,7 @@ def _write_file(table: pa.Table, folder: Path) -> Path:
 def _write_base(part: pa.Table, name: str, store, base: str) -> list[Path]:
     """Write one base tool's rows of one version (under the write lock): successes into the dataset, less
     ids it already holds; failures beside it."""
-    key = part.column("base_key")[0].as_py()
-    current = _current_key(name, store, base)
-    if current is not None and current != key:
-        _switch_version(name, store, base, current, key)
-    elif current is None:
-        _switch_version(name, store, base, key, key)  # a version set aside and now generated again comes back
+    _use_version_locked(name, store, base, part.column("base_key")[0].as_py())
     folder = dataset_path(name, store) / base
     held = [vid for path in _parquet_files(folder) for vid in _read_file(path, base).column("variant_id").to_pylist()]
     new = pc.invert(pc.is_in(part.column("variant_id"), value_set=pa.array(held, pa.string())))

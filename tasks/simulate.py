@@ -4,7 +4,10 @@
 key, the trial count) and its own source, retried with delays (but a
 ``ValueError``, a shape the core can't realise, is final) and timed out;
 MuJoCo is stepped in chunks (``affordance_core.sim.run_trial``) so a timeout
-stops it. Results are small dicts, rows of ``storage.dataset.DATASET_SCHEMA``.
+stops it. What a task is sent and returns is plain picklable data, so it runs
+the same on a thread and on a Dask worker process: the base tool goes as the
+bytes of its pickled model (``BaseTool.model_pickle``), results are small
+dicts, rows of ``storage.dataset.DATASET_SCHEMA``.
 """
 
 from __future__ import annotations
@@ -12,14 +15,18 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import pickle
 import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
+
+import numpy as np
 
 from prefect import task
 from prefect.cache_policies import INPUTS, NO_CACHE, TASK_SOURCE
 
 from affordance_core import sim
+from affordance_core.errors import ToolInputError
 from affordance_core.model import ToolModel, x_offset_m
 from affordance_core.variants import BASE_POINTS, Variant, apply_vector, base_model
 
@@ -55,6 +62,15 @@ class BaseTool:
     model: ToolModel
     key: str
 
+    @property
+    def model_pickle(self) -> bytes:
+        """The model as the bytes a task is sent. Why not the model, quoted: a ``prefect`` ``quote`` is a
+        tuple subclass that comes out of a pickle round trip wrapping a 1-tuple (its ``__new__`` wraps
+        again what tuple's ``__getnewargs__`` gives it), so a Dask worker process got ``(model,)``; and
+        unquoted, Prefect walks the whole model for futures on every submit. Bytes are neither walked
+        nor mangled, and are pickled once per base, not once per task."""
+        return pickle.dumps(self.model, protocol=pickle.HIGHEST_PROTOCOL)
+
 
 def base_key(model: ToolModel) -> str:
     """16 hex chars identifying the base tool's geometry, density and ``sim.SIM_VERSION``."""
@@ -73,9 +89,18 @@ def base_key(model: ToolModel) -> str:
 @task(cache_policy=NO_CACHE, timeout_seconds=600, task_run_name="build-base-{spec}")
 def build_base(spec: str, grasp_label: int | None = None, action_label: int | None = None,
                material: str | None = None, n_points: int = BASE_POINTS, mass_kg: float | None = None) -> BaseTool:
-    """The base tool by built-in name or tool file (``affordance_core.variants.base_model``)."""
-    model = base_model(spec, grasp_label=grasp_label, action_label=action_label, material=material,
-                       mass_kg=mass_kg, n_points=n_points)
+    """The base tool by built-in name or tool file (``affordance_core.variants.base_model``).
+
+    A file the core cannot make a tool model of is bad input, reported as ``ToolInputError`` naming it
+    (the numerical errors a degenerate cloud can raise included), not as a crash of the run.
+    """
+    try:
+        model = base_model(spec, grasp_label=grasp_label, action_label=action_label, material=material,
+                           mass_kg=mass_kg, n_points=n_points)
+    except ToolInputError:
+        raise
+    except (ValueError, IndexError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError) as err:
+        raise ToolInputError(spec, f"cannot be made into a tool model ({type(err).__name__}: {err})") from None
     return BaseTool(model, base_key(model))
 
 
@@ -124,10 +149,11 @@ def method_params(method: str, *, steps: int | None = None, n: int | None = None
     return json.dumps(params, sort_keys=True)
 
 
-@task(cache_policy=(INPUTS - "base") + TASK_SOURCE, retries=VARIANT_RETRIES, retry_delay_seconds=RETRY_DELAYS_S,
+@task(cache_policy=(INPUTS - "base_pickle") + TASK_SOURCE, retries=VARIANT_RETRIES, retry_delay_seconds=RETRY_DELAYS_S,
       retry_condition_fn=retryable, timeout_seconds=VARIANT_TIMEOUT_S,
       task_run_name="simulate-{variant.base_name}-{variant.parameter}")
-def simulate_variant(base: ToolModel, base_key: str, variant: Variant, method_params: str,
+def simulate_variant(base_pickle: bytes, base_key: str, variant: Variant, method_params: str,
                      n_trials: int = N_TRIALS) -> dict:
-    """One variant end to end (``variant_row``); cached on everything but ``base``, which ``base_key`` stands for."""
-    return variant_row(base, base_key, variant, method_params, n_trials)
+    """One variant end to end (``variant_row``) of the base tool pickled in ``base_pickle``
+    (``BaseTool.model_pickle``); cached on everything but the base, which ``base_key`` stands for."""
+    return variant_row(pickle.loads(base_pickle), base_key, variant, method_params, n_trials)

@@ -125,8 +125,8 @@ def test_a_changed_base_replaces_its_rows(prefect_server, tmp_path, first_varian
     heavier = run(0.8, batch_rows=2)  # the same ids, a new version of the base
     assert (heavier.done, heavier.stored) == (2, 0) and "another version of this base" in caplog.text
     assert densities() == pytest.approx([1.6 * d for d in light])  # a measured mass sets the density
-    back = run(0.5)  # served from the task cache, and still the version the dataset now holds
-    assert (back.done, back.cached) == (2, 2) and densities() == pytest.approx(light)
+    back = run(0.5)  # the first version's rows were set aside, not lost: they come back, none simulated again
+    assert (back.done, back.stored) == (0, 2) and densities() == pytest.approx(light)
     assert run(0.5).stored == 2
     # an edited file: a new base vector, so the base itself gets a new id; no row of the old file counts
     cloud = load_tool(path)
