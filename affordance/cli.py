@@ -1,12 +1,17 @@
 """The ``affordance`` command line: one entry point, one subcommand per job.
 
-Bad input prints one line, ``error: <file>: <problem>``, and exits with 2.
+Bad input prints one line, ``error: <file>: <problem>``, and exits with 2. A
+command that ran but did not do all of its job (variants or tools that failed)
+says so in one line and exits with 1. Ctrl-C exits with 130, SIGTERM with 143.
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import signal
 import sys
+import threading
 import warnings
 from pathlib import Path
 
@@ -36,12 +41,22 @@ class _Cli(click.Group):
         except ToolInputError as err:
             click.echo(f"error: {err}", err=True)
             sys.exit(2)
+        except _Failed as err:
+            click.echo(f"error: {err}", err=True)
+            sys.exit(1)
+        except _Interrupted as err:
+            click.echo(f"interrupted ({err}): what was written is kept; the same command again completes it",
+                       err=True)
+            sys.exit(128 + err.signum)
         except click.exceptions.Exit as err:
             sys.exit(err.exit_code)
         except click.ClickException as err:
             err.show()
             sys.exit(2 if isinstance(err, click.UsageError) else err.exit_code)
-        except click.exceptions.Abort:
+        except click.exceptions.Abort as err:
+            if isinstance(err.__context__, KeyboardInterrupt):  # click turns Ctrl-C into Abort
+                click.echo("interrupted", err=True)
+                sys.exit(128 + signal.SIGINT)
             click.echo("aborted", err=True)
             sys.exit(1)
         except OSError as err:
@@ -73,6 +88,59 @@ def _quiet_prefect() -> None:
     if not os.environ.get("PREFECT_API_URL"):
         os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
     os.environ.setdefault("PREFECT_LOGGING_LOGGERS_PREFECT_TASK_RUNS_LEVEL", "WARNING")
+
+
+class _InputErrorRecords(logging.Filter):
+    """Drops Prefect's records of a run that failed on bad input (``ToolInputError``): their tracebacks
+    would bury the one line the command prints for it. Any other failure keeps its traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and isinstance(record.exc_info[1], ToolInputError):
+            return False
+        return "ToolInputError" not in record.getMessage()
+
+
+class _Failed(Exception):
+    """The command ran, but did not do all of its job: one line, exit status 1."""
+
+
+def _run_flow(flow, *args, **kwargs):
+    """Run a Prefect flow as a command does: against the configured server, else an ephemeral one of its own
+    (in its own session, stopped at the end: a signal to the command's process group cannot kill it first).
+    Ctrl-C and SIGTERM interrupt the flow, which keeps what it wrote; the command exits 130 or 143."""
+    from prefect.exceptions import TerminationSignal
+
+    from flows.server import prefect_api
+
+    for name in ("prefect.flow_runs", "prefect.task_runs"):
+        logging.getLogger(name).addFilter(_InputErrorRecords())
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        # why SIGINT too: a shell starts a background job with SIGINT ignored, and Python keeps it so
+        handlers = {signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+                    signal.SIGTERM: signal.signal(signal.SIGTERM, _terminate)}
+    try:
+        with prefect_api():
+            return flow(*args, **kwargs)
+    except TerminationSignal as err:
+        raise _Interrupted(err.signal) from None
+    except KeyboardInterrupt:
+        raise _Interrupted(signal.SIGINT) from None
+    finally:
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+
+
+class _Interrupted(Exception):
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _terminate(signum, frame) -> None:
+    from prefect.exceptions import TerminationSignal
+
+    raise TerminationSignal(signum)
 
 
 _STORE_OPTION = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
@@ -562,7 +630,7 @@ def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int,
              action_label: int | None, material: str | None, masses_csv: Path | None, points: int, batch_rows: int,
              as_json: bool) -> None:
     from affordance_core.evaluation import read_masses
-    from storage.dataset import dataset_path
+    from storage.dataset import dataset_path, read_dataset
 
     if dask_address and runner != "dask":
         raise click.UsageError("--dask-address needs --runner dask")
@@ -570,19 +638,25 @@ def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int,
     masses = read_masses(masses_csv) if masses_csv is not None else None
     for base in bases:  # a bad base fails before Prefect starts
         _check_base(base, grasp_label, action_label, points)
+    read_dataset(dataset, store, include_failed=True)  # so does a corrupt or foreign file in the dataset
     _quiet_prefect()
     from flows.generate import generate_dataset
-    summary = generate_dataset(list(bases), method=method, n=n, steps=steps, seed=seed, dataset=dataset,
-                               store=None if store is None else str(store), runner=runner,
-                               dask_address=dask_address, workers=workers, grasp_label=grasp_label,
-                               action_label=action_label, material=material, n_points=points,
-                               batch_rows=batch_rows, masses=masses)
+    summary = _run_flow(generate_dataset, list(bases), method=method, n=n, steps=steps, seed=seed, dataset=dataset,
+                        store=None if store is None else str(store), runner=runner, dask_address=dask_address,
+                        workers=workers, grasp_label=grasp_label, action_label=action_label, material=material,
+                        n_points=points, batch_rows=batch_rows, masses=masses)
     if as_json:
         click.echo(json.dumps(summary.as_dict()))
-        return
-    click.echo(f"dataset {summary.dataset} at {summary.path}: {summary.designed} variants designed, "
-               f"{summary.stored} already stored, {summary.done} done ({summary.cached} from cache), "
-               f"{summary.failed} failed; {summary.trials_per_s:.0f} trials/s, {summary.seconds:.1f} s")
+    else:
+        click.echo(f"dataset {summary.dataset} at {summary.path}: {summary.designed} variants designed, "
+                   f"{summary.stored} already stored, {summary.done} done ({summary.cached} from cache), "
+                   f"{summary.failed} failed; {summary.trials_per_s:.0f} trials/s, {summary.seconds:.1f} s")
+    if summary.failed:
+        raise _Failed(f"{summary.failed} of {summary.designed} variants failed after their retries; their rows, "
+                      f"with the error, are kept in {summary.failed_path} (affordance dataset info {dataset} "
+                      f"--failed lists them); a rerun tries them again")
+    if not summary.done + summary.stored:
+        raise _Failed(f"dataset {dataset}: nothing was produced ({summary.designed} variants designed)")
 
 
 @cli.group()
@@ -594,22 +668,34 @@ def dataset() -> None:
 @click.argument("name")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path),
               help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
+@click.option("--failed", "list_failed", is_flag=True, help="also list the failed variants and their errors")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
-def dataset_info(name: str, store: Path | None, as_json: bool) -> None:
+def dataset_info(name: str, store: Path | None, list_failed: bool, as_json: bool) -> None:
     """Row counts per base tool, the schema and the category histogram of dataset NAME."""
-    from storage.dataset import DATASET_SCHEMA, dataset_info as read_info
+    import pyarrow.compute as pc
+
+    from storage.dataset import DATASET_SCHEMA, dataset_info as read_info, read_dataset
 
     info = read_info(name, store)
     payload = {"dataset": name, "path": str(info.path), "files": info.files, "rows": sum(info.rows_by_base.values()),
                "rows_by_base": info.rows_by_base, "failed_by_base": info.failed_by_base,
-               "categories": {str(k): v for k, v in info.categories.items()},
+               "failed_path": str(info.failed_path), "categories": {str(k): v for k, v in info.categories.items()},
                "schema": {f.name: str(f.type) for f in DATASET_SCHEMA}}
+    if list_failed:
+        table = read_dataset(name, store, include_failed=True)
+        table = table.filter(pc.is_valid(table.column("error")))
+        payload["failed"] = [{k: r[k] for k in ("variant_id", "base", "parameter", "error")}
+                             for r in table.select(["variant_id", "base", "parameter", "error"]).to_pylist()]
     if as_json:
         click.echo(json.dumps(payload))
         return
     click.echo(f"dataset {name} at {info.path}: {payload['rows']} variants in {info.files} files")
     for base in sorted(set(info.rows_by_base) | set(info.failed_by_base)):
         click.echo(f"  {base}: {info.rows_by_base.get(base, 0)} rows, {info.failed_by_base.get(base, 0)} failed")
+    if info.failed_by_base:
+        click.echo(f"failed variants (rows with their error) are kept in {info.failed_path}")
+    for r in payload.get("failed", []):
+        click.echo(f"  {r['variant_id']} {r['base']} {r['parameter'] or '-'}: {r['error']}")
     from affordance_core.sim import CATEGORY_NAMES
 
     click.echo("categories:")
@@ -658,11 +744,8 @@ def train(dataset: str, predictors: tuple[str, ...], members: int, folds: int, s
     _quiet_prefect()
     from flows.train import train_predictors
 
-    try:
-        summaries = train_predictors(dataset, list(predictors) or None, None if store is None else str(store),
-                                     members, folds)
-    except ValueError as err:
-        raise ToolInputError(dataset_path(dataset, store), str(err)) from None
+    summaries = _run_flow(train_predictors, dataset, list(predictors) or None, None if store is None else str(store),
+                          members, folds)
     if as_json:
         click.echo(json.dumps({"dataset": dataset, "predictors": summaries}))
         return
@@ -776,8 +859,8 @@ def evaluate(tools_dir: Path, labels_csv: Path, out_dir: Path, names: tuple[str,
     _quiet_prefect()
     from flows.evaluate import evaluate_predictors
 
-    report = evaluate_predictors(str(tools_dir), str(labels_csv), str(out_dir), list(names) or None,
-                                 None if store is None else str(store), n_trials, limit, n_pairs)
+    report = _run_flow(evaluate_predictors, str(tools_dir), str(labels_csv), str(out_dir), list(names) or None,
+                       None if store is None else str(store), n_trials, limit, n_pairs)
     click.echo(f"{len(report['tools'])} tools judged ({len(report['errors'])} could not be) -> {out_dir}/report.md")
     click.echo(f"{'judge':<10} {'mean|diff|':>10} {'exact':>6} {'within1':>8} {'spearman':>9} {'vs sim':>7}")
     for name in report["judges"]:
@@ -785,6 +868,9 @@ def evaluate(tools_dir: Path, labels_csv: Path, out_dir: Path, names: tuple[str,
         vs = s.get("vs_simulator", {}).get("mean_abs_category_diff", float("nan"))
         click.echo(f"{name:<10} {s['mean_abs_category_diff']:>10.2f} {100 * s['exact']:>5.0f}% "
                    f"{100 * s['within_one']:>7.0f}% {s['spearman_depth_rating']:>9.2f} {vs:>7.2f}")
+    if report["errors"]:
+        raise _Failed(f"{len(report['errors'])} of {len(report['errors']) + len(report['tools'])} tools could not "
+                      f"be judged (listed under 'errors' in {out_dir}/report.json), e.g. {report['errors'][0]}")
 
 
 def main() -> None:

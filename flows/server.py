@@ -12,6 +12,7 @@ flow has recorded its final state.
 from __future__ import annotations
 
 import ctypes
+import inspect
 import os
 import signal
 import socket
@@ -67,7 +68,8 @@ def prefect_api() -> Iterator[str]:
     """The configured ``PREFECT_API_URL``; without one, an ephemeral server of this process's own for the
     block (its URL set for the block, and so for Dask workers on this machine, which get the flow's
     settings)."""
-    from prefect.settings import PREFECT_API_URL, temporary_settings
+    from prefect.context import _temporary_global_settings_context, get_settings_context
+    from prefect.settings import PREFECT_API_URL, PREFECT_UI_URL, temporary_settings
 
     configured = PREFECT_API_URL.value()
     if configured:
@@ -76,7 +78,32 @@ def prefect_api() -> Iterator[str]:
     server = _own_session_server(_free_port())
     try:
         server.start(timeout=STARTUP_TIMEOUT_S)
-        with temporary_settings({PREFECT_API_URL: server.api_url}):
-            yield server.api_url
+        # as prefect_test_harness does: the URL for this thread and every thread the flow starts; no UI link
+        # (the ephemeral server serves none)
+        with temporary_settings({PREFECT_API_URL: server.api_url, PREFECT_UI_URL: ""}), \
+                _temporary_global_settings_context(get_settings_context()):
+            try:
+                yield server.api_url
+            finally:
+                _drain()  # the run's last logs and events reach the server before it stops
     finally:
         server.stop()
+
+
+def _drain() -> None:
+    from prefect.events.worker import EventsWorker
+    from prefect.logging.handlers import APILogWorker
+    from prefect.utilities.asyncutils import run_coro_as_sync
+
+    async def drain() -> None:
+        try:
+            result = APILogWorker.instance().drain()
+            if inspect.isawaitable(result):
+                await result
+        except RuntimeError:  # no log worker was started
+            pass
+        result = EventsWorker.drain_all()
+        if inspect.isawaitable(result):
+            await result
+
+    run_coro_as_sync(drain())

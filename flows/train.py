@@ -17,9 +17,10 @@ from prefect import flow, get_run_logger
 from prefect.artifacts import create_table_artifact
 from prefect.task_runners import ThreadPoolTaskRunner
 
+from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import class_folds
 from affordance_core.learning import PREDICTOR_SPECS
-from storage.dataset import DEFAULT_DATASET, read_dataset
+from storage.dataset import DEFAULT_DATASET, dataset_path, read_dataset
 from tasks.learn import train_one
 
 THESIS_PREDICTORS = ("HO", "HP+I", "HP-I")
@@ -33,9 +34,10 @@ def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | Non
     names = list(predictors or THESIS_PREDICTORS)
     unknown = [n for n in names if n not in PREDICTOR_SPECS]
     if unknown:
-        raise ValueError(f"unknown predictors: {', '.join(unknown)} (known: {', '.join(PREDICTOR_SPECS)})")
+        raise ToolInputError(None, f"unknown predictors: {', '.join(unknown)} (known: {', '.join(PREDICTOR_SPECS)})")
     if folds and all(PREDICTOR_SPECS[n].bases is not None for n in names):
-        raise ValueError(f"--folds applies to predictors that learn from every base (MB+IM), not {', '.join(names)}")
+        raise ToolInputError(dataset_path(dataset, store), f"--folds applies to predictors that learn from every "
+                                                           f"base (MB+IM), not {', '.join(names)}")
     run_id = uuid.uuid4().hex[:12]  # ties a predictor to the fold ensembles trained with it
     jobs = [train_one.submit(name, dataset, store, members, run_id=run_id) for name in names]
     if folds:

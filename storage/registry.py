@@ -4,8 +4,11 @@ Layout under the store root (see ``storage.dataset.store_root``)::
 
     models/<predictor>/<model id>.json
 
-A model id is a hash of the predictor's weights and metadata, so saving the
-same predictor twice writes one file; files are written atomically. Each
+A model id is a hash of the predictor's weights, metrics and metadata, less
+the metadata that says when and in which run it was trained
+(``VOLATILE_META``), so training the same predictor on the same rows again
+stores one model: its file is rewritten with the newer time and run. Files
+are written atomically. Each
 file holds the predictor's input names, scaler, nets, metrics and meta
 (training dataset name and hash, rows, creation time). ``load_predictor``
 takes the newest stored one by creation time, else the one shipped in
@@ -55,9 +58,15 @@ def models_path(store: str | os.PathLike[str] | None = None) -> Path:
     return store_root(store) / "models"
 
 
+VOLATILE_META = ("created_at", "run_id")
+"""Metadata of when and in which run a predictor was trained: not part of what it is."""
+
+
 def model_id(predictor: Predictor) -> str:
-    """16 hex chars over the predictor's whole serialised form."""
-    return hashlib.sha256(json.dumps(predictor.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    """16 hex chars over the predictor's serialised form, less ``VOLATILE_META``."""
+    data = predictor.to_dict()
+    data["meta"] = {k: v for k, v in data["meta"].items() if k not in VOLATILE_META}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _write(predictor: Predictor, path: Path) -> Path:
@@ -67,7 +76,8 @@ def _write(predictor: Predictor, path: Path) -> Path:
 
 
 def save_predictor(predictor: Predictor, store: str | os.PathLike[str] | None = None) -> Path:
-    """Store a trained predictor; returns its file. Saving the same predictor again rewrites the same file."""
+    """Store a trained predictor; returns its file. The same predictor again (weights, metrics, metadata but
+    its time and run) rewrites the same file."""
     return _write(predictor, models_path(store) / _checked(predictor.name) / f"{model_id(predictor)}.json")
 
 

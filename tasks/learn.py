@@ -8,10 +8,11 @@ import numpy as np
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
+from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
 from affordance_core.learning import PREDICTOR_SPECS, PredictorSpec, table_hash, train_predictor
 from affordance_core.sim import depth_category
-from storage.dataset import read_dataset
+from storage.dataset import dataset_path, read_dataset
 from storage.registry import save_predictor
 
 
@@ -54,8 +55,8 @@ def train_one(name: str, dataset: str, store: str | None, members: int = 10,
     table = read_dataset(dataset, store)
     x, y, mass, bases = training_rows(table, spec, held_out_classes)
     if len(x) < 20:
-        raise ValueError(f"dataset {dataset!r} has {len(x)} usable rows for {name} (bases "
-                         f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
+        raise ToolInputError(dataset_path(dataset, store), f"{len(x)} usable rows for {name} (bases "
+                             f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
     columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"mode_depth_m": y}
     meta = {"dataset": dataset, "dataset_hash": table_hash(columns), "rows": int(len(x)), "bases": bases,
             "held_out_classes": list(held_out_classes), "fold": fold, "run_id": run_id,

@@ -30,6 +30,15 @@ def test_save_load_round_trip_in_the_store(tmp_path):
     assert not list((tmp_path / "models" / "T").glob("*.tmp*"))
 
 
+def test_the_same_predictor_trained_again_is_one_model(tmp_path):
+    first = save_predictor(tiny(created="2026-01-01T00:00:00+00:00"), tmp_path)
+    again = save_predictor(tiny(created="2026-03-01T00:00:00+00:00"), tmp_path)  # same rows, seeds: same nets
+    assert again == first and list((tmp_path / "models" / "T").glob("*.json")) == [first]
+    assert load_predictor("T", tmp_path).meta["created_at"].startswith("2026-03")  # the newer run's time
+    other = save_predictor(tiny(seed=3), tmp_path)  # other rows: another model
+    assert other != first and len(list_predictors(tmp_path, shipped=False)) == 2
+
+
 def test_newest_stored_predictor_wins(tmp_path):
     save_predictor(tiny(created="2026-01-01T00:00:00+00:00", seed=1), tmp_path)
     newer = tiny(created="2026-02-01T00:00:00+00:00", seed=2)
