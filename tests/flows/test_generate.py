@@ -1,4 +1,6 @@
-"""generate_dataset against a real Prefect server: a tiny dataset, retries, failures, timeouts, a kill and rerun."""
+"""generate_dataset against a real Prefect server: a tiny dataset, retries, failures, timeouts, a kill, an
+interrupt and their reruns, concurrent runs, plain Parquet readers, a local Dask cluster and a Dask scheduler
+with worker processes started as a user starts them."""
 
 import json
 import os
@@ -7,13 +9,15 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
+import pandas as pd
 import pytest
 
 import flows.generate as generate
 import tasks.simulate as simulate
 from flows.generate import generate_dataset
-from storage.dataset import dataset_files, read_dataset, stored_variants
+from storage.dataset import dataset_files, dataset_path, read_dataset, stored_variants
 from tests.conftest import REPO_ROOT
 
 VOLATILE = ("created_at", "wall_time_s")
@@ -172,8 +176,149 @@ def test_killed_run_then_rerun_equals_an_uninterrupted_run(prefect_server, tmp_p
     assert rows("kill", store) == rows("kill", reference)
 
 
-def test_a_small_flow_on_a_local_dask_cluster(prefect_server, tmp_path, first_variants):
+def plain_rows(name, store) -> pd.DataFrame:
+    """The dataset folder as pandas reads it, with no help from storage/, sorted by id."""
+    frame = pd.read_parquet(dataset_path(name, store))
+    return frame.sort_values("variant_id").reset_index(drop=True)
+
+
+def assert_plain_readers_agree(name, store):
+    expected = read_dataset(name, store).to_pandas().sort_values("variant_id").reset_index(drop=True)
+    pd.testing.assert_frame_equal(plain_rows(name, store), expected)
+    assert expected["variant_id"].is_unique
+
+
+def test_pandas_reads_exactly_the_current_rows_after_failures_and_a_changed_base(prefect_server, tmp_path,
+                                                                                 first_variants, uncached):
+    first_variants(2)  # the base itself and one Sobol variant
+    from affordance_core.io import save_ply
+    from affordance_core.tools import BUILTIN_TOOLS
+
+    path = save_ply(BUILTIN_TOOLS["hammer"].cloud(n_points=4000), tmp_path / "myhammer.ply")
+    store = tmp_path / "store"
+    real = simulate.variant_row
+
+    def broken(base, key, variant, *args):
+        if variant.parameter is None and variant.vector == tuple(base.vector.tolist()):
+            raise ValueError("this shape can't be realised")  # the base itself, final at once
+        return real(base, key, variant, *args)
+
+    def run(mass_kg):
+        return generate_dataset([str(path)], method="sobol", n=1, dataset="mine", store=str(store), grasp_label=1,
+                                action_label=2, masses={"myhammer": mass_kg})
+
+    uncached.setattr(simulate, "variant_row", broken)
+    first = run(0.5)
+    assert (first.done, first.failed) == (1, 1)
+    assert_plain_readers_agree("mine", store)  # the failed row is not among them
+    uncached.setattr(simulate, "variant_row", real)
+    changed = run(0.8)  # a new version of the base: both variants again
+    assert (changed.done, changed.failed, changed.stored) == (2, 0, 0)
+    assert_plain_readers_agree("mine", store)  # no row of the 0.5 kg version
+    assert len(set(plain_rows("mine", store)["density_kg_m3"])) == 1
+
+
+def test_sigint_to_the_process_group_stops_generate_and_the_rerun_completes(prefect_server, tmp_path):
+    store = tmp_path / "store"
+    # no PREFECT_API_URL: the command starts its own ephemeral server, which must go with it
+    env = {k: v for k, v in os.environ.items() if k != "PREFECT_API_URL"}
+    env["PREFECT_HOME"] = str(tmp_path / "child-home")
+    cmd = [sys.executable, "-m", "affordance", "generate", "--base", "pencil", "--steps", "1", "--dataset", "int",
+           "--store", str(store), "--batch-rows", "4", "--workers", "1"]
+    child = subprocess.Popen(cmd, env=env, cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                             text=True, start_new_session=True)
+    deadline = time.monotonic() + 240  # hang guard: the server's start on a loaded machine
+    while not dataset_files("int", store) and time.monotonic() < deadline and child.poll() is None:
+        time.sleep(0.05)
+    server = subprocess.run(["ps", "-o", "pid=", "--ppid", str(child.pid)], capture_output=True,
+                            text=True).stdout.split()
+    os.killpg(child.pid, signal.SIGINT)
+    _, stderr = child.communicate(timeout=30)  # hang guard: stopped within seconds, not minutes
+    assert child.returncode == 130, stderr
+    assert stderr.strip().splitlines()[-1].startswith("interrupted (SIGINT)")
+    assert server and not any(os.path.exists(f"/proc/{pid}") for pid in server)  # its server is stopped too
+    partial = read_dataset("int", store).num_rows
+    assert 0 < partial < 19, "the interrupt landed after the run had finished"
+    env["PREFECT_API_URL"] = prefect_server  # the rerun on the session's server, to save a start
+    rerun = subprocess.run(cmd + ["--json"], env=env, cwd=REPO_ROOT, capture_output=True, text=True)
+    assert rerun.returncode == 0, rerun.stderr
+    summary = json.loads(rerun.stdout.strip().splitlines()[-1])
+    assert summary["stored"] == partial and summary["done"] == 19 - partial
+    ids = plain_rows("int", store)["variant_id"]
+    assert len(ids) == 19 and ids.is_unique
+
+
+def test_two_concurrent_generates_neither_duplicate_nor_redo_work(prefect_server, tmp_path):
+    store = tmp_path / "store"
+    cmd = [sys.executable, "-m", "affordance", "generate", "--base", "pencil", "--steps", "1", "--dataset", "both",
+           "--store", str(store), "--batch-rows", "4", "--json"]
+    children = []
+    for i in range(2):  # each its own task cache, so neither is served the other's results from it
+        env = {**os.environ, "PREFECT_API_URL": prefect_server, "PREFECT_HOME": str(tmp_path / f"home-{i}")}
+        children.append(subprocess.Popen(cmd, env=env, cwd=REPO_ROOT, stdout=subprocess.PIPE,
+                                         stderr=subprocess.PIPE, text=True))
+    summaries = []
+    for child in children:
+        out, err = child.communicate(timeout=300)  # hang guard
+        assert child.returncode == 0, err
+        summaries.append(json.loads(out.strip().splitlines()[-1]))
+    assert sum(s["done"] for s in summaries) == 19  # one ran them, the other found them stored
+    assert sorted(s["stored"] for s in summaries) == [0, 19]
+    ids = plain_rows("both", store)["variant_id"]
+    assert len(ids) == 19 and ids.is_unique
+    assert_plain_readers_agree("both", store)
+
+
+def test_a_small_flow_on_a_local_dask_cluster(prefect_server, tmp_path, first_variants, uncached):
     first_variants(2)
     summary = generate_dataset(["hammer"], steps=1, dataset="dask", store=str(tmp_path), runner="dask", workers=2)
-    assert (summary.done, summary.failed) == (2, 0)
+    assert (summary.done, summary.failed, summary.cached) == (2, 0, 0)  # simulated on the workers, not cached
     assert read_dataset("dask", tmp_path).num_rows == 2
+
+
+@pytest.fixture
+def dask_scheduler(tmp_path):
+    """A Dask scheduler and two worker processes (one thread each), started as a user starts them: the
+    ``dask scheduler`` and ``dask worker`` commands; stopped after the test."""
+    from distributed import Client
+
+    dask = [str(Path(sys.executable).parent / "dask")]  # the environment's own command
+    scheduler_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}  # the workers import this package's tasks
+    logs = open(tmp_path / "dask.log", "w")
+    processes = [subprocess.Popen(dask + ["scheduler", "--scheduler-file", str(scheduler_file), "--port", "0",
+                                          "--no-dashboard"], env=env, cwd=REPO_ROOT, stdout=logs, stderr=logs)]
+    try:
+        deadline = time.monotonic() + 120  # hang guard
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        for _ in range(2):
+            processes.append(subprocess.Popen(dask + ["worker", "--scheduler-file", str(scheduler_file), "--nthreads",
+                                                      "1", "--no-dashboard", "--no-nanny"], env=env, cwd=REPO_ROOT,
+                                              stdout=logs, stderr=logs))
+        with Client(scheduler_file=str(scheduler_file), timeout="120s") as client:
+            client.wait_for_workers(2, timeout=180)
+            yield client
+    finally:
+        for process in reversed(processes):
+            process.terminate()
+        for process in processes:
+            try:
+                process.wait(30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        logs.close()
+
+
+def test_a_dataset_through_a_dask_scheduler_and_two_worker_processes(prefect_server, tmp_path, first_variants,
+                                                                     uncached, dask_scheduler):
+    first_variants(3)
+    address = dask_scheduler.scheduler.address
+    summary = generate_dataset(["hammer"], steps=1, dataset="remote", store=str(tmp_path / "store"), runner="dask",
+                               dask_address=address)
+    assert (summary.done, summary.failed, summary.cached) == (3, 0, 0)
+    assert_plain_readers_agree("remote", tmp_path / "store")
+    assert plain_rows("remote", tmp_path / "store")["category"].notna().all()
+    # the variants ran in the worker processes, not here
+    ran = dask_scheduler.run(lambda dask_worker: dask_worker.state.transition_counter)
+    assert len(ran) == 2 and sum(ran.values()) > 0
