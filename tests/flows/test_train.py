@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from affordance_core.learning import PREDICTOR_SPECS
 from flows.generate import generate_dataset
 from flows.train import train_predictors
-from storage.dataset import read_dataset
+from storage.dataset import read_dataset, write_batch
 from storage.registry import SHIPPED_DIR, list_predictors, load_predictor, read_predictor
+from tests.conftest import REPO_ROOT
 
 TOLERANCE_M = 0.5e-3
 """Retrained and shipped predictions may differ by this much (mm-level: a category is 4-5 mm wide)."""
@@ -56,3 +62,23 @@ def test_unknown_predictor_and_empty_dataset_fail_clearly(default_store):
         train_predictors("default", ["XX"], store=str(default_store))
     with pytest.raises(ValueError, match="0 usable rows"):
         train_predictors("nothing", ["HO"], store=str(default_store))
+
+
+def test_training_again_on_the_same_rows_stores_one_model(default_store):
+    before = set((default_store / "models" / "HO").glob("*.json"))
+    first = train_predictors("default", ["HO"], store=str(default_store), members=2)
+    again = train_predictors("default", ["HO"], store=str(default_store), members=2)
+    assert first[0]["path"] == again[0]["path"]
+    assert set((default_store / "models" / "HO").glob("*.json")) - before == {Path(first[0]["path"])}
+
+
+def test_train_on_too_few_rows_is_one_line_and_exit_2(prefect_server, tmp_path):
+    from tests.storage.test_dataset import row
+
+    write_batch([row(f"a{i}") for i in range(3)], "few", tmp_path)
+    env = {**os.environ, "PREFECT_API_URL": prefect_server}
+    result = subprocess.run([sys.executable, "-m", "affordance", "train", "--dataset", "few", "--predictor", "HO",
+                             "--store", str(tmp_path)], capture_output=True, text=True, cwd=REPO_ROOT, env=env)
+    assert result.returncode == 2
+    errors = [line for line in result.stderr.splitlines() if "error" in line.lower() or "Traceback" in line]
+    assert errors == [f"error: {tmp_path}/datasets/few: 3 usable rows for HO (bases hammer); generate them first"]
