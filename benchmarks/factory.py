@@ -20,12 +20,21 @@ rows compare the medians.
 
     PYTHONPATH=. .venv/bin/python benchmarks/factory.py              # the default dataset
     PYTHONPATH=. .venv/bin/python benchmarks/factory.py --limit 20   # a quick look
+
+``--runners`` compares task runners instead: the flow on the thread pool
+(``--workers`` threads) and on Dask clusters of N worker processes of one
+thread each (``dask1``, ``dask2``, ...), each cluster started and its workers'
+imports warmed before the clock starts (start time shown apart), each run into
+a fresh dataset with an empty task cache, ``--repeats`` times in turn:
+
+    PYTHONPATH=. .venv/bin/python benchmarks/factory.py --runners threads,dask1,dask2 --limit 40 --repeats 2
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import resource
 import statistics
 import tempfile
@@ -49,6 +58,8 @@ def main() -> None:
     parser.add_argument("--limit", type=int, help="only the first LIMIT variants of each base")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--repeats", type=int, default=3, help="interleaved plain and Prefect runs")
+    parser.add_argument("--runners", help="compare task runners instead: threads,dask1,dask2 (dask<N>: N worker "
+                                          "processes)")
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error("--repeats must be at least 1")
@@ -69,6 +80,8 @@ def main() -> None:
     if args.limit:
         design = generate.design_variants
         generate.design_variants = lambda *a, **kw: design(*a, **kw)[: args.limit]
+    if args.runners:
+        return compare_runners(args, bases, work)
 
     @flow
     def warm_up() -> None:
@@ -173,6 +186,67 @@ def main() -> None:
     line(f"Prefect, empty task cache, median of {args.repeats}", medians[1], medians[0])
     line("Prefect, a new dataset served from the task cache", cached, note=summary_note(cached))
     line("Prefect, the same dataset again (all rows stored)", stored, note=summary_note(stored))
+
+
+def _warm() -> None:
+    """One variant of the hammer: the imports (MuJoCo, open3d, torch) and first-use costs a process pays once."""
+    from affordance_core.variants import base_model, sweep
+    from tasks.simulate import base_key, method_params, variant_row
+
+    model = base_model("hammer")
+    variant_row(model, base_key(model), sweep(model, model.name, steps=1)[1], method_params("sweep", steps=1))
+
+
+def compare_runners(args, bases: list[str], work: str) -> None:
+    """Trials/s of the flow on each runner of ``args.runners``, repeated in turn; Dask clusters start first."""
+    from distributed import Client, LocalCluster
+    from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
+
+    import flows.generate as generate
+    from flows.server import prefect_api
+
+    runners = args.runners.split(",")
+    for runner in runners:
+        if runner != "threads" and not re.fullmatch(r"dask[1-9][0-9]*", runner):
+            raise SystemExit(f"--runners: threads or dask<N>, got {runner!r}")
+    clusters, started_s = {}, {}
+    _warm()
+    with prefect_api():
+        for runner in runners:
+            if runner.startswith("dask"):
+                t = time.perf_counter()
+                cluster = LocalCluster(n_workers=int(runner[4:]), threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+                with Client(cluster) as client:
+                    client.run(_warm)  # on every worker
+                clusters[runner], started_s[runner] = cluster, time.perf_counter() - t
+        results = {runner: [] for runner in runners}
+        for i in range(1, args.repeats + 1):
+            for runner in runners:
+                kwargs = ({"workers": args.workers} if runner == "threads" else
+                          {"runner": "dask", "dask_address": clusters[runner].scheduler_address})
+                with temporary_settings({PREFECT_LOCAL_STORAGE_PATH: os.path.join(work, f"results-{runner}-{i}")}):
+                    t = time.perf_counter()
+                    summary = generate.generate_dataset(bases, steps=args.steps, dataset=f"{runner}-{i}",
+                                                        store=os.path.join(work, "store"), **kwargs)
+                    wall = time.perf_counter() - t
+                assert summary.cached == 0 and summary.stored == 0, summary
+                results[runner].append((wall, summary))
+        for cluster in clusters.values():
+            cluster.close()
+    n = results[runners[0]][0][1].designed
+    print(f"{n} variants of {', '.join(bases)} ({n * 10} trials) per run, {args.repeats} repeats in turn; "
+          f"{os.cpu_count()} cores\n")
+    print("| runner | workers | cluster start s | wall s, repeats | failed | trials/s, repeats | trials/s, median |")
+    print("|---|---:|---:|---|---:|---|---:|")
+    for runner in runners:
+        walls = [w for w, _ in results[runner]]
+        rates = [s.done * 10 / w for w, s in results[runner]]
+        workers = args.workers if runner == "threads" else int(runner[4:])
+        start = f"{started_s[runner]:.1f}" if runner in started_s else "-"
+        print(f"| {'threads' if runner == 'threads' else 'Dask, processes'} | {workers} | {start} | "
+              f"{' / '.join(f'{w:.1f}' for w in walls)} | {sum(s.failed for _, s in results[runner])} | "
+              f"{' / '.join(f'{r:.0f}' for r in rates)} | {statistics.median(rates):.0f} |")
 
 
 if __name__ == "__main__":

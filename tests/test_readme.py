@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import re
 import shlex
+import sys
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -16,8 +18,9 @@ from tests.conftest import REPO_ROOT, SHARED
 README = REPO_ROOT / "README.md"
 CHEAP = {"tools", "info", "export", "fit", "predictors", "score"}
 """Subcommands fast enough to run here on built-in tools and ToolWeb files (a second or two each)."""
-NOT_OURS = ("prefect", "source")
-"""Commands of other programs (Prefect's CLI, the shell) the README shows: their files are checked, not run."""
+NOT_OURS = ("prefect", "source", "dask")
+"""Commands of other programs (Prefect's and Dask's CLIs, the shell) the README shows: that they are there is
+checked, they are not run."""
 
 
 def readme_commands() -> list[str]:
@@ -73,6 +76,7 @@ def test_a_readme_command_names_what_exists(line):
                 assert word.split("=")[0] in options, f"{command.name} has no option {word} ({line})"
     elif program in NOT_OURS:
         assert program != "prefect" or words[1] != "deploy" or (REPO_ROOT / "prefect.yaml").is_file()
+        assert program == "source" or (Path(sys.executable).parent / program).is_file(), f"no {program} command"
     elif program.endswith("python"):
         assert (REPO_ROOT / program).parent.name == "bin" and program.startswith(".venv/")
         script = REPO_ROOT / words[1]
