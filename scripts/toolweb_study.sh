@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The ToolWeb study behind the README's evaluation table: build the broad dataset (sweeps of the three built-ins,
+# The ToolWeb study behind docs/benchmarks.md's ToolWeb evaluation table: build the broad dataset (sweeps of the three built-ins,
 # Sobol designs of the three built-ins and of every ToolWeb tool with its measured mass), train our MB+IM on
 # it with 5 class folds, and evaluate the thesis' three and MB+IM on ToolWeb's labelled tools.
 #
