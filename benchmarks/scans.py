@@ -13,8 +13,10 @@ dropped, goes through the product's own steps:
   label most of its points carry, against the pair the clean cloud's own
   labels give (a one-part tool's pair is of its halves: a segment is named
   by the half of the clean cloud most of it lies in);
-- MB+IM (the shipped predictor, ``storage.registry.load_predictor``) at that
-  pair, with the tool's measured mass from ToolWeb's hammering CSV: its
+- MB+IM (the shipped predictor, ``storage.registry.load_predictor``; with
+  ``--store DIR``, the store's newest MB+IM and its fold ensembles, each tool
+  judged by the fold that held its family out, as ``affordance evaluate``
+  does) at that pair, with the tool's measured mass from ToolWeb's hammering CSV: its
   category against the clean cloud's (file labels), for the tools the CSV
   rates.
 
@@ -30,6 +32,7 @@ baseline the scans lose against). Scan seconds are CPU seconds too.
     PYTHONPATH=. python benchmarks/scans.py --limit 10 --presets clean,sl_1v
     PYTHONPATH=. python benchmarks/scans.py --no-predictor   # segmentation and pairs only
     PYTHONPATH=. python benchmarks/scans.py --presets clean,sl_2v_30k --simulate   # MB+IM against the simulator
+    PYTHONPATH=. python benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store DIR   # held-out folds
     PYTHONPATH=. python benchmarks/scans.py --shard 0/2 --out /tmp/s0.json &   # two processes ...
     PYTHONPATH=. python benchmarks/scans.py --shard 1/2 --out /tmp/s1.json
     PYTHONPATH=. python benchmarks/scans.py --merge /tmp/s0.json,/tmp/s1.json   # ... one table
@@ -53,11 +56,12 @@ import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from affordance_core.cloud import ToolCloud  # noqa: E402
-from affordance_core.evaluation import read_labels  # noqa: E402
+from affordance_core.evaluation import read_labels, tool_class  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scans import ScanSpec, scan  # noqa: E402
+from tasks.evaluate import choose_predictor  # noqa: E402
 from affordance_core.scoring import pair_models, predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import rand_index, segment  # noqa: E402
 
@@ -122,7 +126,7 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
     return out
 
 
-def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor,
+def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors,
             simulate: bool = False) -> dict | None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # re-estimated normals and one-segment clouds: counted, not shown
@@ -130,10 +134,14 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictor,
         if clean.labels is None:
             return None
         name = path.name.removesuffix("_3dwh.ply")
+        predictor, held_out = (None, False) if predictors is None else choose_predictor(predictors,
+                                                                                         tool_class(path.name))
         mass = masses.get(path.stem)
         reference = judge(clean, mass, predictor, simulate)
         row = {"name": name, "points": len(clean), "true_segments": int(len(clean.part_labels)),
-               "mass_kg": mass, "clean_pair": list(reference["pair"]), "clean_category": reference.get("category"),
+               "mass_kg": mass, "predictor": None if predictor is None else predictor.name,
+               "family_held_out": held_out, "clean_pair": list(reference["pair"]),
+               "clean_category": reference.get("category"),
                "presets": {}}
         for preset in presets:
             spec = spec_for(preset, name)
@@ -202,6 +210,8 @@ def main() -> None:
     parser.add_argument("--no-predictor", action="store_true", help="skip MB+IM's categories")
     parser.add_argument("--simulate", action="store_true",
                         help="also simulate each rated copy at its pair: how often MB+IM's category is the simulator's")
+    parser.add_argument("--store", default=None, help="use this store's MB+IM and its fold ensembles (held out "
+                                                      "by family) instead of the shipped MB+IM")
     parser.add_argument("--shard", default="0/1", metavar="I/N", help="only every N-th labelled file from the I-th")
     parser.add_argument("--merge", default="", metavar="A.json,B.json", help="instead: the table of saved runs")
     parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
@@ -223,12 +233,14 @@ def main() -> None:
     unknown = [p for p in presets if p not in PRESETS]
     if unknown:
         parser.error(f"unknown presets: {', '.join(unknown)} (known: {', '.join(PRESETS)})")
-    predictor = None
+    predictors = None
     masses: dict[str, float] = {}
     if not args.no_predictor:
-        from storage.registry import load_predictor
+        from flows.evaluate import predictor_groups
 
-        predictor = load_predictor(OURS)
+        predictors = predictor_groups([OURS], args.store)[OURS]
+        if args.store and len(predictors) == 1:
+            parser.error(f"--store {args.store}: its {OURS} has no fold ensembles (train it with --folds)")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the CSV's eight misnamed rows: left out, as the evaluation does
             tools, _ = read_labels(args.data / "groundtruth_hammering_nail.csv", args.data)
@@ -243,7 +255,7 @@ def main() -> None:
             continue
         if args.limit and len(rows) >= args.limit:
             break
-        row = run_one(path, presets, masses, predictor, args.simulate)
+        row = run_one(path, presets, masses, predictors, args.simulate)
         if row is None:
             continue
         rows.append(row)
@@ -256,6 +268,10 @@ def main() -> None:
     print()
     print(table(rows, presets))
     print(f"\n{len(rows)} clouds x {len(presets)} presets in {time.perf_counter() - started:.0f} s wall")
+    rated = [r for r in rows if r["mass_kg"] is not None and r["predictor"] is not None]
+    if rated:
+        print(f"{OURS} judged {sum(r['family_held_out'] for r in rated)} of {len(rated)} rated clouds with a "
+              f"predictor that never saw their family ({', '.join(sorted({r['predictor'] for r in rated}))})")
     if args.out:
         args.out.write_text(json.dumps({"presets": {p: PRESETS[p] for p in presets}, "distance_m": DISTANCE_M,
                                         "rows": rows}, indent=1))

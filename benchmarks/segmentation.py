@@ -154,6 +154,38 @@ def part_cost_folds(rows: list[dict], part_costs: tuple[float, ...]) -> str:
     return "\n".join(lines)
 
 
+def joint_part_cost_folds(runs: dict[str, dict]) -> str:
+    """``part_cost_folds`` over several saved runs at once (clean clouds and scan-like copies, say): for each
+    held-out family, the part cost with the best mean over the runs of each run's mean Rand on the other
+    families; the held-out mean of every run, and the product's own auto (its default costs) beside it."""
+    costs = {tuple(run["part_costs"]) for run in runs.values()}
+    if len(costs) != 1 or not next(iter(costs)):
+        raise SystemExit("--joint-folds: the runs must share one non-empty --part-costs list")
+    part_costs = next(iter(costs))
+    by_run = {name: (np.array([tool_family(r["name"]) for r in run["rows"]]),
+                     np.array([r["rand_by_part_cost"] for r in run["rows"]])) for name, run in runs.items()}
+    held = {name: np.empty(len(families)) for name, (families, _) in by_run.items()}
+    lines = ["| family | part cost chosen without it | " + " | ".join(f"held-out Rand, {n}" for n in runs) + " |",
+             "|---|---|" + "---|" * len(runs)]
+    for family in sorted(set(np.concatenate([f for f, _ in by_run.values()]))):
+        choice = int(np.argmax(np.mean([rand[families != family].mean(axis=0)
+                                        for families, rand in by_run.values()], axis=0)))
+        cells = []
+        for name, (families, rand) in by_run.items():
+            mine = families == family
+            held[name][mine] = rand[mine, choice]
+            cells.append(f"{held[name][mine].mean():.3f}" if mine.any() else "-")
+        lines.append(f"| {family} | {part_costs[choice]:g} | " + " | ".join(cells) + " |")
+    lines.append("| **all, held out** | | " + " | ".join(f"**{held[n].mean():.3f}**" for n in runs) + " |")
+    lines.append("| auto's default costs | | " + " | ".join(
+        f"{np.mean([r['auto']['rand'] for r in run['rows']]):.3f}" for run in runs.values()) + " |")
+    lines.append("")
+    for name, (_, rand) in by_run.items():
+        lines.append(f"Mean Rand at each part cost, {name}: " + ", ".join(f"{c:g}: {m:.3f}" for c, m in
+                                                                          zip(part_costs, rand.mean(axis=0))))
+    return "\n".join(lines)
+
+
 def table(rows: list[dict]) -> str:
     groups: dict[str, list[dict]] = {}
     for row in rows:
@@ -229,7 +261,14 @@ def main() -> None:
                              "tool family out")
     parser.add_argument("--builtin-shares", default=",".join(map(str, BUILTIN_SHARES)), metavar="S,...",
                         help="with --builtin-noise: the noise levels, as shares of the longest side")
+    parser.add_argument("--joint-folds", default="", metavar="A.json,B.json",
+                        help="instead: choose one part cost by family folds over saved --part-costs runs (--out) "
+                             "together, e.g. clean clouds and scan-like copies")
     args = parser.parse_args()
+    if args.joint_folds:
+        paths = [Path(p) for p in args.joint_folds.split(",") if p]
+        print(joint_part_cost_folds({p.stem: json.loads(p.read_text()) for p in paths}))
+        return
     if args.builtin_noise and args.noise:
         parser.error("--noise applies to the ToolWeb clouds; --builtin-noise sets the built-in tools' own")
     if args.noise_draws < 1 or (args.noise_draws > 1 and not args.noise):
