@@ -50,7 +50,7 @@ from scipy.spatial.transform import Rotation
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
-from affordance_core.preprocess import far_outliers, in_principal_frame
+from affordance_core.preprocess import ORIENT_MAX_CELLS, far_outliers, in_principal_frame
 from affordance_core.superquadric import Superquadric
 
 MIN_POINTS = 50
@@ -106,10 +106,9 @@ NOISY_FIT_TRIES = 2
 SURFACE_SPACING_VOXELS = 0.5
 SURFACE_MAX_SAMPLES = 20_000  # per part (a 24 cm pan at half its 6 mm voxels needs ~12,000)
 # Memory: the normal orientation's flood fill is the one dense grid, over the cloud's bounding box at
-# voxel_m plus margins (~9 bytes a cell at its peak: the grid, its dilation, labels of the empty space).
-# At the default voxels a hand tool needs at most ~5 million cells (160 along its longest side); a
-# grid over more than this (~300 MB) is refused rather than allowed to exhaust memory.
-ORIENT_MAX_CELLS = 1 << 25
+# voxel_m plus margins. At the default voxels a hand tool needs at most ~5 million cells (160 along its
+# longest side); a grid over preprocess.ORIENT_MAX_CELLS (~300 MB) is refused rather than allowed to
+# exhaust memory.
 PROBE_CHUNK = 20_000  # voxels marched outward at a time (60 steps x 3 coordinates each)
 
 
