@@ -341,11 +341,13 @@ def check_tool_size(cloud: ToolCloud, units: str = "m", scale: float | None = No
                                 + how.format(fix="--scale FACTOR") + " (metres per file unit)")
 
 
-def _spacing(points: np.ndarray, tree: cKDTree, neighbour: int) -> float:
-    """Median distance from a point to its ``neighbour``-th nearest other point (2,000 sampled)."""
-    rng = np.random.default_rng(0)
-    sample = points[rng.choice(len(points), size=min(2000, len(points)), replace=False)]
-    return float(np.median(tree.query(sample, k=min(neighbour + 1, len(points)))[0][:, -1]))
+def point_spacing_m(points: np.ndarray, neighbour: int = 3, tree: cKDTree | None = None) -> float:
+    """Median distance from a point to its ``neighbour``-th nearest other point (a seeded sample of 2,000
+    points), in the points' unit; 0 for too few points. ``tree``: a KD-tree of ``points`` already built."""
+    if len(points) <= neighbour:
+        return 0.0
+    sample = points[np.random.default_rng(0).choice(len(points), size=min(2000, len(points)), replace=False)]
+    return float(np.median((tree or cKDTree(points)).query(sample, k=neighbour + 1)[0][:, -1]))
 
 
 def _pieces(points: np.ndarray, link: float) -> np.ndarray:
@@ -379,7 +381,7 @@ def far_outliers(points: np.ndarray) -> tuple[np.ndarray, float]:
     if len(distinct) < FAR_MIN_POINTS:
         return none, np.inf
     tree = cKDTree(distinct)
-    spacing = _spacing(distinct, tree, FAR_SPACING_NEIGHBOUR)
+    spacing = point_spacing_m(distinct, FAR_SPACING_NEIGHBOUR, tree)
     span = float(np.ptp(distinct, axis=0).max())
     if not spacing > 0 or span / spacing > 1e12:  # beyond float precision of the cell keys
         return none, np.inf
@@ -514,7 +516,7 @@ def support_plane(cloud: ToolCloud) -> np.ndarray | None:
     flat, rest = points @ u, off & (height > 0)
 
     def footprint(above: np.ndarray) -> np.ndarray:
-        reach = PLANE_FOOTPRINT_SPACINGS * _spacing(points[above], cKDTree(points[above]), 3)
+        reach = PLANE_FOOTPRINT_SPACINGS * point_spacing_m(points[above])
         return cKDTree(flat[above]).query(flat, distance_upper_bound=max(reach, 1e-300))[0] <= reach
 
     # The plane beside the tool: a table surrounds the tool's footprint; a tool's own flat face or
@@ -532,7 +534,7 @@ def support_plane(cloud: ToolCloud) -> np.ndarray | None:
     # All around the footprint, a ring PLANE_RING_M outside it: a tool's own flat blade or handle in
     # the plane runs on from the rest of the tool one or two ways, a table on every side.
     ring = _ring(flat[rest], PLANE_RING_M)
-    table_reach = PLANE_FOOTPRINT_SPACINGS * _spacing(flat[table], cKDTree(flat[table]), 3)
+    table_reach = PLANE_FOOTPRINT_SPACINGS * point_spacing_m(flat[table])
     if ring is None or np.mean(cKDTree(flat[table]).query(ring, distance_upper_bound=table_reach)[0]
                                <= table_reach) < PLANE_RING_COVER:
         return None

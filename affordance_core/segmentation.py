@@ -50,7 +50,7 @@ from scipy.spatial.transform import Rotation
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
-from affordance_core.preprocess import ORIENT_MAX_CELLS, far_outliers, in_principal_frame
+from affordance_core.preprocess import ORIENT_MAX_CELLS, far_outliers, in_principal_frame, point_spacing_m
 from affordance_core.superquadric import Superquadric
 
 MIN_POINTS = 50
@@ -151,7 +151,7 @@ class SegmentationParams:
             voxel = float(np.clip(cloud.extent_m.max() / VOXELS_PER_LENGTH, *VOXEL_RANGE_M))
             # Voxels must be wider than the point spacing or the surface falls apart into
             # islands, and than the noise or their normals point anywhere.
-            voxel = max(voxel, SPACING_VOXELS * _point_spacing_m(cloud.points), NOISE_VOXELS * noise_m)
+            voxel = max(voxel, SPACING_VOXELS * point_spacing_m(cloud.points), NOISE_VOXELS * noise_m)
         seed = self.seed_m if self.seed_m is not None else SEED_VOXELS * max(voxel, 1e-9)
         return replace(self, voxel_m=voxel, seed_m=seed)
 
@@ -328,14 +328,6 @@ def _looks_noisy(points: np.ndarray) -> bool:
     larger ones, and flattening those would fuse a knife blade's two faces.
     """
     return all(surface_variation(points, k) > NOISY_VARIATION for k in (5, 12))
-
-
-def _point_spacing_m(points: np.ndarray) -> float:
-    """Median distance from a point to its 3rd nearest neighbour (a sample of 2,000 points), m."""
-    if len(points) < 4:
-        return 0.0
-    sample = points[np.random.default_rng(0).choice(len(points), size=min(2000, len(points)), replace=False)]
-    return float(np.median(cKDTree(points).query(sample, k=4)[0][:, -1]))
 
 
 # ---------------------------------------------------------------- graph
