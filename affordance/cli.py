@@ -15,15 +15,11 @@ import threading
 import warnings
 from pathlib import Path
 
-import os
+import click
 
-# MuJoCo picks its OpenGL backend at import; EGL renders headless with Mesa, no GPU.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import click  # noqa: E402
-
-from affordance_core.cloud import require_parts  # noqa: E402
-from affordance_core.errors import ToolInputError  # noqa: E402
+from affordance_core.cloud import require_parts
+from affordance_core.errors import ToolInputError
+from flows.configure import configure
 
 TOOL_HELP = "a built-in tool name (hammer, pencil, fryingpan) or a tool file (.ply .pcd .obj .stl .off)"
 
@@ -71,17 +67,20 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 @click.version_option(package_name="affordance-factory")
 def cli() -> None:
     """Affordance Factory: how well can a tool hammer a nail, from its 3D shape."""
+    configure(quiet=True)
 
 
 def _load(tool: str, points: int, seed: int = 0, units: str = "m", scale: float | None = None,
           how: str = "rerun with {fix}"):
-    """TOOL's cloud: a built-in, or a file in ``units`` (or ``scale`` m per unit) taken in as a scan
-    (far outliers and a table under the tool cut with a warning, a size no hand tool has refused)."""
-    from affordance_core.tools import resolve_tool
+    """TOOL, loaded once (``assembly.LoadedTool``): a built-in, or a file in ``units`` (or ``scale`` m per
+    unit) taken in as a scan (far outliers and a table under the tool cut with a warning, a size no hand
+    tool has refused)."""
+    from affordance_core.assembly import load
+    from affordance_core.tools import BUILTIN_TOOLS
 
-    if (units != "m" or scale is not None) and _builtin_or_none(tool) is not None:
+    if (units != "m" or scale is not None) and tool.lower() in BUILTIN_TOOLS:
         raise click.UsageError("--units and --scale apply to tool files; the built-in tools are in metres")
-    return resolve_tool(tool, n_points=points, seed=seed, units=units, scale=scale, how=how)
+    return load(tool, n_points=points, seed=seed, units=units, scale=scale, how=how)
 
 
 def _units_options(command):
@@ -90,15 +89,6 @@ def _units_options(command):
                            help="metres per unit of the tool file's coordinates (instead of --units)")(command)
     return click.option("--units", type=click.Choice(["m", "cm", "mm"]), default="m", show_default=True,
                         help="unit of the tool file's coordinates")(command)
-
-
-def _quiet_prefect() -> None:
-    """No telemetry from an offline machine; an ephemeral server's shutdown noise is not the user's concern;
-    one line per task run would bury a flow's progress lines. Set before Prefect configures its logging."""
-    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
-    if not os.environ.get("PREFECT_API_URL"):
-        os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
-    os.environ.setdefault("PREFECT_LOGGING_LOGGERS_PREFECT_TASK_RUNS_LEVEL", "WARNING")
 
 
 class _InputErrorRecords(logging.Filter):
@@ -158,29 +148,9 @@ _STORE_OPTION = click.option("--store", type=click.Path(file_okay=False, path_ty
                              help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
 
 
-def _labelled(cloud, resegment: bool):
-    """The cloud with part labels: its own, or from automatic segmentation (unlabelled, or --resegment)."""
-    if cloud.labels is not None and not resegment:
-        return cloud
-    from affordance_core.segmentation import segment
-
-    return cloud.replace(labels=segment(cloud, auto=True))
-
-
-def _builtin_parts(builtin, resegment: bool) -> dict | None:
-    """A built-in's own superquadrics by label (exact, so not fitted), unless it is to be re-segmented."""
-    return None if builtin is None or resegment else {p.label: p.superquadric for p in builtin.parts}
-
-
-def _builtin_or_none(tool: str):
-    from affordance_core.tools import BUILTIN_TOOLS
-
-    return BUILTIN_TOOLS.get(tool.lower())
-
-
 def _tool_summary(tool: str, points: int, units: str = "m", scale: float | None = None) -> dict:
-    cloud = _load(tool, points, units=units, scale=scale)
-    builtin = _builtin_or_none(tool)
+    loaded = _load(tool, points, units=units, scale=scale)
+    cloud, builtin = loaded.cloud, loaded.builtin
     lo, hi = cloud.points.min(axis=0), cloud.points.max(axis=0)
     summary = {
         "tool": cloud.name,
@@ -264,10 +234,11 @@ def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, 
 
     if out.suffix.lower() != ".png":
         raise ToolInputError(out, "the picture must be a .png file")
-    cloud = _load(tool, points, units=units, scale=scale)
-    builtin = None if resegment else _builtin_or_none(tool)
-    if draw_fit or resegment:
-        cloud = _labelled(cloud, resegment)
+    from affordance_core.assembly import labelled
+
+    loaded = _load(tool, points, units=units, scale=scale)
+    builtin = None if resegment else loaded.builtin
+    cloud = labelled(loaded.cloud, resegment)[0] if draw_fit or resegment else loaded.cloud
     superquadrics, title = (), None
     if draw_fit:
         from affordance_core.model import fit_parts
@@ -288,17 +259,16 @@ def show(tool: str, out: Path, draw_fit: bool, points: int, elev: float | None, 
     click.echo(f"wrote {out}")
 
 
-def _mass(cloud, builtin, mass_kg: float | None, material: str | None):
-    """The tool's ``mass.ToolMass``; a guessed one is warned about, naming the file."""
+def _mass(loaded, mass_kg: float | None, material: str | None):
+    """The tool's ``mass.ToolMass`` (``assembly.resolve_mass``); a guessed one is warned about, naming the file."""
+    from affordance_core.assembly import resolve_mass
     from affordance_core.errors import ToolDataWarning
-    from affordance_core.mass import tool_mass
 
     if mass_kg is not None and material is not None:
         raise click.UsageError("give --mass or --material, not both")
-    mass = tool_mass(cloud, mass_kg=mass_kg, material=material,
-                     builtin_mass_kg=None if builtin is None else builtin.mass_kg)
+    mass = resolve_mass(loaded, mass_kg=mass_kg, material=material)
     if mass.guessed:
-        warnings.warn(f"{cloud.source or cloud.name}: no measured mass given; {mass.mass_kg:.3f} kg is a guess "
+        warnings.warn(f"{loaded.where}: no measured mass given; {mass.mass_kg:.3f} kg is a guess "
                       f"({mass.source.removeprefix('guessed: ')}); give --mass for a measured one", ToolDataWarning)
     return mass
 
@@ -329,31 +299,22 @@ def _point(value: str | None, option: str) -> tuple[float, float, float] | None:
 def fit(tool: str, grasp_label: int | None, action_label: int | None, grasp_point: str | None,
         action_point: str | None, mass_kg: float | None, material: str | None, resegment: bool, points: int,
         units: str, scale: float | None, as_json: bool) -> None:
-    from affordance_core.model import VECTOR_NAMES, fit_tool_model, x_offset_m
+    from affordance_core.assembly import tool_pairs
+    from affordance_core.model import VECTOR_NAMES, x_offset_m
 
     if grasp_label is not None and grasp_point is not None or action_label is not None and action_point is not None:
         raise click.UsageError("choose each part by label or by point, not both")
-    cloud = _load(tool, points, units=units, scale=scale)
-    builtin = _builtin_or_none(tool)
-    cloud = _labelled(cloud, resegment)
-    if builtin is not None and not resegment:
-        grasp_label = builtin.grasp_label if grasp_label is None and grasp_point is None else grasp_label
-        action_label = builtin.action_label if action_label is None and action_point is None else action_label
-    elif grasp_label is None and grasp_point is None and action_label is None and action_point is None:
-        from affordance_core.parts import most_plausible_pair
-
-        # no choice given: the most plausible pair, as simulate and score take it
-        cloud, (grasp_label, action_label) = most_plausible_pair(cloud)
-    mass = _mass(cloud, builtin, mass_kg, material)
-    model = fit_tool_model(
-        cloud,
-        grasp_label=grasp_label, action_label=action_label,
-        grasp_point=_point(grasp_point, "--grasp-point"), action_point=_point(action_point, "--action-point"),
-        mass_kg=mass.mass_kg,
-    )
+    loaded = _load(tool, points, units=units, scale=scale)
+    mass = _mass(loaded, mass_kg, material)
+    # Every part fitted, a built-in's too; without a choice, a built-in's own pair, else the most plausible.
+    fitted = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label,
+                        grasp_point=_point(grasp_point, "--grasp-point"),
+                        action_point=_point(action_point, "--action-point"),
+                        resegment=resegment, refit=True, builtin_pair=True)
+    model = fitted.first_model
     parts = []
     for label, sq in model.parts.items():
-        quality = model.part_fits[label]
+        quality = fitted.part_fits[label]
         parts.append({
             "label": label,
             "points": quality.n_points,
@@ -415,7 +376,7 @@ def export(tool: str, out: Path, points: int, seed: int, units: str, scale: floa
 
     if out.suffix.lower() != ".ply":
         raise ToolInputError(out, "the export must be a .ply file")
-    cloud = _load(tool, points, seed, units, scale)
+    cloud = _load(tool, points, seed, units, scale).cloud
     save_ply(cloud, out)
     click.echo(f"wrote {out} ({len(cloud)} points, {len(cloud.part_labels)} parts)")
 
@@ -447,7 +408,7 @@ def segment(tool: str, out: Path, png: Path | None, auto: bool, points: int, uni
     overrides = {k: v for k, v in params.items() if v is not None}
     if auto and overrides:
         raise click.UsageError("--auto searches the parameters itself; give it no parameter options")
-    cloud = _load(tool, points, units=units, scale=scale)
+    cloud = _load(tool, points, units=units, scale=scale).cloud
     try:
         labels = segment_labels(cloud, auto=auto, **overrides)
     except ToolInputError:
@@ -494,16 +455,16 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
     import time
 
     from affordance_core import sim
-    from affordance_core.scoring import deepest, pair_choice, pair_models, simulate_pairs, trial_seed
+    from affordance_core.assembly import tool_pairs
+    from affordance_core.scoring import deepest, pair_choice, simulate_pairs, trial_seed
 
     started = time.perf_counter()
     if (grasp_label is None) != (action_label is None):
         raise click.UsageError("give both --grasp-label and --action-label, or neither")
-    cloud = _load(tool, points, units=units, scale=scale)
-    builtin = _builtin_or_none(tool)
-    mass = _mass(cloud, builtin, mass_kg, material)
-    pairs = pair_models(cloud, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
-                        max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), mass_kg=mass.mass_kg)
+    loaded = _load(tool, points, units=units, scale=scale)
+    mass = _mass(loaded, mass_kg, material)
+    pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
+                       max_pairs=n_pairs or None)
     cloud = pairs.cloud
     simulated = simulate_pairs(pairs, n_trials)
     results = {key: (pairs.models[key], trial_seed(cloud.name, key), result)
@@ -553,32 +514,35 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
         click.echo(f"  wrote {mjcf_path}")
 
 
-def _check_base(base: str, grasp_label: int | None, action_label: int | None, points: int) -> None:
-    """A built-in (whose parts hold any labels given), or a readable tool file (with both labels, or neither)."""
-    builtin = _builtin_or_none(base)
-    if builtin is None:
-        # A missing or unreadable file says so first. The variant flows read files in metres.
-        named = base.replace("{", "{{").replace("}", "}}")  # the advice is a format string
-        cloud = _load(base, points, how=f"convert it to metres first (affordance export {named} {{fix}} "
-                                        "--out COPY.ply)")
-        if (grasp_label is None) != (action_label is None):
-            raise click.UsageError("a tool file needs both --grasp-label and --action-label, or neither")
-        if grasp_label is None:
-            return  # segmented if unlabelled, and held by its most plausible pair
-        labels = set() if cloud.labels is None else {int(label) for label in cloud.part_labels}
-    else:
-        labels = {p.label for p in builtin.parts}
-    require_parts(base, labels, grasp_label, action_label)
+def _check_base(base: str, grasp_label: int | None, action_label: int | None, points: int):
+    """A built-in (whose parts hold any labels given), or a readable tool file (with both labels, or
+    neither), which is returned loaded (``assembly.LoadedTool``; None for a built-in)."""
+    from affordance_core.tools import BUILTIN_TOOLS
+
+    builtin = BUILTIN_TOOLS.get(base.lower())
+    if builtin is not None:
+        require_parts(base, {p.label for p in builtin.parts}, grasp_label, action_label)
+        return None
+    # A missing or unreadable file says so first. The variant flows read files in metres.
+    named = base.replace("{", "{{").replace("}", "}}")  # the advice is a format string
+    loaded = _load(base, points, how=f"convert it to metres first (affordance export {named} {{fix}} --out COPY.ply)")
+    if (grasp_label is None) != (action_label is None):
+        raise click.UsageError("a tool file needs both --grasp-label and --action-label, or neither")
+    if grasp_label is not None:  # else segmented if unlabelled, and held by its most plausible pair
+        labels = set() if loaded.cloud.labels is None else {int(label) for label in loaded.cloud.part_labels}
+        require_parts(base, labels, grasp_label, action_label)
+    return loaded
 
 
 def _base_model(base: str, grasp_label: int | None, action_label: int | None, points: int,
                 material: str | None = None):
-    """A variant design's positioned base tool: a built-in with its own parts and mass, or a labelled file."""
-    from affordance_core.variants import base_model
+    """A variant design's positioned base tool: a built-in with its own parts and mass, or a tool file,
+    loaded once."""
+    from affordance_core.assembly import base_model
 
-    _check_base(base, grasp_label, action_label, points)
-    return base_model(base, grasp_label=grasp_label, action_label=action_label, material=material,
-                      n_points=points)
+    loaded = _check_base(base, grasp_label, action_label, points)
+    return base_model(base if loaded is None else loaded, grasp_label=grasp_label, action_label=action_label,
+                      material=material, n_points=points)
 
 
 def _design_options(command):
@@ -660,7 +624,6 @@ def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int,
     for base in bases:  # a bad base fails before Prefect starts
         _check_base(base, grasp_label, action_label, points)
     read_dataset(dataset, store, include_failed=True)  # so does a corrupt or foreign file in the dataset
-    _quiet_prefect()
     from flows.generate import generate_dataset
     summary = _run_flow(generate_dataset, list(bases), method=method, n=n, steps=steps, seed=seed, dataset=dataset,
                         store=None if store is None else str(store), runner=runner, dask_address=dask_address,
@@ -762,7 +725,6 @@ def train(dataset: str, predictors: tuple[str, ...], members: int, folds: int, s
         raise click.UsageError(f"unknown predictor {unknown[0]!r} (known: {', '.join(PREDICTOR_SPECS)})")
     if not dataset_path(dataset, store).is_dir():
         raise ToolInputError(dataset_path(dataset, store), "no such dataset; build it with 'affordance generate'")
-    _quiet_prefect()
     from flows.train import train_predictors
 
     summaries = _run_flow(train_predictors, dataset, list(predictors) or None, None if store is None else str(store),
@@ -814,18 +776,19 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
           units: str, scale: float | None, as_json: bool) -> None:
     import time
 
-    from affordance_core.scoring import best_pair, pair_choice, pair_models, predict_pairs, primary_predictor
+    from affordance_core.assembly import tool_pairs
+    from affordance_core.scoring import best_pair, pair_choice, predict_pairs, primary_predictor
     from storage.registry import load_predictor, shipped_names
 
     started = time.perf_counter()
     if (grasp_label is None) != (action_label is None):
         raise click.UsageError("give both --grasp-label and --action-label, or neither")
-    cloud = _load(tool, points, units=units, scale=scale)
-    builtin = _builtin_or_none(tool)
-    mass = _mass(cloud, builtin, mass_kg, material)
+    tool_loaded = _load(tool, points, units=units, scale=scale)
+    cloud = tool_loaded.cloud
+    mass = _mass(tool_loaded, mass_kg, material)
     loaded = [load_predictor(n, store) for n in (names or shipped_names())]
-    pairs = pair_models(cloud, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
-                        max_pairs=n_pairs or None, parts=_builtin_parts(builtin, resegment), mass_kg=mass.mass_kg)
+    pairs = tool_pairs(tool_loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
+                       max_pairs=n_pairs or None)
     predictions = predict_pairs(pairs, loaded)
     primary = primary_predictor([p.name for p in loaded])
     chosen = best_pair(predictions, primary)
@@ -878,7 +841,6 @@ def evaluate(tools_dir: Path, labels_csv: Path, out_dir: Path, names: tuple[str,
         read_labels(labels_csv, tools_dir)  # bad labels fail before Prefect starts
     for name in names:
         load_predictor(name, store)
-    _quiet_prefect()
     from flows.evaluate import evaluate_predictors
 
     report = _run_flow(evaluate_predictors, str(tools_dir), str(labels_csv), str(out_dir), list(names) or None,

@@ -19,12 +19,16 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from affordance_core.categories import depth_category
+from affordance_core.errors import ToolInputError
+from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.tools import BUILTIN_TOOLS
 
 if TYPE_CHECKING:
     import torch  # training only: prediction is numpy, so scoring never waits seconds for torch to import
@@ -356,3 +360,53 @@ def table_hash(columns: Mapping[str, Sequence]) -> str:
         h.update(np.asarray(columns[name]).tobytes() if not isinstance(columns[name][0], str)
                  else "\n".join(columns[name]).encode())
     return h.hexdigest()[:16]
+
+
+# ---------------------------------------------------------------- from dataset rows
+MIN_TRAINING_ROWS = 20
+
+
+def training_rows(table, spec: PredictorSpec, held_out_classes: tuple[str, ...] = ()):
+    """The spec's inputs, mode depths (m), masses (kg) and bases from a dataset table (``pyarrow.Table``).
+
+    Only the spec's bases are kept, less the held-out ones: a base is held out
+    when its tool class (``evaluation.tool_class``) is in ``held_out_classes``
+    (``evaluation.class_folds`` puts near-synonyms in together) and it is not
+    a built-in, so a tool is never scored by a predictor that saw variants of
+    its own family's ToolWeb tools.
+    """
+    bases = table.column("base").to_pylist()
+    keep = np.array([(spec.bases is None or base in spec.bases)
+                     and (base in BUILTIN_TOOLS or tool_class(base) not in held_out_classes) for base in bases])
+    table = table.filter(keep) if len(bases) else table
+    x = np.column_stack([table.column(name).to_numpy(zero_copy_only=False) for name in spec.inputs]) \
+        if table.num_rows else np.zeros((0, len(spec.inputs)))
+    y = table.column("mode_depth_m").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
+    mass = table.column("mass_kg").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
+    finite = np.isfinite(x).all(axis=1) & np.isfinite(y) & np.isfinite(mass)
+    bases = np.array(table.column("base").to_pylist(), dtype=object)
+    return x[finite], y[finite], mass[finite], sorted(set(bases[finite]))
+
+
+def baselines(depth_m: np.ndarray, mass_kg: np.ndarray) -> dict:
+    """The majority category and mass-only thresholds (kg) of the training rows, for evaluation's baselines."""
+    categories = [depth_category(float(d)) for d in depth_m]
+    return {"majority_category": majority_category(categories),
+            "mass_thresholds_kg": fit_mass_thresholds(mass_kg, categories)}
+
+
+def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: str, where: str, members: int = 0,
+                     held_out_classes: tuple[str, ...] = (), meta: Mapping[str, object] | None = None) -> Predictor:
+    """Predictor ``spec`` trained on a dataset table's rows (:func:`training_rows`), named ``registered``,
+    with ``members`` nets (0: the spec's), its training data, bases and baselines in its meta (with
+    ``meta``'s entries); too few usable rows are bad input naming ``where``."""
+    x, y, mass, bases = training_rows(table, spec, held_out_classes)
+    if len(x) < MIN_TRAINING_ROWS:
+        raise ToolInputError(where, f"{len(x)} usable rows for {spec.name} (bases "
+                             f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
+    columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"mode_depth_m": y}
+    meta = {"dataset": dataset, "dataset_hash": table_hash(columns), "rows": int(len(x)), "bases": bases,
+            "held_out_classes": list(held_out_classes), **(meta or {}), "description": spec.description,
+            "baselines": baselines(y, mass), "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    return train_predictor(registered, spec.inputs, x, y, members=members or spec.members, meta=meta,
+                           log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth)

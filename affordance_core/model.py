@@ -8,13 +8,12 @@ sets the base of the tool (grasp axis, lowest point) at the origin.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from affordance_core.cloud import ToolCloud, require_parts
+from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
 from affordance_core.superquadric import Superquadric
 
@@ -32,6 +31,12 @@ INERTIA_NAMES = ("inertia_1_kg_m2", "inertia_2_kg_m2", "inertia_3_kg_m2")
 """Names of the principal moments of inertia about the centre of mass, ascending (kg*m^2)."""
 COM_NAMES = ("com_x_m", "com_y_m", "com_z_m")
 """Names of the centre of mass's coordinates in the positioned frame (m)."""
+FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m",)
+"""Every input a predictor may read, named as the dataset's columns (:func:`feature_row`)."""
+NAIL_DISTANCE_M = 0.325
+"""The nail's distance along X from the arm's base, m (the thesis' scene; ``sim.SceneParams`` too)."""
+NAIL_HEIGHT_M = 0.05
+"""The nail head's height below the pivot, m: the box it stands on (``sim.SceneParams``)."""
 DEMO_ACTION_VECTOR = np.array([1.0, 0.0, 0.0])
 
 
@@ -81,7 +86,6 @@ class ToolModel:
     center_of_mass_m: np.ndarray
     inertia_kg_m2: np.ndarray
     principal_inertia_kg_m2: np.ndarray
-    part_fits: Mapping[int, PartFit] = field(default_factory=dict)
 
     @property
     def named_vector(self) -> dict[str, float]:
@@ -247,36 +251,6 @@ def nearest_part(cloud: ToolCloud, point: Sequence[float]) -> int:
     return int(cloud.labels[np.argmin(np.linalg.norm(cloud.points - point, axis=1))])
 
 
-def fit_tool_model(
-    cloud: ToolCloud,
-    *,
-    grasp_label: int | None = None,
-    action_label: int | None = None,
-    grasp_point: Sequence[float] | None = None,
-    action_point: Sequence[float] | None = None,
-    density_kg_m3: float | None = None,
-    mass_kg: float | None = None,
-    taper: bool = True,
-    seed: int = 0,
-) -> ToolModel:
-    """Fit every part of a labelled cloud and build its model.
-
-    The grasp and action parts are chosen by label, or as the parts nearest to
-    a grasp and an action point (m, in the cloud's frame).
-    """
-    where = cloud.source or cloud.name
-    if grasp_label is None and grasp_point is not None:
-        grasp_label = nearest_part(cloud, grasp_point)
-    if action_label is None and action_point is not None:
-        action_label = nearest_part(cloud, action_point)
-    if grasp_label is None or action_label is None:
-        raise ToolInputError(where, "choose the grasp and action parts, by label or by point")
-    require_parts(where, cloud.part_labels, grasp_label, action_label)
-    parts, fits = fit_parts(cloud, taper=taper, seed=seed)
-    model = build_tool_model(cloud, parts, grasp_label, action_label, density_kg_m3=density_kg_m3, mass_kg=mass_kg)
-    return dataclasses.replace(model, part_fits=fits)
-
-
 def strike_point_m(model: ToolModel) -> np.ndarray:
     """The positioned tool's striking point (3,), m: the action part's farthest point along +X, at the
     height of the action centre (thesis Algorithm 7).
@@ -293,7 +267,8 @@ def strike_point_m(model: ToolModel) -> np.ndarray:
     return np.array([points[:, 0].max(), 0.0, action.centroid[2]])
 
 
-def x_offset_m(model: ToolModel, target_distance_m: float = 0.325, target_height_m: float = 0.05) -> float:
+def x_offset_m(model: ToolModel, target_distance_m: float = NAIL_DISTANCE_M,
+               target_height_m: float = NAIL_HEIGHT_M) -> float:
     """Distance along X from the nail to place the pivot so the swung tool meets the nail (Algorithm 7).
 
     The tool swings about the Y axis through its base. At radius R from the
@@ -305,6 +280,15 @@ def x_offset_m(model: ToolModel, target_distance_m: float = 0.325, target_height
     radius = float(np.linalg.norm(strike_point_m(model)))
     reach = np.sqrt(max(radius**2 - target_height_m**2, 0.0))
     return float(target_distance_m - reach)
+
+
+def feature_row(model: ToolModel) -> dict[str, float]:
+    """The predictors' inputs of a positioned tool, keyed by ``FEATURE_NAMES``: the 10-vector, the three
+    principal moments (kg*m^2), mass (kg), centre of mass (m) and the pivot's X-offset (m). The one row
+    builder: dataset rows are written with it and tools are scored with it."""
+    values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
+              x_offset_m(model))
+    return {name: float(value) for name, value in zip(FEATURE_NAMES, values, strict=True)}
 
 
 def _angle_between(u: np.ndarray, v: np.ndarray) -> float:

@@ -40,7 +40,7 @@ import numpy as np
 from affordance_core.arm import Arm, hill_torque_n_m
 from affordance_core.categories import depth_category
 from affordance_core.materials import density_kg_m3
-from affordance_core.model import ToolModel
+from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
 
 SIM_VERSION = "3"
 """Bumped whenever a change here can change a trial's depth (it is part of variant ids)."""
@@ -68,8 +68,8 @@ class SceneParams:
     step_travel_m: float = 5e-4
     """Most any tool point may move relative to the nail in one step near it: no tunnelling through a 2 mm
     nail head. Farther away a chunk of steps may cover half the gap to the nail."""
-    target_distance_m: float = 0.325
-    box_height_m: float = 0.05
+    target_distance_m: float = NAIL_DISTANCE_M
+    box_height_m: float = NAIL_HEIGHT_M
     box_half_size_m: tuple[float, float] = (0.06, 0.06)
     nail_friction_n: float = 450.0
     """Calibrated (benchmarks/calibration.md): the wood's Coulomb resistance to the nail sliding in; the

@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from affordance_core.cloud import ToolCloud, require_parts
+from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES, ToolModel, build_tool_model, principal_axis
 from affordance_core.superquadric import E_MAX, E_MIN, K_MAX, Superquadric
@@ -139,50 +139,6 @@ class Variant:
                 "parameter": self.parameter, **self.named_vector}
 
 
-# ---------------------------------------------------------------- base tools
-BASE_POINTS = 8000
-"""Cloud samples of a base tool for variants: enough for positioning and the X-offset, cheap to resample."""
-
-
-def base_model(spec: str, *, grasp_label: int | None = None, action_label: int | None = None,
-               material: str | None = None, mass_kg: float | None = None,
-               n_points: int = BASE_POINTS) -> ToolModel:
-    """The positioned base tool of a variant design: a built-in name or a tool file.
-
-    A built-in brings its parts, labels and mass (labels may be overridden); a
-    file's parts are fitted (an unlabelled file is segmented first) and, without
-    labels given, held and struck by ``parts.propose_pairs``' most plausible
-    pair. Mass: ``mass.tool_mass`` (measured, a built-in's own, or the volume
-    the file's points enclose times ``material``'s density).
-    """
-    from affordance_core.mass import tool_mass
-    from affordance_core.model import fit_parts
-    from affordance_core.tools import BUILTIN_TOOLS, resolve_tool
-
-    cloud = resolve_tool(spec, n_points=n_points)
-    builtin = BUILTIN_TOOLS.get(spec.lower())
-    if builtin is not None:
-        grasp_label = builtin.grasp_label if grasp_label is None else grasp_label
-        action_label = builtin.action_label if action_label is None else action_label
-        parts = {p.label: p.superquadric for p in builtin.parts}
-    else:
-        if (grasp_label is None) != (action_label is None):
-            raise ToolInputError(cloud.source or cloud.name, "give both the grasp and action part labels, or neither")
-        if cloud.labels is None:
-            from affordance_core.segmentation import segment
-
-            cloud = cloud.replace(labels=segment(cloud, auto=True))
-        if grasp_label is None:
-            from affordance_core.parts import most_plausible_pair
-
-            cloud, (grasp_label, action_label) = most_plausible_pair(cloud)
-        parts, _ = fit_parts(cloud)
-    require_parts(cloud.source or cloud.name, parts, grasp_label, action_label)
-    mass = tool_mass(cloud, mass_kg=mass_kg, material=material,
-                     builtin_mass_kg=None if builtin is None else builtin.mass_kg)
-    return build_tool_model(cloud, parts, grasp_label, action_label, mass_kg=mass.mass_kg)
-
-
 # ---------------------------------------------------------------- clamping
 def angle_centers_limit(grasp_height_m: float, dist_centers_m: float) -> float:
     """Largest angle_centers keeping the action centre no lower than the grasp centre: atan(d / g).
@@ -247,8 +203,7 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
     parts = {**others, model.action_label: new}
     result = build_tool_model(cloud, parts, model.grasp_label, model.action_label,
                               density_kg_m3=model.density_kg_m3)
-    fits = {label: fit for label, fit in model.part_fits.items() if label != model.action_label}
-    return replace(result, name=model.name, part_fits=fits)
+    return replace(result, name=model.name)
 
 
 def _new_action(model: ToolModel, target: np.ndarray) -> Superquadric:

@@ -46,7 +46,9 @@ from affordance_core import sim  # noqa: E402
 from affordance_core.categories import depth_category  # noqa: E402
 from affordance_core.evaluation import read_labels, tool_class, tool_family  # noqa: E402
 from affordance_core.io import atomic_path, load_tool  # noqa: E402
-from affordance_core.scoring import pair_models, trial_seed  # noqa: E402
+from affordance_core.assembly import tool_pairs  # noqa: E402
+from affordance_core.mass import tool_mass  # noqa: E402
+from affordance_core.scoring import trial_seed  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 FRICTIONS_N = (300.0, 450.0, 650.0, 900.0)
@@ -73,7 +75,8 @@ def simulate_tool(job: tuple) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            pairs = pair_models(load_tool(path), mass_kg=mass_kg, max_pairs=n_pairs)
+            cloud = load_tool(path)
+            pairs = tool_pairs(cloud, tool_mass(cloud, mass_kg=mass_kg), max_pairs=n_pairs)
         except ValueError as err:
             return {"tool": path.stem, "error": str(err)}
     depths = np.zeros((len(grid), len(pairs.models)))

@@ -3,7 +3,7 @@
 One process; Prefect's home is a temporary folder, its ephemeral server is
 started by a warm-up flow and timed apart. ``--repeats R`` (default 3)
 interleaved pairs: (1) a plain ``ThreadPoolExecutor`` of the same size over
-``tasks.simulate.variant_row``; (2) the flow into a fresh dataset with an
+``affordance_core.rows.variant_row``; (2) the flow into a fresh dataset with an
 empty task cache (the cache key is the task's inputs and source, its records
 live in result storage, so each repeat gets a fresh
 ``PREFECT_LOCAL_STORAGE_PATH``). Then once each: (3) the flow into a new
@@ -74,8 +74,8 @@ def main() -> None:
     from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
 
     import flows.generate as generate
-    from affordance_core.variants import base_model
-    from tasks.simulate import base_key, failed_row, method_params, variant_row
+    from affordance_core.assembly import base_model
+    from affordance_core.rows import base_key, failed_row, method_params, variant_row
 
     if args.limit:
         design = generate.design_variants
@@ -190,8 +190,9 @@ def main() -> None:
 
 def _warm() -> None:
     """One variant of the hammer: the imports (MuJoCo, open3d, torch) and first-use costs a process pays once."""
-    from affordance_core.variants import base_model, sweep
-    from tasks.simulate import base_key, method_params, variant_row
+    from affordance_core.assembly import base_model
+    from affordance_core.variants import sweep
+    from affordance_core.rows import base_key, method_params, variant_row
 
     model = base_model("hammer")
     variant_row(model, base_key(model), sweep(model, model.name, steps=1)[1], method_params("sweep", steps=1))

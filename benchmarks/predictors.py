@@ -38,10 +38,11 @@ from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import PREDICTOR_SPECS, train_predictor  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.scans import scan  # noqa: E402
-from affordance_core.scoring import pair_models, predict_pairs  # noqa: E402
+from affordance_core.assembly import tool_pairs  # noqa: E402
+from affordance_core.scoring import predict_pairs  # noqa: E402
 from storage.dataset import read_dataset  # noqa: E402
 from storage.registry import load_predictor, shipped_names  # noqa: E402
-from tasks.learn import training_rows  # noqa: E402
+from affordance_core.learning import training_rows  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scans import PRESETS as SCAN_PRESETS, spec_for  # noqa: E402  (benchmarks/scans.py)
@@ -73,7 +74,7 @@ def score_cpu(cloud, predictors, resegment: bool = False):
     start, cpu = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        pairs = pair_models(cloud, mass_kg=tool_mass(cloud).mass_kg, resegment=resegment)
+        pairs = tool_pairs(cloud, tool_mass(cloud), resegment=resegment)
     predict_pairs(pairs, predictors)
     return time.process_time() - cpu, time.perf_counter() - start, pairs
 

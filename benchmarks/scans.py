@@ -9,7 +9,7 @@ dropped, goes through the product's own steps:
   labels the scan carried from the source, the number of segments, and CPU
   seconds (``time.process_time``, one BLAS/OpenMP thread);
 - pair choice: the most plausible (grasp, action) pair of the segmented copy
-  (``scoring.pair_models``, natural grip), each segment named by the source
+  (``assembly.tool_pairs``, natural grip), each segment named by the source
   label most of its points carry, against the pair the clean cloud's own
   labels give (a one-part tool's pair is of its halves: a segment is named
   by the half of the clean cloud most of it lies in);
@@ -55,15 +55,17 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
+from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.evaluation import read_labels, tool_class  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
+from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scans import ScanSpec, scan  # noqa: E402
-from tasks.evaluate import choose_predictor  # noqa: E402
-from affordance_core.scoring import pair_models, predict_pairs, simulate_pairs  # noqa: E402
+from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import rand_index, segment  # noqa: E402
+from affordance_core.judging import choose_predictor  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 PRESETS: dict[str, dict | None] = {
@@ -115,7 +117,8 @@ def pair_truth(clean: ToolCloud, scanned: ToolCloud) -> np.ndarray:
 def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = False) -> dict:
     """The natural pair of a labelled cloud and MB+IM's category there (None without a mass), and with
     ``simulate`` the simulator's category at that pair (``scoring.simulate_pairs``, 10 trials)."""
-    pairs = pair_models(cloud, mass_kg=mass_kg, density_kg_m3=None if mass_kg else 7900.0)
+    pairs = (tool_pairs(cloud, tool_mass(cloud, mass_kg=mass_kg)) if mass_kg
+             else tool_pairs(cloud, density_kg_m3=7900.0))
     pair = next(iter(pairs.models))
     out = {"pair": pair, "pairs": pairs}
     if predictor is not None and mass_kg is not None:
@@ -236,9 +239,9 @@ def main() -> None:
     predictors = None
     masses: dict[str, float] = {}
     if not args.no_predictor:
-        from flows.evaluate import predictor_groups
+        from storage.registry import fold_groups
 
-        predictors = predictor_groups([OURS], args.store)[OURS]
+        predictors = fold_groups([OURS], args.store)[OURS]
         if args.store and len(predictors) == 1:
             parser.error(f"--store {args.store}: its {OURS} has no fold ensembles (train it with --folds)")
         with warnings.catch_warnings():

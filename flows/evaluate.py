@@ -18,28 +18,12 @@ from prefect.artifacts import create_markdown_artifact
 from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
+from affordance_core.assembly import NATURAL_PAIRS
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import BASELINES, per_class, read_labels, summarise, write_report
-from affordance_core.scoring import NATURAL_PAIRS, pair_choice, primary_predictor
-from storage.registry import list_predictors, load_predictor, read_predictor, shipped_names
+from affordance_core.scoring import pair_choice, primary_predictor
+from storage.registry import fold_groups, shipped_names
 from tasks.evaluate import judge_tool
-
-
-def predictor_groups(names: list[str], store: str | None) -> dict[str, list]:
-    """Per name: the predictor, then the fold ensembles trained in the same run (``meta.run_id``)."""
-    groups = {}
-    entries = list_predictors(store, shipped=False)
-    for name in names:
-        predictor = load_predictor(name, store)
-        run = predictor.meta.get("run_id")
-        folds = {}
-        for entry in entries:
-            if run and entry.name.startswith(f"{name}@fold") and entry.name not in folds:
-                fold = read_predictor(entry.path)
-                if fold.meta.get("run_id") == run:
-                    folds[entry.name] = fold
-        groups[name] = [predictor] + [folds[k] for k in sorted(folds)]
-    return groups
 
 
 @flow(name="evaluate-predictors", task_runner=ThreadPoolTaskRunner(max_workers=os.cpu_count() or 1))
@@ -52,7 +36,7 @@ def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictor
     tools, unmatched = read_labels(labels_csv, tools_dir)
     tools = tools[:limit]
     names = list(predictors or shipped_names())
-    groups = predictor_groups(names, store)
+    groups = fold_groups(names, store)
     primary = primary_predictor(names)
     futures = [judge_tool.submit(tool, groups, primary, n_trials, n_pairs) for tool in tools]
     rows = []

@@ -30,18 +30,16 @@ from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core import variants as design
+from affordance_core.assembly import BASE_POINTS
 from affordance_core.mass import DEFAULT_MATERIAL
 from affordance_core.tools import BUILTIN_TOOLS
-from affordance_core.variants import BASE_POINTS
+from flows.configure import configure
 from storage.dataset import (DEFAULT_DATASET, aside_path, claim_bases, dataset_path, failed_path, read_dataset,
                              stored_variants_of, upgrade_layout, use_version, write_batch)
-from tasks.simulate import N_TRIALS, build_base, failed_row, method_params, simulate_variant
+from affordance_core.rows import N_TRIALS, failed_row, method_params
+from tasks.simulate import build_base, simulate_variant
 
-# An ephemeral server (one this process starts: the CLI's, the tests') records each task-run state event in
-# its own transaction by default, ~40 ms of its CPU per variant, taken from the trials. In batches, task runs
-# reach its database up to the flush interval (5 s) later; nothing in the flow reads them. A server started
-# elsewhere keeps its own settings.
-os.environ.setdefault("PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE", "100")
+configure()  # before a server starts: task-run events in batches (see flows.configure)
 
 BATCH_ROWS = 32
 """Rows per batch file, at most (default); a batch is also written once BATCH_S has passed."""

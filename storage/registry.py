@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +30,8 @@ from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.learning import Predictor
 from storage.dataset import store_root
+
+_FOLD_MARK = "@fold"  # MB+IM@fold3: fold 3 of a run of train --folds
 
 SHIPPED_DIR = Path(affordance_core.__file__).resolve().parent / "data" / "predictors"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+@-]*$")
@@ -137,3 +140,26 @@ def load_predictor(name: str, store: str | os.PathLike[str] | None = None, *,
     known = sorted({e.name for e in list_predictors(store, shipped=shipped)})
     raise ToolInputError(name, "no such predictor" + (f" (known: {', '.join(known)})" if known else
                                                       "; train one with 'affordance train'"))
+
+
+def fold_name(name: str, fold: int | None) -> str:
+    """The registry name of predictor ``name``'s fold ensemble ``fold`` (``train --folds``); ``name`` for None."""
+    return name if fold is None else f"{name}{_FOLD_MARK}{fold}"
+
+
+def fold_groups(names: Sequence[str], store: str | os.PathLike[str] | None = None) -> dict[str, list[Predictor]]:
+    """Per name: its predictor (:func:`load_predictor`), then, by fold, the fold ensembles stored from the
+    same training run (``meta.run_id``)."""
+    groups = {}
+    entries = list_predictors(store, shipped=False)
+    for name in names:
+        predictor = load_predictor(name, store)
+        run = predictor.meta.get("run_id")
+        folds = {}
+        for entry in entries:
+            if run and entry.name.startswith(f"{name}{_FOLD_MARK}") and entry.name not in folds:
+                fold = read_predictor(entry.path)
+                if fold.meta.get("run_id") == run:
+                    folds[entry.name] = fold
+        groups[name] = [predictor] + [folds[k] for k in sorted(folds)]
+    return groups

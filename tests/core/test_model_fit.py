@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
+from affordance_core.assembly import tool_pairs
 from affordance_core.errors import ToolInputError
 from affordance_core.io import load_tool
-from affordance_core.model import fit_tool_model, nearest_part
+from affordance_core.mass import tool_mass
+from affordance_core.model import nearest_part
 from affordance_core.tools import BUILTIN_TOOLS
 
 # (grasp label, action label) read off the pictures of each segmented ToolWeb
@@ -23,6 +25,11 @@ def csv_masses(toolweb):
     return {row[0].lower().removesuffix("_3dwh.ply"): float(row[1]) for row in rows if row and row[0]}
 
 
+def fitted(cloud, mass_kg, **choice):
+    """Every part of the cloud fitted, positioned for the chosen pair (``assembly.tool_pairs``)."""
+    return tool_pairs(cloud, tool_mass(cloud, mass_kg=mass_kg), **choice)
+
+
 def monte_carlo_iou(a, b, n=200_000, seed=0):
     va, _ = a.mesh(24, 48)
     vb, _ = b.mesh(24, 48)
@@ -35,8 +42,8 @@ def monte_carlo_iou(a, b, n=200_000, seed=0):
 @pytest.fixture(scope="module")
 def toolweb_models(toolweb):
     masses = csv_masses(toolweb)
-    return {name: fit_tool_model(load_tool(toolweb / f"{name}_3dwh.ply"), grasp_label=g, action_label=a,
-                                 mass_kg=masses[name])
+    return {name: fitted(load_tool(toolweb / f"{name}_3dwh.ply"), masses[name], grasp_label=g,
+                         action_label=a).first_model
             for name, (g, a) in TOOLWEB_HAMMERS.items()}
 
 
@@ -90,8 +97,8 @@ def test_handle_fit_keeps_the_handle_length(toolweb_models, toolweb):
 def test_built_in_parts_are_recovered(name):
     tool = BUILTIN_TOOLS[name]
     cloud = tool.cloud(n_points=20_000)
-    model = fit_tool_model(cloud, grasp_label=tool.grasp_label, action_label=tool.action_label,
-                           mass_kg=tool.mass_kg)
+    pairs = fitted(cloud, tool.mass_kg, grasp_label=tool.grasp_label, action_label=tool.action_label)
+    model = pairs.first_model
     from affordance_core.model import positioning_transform
 
     truth = {p.label: p.superquadric for p in tool.parts}
@@ -101,15 +108,14 @@ def test_built_in_parts_are_recovered(name):
             continue  # the fitter has no bending; the claw is only approximated
         placed_truth = part.superquadric.transformed(rotation, translation)
         assert monte_carlo_iou(model.parts[part.label], placed_truth) > 0.9, part.name
-        assert not model.part_fits[part.label].poor
+        assert not pairs.part_fits[part.label].poor
 
 
 def test_parts_by_nearest_point(toolweb):
     cloud = load_tool(toolweb / "hammer_8_3dwh.ply")
     head_centre = cloud.part(2).points.mean(axis=0)
     assert nearest_part(cloud, head_centre) == 2
-    model = fit_tool_model(cloud, grasp_point=cloud.part(1).points.mean(axis=0), action_point=head_centre,
-                           mass_kg=0.87)
+    model = fitted(cloud, 0.87, grasp_point=cloud.part(1).points.mean(axis=0), action_point=head_centre).first_model
     assert (model.grasp_label, model.action_label) == (1, 2)
 
 
@@ -120,9 +126,9 @@ def test_unlabelled_or_unknown_parts_are_refused(toolweb):
         warnings.simplefilter("ignore")
         spoon = load_tool(toolweb / "tablespoon_1_3dwh.ply")
     with pytest.raises(ToolInputError, match="no part labels; segment it first"):
-        fit_tool_model(spoon, grasp_point=(0, 0, 0), action_point=(0.1, 0, 0), mass_kg=0.05)
+        nearest_part(spoon, (0, 0, 0))
     hammer = load_tool(toolweb / "hammer_8_3dwh.ply")
     with pytest.raises(ToolInputError, match="has no part 7"):
-        fit_tool_model(hammer, grasp_label=1, action_label=7, mass_kg=0.87)
-    with pytest.raises(ToolInputError, match="choose the grasp and action parts"):
-        fit_tool_model(hammer, grasp_label=1, mass_kg=0.87)
+        fitted(hammer, 0.87, grasp_label=1, action_label=7)
+    with pytest.raises(ToolInputError, match="choose both the grasp and the action part, or neither"):
+        fitted(hammer, 0.87, grasp_label=1)

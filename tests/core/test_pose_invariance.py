@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from affordance_core.assembly import tool_pairs
 from affordance_core.io import load_tool
-from affordance_core.scoring import pair_models, predict_pairs
+from affordance_core.mass import tool_mass
+from affordance_core.scoring import predict_pairs
 from affordance_core.segmentation import segment
 from storage.registry import load_predictor, shipped_names
 
@@ -32,7 +34,7 @@ def test_a_turned_tool_gets_the_same_model_and_predictions(toolweb, predictors, 
     answers = []
     for seed in range(-1, POSES):
         pose = cloud if seed < 0 else turned(cloud, seed)
-        pairs = pair_models(pose, mass_kg=0.3)
+        pairs = tool_pairs(pose, tool_mass(pose, mass_kg=0.3))
         (pair, model), = pairs.models.items()
         predictions = predict_pairs(pairs, predictors)[pair]
         answers.append((pair, pairs.cloud.labels, model.vector, model.principal_inertia_kg_m2,

@@ -204,7 +204,7 @@ def test_sizes_no_unit_explains_ask_for_a_scale_factor():
 def test_a_table_left_in_the_scan_is_removed(toolweb):
     from affordance_core.cloud import ToolCloud
     from affordance_core.materials import density_kg_m3
-    from affordance_core.model import fit_tool_model
+    from affordance_core.assembly import tool_pairs
     from scipy.spatial import cKDTree
 
     hammer = quiet_load(toolweb / "hammer_1_3dwh.ply")
@@ -222,8 +222,8 @@ def test_a_table_left_in_the_scan_is_removed(toolweb):
     labels = out.labels.copy()
     labels[stray] = out.labels[~stray][cKDTree(out.points[~stray]).query(out.points[stray])[1]]
     steel = density_kg_m3("stainless_steel")
-    alone = fit_tool_model(hammer.replace(points=tool), grasp_label=3, action_label=2, density_kg_m3=steel)
-    cleaned = fit_tool_model(out.replace(labels=labels), grasp_label=3, action_label=2, density_kg_m3=steel)
+    alone = tool_pairs(hammer.replace(points=tool), density_kg_m3=steel, grasp_label=3, action_label=2).first_model
+    cleaned = tool_pairs(out.replace(labels=labels), density_kg_m3=steel, grasp_label=3, action_label=2).first_model
     assert cleaned.mass_kg == pytest.approx(alone.mass_kg, rel=0.03)
 
 

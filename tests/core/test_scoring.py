@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from affordance_core.assembly import LoadedTool, tool_pairs
 from affordance_core.learning import PREDICTOR_SPECS
-from affordance_core.scoring import (best_pair, deepest, features, pair_choice, pair_models, predict_pairs,
-                                     simulate_pairs)
+from affordance_core.mass import tool_mass
+from affordance_core.model import feature_row
+from affordance_core.scoring import best_pair, deepest, pair_choice, predict_pairs, simulate_pairs
 from affordance_core.tools import BUILTIN_TOOLS
 from storage.dataset import DATASET_SCHEMA
 from storage.registry import load_predictor
@@ -16,12 +18,12 @@ from storage.registry import load_predictor
 @pytest.fixture(scope="module")
 def hammer_pairs():
     tool = BUILTIN_TOOLS["hammer"]
-    parts = {p.label: p.superquadric for p in tool.parts}
-    return pair_models(tool.cloud(n_points=8000), mass_kg=tool.mass_kg, parts=parts, max_pairs=4)
+    cloud = tool.cloud(n_points=8000)
+    return tool_pairs(LoadedTool(cloud, tool), tool_mass(cloud, mass_kg=tool.mass_kg), max_pairs=4)
 
 
 def test_features_are_dataset_columns_and_cover_every_predictor(hammer_pairs):
-    row = features(next(iter(hammer_pairs.models.values())))
+    row = feature_row(hammer_pairs.first_model)
     assert set(row) <= set(DATASET_SCHEMA.names)
     for spec in PREDICTOR_SPECS.values():
         assert set(spec.inputs) <= set(row)
@@ -35,8 +37,8 @@ def test_the_most_plausible_pair_comes_first_and_known_parts_are_not_refitted(ha
 
 def test_a_tool_is_held_by_its_natural_grip_unless_more_pairs_are_asked_for():
     tool = BUILTIN_TOOLS["hammer"]
-    natural = pair_models(tool.cloud(n_points=8000), mass_kg=tool.mass_kg,
-                          parts={p.label: p.superquadric for p in tool.parts})
+    cloud = tool.cloud(n_points=8000)
+    natural = tool_pairs(LoadedTool(cloud, tool), tool_mass(cloud, mass_kg=tool.mass_kg))
     assert list(natural.models) == [(1, 2)]
     assert pair_choice(1) == "natural grip (the most plausible pair)"
     assert pair_choice(4) == "deepest of the 4 most plausible pairs"
@@ -61,7 +63,7 @@ def test_an_unlabelled_scan_is_segmented_and_paired(toolweb):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cloud = load_tool(toolweb / "tablefork_2_3dwh.ply")
-        pairs = pair_models(cloud, mass_kg=0.1)
+        pairs = tool_pairs(cloud, tool_mass(cloud, mass_kg=0.1))
     assert cloud.labels is None and pairs.segmented
     assert len(pairs.cloud.part_labels) >= 2 and len(pairs.models) == 1
-    assert np.isclose(next(iter(pairs.models.values())).mass_kg, 0.1)
+    assert np.isclose(pairs.first_model.mass_kg, 0.1)

@@ -4,15 +4,8 @@ import numpy as np
 import pytest
 
 from affordance_core import sim
-from affordance_core.model import build_tool_model
-from affordance_core.tools import BUILTIN_TOOLS
+from affordance_core.assembly import base_model
 from affordance_core.variants import apply_vector, shipped_bounds, sobol, sweep
-
-
-def base_model(name):
-    tool = BUILTIN_TOOLS[name]
-    return build_tool_model(tool.cloud(n_points=8000), {p.label: p.superquadric for p in tool.parts},
-                            tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
 
 
 def sample(name):

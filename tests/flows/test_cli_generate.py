@@ -63,6 +63,7 @@ def test_a_degenerate_base_is_one_line_and_exit_2(prefect_server, tmp_path):
 def test_failed_variants_exit_1_and_say_where_their_errors_are(prefect_server, tmp_path, monkeypatch):
     from click.testing import CliRunner
 
+    import affordance_core.rows as dataset_rows
     import flows.generate as generate
     import tasks.simulate as simulate
     from affordance.cli import cli
@@ -75,7 +76,7 @@ def test_failed_variants_exit_1_and_say_where_their_errors_are(prefect_server, t
     def broken(*args):
         raise ValueError("this shape can't be realised")
 
-    monkeypatch.setattr(simulate, "variant_row", broken)
+    monkeypatch.setattr(dataset_rows, "variant_row", broken)
     result = CliRunner().invoke(cli, ["generate", "--base", "hammer", "--steps", "1", "--dataset", "bad",
                                       "--store", str(tmp_path)])
     assert result.exit_code == 1

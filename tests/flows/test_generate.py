@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+import affordance_core.rows as dataset_rows
 import flows.generate as generate
 import tasks.simulate as simulate
 from flows.generate import generate_dataset
@@ -39,7 +40,7 @@ def first_variants(monkeypatch):
 
 @pytest.fixture
 def uncached(monkeypatch):
-    """simulate_variant without its cache and retry delays; returns the monkeypatch to swap variant_row."""
+    """simulate_variant without its cache and retry delays; returns the monkeypatch to swap rows.variant_row."""
     monkeypatch.setattr(generate, "simulate_variant",
                         simulate.simulate_variant.with_options(refresh_cache=True, retry_delay_seconds=0))
     return monkeypatch
@@ -69,7 +70,7 @@ def test_tiny_dataset_then_rerun_served_from_store(prefect_server, tmp_path):
 
 def test_a_task_that_raises_once_is_retried(prefect_server, tmp_path, first_variants, uncached):
     first_variants(3)
-    seen, lock, real = set(), threading.Lock(), simulate.variant_row
+    seen, lock, real = set(), threading.Lock(), dataset_rows.variant_row
 
     def flaky(base, key, variant, *args):
         with lock:
@@ -79,7 +80,7 @@ def test_a_task_that_raises_once_is_retried(prefect_server, tmp_path, first_vari
             raise RuntimeError("transient")
         return real(base, key, variant, *args)
 
-    uncached.setattr(simulate, "variant_row", flaky)
+    uncached.setattr(dataset_rows, "variant_row", flaky)
     summary = generate_dataset(["hammer"], steps=1, dataset="flaky", store=str(tmp_path))
     assert (summary.done, summary.failed) == (3, 0)
     assert read_dataset("flaky", tmp_path).num_rows == 3
@@ -88,7 +89,7 @@ def test_a_task_that_raises_once_is_retried(prefect_server, tmp_path, first_vari
 def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_server, tmp_path, first_variants,
                                                                      uncached):
     first_variants(4)  # the base, a1 down, a1 up, a2 down
-    calls, real = [], simulate.variant_row
+    calls, real = [], dataset_rows.variant_row
     errors = {None: RuntimeError("the simulator crashed"), "a2": ValueError("this shape can't be realised")}
 
     def broken(base, key, variant, *args):
@@ -97,7 +98,7 @@ def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_serv
             raise errors[variant.parameter]
         return real(base, key, variant, *args)
 
-    uncached.setattr(simulate, "variant_row", broken)
+    uncached.setattr(dataset_rows, "variant_row", broken)
     summary = generate_dataset(["hammer"], steps=1, dataset="broken", store=str(tmp_path))
     assert (summary.done, summary.failed) == (2, 2)
     assert calls.count(None) == 1 + simulate.VARIANT_RETRIES and calls.count("a2") == 1  # a ValueError is final
@@ -196,7 +197,7 @@ def test_pandas_reads_exactly_the_current_rows_after_failures_and_a_changed_base
 
     path = save_ply(BUILTIN_TOOLS["hammer"].cloud(n_points=4000), tmp_path / "myhammer.ply")
     store = tmp_path / "store"
-    real = simulate.variant_row
+    real = dataset_rows.variant_row
 
     def broken(base, key, variant, *args):
         if variant.parameter is None and variant.vector == tuple(base.vector.tolist()):
@@ -207,11 +208,11 @@ def test_pandas_reads_exactly_the_current_rows_after_failures_and_a_changed_base
         return generate_dataset([str(path)], method="sobol", n=1, dataset="mine", store=str(store), grasp_label=1,
                                 action_label=2, masses={"myhammer": mass_kg})
 
-    uncached.setattr(simulate, "variant_row", broken)
+    uncached.setattr(dataset_rows, "variant_row", broken)
     first = run(0.5)
     assert (first.done, first.failed) == (1, 1)
     assert_plain_readers_agree("mine", store)  # the failed row is not among them
-    uncached.setattr(simulate, "variant_row", real)
+    uncached.setattr(dataset_rows, "variant_row", real)
     changed = run(0.8)  # a new version of the base: both variants again
     assert (changed.done, changed.failed, changed.stored) == (2, 0, 0)
     assert_plain_readers_agree("mine", store)  # no row of the 0.5 kg version

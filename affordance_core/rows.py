@@ -1,0 +1,74 @@
+"""Dataset rows: one variant of a base tool altered, built, simulated and scored, or its failure.
+
+A row holds the variant's design (base, method, requested vector), the
+realised tool's predictor inputs (``model.feature_row``), its trials and
+their mode; columns as ``storage.dataset.DATASET_SCHEMA``. ``base_key``
+names the base's geometry, so rows of an older base are told apart.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from datetime import datetime, timezone
+
+from affordance_core import sim
+from affordance_core.model import ToolModel, feature_row
+from affordance_core.variants import Variant, apply_vector
+
+N_TRIALS = 10
+"""Trials per variant; the row's depth is their mode (thesis 4.6)."""
+
+
+def base_key(model: ToolModel) -> str:
+    """16 hex chars identifying the base tool's geometry, density and ``sim.SIM_VERSION``."""
+    h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
+                       f"sim={sim.SIM_VERSION}".encode())
+    for label in sorted(model.parts):
+        sq = model.parts[label]
+        h.update(repr((label, sq.a1, sq.a2, sq.a3, sq.e1, sq.e2, sq.kx, sq.ky, sq.bend_k, sq.bend_alpha)).encode())
+        h.update(sq.rotation.tobytes() + sq.translation.tobytes())
+    h.update(model.cloud.points.tobytes())
+    if model.cloud.labels is not None:
+        h.update(model.cloud.labels.tobytes())
+    return h.hexdigest()[:16]
+
+
+def _now() -> datetime:
+    return datetime.now(timezone.utc)
+
+
+def _design(variant: Variant, base_key: str, method_params: str) -> dict:
+    return {"variant_id": variant.variant_id, "base": variant.base_name, "base_key": base_key,
+            "method": variant.method,
+            "parameter": variant.parameter, "method_params": method_params,
+            "requested_vector": list(variant.vector), "sim_version": sim.SIM_VERSION}
+
+
+def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params: str,
+                n_trials: int = N_TRIALS) -> dict:
+    """Alter the base tool (its key: :func:`base_key`), build its scene, run the trials and score them:
+    one dataset row."""
+    started = time.perf_counter()
+    model = apply_vector(base, variant.vector)
+    scene = sim.build_scene(model)
+    result = sim.simulate_trials(model, n_trials=n_trials, seed=variant.variant_id, scene=scene)
+    return {**_design(variant, base_key, method_params), **feature_row(model),
+            "density_kg_m3": float(model.density_kg_m3),
+            "trial_depths_m": [float(d) for d in result.depths_m], "trial_statuses": list(result.statuses),
+            "mode_depth_m": float(result.mode_m), "category": int(result.category),
+            "mjcf_sha256": hashlib.sha256(scene.xml().encode()).hexdigest(),
+            "wall_time_s": time.perf_counter() - started, "created_at": _now(), "error": None}
+
+
+def failed_row(variant: Variant, base_key: str, method_params: str, error: str, wall_time_s: float = 0.0) -> dict:
+    """The dataset row of a variant that failed: its design and error, results null."""
+    return {**_design(variant, base_key, method_params), "wall_time_s": float(wall_time_s), "created_at": _now(),
+            "error": error}
+
+
+def method_params(method: str, *, steps: int | None = None, n: int | None = None, seed: int | None = None) -> str:
+    """The design's parameters as the JSON stored with each row."""
+    params = {"steps": steps} if method == "sweep" else {"n": n, "seed": seed}
+    return json.dumps(params, sort_keys=True)
