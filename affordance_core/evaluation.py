@@ -244,6 +244,31 @@ def per_class(tools: Sequence[Mapping], judges: Sequence[str]) -> dict[str, dict
             for c, rows in sorted(classes.items())}
 
 
+def rand_index(a: np.ndarray, b: np.ndarray) -> float:
+    """Rand index of two labelings (N,): the share of point pairs on which they agree.
+
+    From the contingency table, so exact and O(N): pairs together in both,
+    plus pairs apart in both, over all pairs.
+    """
+    a, b = np.asarray(a).ravel(), np.asarray(b).ravel()
+    if len(a) != len(b):
+        raise ValueError(f"labelings differ in length: {len(a)} and {len(b)}")
+    n = len(a)
+    if n < 2:
+        return 1.0
+    _, ia = np.unique(a, return_inverse=True)
+    _, ib = np.unique(b, return_inverse=True)
+    table = np.bincount(ia.ravel() * (ib.max() + 1) + ib.ravel()).astype(np.float64)
+
+    def pairs(counts):
+        return float(np.sum(counts * (counts - 1) / 2))
+
+    total = n * (n - 1) / 2
+    both, in_a, in_b = pairs(table), pairs(np.bincount(ia.ravel()).astype(float)), \
+        pairs(np.bincount(ib.ravel()).astype(float))
+    return (total + 2 * both - in_a - in_b) / total
+
+
 # ------------------------------------------------------------------ report
 def _fmt(v) -> str:
     if v is None:  # a NaN read back from report.json

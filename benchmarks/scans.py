@@ -57,14 +57,14 @@ from scipy.spatial import cKDTree  # noqa: E402
 
 from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.cloud import ToolCloud  # noqa: E402
-from affordance_core.evaluation import read_labels, tool_class  # noqa: E402
+from affordance_core.evaluation import rand_index, read_labels, tool_class  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scans import ScanSpec, scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
-from affordance_core.segmentation import rand_index, segment  # noqa: E402
+from affordance_core.segmentation import segment  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"

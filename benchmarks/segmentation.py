@@ -63,10 +63,10 @@ import numpy as np  # noqa: E402
 
 from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.errors import ToolDataWarning  # noqa: E402
+from affordance_core.evaluation import rand_index, tool_family  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
-from affordance_core.evaluation import tool_family  # noqa: E402
 from affordance_core.scans import scan  # noqa: E402
-from affordance_core.segmentation import rand_index, segment, segment_by_part_cost  # noqa: E402
+from affordance_core.segmentation import segment, segment_by_part_cost  # noqa: E402
 from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

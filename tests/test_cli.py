@@ -230,7 +230,8 @@ def test_segment_with_far_outliers_runs_in_4_gib(tmp_path, toolweb):
     import resource
 
     from affordance_core.io import load_tool
-    from affordance_core.segmentation import rand_index, segment
+    from affordance_core.evaluation import rand_index
+    from affordance_core.segmentation import segment
 
     # A ToolWeb scan as a scanner gives it (no labels, no normals) with 50 stray points 2 m off in all
     # directions: a dense grid over their 4 m box needed 4.6-20.9 GiB.

@@ -8,8 +8,12 @@ import pytest
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import load_tool
-from affordance_core.segmentation import (AUTO_NOISY_PART_PENALTY, DEFAULT_PARAMS, SegmentationParams, _auto_score,
-                                          _refined, build_graph, denoised, rand_index, segment, segment_cloud)
+from affordance_core.evaluation import rand_index
+from affordance_core.segmentation import DEFAULT_PARAMS, SegmentationParams, segment, segment_cloud
+from affordance_core.segmentation.auto import AUTO_NOISY_PART_PENALTY, _auto_score
+from affordance_core.segmentation.graph import build_graph
+from affordance_core.segmentation.noise import denoised
+from affordance_core.segmentation.refine import _refined
 from affordance_core.tools import BUILTIN_TOOLS
 
 # The pencil's sharpened tip starts at the body's full width: the crease between
