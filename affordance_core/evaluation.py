@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from affordance_core.errors import ToolDataWarning, ToolInputError
-from affordance_core.io import atomic_path
 from affordance_core.categories import CATEGORY_NAMES
+from affordance_core.errors import ToolDataWarning, ToolInputError
+from affordance_core.io import FORMATS, atomic_path
 
 BASELINES = ("majority", "mass-only")
 _CLASS_SPELLING = {"fyingpan": "fryingpan"}  # ToolWeb's own spelling of one file
@@ -82,8 +82,6 @@ def read_labels(csv_path: str | Path, tools_dir: str | Path) -> tuple[list[Label
         raise ToolInputError(csv_path, "no such labels file")
     if not tools_dir.is_dir():
         raise ToolInputError(tools_dir, "no such tools folder")
-    from affordance_core.io import FORMATS
-
     files = {p.name.lower(): p for p in tools_dir.iterdir() if p.is_file() and p.suffix.lower() in FORMATS}
     stems = {p.stem.lower(): p for p in files.values()}
     rows: dict[Path, LabelledTool] = {}

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from affordance_core.io import atomic_path
 from affordance_core.sim import Scene, Trial, TrialSetup, run_trial
 
 
@@ -27,8 +28,6 @@ def render_trial_frames(scene: Scene, setup: TrialSetup, out_dir: str | os.PathL
     matplotlib.use("Agg", force=True)
     import matplotlib.image
     import mujoco
-
-    from affordance_core.io import atomic_path
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -12,9 +12,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
+from affordance_core.fitting import fit_superquadric_report
+from affordance_core.preprocess import in_principal_frame
 from affordance_core.superquadric import Superquadric
 
 POOR_FIT_RELATIVE_RESIDUAL = 0.05
@@ -214,11 +217,6 @@ def build_tool_model(
 
 def fit_parts(cloud: ToolCloud, *, taper: bool = True, seed: int = 0) -> tuple[dict[int, Superquadric], dict[int, PartFit]]:
     """Fit one superquadric to every labelled part of the cloud, with its fit quality."""
-    from scipy.spatial import cKDTree
-
-    from affordance_core.fitting import fit_superquadric_report
-    from affordance_core.preprocess import in_principal_frame
-
     if cloud.labels is None:
         raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")
     tree = cKDTree(cloud.points)

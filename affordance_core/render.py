@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from affordance_core.cloud import ToolCloud
+from affordance_core.io import atomic_path
 from affordance_core.superquadric import Superquadric
 
 VIEW_TILT_DEG = 20.0
@@ -29,8 +30,6 @@ def pyplot():
 
 def save_png(fig, path: str | os.PathLike[str]) -> Path:
     """Write a figure as a PNG atomically and close it."""
-    from affordance_core.io import atomic_path
-
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")

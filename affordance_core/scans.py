@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
@@ -37,6 +37,7 @@ from scipy.spatial import cKDTree
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning, ToolInputError
+from affordance_core.io import save_mesh
 
 SURFEL_NEIGHBOURS = 8
 """A surfel's radius is its distance to this nearest neighbour: wide enough that a surface's disks close
@@ -560,7 +561,5 @@ def _flying_pixels(rows, cols, depth, shape, origin, camera: _Camera, cloud: Too
 
 def save_scan_mesh(cloud: ToolCloud, spec: ScanSpec, path) -> Path:
     """Scan the cloud as a mesh (:func:`scan_mesh`) and write it (``.ply`` with labels, or ``.obj``)."""
-    from affordance_core.io import save_mesh
-
     vertices, faces, labels = scan_mesh(cloud, spec)
     return save_mesh(path, vertices, faces, labels, name=f"{cloud.name}@scan")

@@ -39,6 +39,7 @@ import numpy as np
 
 from affordance_core.arm import Arm, hill_torque_n_m
 from affordance_core.categories import depth_category
+from affordance_core.io import atomic_path
 from affordance_core.materials import density_kg_m3
 from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
 
@@ -381,8 +382,6 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
 
 def save_mjcf(model: ToolModel, path: str | os.PathLike[str], params: SceneParams = SceneParams()) -> str:
     """Write the tool's hammering world as MJCF to ``path`` (meshes inline) and return the XML."""
-    from affordance_core.io import atomic_path
-
     xml = build_spec(model, params)[0].to_xml()
     with atomic_path(path) as tmp:
         tmp.write_text(xml, encoding="utf-8")

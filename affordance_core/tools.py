@@ -16,7 +16,9 @@ import numpy as np
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
+from affordance_core.io import load_tool
 from affordance_core.materials import density_kg_m3
+from affordance_core.preprocess import prepare_scan
 from affordance_core.superquadric import Superquadric
 
 # Part-frame rotations (columns: part x, y, z axes in the tool frame).
@@ -187,9 +189,6 @@ def resolve_tool(spec: str, *, n_points: int = 30_000, seed: int = 0, units: str
     no hand tool has is refused naming the likely unit (``how``: the advice, with ``{fix}`` the
     option to give; see :func:`affordance_core.preprocess.prepare_scan`). Built-ins are in metres.
     """
-    from affordance_core.io import load_tool
-    from affordance_core.preprocess import prepare_scan
-
     if spec.lower() in BUILTIN_TOOLS:
         if units != "m" or scale is not None:
             raise ToolInputError(spec, "a built-in tool is in metres; units and scale apply to tool files")

@@ -146,7 +146,7 @@ def test_noisy_one_sided_views_are_recovered(sq, view, min_iou):
 
 
 def test_jacobian_of_the_factored_distance_matches_finite_differences():
-    from affordance_core import fitting
+    from affordance_core import residuals
 
     rng = np.random.default_rng(12)
     theta = np.zeros((3, 13))
@@ -156,15 +156,15 @@ def test_jacobian_of_the_factored_distance_matches_finite_differences():
     theta[:, 10:13] = rng.normal(scale=0.1, size=(3, 3))
     rot = Rotation.random(3, random_state=13).as_matrix()
     x = rng.normal(scale=0.8, size=(200, 3))
-    d, factor, jac, _ = fitting._residuals(theta, rot, x, exact=True)
+    d, factor, jac, _ = residuals._residuals(theta, rot, x, exact=True)
     h = 1e-6
     for k in range(13):
         step = np.zeros_like(theta)
         step[:, k] = h
         if 7 <= k < 10:  # rotation columns are for rot @ exp([w]x)
-            d2, f2, _, _ = fitting._residuals(theta, rot @ fitting._rotvec_to_matrix(step[:, 7:10]), x, jac=False)
+            d2, f2, _, _ = residuals._residuals(theta, rot @ residuals._rotvec_to_matrix(step[:, 7:10]), x, jac=False)
         else:
-            d2, f2, _, _ = fitting._residuals(theta + step, rot, x, jac=False)
+            d2, f2, _, _ = residuals._residuals(theta + step, rot, x, jac=False)
         numeric = (d2 * f2 - d * factor) / h
         close = np.abs(jac[..., k] - numeric) <= 1e-3 * (1.0 + np.abs(numeric))
         assert close.mean() > 0.99, k  # all but points at kinks (|x| = 0, clamped factors)
@@ -198,7 +198,7 @@ def _thin_hypotheses():
 def test_closest_point_distances_match_dense_samples():
     from scipy.spatial import cKDTree
 
-    from affordance_core import fitting
+    from affordance_core import residuals
 
     theta, rot, shapes = _random_hypotheses(14)
     thin, thin_rot, thin_shapes = _thin_hypotheses()
@@ -208,7 +208,7 @@ def test_closest_point_distances_match_dense_samples():
         x = sq.sample_surface(500, seed=s) + np.random.default_rng(s).normal(scale=noise, size=(500, 3))
         start = None
         for _ in range(3):  # a cold call and two going on from it, as in the first iterations of a fit
-            d, _, _, start = fitting._euclidean(theta[s:s + 1], rot[s:s + 1], x, start)
+            d, _, _, start = residuals._euclidean(theta[s:s + 1], rot[s:s + 1], x, start)
         d = d[0]
         exact = cKDTree(sq.sample_surface(400_000, seed=9)).query(x)[0]
         assert np.array_equal(d < 0, sq.contains(x))
@@ -219,7 +219,7 @@ def test_closest_point_distances_match_dense_samples():
 
 
 def test_jacobian_of_the_closest_point_distance_matches_finite_differences():
-    from affordance_core import fitting
+    from affordance_core import residuals
 
     theta, rot, shapes = _random_hypotheses(12)
     thin, thin_rot, thin_shapes = _thin_hypotheses()
@@ -229,17 +229,17 @@ def test_jacobian_of_the_closest_point_distance_matches_finite_differences():
         th, r = theta[s:s + 1], rot[s:s + 1]
         noise = 0.3 * min(sq.scale)
         x = sq.sample_surface(200, seed=s) + np.random.default_rng(15).normal(scale=noise, size=(200, 3))
-        start = fitting._euclidean(th, r, x)[3]
+        start = residuals._euclidean(th, r, x)[3]
         for _ in range(3):  # as in a fit, each call goes on from the last closest points
-            start = fitting._euclidean(th, r, x, start)[3]
-        d, jac, _, _ = fitting._euclidean(th, r, x, start)
+            start = residuals._euclidean(th, r, x, start)[3]
+        d, jac, _, _ = residuals._euclidean(th, r, x, start)
         for k in range(13):
             step = np.zeros_like(th)
             step[:, k] = h
             if 7 <= k < 10:  # rotation columns are for rot @ exp([w]x)
-                d2 = fitting._euclidean(th, r @ fitting._rotvec_to_matrix(step[:, 7:10]), x, start)[0]
+                d2 = residuals._euclidean(th, r @ residuals._rotvec_to_matrix(step[:, 7:10]), x, start)[0]
             else:
-                d2 = fitting._euclidean(th + step, r, x, start)[0]
+                d2 = residuals._euclidean(th + step, r, x, start)[0]
             numeric = (d2 - d) / h
             close = np.abs(jac[..., k] - numeric) <= 1e-2 * (1.0 + np.abs(numeric))
             assert close.mean() > 0.9, (s, k)  # the closest point is found to a tolerance, not exactly
