@@ -47,7 +47,7 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
     for name, (predictor, unseen) in chosen.items():
         pair = best_pair(predictions, predictor.name)
         p = predictions[pair][predictor.name]
-        judges[name] = {**p.as_dict(), "grasp_part": pair[0], "action_part": pair[1], "model": predictor.name}
+        judges[name] = {**p.to_dict(), "grasp_part": pair[0], "action_part": pair[1], "model": predictor.name}
         held_out[name] = unseen
     results = simulate_pairs(pairs, n_trials)
     sim_pair = deepest(results)

@@ -11,11 +11,9 @@ from dataclasses import dataclass
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
-from affordance_core.materials import density_kg_m3
+from affordance_core.materials import DEFAULT_MATERIAL, density_kg_m3
 from affordance_core.volume import enclosed_volume_m3
 
-DEFAULT_MATERIAL = "stainless_steel"
-"""The thesis' material for tools of unknown material; said in every output that uses it."""
 
 
 @dataclass(frozen=True)
@@ -25,6 +23,10 @@ class ToolMass:
     mass_kg: float
     source: str
     guessed: bool
+
+    def to_dict(self) -> dict:
+        """As every command's JSON says it: mass_kg, mass_source, mass_guessed."""
+        return {"mass_kg": self.mass_kg, "mass_source": self.source, "mass_guessed": self.guessed}
 
 
 def tool_mass(cloud: ToolCloud, *, mass_kg: float | None = None, material: str | None = None,

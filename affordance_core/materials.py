@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from affordance_core.errors import ToolInputError
 
+DEFAULT_MATERIAL = "stainless_steel"
+"""The thesis' material for tools of unknown material; said in every output that uses it."""
+
 DENSITY_KG_M3: dict[str, float] = {
     "stainless_steel": 7900.0,
     "carbon_steel": 7850.0,

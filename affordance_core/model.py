@@ -18,7 +18,7 @@ from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
 from affordance_core.fitting import fit_superquadric_report
 from affordance_core.preprocess import in_principal_frame
-from affordance_core.superquadric import Superquadric
+from affordance_core.superquadric import SHAPE_FIELDS, Superquadric
 
 POOR_FIT_RELATIVE_RESIDUAL = 0.05
 """A part whose median residual exceeds this share of its mean semi-axis is flagged as a poor fit."""
@@ -28,7 +28,7 @@ POOR_FIT_COVERAGE = 0.8
 """A part whose fitted surface lies near the tool's points over less than this share is flagged."""
 _COVERAGE_SAMPLES = 2000
 
-VECTOR_NAMES = ("a1", "a2", "a3", "e1", "e2", "kx", "ky", "angle_z", "angle_centers", "dist_centers")
+VECTOR_NAMES = SHAPE_FIELDS + ("angle_z", "angle_centers", "dist_centers")
 """The model vector's ten entries, in order (DESIGN.md)."""
 INERTIA_NAMES = ("inertia_1_kg_m2", "inertia_2_kg_m2", "inertia_3_kg_m2")
 """Names of the principal moments of inertia about the centre of mass, ascending (kg*m^2)."""
@@ -66,6 +66,11 @@ class PartFit:
     def poor(self) -> bool:
         return (self.relative_residual > POOR_FIT_RELATIVE_RESIDUAL or self.inlier_fraction < POOR_FIT_INLIER_FRACTION
                 or self.coverage < POOR_FIT_COVERAGE)
+
+    def to_dict(self) -> dict:
+        return {"label": self.label, "points": self.n_points, "residual_m": self.residual_m,
+                "relative_residual": self.relative_residual, "inlier_fraction": self.inlier_fraction,
+                "coverage": self.coverage, "poor_fit": self.poor}
 
 
 @dataclass(frozen=True, eq=False)

@@ -27,7 +27,7 @@ def base_key(model: ToolModel) -> str:
                        f"sim={sim.SIM_VERSION}".encode())
     for label in sorted(model.parts):
         sq = model.parts[label]
-        h.update(repr((label, sq.a1, sq.a2, sq.a3, sq.e1, sq.e2, sq.kx, sq.ky, sq.bend_k, sq.bend_alpha)).encode())
+        h.update(repr((label, *sq.parameters().values())).encode())
         h.update(sq.rotation.tobytes() + sq.translation.tobytes())
     h.update(model.cloud.points.tobytes())
     if model.cloud.labels is not None:

@@ -26,7 +26,7 @@ class Prediction:
     category: int
     std_m: float
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         return {"depth_m": self.depth_m, "category": self.category, "std_m": self.std_m}
 
 

@@ -197,6 +197,11 @@ class TrialsResult:
     category: int
     trials: tuple[Trial, ...] = field(default=(), repr=False)
 
+    def to_dict(self) -> dict:
+        """The mode (m), its category and each trial's depth (m) and status."""
+        return {"mode_m": self.mode_m, "category": self.category, "trials_m": list(self.depths_m),
+                "trial_status": list(self.statuses)}
+
 
 # ------------------------------------------------------------------ scene
 def _contact_solref(params: SceneParams) -> list[float]:

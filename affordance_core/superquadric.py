@@ -39,6 +39,10 @@ E_MAX = 2.0
 """Largest shape exponent accepted: beyond 2 the shape is no longer convex."""
 K_MAX = 1.0
 """Largest absolute tapering factor: beyond 1 the part pinches through zero width."""
+SHAPE_FIELDS = ("a1", "a2", "a3", "e1", "e2", "kx", "ky")
+"""Semi-axes (m), shape exponents and tapering: what the fitter finds, and the model vector's first seven."""
+BEND_FIELDS = ("bend_k", "bend_alpha")
+"""Bending curvature (1/m) and plane angle (rad): built-in parts only; the fitter does not bend."""
 
 # The two triangles of each cell of a surface grid, as (eta, omega) index offsets of their corners.
 _CELL_TRIANGLES = np.array([[(0, 0), (1, 0), (1, 1)], [(0, 0), (1, 1), (0, 1)]])
@@ -85,7 +89,7 @@ class Superquadric:
     translation: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
-        for name in ("a1", "a2", "a3", "e1", "e2", "kx", "ky", "bend_k", "bend_alpha"):
+        for name in SHAPE_FIELDS + BEND_FIELDS:
             value = float(getattr(self, name))
             if not np.isfinite(value):
                 raise ValueError(f"superquadric {name} must be finite, got {value}")
@@ -373,8 +377,12 @@ class Superquadric:
         """Principal moments of inertia about the centroid, ascending, kg*m^2."""
         return np.linalg.eigvalsh(self._mass_properties.inertia_kg_m2(density_kg_m3))
 
+    def parameters(self, names: tuple[str, ...] = SHAPE_FIELDS + BEND_FIELDS) -> dict[str, float]:
+        """The named scalar parameters (default: all of them, shape then bending), by name."""
+        return {name: getattr(self, name) for name in names}
+
     def __repr__(self) -> str:
-        fields = ", ".join(f"{n}={getattr(self, n):.4g}" for n in ("a1", "a2", "a3", "e1", "e2", "kx", "ky"))
+        fields = ", ".join(f"{n}={v:.4g}" for n, v in self.parameters(SHAPE_FIELDS).items())
         bend = f", bend_k={self.bend_k:.4g}, bend_alpha={self.bend_alpha:.4g}" if self.is_bent else ""
         return f"Superquadric({fields}{bend}, translation={np.round(self.translation, 4).tolist()})"
 

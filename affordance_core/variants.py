@@ -133,7 +133,7 @@ class Variant:
     def named_vector(self) -> dict[str, float]:
         return dict(zip(VECTOR_NAMES, self.vector))
 
-    def row(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, object]:
         """A flat record (id, base, method, parameter, the ten entries) for a table."""
         return {"variant_id": self.variant_id, "base": self.base_name, "method": self.method,
                 "parameter": self.parameter, **self.named_vector}

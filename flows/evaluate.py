@@ -22,8 +22,11 @@ from affordance_core.assembly import NATURAL_PAIRS
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import BASELINES, per_class, read_labels, summarise, write_report
 from affordance_core.scoring import pair_choice, primary_predictor
+from flows.configure import configure
 from storage.registry import fold_groups, shipped_names
 from tasks.evaluate import judge_tool
+
+configure()  # the environment before a server starts (see flows.configure)
 
 
 @flow(name="evaluate-predictors", task_runner=ThreadPoolTaskRunner(max_workers=os.cpu_count() or 1))

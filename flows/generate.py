@@ -31,7 +31,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core import variants as design
 from affordance_core.assembly import BASE_POINTS
-from affordance_core.mass import DEFAULT_MATERIAL
+from affordance_core.materials import DEFAULT_MATERIAL
 from affordance_core.tools import BUILTIN_TOOLS
 from flows.configure import configure
 from storage.dataset import (DEFAULT_DATASET, aside_path, claim_bases, dataset_path, failed_path, read_dataset,
@@ -63,7 +63,7 @@ class GenerateSummary:
     trials_per_s: float
     failed_path: str
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         return asdict(self)
 
 
@@ -207,9 +207,9 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
                               stored=skipped, done=done, cached=cached, failed=failed, seconds=seconds,
                               trials_per_s=(done - cached) * n_trials / seconds,
                               failed_path=str(failed_path(dataset, store)))
-    create_table_artifact([summary.as_dict()], key=_artifact_key(dataset),
+    create_table_artifact([summary.to_dict()], key=_artifact_key(dataset),
                           description=f"generate {method} of {', '.join(base_tools)}")
-    logger.info("summary: %s", summary.as_dict())
+    logger.info("summary: %s", summary.to_dict())
     return summary
 
 

@@ -27,7 +27,7 @@ def regenerate_train_evaluate(base_tools: list[str], method: Literal["sweep", "s
     ``out_dir``) evaluate_predictors; returns the three stages' summaries."""
     generated = generate_dataset(base_tools, method=method, n=n, dataset=dataset, store=store, masses=masses)
     trained = train_predictors(dataset, predictors, store, folds=folds)
-    result = {"generate": generated.as_dict(), "train": trained}
+    result = {"generate": generated.to_dict(), "train": trained}
     if tools_dir and labels_csv and out_dir:
         report = evaluate_predictors(tools_dir, labels_csv, out_dir, predictors, store)
         result["evaluate"] = report["summary"]

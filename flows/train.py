@@ -20,8 +20,11 @@ from prefect.task_runners import ThreadPoolTaskRunner
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import class_folds
 from affordance_core.learning import PREDICTOR_SPECS
+from flows.configure import configure
 from storage.dataset import DEFAULT_DATASET, dataset_path, read_dataset
 from tasks.learn import train_one
+
+configure()  # the environment before a server starts (see flows.configure)
 
 THESIS_PREDICTORS = ("HO", "HP+I", "HP-I")
 

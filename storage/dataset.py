@@ -101,6 +101,11 @@ class DatasetInfo:
     files: int
     failed_path: Path
 
+    def to_dict(self) -> dict:
+        return {"path": str(self.path), "files": self.files, "rows": sum(self.rows_by_base.values()),
+                "rows_by_base": self.rows_by_base, "failed_by_base": self.failed_by_base,
+                "failed_path": str(self.failed_path), "categories": {str(k): v for k, v in self.categories.items()}}
+
 
 def store_root(store: str | os.PathLike[str] | None = None) -> Path:
     """``store``, else ``$AFFORDANCE_HOME``, else ``~/.affordance``."""

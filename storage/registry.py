@@ -49,6 +49,10 @@ class RegistryEntry:
     dataset: str | None
     test_metrics: dict
 
+    def to_dict(self) -> dict:
+        return {"name": self.name, "model_id": self.model_id, "path": str(self.path), "created_at": self.created_at,
+                "shipped": self.shipped, "dataset": self.dataset, "test": self.test_metrics}
+
 
 def _checked(name: str) -> str:
     if not _NAME.match(name):

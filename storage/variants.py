@@ -33,7 +33,7 @@ def write_variants(variants: Sequence[Variant], path: str | os.PathLike[str]) ->
     path = Path(path)
     if path.suffix.lower() != ".parquet":
         raise ToolInputError(path, "a variant table must be a .parquet file")
-    rows = [v.row() for v in variants]
+    rows = [v.to_dict() for v in variants]
     ids = [r["variant_id"] for r in rows]
     if len(set(ids)) != len(ids):
         raise ValueError("variant ids must be unique")

@@ -195,7 +195,7 @@ def test_variant_validation():
         V.Variant("hammer", "grid", None, (1.0,) * 10)
     with pytest.raises(ValueError):
         V.Variant("hammer", "sweep", "a4", (1.0,) * 10)
-    row = V.Variant("hammer", "sweep", "a1", tuple(range(10))).row()
+    row = V.Variant("hammer", "sweep", "a1", tuple(range(10))).to_dict()
     assert row["parameter"] == "a1" and row["dist_centers"] == 9.0 and len(row) == 14
 
 

@@ -1,0 +1,157 @@
+"""Commands that judge one tool: simulate its blows in MuJoCo, or score it with the predictors."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from affordance.cli.app import cli
+from affordance.cli.options import (TOOL_HELP, both_labels_or_neither, emit, json_option, label_options, load_tool,
+                                    mass_options, points_option, predictor_names_option, resegment_option,
+                                    store_option, tool_mass, trials_option, units_options)
+
+_PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's deepest "
+               "of the N most plausible (0: every ordered pair of the 4 largest parts)")
+
+
+def _simulated(pairs, mass, n_trials: int, labels_given: bool, frames_dir: Path | None, mjcf_path: Path | None) -> dict:
+    """The simulate command's result: every pair's trials, the deepest pair's in full; frames and MJCF written."""
+    from affordance_core import sim
+    from affordance_core.scoring import deepest, pair_choice, simulate_pairs, trial_seed
+
+    results = simulate_pairs(pairs, n_trials)
+    best = deepest(results)
+    model, result = pairs.models[best], results[best]
+    if mjcf_path is not None:
+        sim.save_mjcf(model, mjcf_path)
+    summary = {"tool": pairs.cloud.name, **result.to_dict(), "grasp_part": best[0], "action_part": best[1],
+               "pair_choice": pair_choice(len(results), labels_given=labels_given),
+               "pairs": [{"grasp_part": g, "action_part": a, "mode_m": r.mode_m, "category": r.category}
+                         for (g, a), r in results.items()],
+               **mass.to_dict(), "mass_kg": model.mass_kg, "sim_version": sim.SIM_VERSION}
+    if frames_dir is not None:
+        from affordance_core.frames import render_trial_frames
+
+        scene = sim.build_scene(model)
+        _, frames = render_trial_frames(scene, sim.trial_setup(trial_seed(pairs.cloud.name, best), 0, scene.params),
+                                        frames_dir)
+        if frames:
+            summary["frames"] = [str(f) for f in frames]
+    return summary
+
+
+def _print_simulated(summary: dict, frames_dir: Path | None, mjcf_path: Path | None) -> None:
+    click.echo(f"{summary['tool']}: nail depth (mode of {len(summary['trials_m'])} trials) {summary['mode_m'] * 1000:.0f} mm, "
+               f"category {summary['category']}; grasp part {summary['grasp_part']}, action part "
+               f"{summary['action_part']}, {summary['pair_choice']} (mass {summary['mass_kg']:.3f} kg, "
+               f"{summary['mass_source']})")
+    click.echo("  trials (mm): " + " ".join(f"{d * 1000:.1f}" if s == "ok" else s
+                                           for d, s in zip(summary["trials_m"], summary["trial_status"])))
+    if len(summary["pairs"]) > 1:
+        click.echo("  pairs (grasp->action: mode mm): " + ", ".join(
+            f"{p['grasp_part']}->{p['action_part']}: {p['mode_m'] * 1000:.0f}" for p in summary["pairs"]))
+    if "frames" in summary:
+        click.echo(f"  wrote {len(summary['frames'])} frames to {frames_dir}")
+    if mjcf_path is not None:
+        click.echo(f"  wrote {mjcf_path}")
+
+
+@cli.command(help=f"Simulate a person hammering a nail with TOOL in MuJoCo: ten randomised blows and their mode. "
+                  f"Without --grasp-label and --action-label the tool is held by its most plausible (grasp, "
+                  f"action) pair (--pairs N: the deepest of the N most plausible); an unlabelled file is "
+                  f"segmented first. TOOL is {TOOL_HELP}.")
+@click.argument("tool")
+@label_options()
+@mass_options
+@trials_option
+@click.option("--pairs", "n_pairs", default=1, show_default=True, type=click.IntRange(0, 132),
+              help="without labels: 1 holds the tool by its most plausible (grasp, action) pair, as a person would; "
+                   "N reports the deepest of the N most plausible (0: every ordered pair of the 4 largest parts; "
+                   "a one-part tool is cut in two halves)")
+@resegment_option
+@points_option()
+@click.option("--frames", "frames_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="write PNG frames of the best pair's first trial here")
+@click.option("--mjcf", "mjcf_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="write the best pair's MuJoCo world (MJCF) here")
+@units_options
+@json_option()
+def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_kg: float | None,
+             material: str | None, n_trials: int, n_pairs: int, resegment: bool, points: int,
+             frames_dir: Path | None, mjcf_path: Path | None, units: str, scale: float | None,
+             as_json: bool) -> None:
+    from affordance_core.assembly import tool_pairs
+
+    started = time.perf_counter()
+    both_labels_or_neither(grasp_label, action_label)
+    loaded = load_tool(tool, points, units=units, scale=scale)
+    mass = tool_mass(loaded, mass_kg, material)
+    pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
+                       max_pairs=n_pairs or None)
+    summary = _simulated(pairs, mass, n_trials, grasp_label is not None, frames_dir, mjcf_path)
+    emit(summary | {"seconds": time.perf_counter() - started}, as_json,
+         lambda s: _print_simulated(s, frames_dir, mjcf_path))
+
+
+def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> dict:
+    """The score command's result: each predictor's deepest pair, and the pair the primary one holds."""
+    from affordance_core.scoring import best_pair, pair_choice, predict_pairs, primary_predictor
+
+    predictions = predict_pairs(pairs, loaded_predictors)
+    primary = primary_predictor([p.name for p in loaded_predictors])
+    chosen = best_pair(predictions, primary)
+    result = {"tool": pairs.cloud.name, "grasp_part": chosen[0], "action_part": chosen[1],
+              **mass.to_dict(), "mass_kg": pairs.models[chosen].mass_kg, "segmented": pairs.segmented,
+              "pairs_tried": len(pairs.models), "pair_choice": pair_choice(len(pairs.models), labels_given=labels_given),
+              "predictions": {}}
+    for p in loaded_predictors:
+        pair = best_pair(predictions, p.name)
+        result["predictions"][p.name] = {**predictions[pair][p.name].to_dict(), "grasp_part": pair[0],
+                                         "action_part": pair[1]}
+    return result
+
+
+def _print_scored(result: dict, primary: str) -> None:
+    from affordance_core.categories import CATEGORY_NAMES
+
+    best_for = f", best for {primary}" if result["pairs_tried"] > 1 else ""
+    click.echo(f"{result['tool']}: grasp part {result['grasp_part']}, action part {result['action_part']} "
+               f"({result['pair_choice']}{best_for}; mass {result['mass_kg']:.3f} kg, {result['mass_source']}"
+               f"{'; segmented automatically' if result['segmented'] else ''})")
+    for name, p in result["predictions"].items():
+        click.echo(f"  {name:<6} {1e3 * p['depth_m']:6.1f} mm +- {1e3 * p['std_m']:.1f}  category {p['category']} "
+                   f"({CATEGORY_NAMES[p['category']]}), pair {p['grasp_part']}->{p['action_part']}")
+    click.echo(f"  {result['seconds']:.2f} s")
+
+
+@cli.command(help=f"Predict how well TOOL hammers a nail: segment it if unlabelled, hold it by its most "
+                  f"plausible (grasp, action) pair (--pairs N: each predictor's deepest of N). TOOL is {TOOL_HELP}.")
+@click.argument("tool")
+@mass_options
+@predictor_names_option
+@label_options(grasp_help="label of the part held (with --action-label: only that pair)")
+@click.option("--pairs", "n_pairs", default=1, show_default=True, type=click.IntRange(0, 132), help=_PAIRS_HELP)
+@resegment_option
+@points_option()
+@store_option
+@units_options
+@json_option()
+def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[str, ...], grasp_label: int | None,
+          action_label: int | None, n_pairs: int, resegment: bool, points: int, store: Path | None,
+          units: str, scale: float | None, as_json: bool) -> None:
+    from affordance_core.assembly import tool_pairs
+    from affordance_core.scoring import primary_predictor
+    from storage.registry import load_predictor, shipped_names
+
+    started = time.perf_counter()
+    both_labels_or_neither(grasp_label, action_label)
+    loaded = load_tool(tool, points, units=units, scale=scale)
+    mass = tool_mass(loaded, mass_kg, material)
+    predictors = [load_predictor(n, store) for n in (names or shipped_names())]
+    pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
+                       max_pairs=n_pairs or None)
+    result = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
+    primary = primary_predictor([p.name for p in predictors])
+    emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(r, primary))
