@@ -16,9 +16,9 @@ import numpy as np
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
+from affordance_core.intake import prepare_scan
 from affordance_core.io import load_tool
 from affordance_core.materials import density_kg_m3
-from affordance_core.preprocess import prepare_scan
 from affordance_core.superquadric import Superquadric
 
 # Part-frame rotations (columns: part x, y, z axes in the tool frame).
@@ -187,7 +187,7 @@ def resolve_tool(spec: str, *, n_points: int = 30_000, seed: int = 0, units: str
     A file's coordinates are in ``units`` (m, cm, mm) or ``scale`` metres per unit; its far
     outliers and a table left under the tool are cut, each with a ``ToolDataWarning``, and a size
     no hand tool has is refused naming the likely unit (``how``: the advice, with ``{fix}`` the
-    option to give; see :func:`affordance_core.preprocess.prepare_scan`). Built-ins are in metres.
+    option to give; see :func:`affordance_core.intake.prepare_scan`). Built-ins are in metres.
     """
     if spec.lower() in BUILTIN_TOOLS:
         if units != "m" or scale is not None:

@@ -12,7 +12,8 @@ from scipy.spatial.transform import Rotation
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolDataWarning
-from affordance_core.preprocess import far_outliers, in_principal_frame
+from affordance_core.intake import far_outliers
+from affordance_core.preprocess import in_principal_frame
 from affordance_core.segmentation.auto import _auto_labels
 from affordance_core.segmentation.cuts import _compact, _segment_graph
 from affordance_core.segmentation.graph import build_graph
@@ -44,7 +45,7 @@ def segment(cloud: ToolCloud, *, auto: bool = False, params: SegmentationParams 
     are then re-placed by the parts' superquadric fits (:func:`_refined`). A cloud
     too small to segment, or with no concave crease closing around a part,
     comes back as one segment with a ``ToolDataWarning``. Far outliers
-    (:func:`~affordance_core.preprocess.far_outliers`) are left out, with a
+    (:func:`~affordance_core.intake.far_outliers`) are left out, with a
     ``ToolDataWarning``, and take the label of their nearest point, so that no
     grid spans their bounding box. Bad parameters, or a grid too fine for
     memory (``ORIENT_MAX_CELLS``), raise ``ToolInputError``.

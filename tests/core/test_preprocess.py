@@ -3,7 +3,7 @@ import warnings
 import numpy as np
 import pytest
 
-from affordance_core import preprocess
+from affordance_core import intake, preprocess
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import load_tool
 from affordance_core.tools import BUILTIN_TOOLS
@@ -137,7 +137,7 @@ def test_far_outliers_are_cut_and_counted_in_any_unit(toolweb, scale):
     hammer = quiet_load(toolweb / "hammer_1_3dwh.ply")
     stray = far_shell(hammer)
     cloud = hammer.replace(points=np.vstack([hammer.points, stray]) * scale, normals=None, labels=None)
-    out, n_cut = preprocess.cut_far_outliers(cloud)
+    out, n_cut = intake.cut_far_outliers(cloud)
     assert n_cut == 50  # the judgement is scale-free: the same 50 in mm
     np.testing.assert_array_equal(out.points, hammer.points * scale)
 
@@ -146,7 +146,7 @@ def test_prepare_scan_warns_of_the_cut_naming_the_file(toolweb):
     hammer = quiet_load(toolweb / "hammer_1_3dwh.ply")
     cloud = hammer.replace(points=np.vstack([hammer.points, far_shell(hammer)]), normals=None, labels=None)
     with pytest.warns(ToolDataWarning, match=r"hammer_1_3dwh\.ply: cut 50 far outlier points"):
-        out = preprocess.prepare_scan(cloud)
+        out = intake.prepare_scan(cloud)
     assert len(out) == len(hammer)
 
 
@@ -156,7 +156,7 @@ def test_a_second_object_is_refused_not_guessed(toolweb):
     cloud = hammer.replace(points=np.vstack([hammer.points, hammer.points + [1.0, 0.0, 0.0]]), normals=None,
                            labels=None)
     with pytest.raises(ToolInputError, match="more than one object; crop it to the tool"):
-        preprocess.cut_far_outliers(cloud)
+        intake.cut_far_outliers(cloud)
 
 
 # The clouds whose own flat faces come nearest a table's tests (a blade, a bent mesh spatula, a
@@ -170,7 +170,7 @@ def test_clean_toolweb_clouds_come_back_as_they_are(toolweb, name):
     cloud = quiet_load(toolweb / f"{name}_3dwh.ply")
     with warnings.catch_warnings():
         warnings.simplefilter("error", ToolDataWarning)
-        assert preprocess.prepare_scan(cloud) is cloud
+        assert intake.prepare_scan(cloud) is cloud
 
 
 @pytest.mark.parametrize("factor, unit", [(1000.0, "mm"), (100.0, "cm")])
@@ -180,8 +180,8 @@ def test_a_scan_in_other_units_is_refused_naming_the_unit(toolweb, factor, unit)
     longest = preprocess.longest_dimension_m(scan)
     with pytest.raises(ToolInputError, match=rf"hammer_1_3dwh\.ply: longest side {longest:.4g} m is implausible for "
                                              rf"a hand tool .*: rerun with --units {unit}$"):
-        preprocess.prepare_scan(scan)
-    out = preprocess.prepare_scan(scan, units=unit)
+        intake.prepare_scan(scan)
+    out = intake.prepare_scan(scan, units=unit)
     np.testing.assert_allclose(out.points, hammer.points, rtol=1e-12, atol=1e-12)
 
 
@@ -191,14 +191,14 @@ def test_sizes_no_unit_explains_ask_for_a_scale_factor():
     grain = ToolCloud(points=np.random.default_rng(0).random((100, 3)) * 1e-5, source="dust.ply")  # 10 um
     with pytest.raises(ToolInputError, match=r"dust\.ply: .*no unit of m, cm or mm makes it one: rerun with "
                                              r"--scale FACTOR"):
-        preprocess.prepare_scan(grain)
-    assert len(preprocess.prepare_scan(grain, scale=1e4)) == 100  # 10 um read as 10 cm
+        intake.prepare_scan(grain)
+    assert len(intake.prepare_scan(grain, scale=1e4)) == 100  # 10 um read as 10 cm
     with pytest.raises(ToolInputError, match="not both"):
-        preprocess.prepare_scan(grain, units="mm", scale=1e4)
+        intake.prepare_scan(grain, units="mm", scale=1e4)
     with pytest.raises(ToolInputError, match="positive number"):
-        preprocess.prepare_scan(grain, scale=float("inf"))
+        intake.prepare_scan(grain, scale=float("inf"))
     with pytest.raises(ToolInputError, match="a single point"):
-        preprocess.prepare_scan(ToolCloud(points=[[0.0, 0.0, 0.0]], source="dot.ply"))
+        intake.prepare_scan(ToolCloud(points=[[0.0, 0.0, 0.0]], source="dot.ply"))
 
 
 def test_a_table_left_in_the_scan_is_removed(toolweb):
@@ -212,7 +212,7 @@ def test_a_table_left_in_the_scan_is_removed(toolweb):
     scan = ToolCloud(points=np.vstack([tool, table]), labels=np.r_[hammer.labels, np.zeros(len(table), int)],
                      source="scan.ply")
     with pytest.warns(ToolDataWarning, match=r"scan\.ply: removed \d+ points of a plane under the tool"):
-        out = preprocess.prepare_scan(scan)
+        out = intake.prepare_scan(scan)
     kept_tool = np.count_nonzero(out.labels > 0)
     assert kept_tool >= 0.98 * len(tool)
     assert np.count_nonzero(out.labels == 0) <= 0.01 * len(table)
@@ -234,7 +234,7 @@ def test_a_table_seen_under_the_tool_too_keeps_the_tool(toolweb):
 
     hammer = quiet_load(toolweb / "hammer_1_3dwh.ply")
     tool, table = lying_on_a_table(hammer, occluded=False)
-    mask = preprocess.support_plane(ToolCloud(points=np.vstack([tool, table])))
+    mask = intake.support_plane(ToolCloud(points=np.vstack([tool, table])))
     assert mask is not None
     assert np.mean(mask[:len(tool)]) <= 0.02
     assert np.mean(mask[len(tool):]) >= 0.9
