@@ -76,10 +76,15 @@ PRESETS: dict[str, dict | None] = {
     "tof_2v": {"scanner": "time_of_flight", "n_views": 2, "n_points": 20_000},
     "sl_2v_5k": {"scanner": "structured_light", "n_views": 2, "n_points": 5_000},
     "sl_2v_30k": {"scanner": "structured_light", "n_views": 2, "n_points": 30_000},
+    "sl_2v": {"scanner": "structured_light", "n_views": 2},  # the camera's own density, not resampled
 }
-"""Every scan at 0.7 m, 60 degrees above the table, 2% of the surface in 3 holes. sl_1v keeps the camera's
-own density (a Kinect v1 gives a big tool 20k points, a fork 2k); the merged views are resampled to
-20,000 points (a merged scan is thinned in practice; three views would give up to 70k), or to 5k and 30k."""
+"""Every scan at 0.7 m, 60 degrees above the table, 2% of the surface in 3 holes. sl_1v and sl_2v keep the
+camera's own density (a Kinect v1 gives a big tool 20k points, a fork 2k); the other merged views are
+resampled to 20,000 points (a merged scan is thinned in practice; three views would give up to 70k), or to
+5k and 30k. Where that asks for more points than the camera gives, the image is made finer than the source
+cloud's sampling, and neighbouring pixels land on one source point's flat surfel: a small tool's 30k copy
+is a mosaic of flat patches no camera makes (surface variation 0 at 5 neighbours, where its own-density
+scan reads 0.03)."""
 DISTANCE_M = 0.7
 
 
