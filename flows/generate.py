@@ -32,11 +32,11 @@ from prefect.task_runners import ThreadPoolTaskRunner
 from affordance_core import variants as design
 from affordance_core.assembly import BASE_POINTS
 from affordance_core.materials import DEFAULT_MATERIAL
+from affordance_core.rows import N_TRIALS, failed_row, method_params
 from affordance_core.tools import BUILTIN_TOOLS
 from flows.configure import configure
 from storage.dataset import (DEFAULT_DATASET, aside_path, claim_bases, dataset_path, failed_path, read_dataset,
                              stored_variants_of, upgrade_layout, use_version, write_batch)
-from affordance_core.rows import N_TRIALS, failed_row, method_params
 from tasks.simulate import build_base, simulate_variant
 
 configure()  # before a server starts: task-run events in batches (see flows.configure)

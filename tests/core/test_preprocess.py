@@ -202,10 +202,11 @@ def test_sizes_no_unit_explains_ask_for_a_scale_factor():
 
 
 def test_a_table_left_in_the_scan_is_removed(toolweb):
+    from scipy.spatial import cKDTree
+
+    from affordance_core.assembly import tool_pairs
     from affordance_core.cloud import ToolCloud
     from affordance_core.materials import density_kg_m3
-    from affordance_core.assembly import tool_pairs
-    from scipy.spatial import cKDTree
 
     hammer = quiet_load(toolweb / "hammer_1_3dwh.ply")
     tool, table = lying_on_a_table(hammer)
