@@ -1,0 +1,206 @@
+"""Every benchmark behind docs/benchmarks.md, in one run: each documented command, its output kept.
+
+Runs the commands below one after another (so timings do not compete), in a
+store of its own (``AFFORDANCE_HOME=<out>/store``: the ToolWeb study's
+datasets and fold ensembles, which the MB+IM benchmark reads), writing each
+command's output to ``<out>/<name>.txt`` and a manifest (date, machine,
+commit, seconds and exit status per benchmark) to ``<out>/manifest.json``;
+then a report, ``<out>/benchmarks.md``: the machine and date once, and per
+benchmark its command and its own markdown output. A rerun skips the
+benchmarks the manifest already has (``--again`` runs them anew), so an
+interrupted run resumes. About 3.5 hours on this project's 2-core machine;
+``--list`` gives each benchmark's estimate, ``--only`` a subset.
+
+    PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --out benchmarks/runs/2026-12-19
+    PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --list
+    PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --out /tmp/run --only simulate,startup
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+_PROGRESS = re.compile(r"^\S+\s{2,}")  # a per-item line: a name, then columns
+PY = ".venv/bin/python"
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """One documented benchmark: a name, the heading it goes under, its shell command, minutes it takes."""
+
+    name: str
+    title: str
+    command: str
+    minutes: float
+
+
+BENCHMARKS = (
+    Benchmark("simulate", "Simulation", f"{PY} benchmarks/simulate.py --trials 40 --repeats 3 --workers 2", 3),
+    Benchmark("factory", "The data factory", f"{PY} benchmarks/factory.py --repeats 1", 4),
+    Benchmark("runners", "Task runners: threads and Dask",
+              f"{PY} benchmarks/factory.py --runners threads,dask1,dask2 --limit 40 --repeats 2", 5),
+    Benchmark("fitting", "Superquadric recovery", f"OMP_NUM_THREADS=1 {PY} benchmarks/fit_superquadrics.py --n-shapes 60 --seed 0",
+              5),
+    Benchmark("mass", "A mass to trust", f"{PY} benchmarks/mass.py --old --out {{out}}/mass.json", 5),
+    Benchmark("calibration", "Calibration of the simulator (leave-one-family-out on ToolWeb)",
+              f"{PY} benchmarks/calibration.py --frictions 300,450,650,900 --torques 49 --speeds 15,20,27,36 "
+              "--out {out}/calibration.md", 15),
+    Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
+              f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
+              "--out {out}/segmentation_clean.json", 6),
+    Benchmark("segmentation_scan", "Segmentation by family folds: scan-like copies (sl_2v_30k)",
+              f"{PY} benchmarks/segmentation.py --scan sl_2v_30k --part-costs 0.02,0.03,0.04,0.06,0.08 "
+              "--out {out}/segmentation_sl_2v_30k.json", 25),
+    Benchmark("segmentation_folds", "Segmentation: one cost chosen on clean and scan-like clouds together",
+              f"{PY} benchmarks/segmentation.py --joint-folds "
+              "{out}/segmentation_clean.json,{out}/segmentation_sl_2v_30k.json", 0.2),
+    Benchmark("segmentation_noise", "Segmentation under 1% noise",
+              f"{PY} benchmarks/segmentation.py --noise 0.01 --noise-draws 2", 25),
+    Benchmark("segmentation_builtins", "Segmentation of the built-ins under noise",
+              f"{PY} benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075,0.01", 8),
+    Benchmark("study", "The ToolWeb evaluation", "scripts/toolweb_study.sh {out}/toolweb && cat {out}/toolweb/report.md",
+              40),
+    Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
+              f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
+              "--out {out}/scans_mbim_folds.json", 30),
+    Benchmark("scans", "Scan-like copies",
+              f"{PY} benchmarks/scans.py --shard 0/8 --out {{out}}/scans_s0.json && "
+              f"{PY} benchmarks/scans.py --shard 4/8 --out {{out}}/scans_s4.json && "
+              f"{PY} benchmarks/scans.py --merge {{out}}/scans_s0.json,{{out}}/scans_s4.json", 60),
+    Benchmark("startup", "Start-up and scoring a scan",
+              f"{PY} benchmarks/predictors.py --no-training --scan sl_2v_30k --tools 12 --repeats 3", 2),
+    Benchmark("training", "Training the predictors",
+              f"AFFORDANCE_HOME={{store}} {PY} benchmarks/predictors.py --dataset broad --repeats 3 --tools 12", 10),
+)
+"""In the order they run: the study builds the store that MB+IM's benchmark and the training times read."""
+
+
+def machine() -> dict:
+    """What ran it: host, CPU model and cores, memory, Python, the commit and whether the tree was clean."""
+    def first(path: str, key: str) -> str:
+        try:
+            for line in Path(path).read_text().splitlines():
+                if line.startswith(key):
+                    return line.split(":", 1)[1].strip()
+        except OSError:
+            pass
+        return "unknown"
+
+    def git(*args: str) -> str:
+        done = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
+        return done.stdout.strip() if done.returncode == 0 else "unknown"
+
+    return {"host": platform.node(), "cpu": first("/proc/cpuinfo", "model name"), "cores": os.cpu_count(),
+            "memory": first("/proc/meminfo", "MemTotal"), "python": platform.python_version(),
+            "commit": git("rev-parse", "--short", "HEAD"), "clean_tree": git("status", "--porcelain") == ""}
+
+
+def command_of(benchmark: Benchmark, out: Path) -> str:
+    return benchmark.command.format(out=out, store=out / "store")
+
+
+def run(benchmarks: list[Benchmark], out: Path, again: bool) -> dict:
+    """Each benchmark's command, its output to ``out/<name>.txt``; the manifest, written after each one."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "manifest.json"
+    manifest = json.loads(path.read_text()) if path.exists() else {}
+    manifest.setdefault("started", datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    manifest["machine"] = machine()
+    done = manifest.setdefault("benchmarks", {})
+    env = dict(os.environ, PYTHONPATH=str(REPO), AFFORDANCE_HOME=str(out / "store"))
+    for b in benchmarks:
+        if b.name in done and done[b.name]["rc"] == 0 and not again:
+            print(f"{b.name}: in the manifest already, skipped", flush=True)
+            continue
+        command = command_of(b, out)
+        print(f"{b.name}: {command}", flush=True)
+        started = time.perf_counter()
+        with open(out / f"{b.name}.txt", "w") as log:
+            rc = subprocess.run(command, shell=True, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT).returncode
+        done[b.name] = {"command": command, "rc": rc, "seconds": round(time.perf_counter() - started, 1),
+                        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(manifest, indent=1) + "\n")
+        tmp.replace(path)
+        print(f"{b.name}: rc {rc} in {done[b.name]['seconds']:.0f} s", flush=True)
+    return manifest
+
+
+def _results(text: str) -> list[str]:
+    """A benchmark's output as the report shows it: its tables and summary lines, block by block (blocks
+    are runs of lines between blank lines); per-item progress lines and Prefect's log lines left out."""
+    kept = []
+    for block in re.split(r"\n\s*\n", text):
+        rows = [line for line in block.splitlines()
+                if line.strip() and not _PROGRESS.match(line) and "| INFO " not in line and "| WARNING " not in line]
+        if rows:
+            kept += rows + [""]
+    return kept
+
+
+def report(manifest: dict, out: Path) -> str:
+    """The run as markdown: when and where, then each benchmark's command and its output's markdown lines."""
+    m = manifest["machine"]
+    lines = ["# Benchmarks", "",
+             f"One run of `benchmarks/run_all.py`, started {manifest['started']}, commit {m['commit']}"
+             f"{'' if m['clean_tree'] else ' (with uncommitted changes)'}, on {m['cores']} cores of {m['cpu']}, "
+             f"{m['memory']} memory, Python {m['python']}. Compare rows of this run only.", ""]
+    by_name = {b.name: b for b in BENCHMARKS}
+    for name, entry in manifest["benchmarks"].items():
+        b = by_name.get(name)
+        lines += [f"## {b.title if b else name}", "", f"    {entry['command']}", "",
+                  f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes.", ""]
+        text = (out / f"{name}.txt").read_text() if (out / f"{name}.txt").exists() else ""
+        lines += _results(text)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, help="folder of this run (outputs, manifest, report)")
+    parser.add_argument("--only", default="", help="comma-separated benchmark names (see --list)")
+    parser.add_argument("--again", action="store_true", help="rerun benchmarks the manifest already has")
+    parser.add_argument("--list", action="store_true", help="list the benchmarks and their estimated minutes")
+    parser.add_argument("--report-only", action="store_true", help="write the report of an existing run")
+    args = parser.parse_args()
+    if args.list:
+        for b in BENCHMARKS:
+            print(f"{b.name:<22} ~{b.minutes:>4.0f} min  {b.title}")
+        print(f"{'total':<22} ~{sum(b.minutes for b in BENCHMARKS):>4.0f} min")
+        return
+    if args.out is None:
+        parser.error("--out is required (except with --list)")
+    names = [n for n in args.only.split(",") if n]
+    unknown = sorted(set(names) - {b.name for b in BENCHMARKS})
+    if unknown:
+        parser.error(f"unknown benchmarks: {', '.join(unknown)} (see --list)")
+    chosen = [b for b in BENCHMARKS if not names or b.name in names]
+    if args.report_only:
+        path = args.out / "manifest.json"
+        if not path.exists():
+            parser.error(f"{path}: no manifest; run the benchmarks first")
+        manifest = json.loads(path.read_text())
+    else:
+        manifest = run(chosen, args.out, args.again)
+    (args.out / "benchmarks.md").write_text(report(manifest, args.out))
+    print(f"wrote {args.out / 'benchmarks.md'}")
+    failed = [n for n, e in manifest["benchmarks"].items() if e["rc"] != 0]
+    if failed:
+        print(f"error: {len(failed)} benchmarks failed: {', '.join(failed)} (their output: {args.out}/<name>.txt)",
+              file=sys.stderr)
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main()

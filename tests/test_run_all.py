@@ -1,0 +1,56 @@
+"""benchmarks/run_all.py: one run of every documented benchmark, its manifest and its report."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "benchmarks" / "run_all.py"
+
+
+def run_all(*args):
+    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=REPO, capture_output=True, text=True)
+
+
+def test_every_documented_benchmark_script_is_in_the_run():
+    listed = run_all("--list")
+    assert listed.returncode == 0
+    text = SCRIPT.read_text()
+    for script in sorted((REPO / "benchmarks").glob("*.py")):
+        if script.name not in ("run_all.py", "scan_copies.py"):  # scan_copies makes inputs, not figures
+            assert f"benchmarks/{script.name}" in text, script.name
+    assert "scripts/toolweb_study.sh" in text and "total" in listed.stdout
+
+
+def test_a_report_keeps_the_tables_and_summaries_and_drops_progress_lines(tmp_path):
+    (tmp_path / "segmentation_clean.txt").write_text(
+        "bottle_1         true 2  default 0.781 (6)  auto 0.822 (1)  2.60/6.62 s\n"
+        "bottle_2         true 2  default 0.893 (6)  auto 0.895 (3)  3.55/4.77 s\n"
+        "12:00:00.000 | INFO    | prefect - a log line\n\n"
+        "| class | n | Rand auto |\n|---|---|---|\n| bottle | 2 | 0.858 |\n\n"
+        "slowest cloud, auto: 6.62 s\n")
+    manifest = {"started": "2026-12-19T00:00:00+00:00",
+                "machine": {"host": "h", "cpu": "a CPU", "cores": 2, "memory": "24 GB", "python": "3.11",
+                            "commit": "abc1234", "clean_tree": True},
+                "benchmarks": {"segmentation_clean": {"command": "python benchmarks/segmentation.py", "rc": 0,
+                                                      "seconds": 60.0, "finished": "2026-12-19T00:01:00+00:00"}}}
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    done = run_all("--out", str(tmp_path), "--report-only")
+    assert done.returncode == 0, done.stderr
+    report = (tmp_path / "benchmarks.md").read_text()
+    assert "commit abc1234" in report and "## Segmentation by family folds: clean clouds" in report
+    assert "| bottle | 2 | 0.858 |" in report and "slowest cloud, auto: 6.62 s" in report
+    assert "bottle_1         true" not in report and "INFO" not in report
+
+
+def test_a_failed_benchmark_makes_the_run_exit_1(tmp_path):
+    manifest = {"started": "2026-12-19T00:00:00+00:00",
+                "machine": {"host": "h", "cpu": "c", "cores": 2, "memory": "m", "python": "3.11", "commit": "x",
+                            "clean_tree": False},
+                "benchmarks": {"mass": {"command": "python benchmarks/mass.py", "rc": 2, "seconds": 1.0,
+                                        "finished": "2026-12-19T00:00:01+00:00"}}}
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    done = run_all("--out", str(tmp_path), "--report-only")
+    assert done.returncode == 1 and "1 benchmarks failed: mass" in done.stderr
+    assert run_all("--out", str(tmp_path), "--only", "nonsense").returncode == 2
