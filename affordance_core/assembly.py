@@ -111,17 +111,17 @@ def tool_pairs(tool: LoadedTool | ToolCloud, mass: ToolMass | None = None, *, de
     tool = tool if isinstance(tool, LoadedTool) else LoadedTool(tool)
     if (mass is None) == (density_kg_m3 is None):
         raise ToolInputError(tool.where, "give either a resolved mass or a density, not both or neither")
-    cloud, segmented = labelled(tool.cloud, resegment)
     keep_own = tool.builtin is not None and not resegment
     if keep_own and builtin_pair:
         grasp_label = tool.builtin.grasp_label if grasp_label is None and grasp_point is None else grasp_label
         action_label = tool.builtin.action_label if action_label is None and action_point is None else action_label
+    if (grasp_label is None and grasp_point is None) != (action_label is None and action_point is None):
+        raise ToolInputError(tool.where, "choose both the grasp and the action part, or neither")
+    cloud, segmented = labelled(tool.cloud, resegment)  # after the checks: segmenting takes seconds
     if grasp_label is None and grasp_point is not None:
         grasp_label = nearest_part(cloud, grasp_point)
     if action_label is None and action_point is not None:
         action_label = nearest_part(cloud, action_point)
-    if (grasp_label is None) != (action_label is None):
-        raise ToolInputError(tool.where, "choose both the grasp and the action part, or neither")
     if grasp_label is None:
         cloud = pairable(cloud)
     else:
@@ -143,7 +143,5 @@ def base_model(spec: str | LoadedTool, *, grasp_label: int | None = None, action
     unless both labels are given), weighed by :func:`resolve_mass`. ``spec``: a name or path (loaded with
     ``n_points``), or a tool already loaded."""
     tool = spec if isinstance(spec, LoadedTool) else load(spec, n_points=n_points)
-    if tool.builtin is None and (grasp_label is None) != (action_label is None):
-        raise ToolInputError(tool.where, "give both the grasp and action part labels, or neither")
     mass = resolve_mass(tool, mass_kg=mass_kg, material=material)
     return tool_pairs(tool, mass, grasp_label=grasp_label, action_label=action_label, builtin_pair=True).first_model

@@ -95,12 +95,6 @@ def pair_score(grasp: dict, action: dict, longest_m: float, tool_axis: np.ndarra
     return float(score)
 
 
-def most_plausible_pair(cloud: ToolCloud) -> tuple[ToolCloud, tuple[int, int]]:
-    """The cloud made pairable (halved if it has one part) and its most plausible (grasp, action) pair."""
-    cloud = pairable(cloud)
-    return cloud, propose_pairs(cloud)[0]
-
-
 def propose_pairs(cloud: ToolCloud, max_pairs: int | None = None,
                   max_parts: int = MAX_PAIRED_PARTS) -> list[tuple[int, int]]:
     """Ordered (grasp, action) pairs of the cloud's largest parts, most plausible first.

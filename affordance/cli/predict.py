@@ -95,8 +95,9 @@ def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_
          lambda s: _print_simulated(s, frames_dir, mjcf_path))
 
 
-def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> dict:
-    """The score command's result: each predictor's deepest pair, and the pair the primary one holds."""
+def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> tuple[dict, str]:
+    """The score command's result (each predictor's deepest pair, and the pair the primary one holds) and
+    the primary predictor's name."""
     from affordance_core.scoring import best_pair, pair_choice, predict_pairs, primary_predictor
 
     predictions = predict_pairs(pairs, loaded_predictors)
@@ -110,7 +111,7 @@ def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> dict:
         pair = best_pair(predictions, p.name)
         result["predictions"][p.name] = {**predictions[pair][p.name].to_dict(), "grasp_part": pair[0],
                                          "action_part": pair[1]}
-    return result
+    return result, primary
 
 
 def _print_scored(result: dict, primary: str) -> None:
@@ -142,7 +143,6 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
           action_label: int | None, n_pairs: int, resegment: bool, points: int, store: Path | None,
           units: str, scale: float | None, as_json: bool) -> None:
     from affordance_core.assembly import tool_pairs
-    from affordance_core.scoring import primary_predictor
     from storage.registry import load_predictor, shipped_names
 
     started = time.perf_counter()
@@ -152,6 +152,5 @@ def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[s
     predictors = [load_predictor(n, store) for n in (names or shipped_names())]
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
                        max_pairs=n_pairs or None)
-    result = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
-    primary = primary_predictor([p.name for p in predictors])
+    result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
     emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(r, primary))

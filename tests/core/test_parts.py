@@ -79,9 +79,8 @@ def test_part_shapes_measure_the_handle():
 
 def test_a_cloud_that_cannot_be_halved_is_refused_in_one_line():
     from affordance_core.cloud import ToolCloud
-    from affordance_core.parts import most_plausible_pair
 
-    # Halving a point, or points at one spot, left one part and most_plausible_pair an IndexError.
+    # Halving a point, or points at one spot, left one part and the pair proposal an IndexError.
     for points, problem in (([[0.0, 0.0, 0.0]], "a single point"), (np.full((40, 3), 0.1), "all 40 points coincide")):
         with pytest.raises(ToolInputError, match=rf"dot\.ply: .*{problem}"):
-            most_plausible_pair(ToolCloud(points=points, labels=np.ones(len(points), int), source="dot.ply"))
+            propose_pairs(pairable(ToolCloud(points=points, labels=np.ones(len(points), int), source="dot.ply")))
