@@ -28,8 +28,12 @@ Sources of the numbers (docs/strike.md has the reasoning):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from affordance_core.model import ToolModel
 
 
 @dataclass(frozen=True)
@@ -117,3 +121,11 @@ def hill_torque_n_m(speed_rad_s: float, peak_torque_n_m: float, max_speed_rad_s:
     torque = peak_torque_n_m * curvature * (max_speed_rad_s - speed_rad_s) / (speed_rad_s + b)
     slope = -peak_torque_n_m * curvature * (max_speed_rad_s + b) / (speed_rad_s + b) ** 2
     return torque, slope
+
+
+def elbow_m(model: "ToolModel", arm: Arm) -> np.ndarray:
+    """The elbow in the positioned tool's frame (3,), m: on the grasp axis, the forearm's length below the
+    grip, which is ``grip_from_end_m`` above the grasp part's end (or halfway up a short grasp part)."""
+    grasp = model.parts[model.grasp_label].mesh(8, 16)[0][:, 2]
+    grip_z = grasp.min() + min(arm.grip_from_end_m, 0.5 * float(np.ptp(grasp)))
+    return np.array([0.0, 0.0, grip_z - arm.elbow_to_grip_m])

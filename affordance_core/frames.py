@@ -1,4 +1,4 @@
-"""PNG frames of one hammering trial, rendered offscreen by MuJoCo.
+"""PNG frames of one trial of a task, rendered offscreen by MuJoCo.
 
 Rendering needs an OpenGL context: set ``MUJOCO_GL=egl`` (Mesa's EGL works
 headless, with no GPU) before MuJoCo is first imported.
@@ -12,16 +12,17 @@ from pathlib import Path
 import numpy as np
 
 from affordance_core.io import atomic_path
-from affordance_core.sim import Scene, Trial, TrialSetup, run_trial
+from affordance_core.task import Task
 
 
-def render_trial_frames(scene: Scene, setup: TrialSetup, out_dir: str | os.PathLike[str], *,
-                        frame_interval_s: float = 0.01, max_frames: int = 200,
-                        width: int = 640, height: int = 480) -> tuple[Trial, list[Path]]:
-    """Run one trial and write a frame every ``frame_interval_s`` of simulated time as PNG.
+def render_trial_frames(task: Task, scene, setup, out_dir: str | os.PathLike[str], *,
+                        frame_interval_s: float | None = None, max_frames: int = 200,
+                        width: int = 640, height: int = 480) -> tuple[object, list[Path]]:
+    """Run one trial of ``task`` in its ``scene`` and write a frame every ``frame_interval_s`` of simulated
+    time as PNG (the task's own when None: 10 ms of a blow, 50 ms of a scoop).
 
-    The camera looks at the nail from the side (-Y), so the swing and the
-    blow are seen in profile. Returns the trial and the frame paths.
+    The camera is the task's (``task.camera``): a side view (-Y), the swing in
+    profile. Returns the trial and the frame paths.
     """
     import matplotlib
 
@@ -34,11 +35,10 @@ def render_trial_frames(scene: Scene, setup: TrialSetup, out_dir: str | os.PathL
     renderer = mujoco.Renderer(scene.model, height, width)
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    nail_x = scene.params.target_distance_m
-    # The elbow sits level with the nail head; the raised tool reaches up to tool_radius_m above it.
-    camera.lookat[:] = [0.5 * (nail_x + scene.pivot_m[0]), 0.0, scene.pivot_m[2] + 0.3 * scene.tool_radius_m]
-    camera.distance = 2.6 * max(scene.tool_radius_m, 0.15)
-    camera.azimuth, camera.elevation = 90.0, -8.0
+    view = task.camera(scene)
+    camera.lookat[:] = view["lookat"]
+    camera.distance, camera.azimuth, camera.elevation = view["distance"], view["azimuth"], view["elevation"]
+    interval = task.frame_interval_s if frame_interval_s is None else frame_interval_s
     frames: list[Path] = []
     next_time = [0.0]
 
@@ -50,10 +50,10 @@ def render_trial_frames(scene: Scene, setup: TrialSetup, out_dir: str | os.PathL
         with atomic_path(path) as tmp:
             matplotlib.image.imsave(tmp, np.asarray(renderer.render()), format="png")
         frames.append(path)
-        next_time[0] = data.time + frame_interval_s
+        next_time[0] = data.time + interval
 
     try:
-        trial = run_trial(scene, setup, observer=record)
+        trial = task.run_trial(scene, setup, observer=record)
     finally:
         renderer.close()
     return trial, frames

@@ -51,7 +51,7 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
         held_out[name] = unseen
     results = simulate_pairs(pairs, n_trials)
     sim_pair = deepest(results)
-    judges["simulator"] = {"depth_m": results[sim_pair].mode_m, "category": results[sim_pair].category,
+    judges["simulator"] = {"depth_m": results[sim_pair].mode, "category": results[sim_pair].category,
                            "grasp_part": sim_pair[0], "action_part": sim_pair[1]}
     base = chosen[primary][0].meta.get("baselines", {})
     judges["majority"] = {"category": int(base.get("majority_category", 1))}

@@ -37,9 +37,9 @@ COM_NAMES = ("com_x_m", "com_y_m", "com_z_m")
 FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m",)
 """Every input a predictor may read, named as the dataset's columns (:func:`feature_row`)."""
 NAIL_DISTANCE_M = 0.325
-"""The nail's distance along X from the arm's base, m (the thesis' scene; ``sim.SceneParams`` too)."""
+"""The nail's distance along X from the arm's base, m (the thesis' scene; ``hammering.SceneParams`` too)."""
 NAIL_HEIGHT_M = 0.05
-"""The nail head's height below the pivot, m: the box it stands on (``sim.SceneParams``)."""
+"""The nail head's height below the pivot, m: the box it stands on (``hammering.SceneParams``)."""
 DEMO_ACTION_VECTOR = np.array([1.0, 0.0, 0.0])
 
 
@@ -278,7 +278,7 @@ def x_offset_m(model: ToolModel, target_distance_m: float = NAIL_DISTANCE_M,
     pivot its striking point (:func:`strike_point_m`) reaches the nail head,
     ``target_height_m`` below the pivot, at a horizontal distance
     sqrt(R^2 - h^2). A model input of the predictors (the thesis' X-offset);
-    the simulated arm places itself (``sim.build_spec``).
+    the simulated arm places itself (``hammering.build_spec``).
     """
     radius = float(np.linalg.norm(strike_point_m(model)))
     reach = np.sqrt(max(radius**2 - target_height_m**2, 0.0))

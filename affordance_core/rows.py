@@ -13,8 +13,9 @@ import json
 import time
 from datetime import datetime, timezone
 
-from affordance_core import sim
+from affordance_core import hammering
 from affordance_core.model import ToolModel, feature_row
+from affordance_core.task import get_task
 from affordance_core.variants import Variant, apply_vector
 
 N_TRIALS = 10
@@ -22,9 +23,9 @@ N_TRIALS = 10
 
 
 def base_key(model: ToolModel) -> str:
-    """16 hex chars identifying the base tool's geometry, density and ``sim.SIM_VERSION``."""
+    """16 hex chars identifying the base tool's geometry, density and ``hammering.SIM_VERSION``."""
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
-                       f"sim={sim.SIM_VERSION}".encode())
+                       f"sim={hammering.SIM_VERSION}".encode())
     for label in sorted(model.parts):
         sq = model.parts[label]
         h.update(repr((label, *sq.parameters().values())).encode())
@@ -43,7 +44,7 @@ def _design(variant: Variant, base_key: str, method_params: str) -> dict:
     return {"variant_id": variant.variant_id, "base": variant.base_name, "base_key": base_key,
             "method": variant.method,
             "parameter": variant.parameter, "method_params": method_params,
-            "requested_vector": list(variant.vector), "sim_version": sim.SIM_VERSION}
+            "requested_vector": list(variant.vector), "sim_version": hammering.SIM_VERSION}
 
 
 def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params: str,
@@ -52,12 +53,12 @@ def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params:
     one dataset row."""
     started = time.perf_counter()
     model = apply_vector(base, variant.vector)
-    scene = sim.build_scene(model)
-    result = sim.simulate_trials(model, n_trials=n_trials, seed=variant.variant_id, scene=scene)
+    scene = hammering.build_scene(model)
+    result = get_task(hammering.NAME).simulate(model, n_trials, seed=variant.variant_id, scene=scene)
     return {**_design(variant, base_key, method_params), **feature_row(model),
             "density_kg_m3": float(model.density_kg_m3),
-            "trial_depths_m": [float(d) for d in result.depths_m], "trial_statuses": list(result.statuses),
-            "mode_depth_m": float(result.mode_m), "category": int(result.category),
+            "trial_depths_m": [float(d) for d in result.outcomes], "trial_statuses": list(result.statuses),
+            "mode_depth_m": float(result.mode), "category": int(result.category),
             "mjcf_sha256": hashlib.sha256(scene.xml().encode()).hexdigest(),
             "wall_time_s": time.perf_counter() - started, "created_at": _now(), "error": None}
 

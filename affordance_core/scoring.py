@@ -16,6 +16,8 @@ from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS, Predictor
 from affordance_core.model import feature_row
 from affordance_core.categories import depth_category
+from affordance_core.task import DEFAULT_TASK, Task, get_task
+from affordance_core.trials import TrialsResult
 
 
 @dataclass(frozen=True)
@@ -51,18 +53,18 @@ def best_pair(predictions: Mapping[tuple[int, int], Mapping[str, Prediction]], p
     return keys[int(np.argmax([predictions[k][predictor].depth_m for k in keys]))]
 
 
-def trial_seed(tool_name: str, pair: tuple[int, int]) -> str:
-    """The seed of a pair's trials: tool, pair and simulator version, so reruns repeat them exactly."""
-    from affordance_core import sim
+def trial_seed(tool_name: str, pair: tuple[int, int], task: Task | None = None) -> str:
+    """The seed of a pair's trials: tool, pair, task and its simulator version, so reruns repeat them
+    exactly (hammering's seeds name no task, as before there were others)."""
+    task = task or get_task(DEFAULT_TASK)
+    name = "" if task.name == DEFAULT_TASK else f"{task.name}:"
+    return f"{tool_name}:{pair[0]}:{pair[1]}:{name}{task.sim_version}"
 
-    return f"{tool_name}:{pair[0]}:{pair[1]}:{sim.SIM_VERSION}"
 
-
-def simulate_pairs(pairs: ToolPairs, n_trials: int = 10) -> dict[tuple[int, int], object]:
-    """The simulator's ten-trial result (``sim.TrialsResult``) for every pair, seeded by ``trial_seed``."""
-    from affordance_core import sim
-
-    return {pair: sim.simulate_trials(model, n_trials=n_trials, seed=trial_seed(pairs.cloud.name, pair))
+def simulate_pairs(pairs: ToolPairs, n_trials: int = 10, task: Task | None = None) -> dict[tuple[int, int], TrialsResult]:
+    """The task's ten-trial result for every pair (hammering by default), seeded by ``trial_seed``."""
+    task = task or get_task(DEFAULT_TASK)
+    return {pair: task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))
             for pair, model in pairs.models.items()}
 
 
@@ -71,9 +73,10 @@ def primary_predictor(names: Sequence[str]) -> str:
     return OURS if OURS in names else names[-1]
 
 
-def deepest(results: Mapping[tuple[int, int], object]) -> tuple[int, int]:
-    """The simulated pair with the deepest mode; ties go to the deeper mean, then the first pair."""
-    return max(results, key=lambda k: (results[k].mode_m, float(np.mean(results[k].depths_m))))
+def deepest(results: Mapping[tuple[int, int], TrialsResult]) -> tuple[int, int]:
+    """The simulated pair with the best mode (the deepest nail, the most grains); ties go to the better mean,
+    then the first pair."""
+    return max(results, key=lambda k: (results[k].mode, float(np.mean(results[k].outcomes))))
 
 
 def pair_choice(n_pairs: int, labels_given: bool = False) -> str:

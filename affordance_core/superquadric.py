@@ -240,7 +240,7 @@ class Superquadric:
         ])
         return self.part_to_world(self.deform(canonical))
 
-    def _grid_angles(self, n_eta: int, n_omega: int) -> tuple[np.ndarray, np.ndarray]:
+    def grid_angles(self, n_eta: int, n_omega: int) -> tuple[np.ndarray, np.ndarray]:
         # Equal steps in the polar angle of the surface point rather than in the
         # parameter keep vertices spread when e is small (Franklin & Barr 1981).
         theta_eta = np.linspace(-np.pi / 2, np.pi / 2, n_eta + 1)
@@ -252,7 +252,7 @@ class Superquadric:
 
         ``n_eta`` latitude bands pole to pole, ``n_omega`` longitude sectors.
         """
-        eta, omega = self._grid_angles(n_eta, n_omega)
+        eta, omega = self.grid_angles(n_eta, n_omega)
         omega = omega[:-1]  # the seam column is shared, not duplicated
         ring_eta = np.repeat(eta[1:-1], n_omega)
         ring_omega = np.tile(omega, n_eta - 1)
@@ -295,7 +295,7 @@ class Superquadric:
         rng = np.random.default_rng(seed)
         n_eta = int(np.clip(np.sqrt(n) * 2, 32, 256))
         n_omega = 2 * n_eta
-        eta, omega = self._grid_angles(n_eta, n_omega)
+        eta, omega = self.grid_angles(n_eta, n_omega)
         grid_eta, grid_omega = np.meshgrid(eta, omega, indexing="ij")
         xyz = self.surface_points(grid_eta.ravel(), grid_omega.ravel()).reshape(*grid_eta.shape, 3)
 

@@ -79,9 +79,9 @@ SWEEP_STEPS: Mapping[str, Step] = {
 
 # ---------------------------------------------------------------- variants
 def _sim_version() -> str:
-    from affordance_core import sim  # lazy: MuJoCo is not needed to make variants
+    from affordance_core import hammering  # lazy: MuJoCo is not needed to make variants
 
-    return str(sim.SIM_VERSION)
+    return str(hammering.SIM_VERSION)
 
 
 def _rounded(vector: Iterable[float]) -> list[str]:
@@ -126,7 +126,7 @@ class Variant:
 
     @property
     def variant_id(self) -> str:
-        """Stable id: base name, vector (rounded to 1e-9) and ``sim.SIM_VERSION`` at call time."""
+        """Stable id: base name, vector (rounded to 1e-9) and ``hammering.SIM_VERSION`` at call time."""
         return variant_id(self.base_name, self.vector)
 
     @property

@@ -7,7 +7,7 @@ judged by the deepest of its ``--pairs N`` most plausible pairs, and simulated
 with ten trials at every point of a grid of the two calibrated constants: the
 nail's friction (N) and one arm constant, the peak torque (N*m) or the top
 speed (rad/s) of the elbow (``--torques`` / ``--speeds``: one of them a single
-value). Everything else in the scene comes from the literature (``affordance_core/arm.py``, ``sim.SceneParams``).
+value). Everything else in the scene comes from the literature (``affordance_core/arm.py``, ``hammering.SceneParams``).
 
 Cross-validation over tool families (``evaluation.tool_family``: the mallet with
 the hammers, skillets with pans, the knives together, ...): for each family the
@@ -42,7 +42,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import spearmanr  # noqa: E402
 
-from affordance_core import sim  # noqa: E402
+from affordance_core import hammering  # noqa: E402
+from affordance_core.trials import binned_mode  # noqa: E402
 from affordance_core.categories import depth_category  # noqa: E402
 from affordance_core.evaluation import read_labels, tool_class, tool_family  # noqa: E402
 from affordance_core.io import atomic_path, load_tool  # noqa: E402
@@ -52,14 +53,14 @@ from affordance_core.scoring import trial_seed  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 FRICTIONS_N = (300.0, 450.0, 650.0, 900.0)
-TORQUES_N_M = (sim.SceneParams().arm.peak_torque_n_m,)  # the literature's, not calibrated
+TORQUES_N_M = (hammering.SceneParams().arm.peak_torque_n_m,)  # the literature's, not calibrated
 SPEEDS_RAD_S = (15.0, 20.0, 27.0, 36.0)
 CONSTANT_NAMES = ("nail_friction_n", "peak_torque_n_m", "max_speed_rad_s")
 LIGHT_CLASSES = ("spoon", "tablespoon", "tablefork")
 HEAVY_CLASSES = ("hammer", "mallet")
 
 
-def with_constants(scene: sim.Scene, friction_n: float, torque_n_m: float, speed_rad_s: float) -> sim.Scene:
+def with_constants(scene: hammering.Scene, friction_n: float, torque_n_m: float, speed_rad_s: float) -> hammering.Scene:
     """The scene with another nail friction, peak torque and top speed (the compiled model's own copy)."""
     arm = dataclasses.replace(scene.params.arm, peak_torque_n_m=torque_n_m, max_speed_rad_s=speed_rad_s)
     params = dataclasses.replace(scene.params, nail_friction_n=friction_n, arm=arm)
@@ -81,12 +82,12 @@ def simulate_tool(job: tuple) -> dict:
             return {"tool": path.stem, "error": str(err)}
     depths = np.zeros((len(grid), len(pairs.models)))
     for j, (pair, model) in enumerate(pairs.models.items()):
-        scene = sim.build_scene(model)
+        scene = hammering.build_scene(model)
         seed = trial_seed(pairs.cloud.name, pair)
         for i, constants in enumerate(grid):
             s = with_constants(scene, *constants)
-            trials = [sim.run_trial(s, sim.trial_setup(seed, k, s.params)) for k in range(n_trials)]
-            depths[i, j] = sim.mode_depth_m([t.depth_m for t in trials], n_trials)
+            trials = [hammering.run_trial(s, hammering.trial_setup(seed, k, s.params)) for k in range(n_trials)]
+            depths[i, j] = binned_mode([t.depth_m for t in trials], hammering.BIN_WIDTH, n_trials)
     best = depths.argmax(axis=1)  # the first proposed among equals
     return {"tool": pairs.cloud.name, "class": tool_class(path.name), "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented,
@@ -169,7 +170,7 @@ def main() -> None:
                "held_out_family": cv, "in_sample": fit,
                "chosen_on_all": dict(zip(CONSTANT_NAMES, grid[in_sample])),
                "chosen_per_family": {f: dict(zip(CONSTANT_NAMES, c)) for f, c in chosen_for.items()},
-               "median_depth_heavy_over_light": ratio, "sim_version": sim.SIM_VERSION, "wall_s": wall}
+               "median_depth_heavy_over_light": ratio, "sim_version": hammering.SIM_VERSION, "wall_s": wall}
 
     grip = "its most plausible (grasp, action) pair (natural grip)" if args.pairs == 1 else \
         f"the deepest of its {args.pairs} most plausible (grasp, action) pairs"
@@ -185,7 +186,7 @@ def main() -> None:
         f"Command: `{command}` ({time.strftime('%Y-%m-%d')}, {wall:.0f} s on {args.workers} processes)",
         "",
         f"{len(ok)} rated ToolWeb tools ({sum(r['segmented'] for r in ok)} segmented automatically), each held by "
-        f"{grip}, {args.trials} trials per grid point; simulator version {sim.SIM_VERSION}. Calibrated: "
+        f"{grip}, {args.trials} trials per grid point; simulator version {hammering.SIM_VERSION}. Calibrated: "
         + "; ".join(f"{name} over {', '.join(f'{v:g}' for v in values)}" for name, values in varied)
         + f" ({', '.join(fixed)}, every other constant from the literature). For each family the grid point is "
         f"chosen on the other families; chosen on all families: **{friction:g} N, {torque:g} N*m, {speed:g} rad/s**.",

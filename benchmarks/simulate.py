@@ -22,11 +22,14 @@ import statistics  # noqa: E402
 import time  # noqa: E402
 from concurrent.futures import ThreadPoolExecutor  # noqa: E402
 
-from affordance_core import sim  # noqa: E402
+from affordance_core import hammering  # noqa: E402
+from affordance_core.task import get_task  # noqa: E402
+from affordance_core.trials import TRIAL_STATUSES  # noqa: E402
 from affordance_core.model import build_tool_model  # noqa: E402
 from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
 
 TOOLS = ("hammer", "pencil", "fryingpan")
+HAMMERING = get_task("hammering")
 
 
 def built_in_model(name: str):
@@ -39,17 +42,17 @@ _JOBS: list = []  # forked worker processes inherit the scenes through this, not
 
 
 def _run_job(index: int) -> float:
-    return sim.run_trial(*_JOBS[index]).depth_m
+    return hammering.run_trial(*_JOBS[index]).depth_m
 
 
 def trials_per_second(jobs, workers: int, kind: str) -> float:
     start = time.perf_counter()
     if workers == 1:
         for scene, setup in jobs:
-            sim.run_trial(scene, setup)
+            hammering.run_trial(scene, setup)
     elif kind == "threads":
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(lambda job: sim.run_trial(*job), jobs))
+            list(pool.map(lambda job: hammering.run_trial(*job), jobs))
     else:
         with multiprocessing.get_context("fork").Pool(workers) as pool:
             pool.map(_run_job, range(len(jobs)), chunksize=max(1, len(jobs) // (4 * workers)))
@@ -65,9 +68,9 @@ def main() -> None:
 
     models = {name: built_in_model(name) for name in TOOLS}
     start = time.perf_counter()
-    scenes = {name: sim.build_scene(model) for name, model in models.items()}
+    scenes = {name: hammering.build_scene(model) for name, model in models.items()}
     build_ms = (time.perf_counter() - start) / len(scenes) * 1000.0
-    jobs = [(scenes[name], sim.trial_setup(f"bench-{name}", i)) for name in TOOLS for i in range(args.trials)]
+    jobs = [(scenes[name], hammering.trial_setup(f"bench-{name}", i)) for name in TOOLS for i in range(args.trials)]
     _JOBS[:] = jobs
     rates = {(1, "one thread"): [], (args.workers, "threads"): [], (args.workers, "processes"): []}
     for _ in range(args.repeats):
@@ -84,9 +87,9 @@ def main() -> None:
     print("\n| tool | mode depth (mm) | category | statuses |")
     print("|---|---:|---:|---|")
     for name in TOOLS:
-        result = sim.simulate_trials(models[name], 10, seed=f"builtin-{name}", scene=scenes[name])
-        statuses = ", ".join(f"{s} {result.statuses.count(s)}" for s in sim.TRIAL_STATUSES if s in result.statuses)
-        print(f"| {name} | {result.mode_m * 1000:.0f} | {result.category} | {statuses} |")
+        result = HAMMERING.simulate(models[name], 10, seed=f"builtin-{name}", scene=scenes[name])
+        statuses = ", ".join(f"{s} {result.statuses.count(s)}" for s in TRIAL_STATUSES if s in result.statuses)
+        print(f"| {name} | {result.mode * 1000:.0f} | {result.category} | {statuses} |")
 
 
 if __name__ == "__main__":

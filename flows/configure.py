@@ -12,7 +12,7 @@ import os
 
 class _ChunkedTimeouts(logging.Filter):
     """Drops Prefect's warning that a worker thread's timeout waits for blocking calls: trials are
-    stepped in short chunks of Python (``sim.run_trial``), so the timeout's exception lands within a chunk."""
+    stepped in short chunks of Python (``hammering.run_trial``), so the timeout's exception lands within a chunk."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         return not str(record.msg).startswith("Timeout of %s seconds configured for this task, but the task is "

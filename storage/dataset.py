@@ -77,7 +77,7 @@ DATASET_SCHEMA = pa.schema(
     + [pa.field(name, pa.float64()) for name in COM_NAMES]
     + [pa.field("x_offset_m", pa.float64()),
        pa.field("trial_depths_m", pa.list_(pa.float64())),
-       pa.field("trial_statuses", pa.list_(pa.string())),      # affordance_core.sim.TRIAL_STATUSES
+       pa.field("trial_statuses", pa.list_(pa.string())),      # affordance_core.trials.TRIAL_STATUSES
        pa.field("mode_depth_m", pa.float64()),
        pa.field("category", pa.int8()),                          # 1..4
        pa.field("sim_version", pa.string(), nullable=False),

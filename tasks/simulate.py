@@ -3,7 +3,7 @@
 ``simulate_variant`` is cached on its inputs (the variant, the base tool's
 key, the trial count) and its own source, retried with delays (but a
 ``ValueError``, a shape the core can't realise, is final) and timed out;
-MuJoCo is stepped in chunks (``affordance_core.sim.run_trial``) so a timeout
+MuJoCo is stepped in chunks (``affordance_core.hammering.run_trial``) so a timeout
 stops it. What a task is sent and returns is plain picklable data, so it runs
 the same on a thread and on a Dask worker process: the base tool goes as the
 bytes of its pickled model (``BaseTool.model_pickle``), results are small

@@ -13,6 +13,7 @@ import click
 
 from affordance_core.errors import ToolDataWarning
 from affordance_core.materials import DEFAULT_MATERIAL
+from affordance_core.task import DEFAULT_TASK, TASK_MODULES
 
 TOOL_HELP = "a built-in tool name (hammer, pencil, fryingpan) or a tool file (.ply .pcd .obj .stl .off)"
 
@@ -34,6 +35,8 @@ def json_option(help: str = "print one JSON object"):
     return click.option("--json", "as_json", is_flag=True, help=help)
 
 
+task_option = click.option("--task", "task_name", type=click.Choice(list(TASK_MODULES)), default=DEFAULT_TASK,
+                           show_default=True, help="what the tool is asked to do (`affordance tasks` lists them)")
 store_option = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
                             help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
 resegment_option = click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")

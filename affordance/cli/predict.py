@@ -8,61 +8,69 @@ from pathlib import Path
 import click
 
 from affordance.cli.app import cli
+from affordance_core.task import DEFAULT_TASK, get_task
 from affordance.cli.options import (TOOL_HELP, both_labels_or_neither, emit, json_option, label_options, load_tool,
                                     mass_options, points_option, predictor_names_option, resegment_option,
-                                    store_option, tool_mass, trials_option, units_options)
+                                    store_option, task_option, tool_mass, trials_option, units_options)
 
 _PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's deepest "
                "of the N most plausible (0: every ordered pair of the 4 largest parts)")
 
 
-def _simulated(pairs, mass, n_trials: int, labels_given: bool, frames_dir: Path | None, mjcf_path: Path | None) -> dict:
-    """The simulate command's result: every pair's trials, the deepest pair's in full; frames and MJCF written."""
-    from affordance_core import sim
+def _simulated(task, pairs, mass, n_trials: int, labels_given: bool, frames_dir: Path | None,
+               mjcf_path: Path | None) -> dict:
+    """The simulate command's result: every pair's trials, the best pair's in full; frames and MJCF written."""
+    from affordance_core.io import atomic_path
     from affordance_core.scoring import deepest, pair_choice, simulate_pairs, trial_seed
 
-    results = simulate_pairs(pairs, n_trials)
+    results = simulate_pairs(pairs, n_trials, task)
     best = deepest(results)
     model, result = pairs.models[best], results[best]
+    scene = task.build_scene(model) if mjcf_path is not None or frames_dir is not None else None
     if mjcf_path is not None:
-        sim.save_mjcf(model, mjcf_path)
-    summary = {"tool": pairs.cloud.name, **result.to_dict(), "grasp_part": best[0], "action_part": best[1],
+        with atomic_path(mjcf_path) as tmp:
+            tmp.write_text(scene.xml(), encoding="utf-8")
+    mode_key = f"mode_{task.unit}"
+    summary = {"tool": pairs.cloud.name, **({} if task.name == DEFAULT_TASK else {"task": task.name}),
+               **result.to_dict(), "grasp_part": best[0], "action_part": best[1],
                "pair_choice": pair_choice(len(results), labels_given=labels_given),
-               "pairs": [{"grasp_part": g, "action_part": a, "mode_m": r.mode_m, "category": r.category}
+               "pairs": [{"grasp_part": g, "action_part": a, mode_key: r.mode, "category": r.category}
                          for (g, a), r in results.items()],
-               **mass.to_dict(), "mass_kg": model.mass_kg, "sim_version": sim.SIM_VERSION}
+               **mass.to_dict(), "mass_kg": model.mass_kg, "sim_version": task.sim_version}
     if frames_dir is not None:
         from affordance_core.frames import render_trial_frames
 
-        scene = sim.build_scene(model)
-        _, frames = render_trial_frames(scene, sim.trial_setup(trial_seed(pairs.cloud.name, best), 0, scene.params),
-                                        frames_dir)
+        setup = task.trial_setup(trial_seed(pairs.cloud.name, best, task), 0, scene.params)
+        _, frames = render_trial_frames(task, scene, setup, frames_dir)
         if frames:
             summary["frames"] = [str(f) for f in frames]
     return summary
 
 
-def _print_simulated(summary: dict, frames_dir: Path | None, mjcf_path: Path | None) -> None:
-    click.echo(f"{summary['tool']}: nail depth (mode of {len(summary['trials_m'])} trials) {summary['mode_m'] * 1000:.0f} mm, "
+def _print_simulated(task, summary: dict, frames_dir: Path | None, mjcf_path: Path | None) -> None:
+    factor, unit = task.display
+    outcomes, mode = summary[f"trials_{task.unit}"], summary[f"mode_{task.unit}"]
+    click.echo(f"{summary['tool']}: {task.outcome} (mode of {len(outcomes)} trials) {task.shown(mode)}, "
                f"category {summary['category']}; grasp part {summary['grasp_part']}, action part "
                f"{summary['action_part']}, {summary['pair_choice']} (mass {summary['mass_kg']:.3f} kg, "
                f"{summary['mass_source']})")
-    click.echo("  trials (mm): " + " ".join(f"{d * 1000:.1f}" if s == "ok" else s
-                                           for d, s in zip(summary["trials_m"], summary["trial_status"])))
+    shown = (f"{v * factor:.1f}" if unit == "mm" else f"{v * factor:g}" for v in outcomes)
+    click.echo(f"  trials ({unit}): " + " ".join(v if s == "ok" else s for v, s in zip(shown, summary["trial_status"])))
     if len(summary["pairs"]) > 1:
-        click.echo("  pairs (grasp->action: mode mm): " + ", ".join(
-            f"{p['grasp_part']}->{p['action_part']}: {p['mode_m'] * 1000:.0f}" for p in summary["pairs"]))
+        click.echo(f"  pairs (grasp->action: mode {unit}): " + ", ".join(
+            f"{p['grasp_part']}->{p['action_part']}: {p[f'mode_{task.unit}'] * factor:.0f}" for p in summary["pairs"]))
     if "frames" in summary:
         click.echo(f"  wrote {len(summary['frames'])} frames to {frames_dir}")
     if mjcf_path is not None:
         click.echo(f"  wrote {mjcf_path}")
 
 
-@cli.command(help=f"Simulate a person hammering a nail with TOOL in MuJoCo: ten randomised blows and their mode. "
-                  f"Without --grasp-label and --action-label the tool is held by its most plausible (grasp, "
+@cli.command(help=f"Simulate a person using TOOL for a task in MuJoCo (hammering a nail by default): ten "
+                  f"randomised trials and their mode. Without --grasp-label and --action-label the tool is held by its most plausible (grasp, "
                   f"action) pair (--pairs N: the deepest of the N most plausible); an unlabelled file is "
                   f"segmented first. TOOL is {TOOL_HELP}.")
 @click.argument("tool")
+@task_option
 @label_options()
 @mass_options
 @trials_option
@@ -78,21 +86,22 @@ def _print_simulated(summary: dict, frames_dir: Path | None, mjcf_path: Path | N
               help="write the best pair's MuJoCo world (MJCF) here")
 @units_options
 @json_option()
-def simulate(tool: str, grasp_label: int | None, action_label: int | None, mass_kg: float | None,
+def simulate(tool: str, task_name: str, grasp_label: int | None, action_label: int | None, mass_kg: float | None,
              material: str | None, n_trials: int, n_pairs: int, resegment: bool, points: int,
              frames_dir: Path | None, mjcf_path: Path | None, units: str, scale: float | None,
              as_json: bool) -> None:
     from affordance_core.assembly import tool_pairs
 
     started = time.perf_counter()
+    task = get_task(task_name)
     both_labels_or_neither(grasp_label, action_label)
     loaded = load_tool(tool, points, units=units, scale=scale)
     mass = tool_mass(loaded, mass_kg, material)
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
                        max_pairs=n_pairs or None)
-    summary = _simulated(pairs, mass, n_trials, grasp_label is not None, frames_dir, mjcf_path)
+    summary = _simulated(task, pairs, mass, n_trials, grasp_label is not None, frames_dir, mjcf_path)
     emit(summary | {"seconds": time.perf_counter() - started}, as_json,
-         lambda s: _print_simulated(s, frames_dir, mjcf_path))
+         lambda s: _print_simulated(task, s, frames_dir, mjcf_path))
 
 
 def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> tuple[dict, str]:

@@ -69,6 +69,18 @@ def info(tool: str, points: int, units: str, scale: float | None, as_json: bool)
     emit(summary, as_json, _print_summary)
 
 
+@cli.command("tasks")
+@json_option()
+def list_tasks(as_json: bool) -> None:
+    """List the tasks a tool can be simulated for: outcome, unit and category edges."""
+    from affordance_core.task import TASK_MODULES, get_task
+
+    tasks = [get_task(name).to_dict() for name in TASK_MODULES]
+    emit({"tasks": tasks}, as_json, lambda payload: [
+        click.echo(f"{t['name']}: {t['summary']} ({t['outcome']}, {t['unit']}); categories: {t['categories']}")
+        for t in payload["tasks"]])
+
+
 @cli.command("tools")
 def list_tools() -> None:
     """List the built-in tools."""

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from affordance_core import sim
+from affordance_core import hammering
+from affordance_core.task import get_task
 from affordance_core.assembly import base_model
 from affordance_core.variants import apply_vector, shipped_bounds, sobol, sweep
 
@@ -17,14 +18,15 @@ def sample(name):
     return [(name, base, v) for v in picked]
 
 
+HAMMERING = get_task("hammering")
 CASES = sample("hammer") + sample("pencil")
 
 
 @pytest.mark.parametrize("name, base, variant", CASES, ids=[f"{c[0]}-{c[2].method}-{c[2].variant_id}" for c in CASES])
 def test_variant_compiles_and_simulates_without_warnings(name, base, variant):
     model = apply_vector(base, variant.vector)
-    scene = sim.build_scene(model)
+    scene = hammering.build_scene(model)
     assert scene.model.ngeom > 0
-    result = sim.simulate_trials(model, n_trials=2, seed=variant.variant_id, scene=scene)
+    result = HAMMERING.simulate(model, 2, seed=variant.variant_id, scene=scene)
     assert "unstable" not in result.statuses, result.statuses
-    assert all(np.isfinite(result.depths_m))
+    assert all(np.isfinite(result.outcomes))

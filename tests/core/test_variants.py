@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from affordance_core import sim
+from affordance_core import hammering
 from affordance_core import variants as V
 from affordance_core.model import VECTOR_NAMES, build_tool_model, model_vector
 from affordance_core.tools import BUILTIN_TOOLS
@@ -173,9 +173,9 @@ def test_variant_ids_stable_and_sensitive(monkeypatch):
     v = V.Variant("hammer", "sweep", None, vector)
     assert v.variant_id == V.Variant("hammer", "sobol", "a1", vector).variant_id  # method is not identity
     assert len(v.variant_id) == 16 and int(v.variant_id, 16) >= 0
-    assert v.variant_id == V.variant_id("hammer", vector, sim.SIM_VERSION)
+    assert v.variant_id == V.variant_id("hammer", vector, hammering.SIM_VERSION)
     # stable across runs: a fixed digest of the documented payload
-    payload = "hammer|" + ",".join(f"{x:.9f}" for x in vector) + f"|sim={sim.SIM_VERSION}"
+    payload = "hammer|" + ",".join(f"{x:.9f}" for x in vector) + f"|sim={hammering.SIM_VERSION}"
     assert v.variant_id == hashlib.sha256(payload.encode()).hexdigest()[:16]
     # rounding: sub-nanometre noise keeps the id, a real change does not
     assert V.Variant("hammer", "sweep", None, np.array(vector) + 1e-12).variant_id == v.variant_id
@@ -184,7 +184,7 @@ def test_variant_ids_stable_and_sensitive(monkeypatch):
     negative_zero = V.Variant("hammer", "sweep", None, vector[:5] + (-0.0,) + vector[6:])
     assert negative_zero.variant_id == V.Variant("hammer", "sweep", None, vector[:5] + (0.0,) + vector[6:]).variant_id
     old = v.variant_id
-    monkeypatch.setattr(sim, "SIM_VERSION", sim.SIM_VERSION + "-next")
+    monkeypatch.setattr(hammering, "SIM_VERSION", hammering.SIM_VERSION + "-next")
     assert v.variant_id != old
 
 

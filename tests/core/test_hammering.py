@@ -8,12 +8,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from affordance_core import arm, sim
+from affordance_core import arm, hammering
+from affordance_core.task import get_task
+from affordance_core.trials import TRIAL_STATUSES, binned_mode
 from affordance_core.categories import depth_category
 from affordance_core.model import build_tool_model
 from affordance_core.tools import BUILTIN_TOOLS
 
 N_TRIALS = 10
+HAMMERING = get_task("hammering")
 
 
 def built_in_model(name):
@@ -29,26 +32,26 @@ def models():
 
 @pytest.fixture(scope="module")
 def results(models):
-    return {name: sim.simulate_trials(model, N_TRIALS, seed=f"builtin-{name}") for name, model in models.items()}
+    return {name: HAMMERING.simulate(model, N_TRIALS, seed=f"builtin-{name}") for name, model in models.items()}
 
 
 @pytest.mark.parametrize("name", ["hammer", "pencil", "fryingpan"])
 def test_scene_compiles_with_one_convex_mesh_per_part_and_the_tools_mass(models, name):
     model = models[name]
-    scene = sim.build_scene(model)
+    scene = hammering.build_scene(model)
     m = scene.model
     assert len(scene.tool_geoms) == len(model.parts)
     assert all(m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH for g in scene.tool_geoms)
     assert m.body_subtreemass[scene.tool_body] == pytest.approx(model.mass_kg, rel=1e-9)
     nail = m.body("nail").id
-    assert m.body_mass[nail] == pytest.approx(sim.nail_mass_kg())
-    assert 0.004 < sim.nail_mass_kg() < 0.0055  # an 8d common nail: about 100 to the pound
+    assert m.body_mass[nail] == pytest.approx(hammering.nail_mass_kg())
+    assert 0.004 < hammering.nail_mass_kg() < 0.0055  # an 8d common nail: about 100 to the pound
     forearm, hand = scene.arm_bodies
     people = arm.Arm()
     assert m.body_mass[forearm] + m.body_mass[hand] == pytest.approx(people.mass_kg)
     assert people.mass_kg == pytest.approx(0.0223 * 73.0)  # de Leva: forearm 1.62%, hand 0.61% of body mass
     slide = m.joint("nail_slide").id
-    assert m.dof_frictionloss[m.jnt_dofadr[slide]] == pytest.approx(sim.SceneParams().nail_friction_n)
+    assert m.dof_frictionloss[m.jnt_dofadr[slide]] == pytest.approx(hammering.SceneParams().nail_friction_n)
     assert m.dof_damping[m.jnt_dofadr[slide]] == pytest.approx(40.0)
     # contacts are stiff: the time constant is set for the shortest step (refsafe raises it to 2 steps)
     assert m.geom_solref[scene.tool_geoms[0], 0] <= 2 * scene.params.timestep_s
@@ -64,17 +67,17 @@ def test_built_ins_strike_the_nail_with_no_mujoco_warning(results, name):
 
 def test_the_hammer_beats_the_pencil_by_a_wide_margin(results):
     hammer, pencil = results["hammer"], results["pencil"]
-    assert hammer.mode_m >= 0.002
-    assert pencil.mode_m == 0.0 and pencil.category == 1
-    assert np.mean(hammer.depths_m) > 20 * np.mean(pencil.depths_m)
-    assert max(pencil.depths_m) < 0.001
+    assert hammer.mode >= 0.002
+    assert pencil.mode == 0.0 and pencil.category == 1
+    assert np.mean(hammer.outcomes) > 20 * np.mean(pencil.outcomes)
+    assert max(pencil.outcomes) < 0.001
 
 
 @pytest.mark.parametrize("name", ["hammer", "pencil", "fryingpan"])
 def test_no_depth_beyond_the_energy_the_arm_supplies(models, results, name):
     # The muscle's work up to the blow (at most its peak torque over the arc) and gravity's on the arm and tool
     # (at most their weight over twice their reach) bound the friction's work.
-    scene, g = sim.build_scene(models[name]), 9.81
+    scene, g = hammering.build_scene(models[name]), 9.81
     people = scene.params.arm
     reach = max(scene.tool_radius_m, people.elbow_to_grip_m)
     for trial in results[name].trials:
@@ -102,7 +105,7 @@ def test_hill_torque_falls_with_speed_as_hills_hyperbola():
 
 
 def test_a_light_tool_moves_at_the_arms_speed_and_a_heavy_one_slows_it(results):
-    top = sim.SceneParams().arm.max_speed_rad_s
+    top = hammering.SceneParams().arm.max_speed_rad_s
     speed = {name: np.nanmedian([t.contact_speed_rad_s for t in r.trials]) for name, r in results.items()}
     # a 4 g pencil swings at the speed of the arm alone: about two thirds of the muscle's top speed, which the
     # forearm and hand's own inertia and a 60-80 degree arc allow; a 1.2 kg pan slows the arm by a third
@@ -111,29 +114,29 @@ def test_a_light_tool_moves_at_the_arms_speed_and_a_heavy_one_slows_it(results):
 
 
 def test_a_wild_aim_glances_off_or_misses_where_a_persons_aim_hits_the_face(models):
-    model, params = models["hammer"], sim.SceneParams()
-    aimed = sim.simulate_trials(model, 20, seed="aim", params=params)
-    wild = sim.simulate_trials(model, 20, seed="aim", params=dataclasses.replace(params, aim_sd_m=(0.03, 0.03)))
-    typical = np.median(aimed.depths_m)
-    assert all(abs(d - typical) < 0.25 * typical for d in aimed.depths_m)  # the 25 mm face takes every blow
-    poor = [d < 0.5 * typical for d in wild.depths_m]
+    model, params = models["hammer"], hammering.SceneParams()
+    aimed = HAMMERING.simulate(model, 20, seed="aim", params=params)
+    wild = HAMMERING.simulate(model, 20, seed="aim", params=dataclasses.replace(params, aim_sd_m=(0.03, 0.03)))
+    typical = np.median(aimed.outcomes)
+    assert all(abs(d - typical) < 0.25 * typical for d in aimed.outcomes)  # the 25 mm face takes every blow
+    poor = [d < 0.5 * typical for d in wild.outcomes]
     assert 3 <= sum(poor) < 20  # off the head's edge, or past it onto the handle
 
 
 def test_trials_are_deterministic_bit_for_bit(models, results):
-    again = sim.simulate_trials(models["hammer"], N_TRIALS, seed="builtin-hammer")
-    assert again.depths_m == results["hammer"].depths_m
+    again = HAMMERING.simulate(models["hammer"], N_TRIALS, seed="builtin-hammer")
+    assert again.outcomes == results["hammer"].outcomes
     assert again.statuses == results["hammer"].statuses
-    other = sim.simulate_trials(models["hammer"], 2, seed="another-variant")
-    assert other.depths_m != results["hammer"].depths_m[:2]
+    other = HAMMERING.simulate(models["hammer"], 2, seed="another-variant")
+    assert other.outcomes != results["hammer"].outcomes[:2]
 
 
 def test_trial_draws_depend_on_the_variant_and_trial_only():
-    a, b = sim.trial_setup("v1", 0), sim.trial_setup("v1", 0)
+    a, b = hammering.trial_setup("v1", 0), hammering.trial_setup("v1", 0)
     assert a == b
-    assert sim.trial_setup("v1", 1) != a and sim.trial_setup("v2", 0) != a
-    p = sim.SceneParams()
-    draws = [sim.trial_setup("v1", i) for i in range(2000)]
+    assert hammering.trial_setup("v1", 1) != a and hammering.trial_setup("v2", 0) != a
+    p = hammering.SceneParams()
+    draws = [hammering.trial_setup("v1", i) for i in range(2000)]
     assert all(p.swing_arc_rad[0] <= s.swing_arc_rad <= p.swing_arc_rad[1] for s in draws)
     assert all(abs(s.peak_torque_n_m - p.arm.peak_torque_n_m) <= p.effort_jitter * p.arm.peak_torque_n_m for s in draws)
     aim = np.array([s.aim_offset_m for s in draws])
@@ -142,33 +145,33 @@ def test_trial_draws_depend_on_the_variant_and_trial_only():
 
 
 def test_depth_converges_as_the_timestep_shrinks(models):
-    model, base = models["hammer"], sim.SceneParams()
+    model, base = models["hammer"], hammering.SceneParams()
     fine = dataclasses.replace(base, timestep_s=base.timestep_s / 4, min_timestep_s=base.min_timestep_s / 4,
                                step_travel_m=base.step_travel_m / 4)
-    coarse_depths = sim.simulate_trials(model, 3, seed="dt", params=base).depths_m
-    fine_depths = sim.simulate_trials(model, 3, seed="dt", params=fine).depths_m
+    coarse_depths = HAMMERING.simulate(model, 3, seed="dt", params=base).outcomes
+    fine_depths = HAMMERING.simulate(model, 3, seed="dt", params=fine).outcomes
     np.testing.assert_allclose(coarse_depths, fine_depths, rtol=0.05, atol=1e-4)
 
 
 def test_a_tool_placed_too_far_from_the_nail_misses(models):
-    scene = sim.build_scene(models["hammer"])
+    scene = hammering.build_scene(models["hammer"])
     short = np.array([0.15, 0.0, 0.0])
     far = dataclasses.replace(scene, pivot_m=scene.pivot_m - short, tool_base_m=scene.tool_base_m - short)
-    trial = sim.run_trial(far, sim.trial_setup("far", 0))
+    trial = hammering.run_trial(far, hammering.trial_setup("far", 0))
     assert trial.status == "miss" and trial.depth_m == 0.0 and math.isnan(trial.contact_time_s)
     assert trial.simulated_s < 2.0  # stopped once the swing went past the nail
 
 
 def test_the_tool_is_held_until_the_blow_then_carries_its_own_momentum(models):
-    scene = sim.build_scene(models["hammer"])
-    setup = sim.trial_setup("grip", 0)
+    scene = hammering.build_scene(models["hammer"])
+    setup = hammering.trial_setup("grip", 0)
     held = []
 
     def record(m, d):
         held.append((d.time, bool(d.eq_active[scene.grip]), np.linalg.norm(d.xpos[scene.tool_body]
                                                                           - d.xpos[scene.arm_bodies[1]])))
 
-    trial = sim.run_trial(scene, setup, observer=record)
+    trial = hammering.run_trial(scene, setup, observer=record)
     before = [gap for t, active, gap in held if t < trial.contact_time_s]
     assert all(active for t, active, _ in held if t < trial.contact_time_s)
     assert not any(active for t, active, _ in held if t > trial.contact_time_s)
@@ -176,19 +179,19 @@ def test_the_tool_is_held_until_the_blow_then_carries_its_own_momentum(models):
 
 
 def test_an_absurd_torque_is_unstable_not_a_depth(models):
-    scene = sim.build_scene(models["hammer"])
-    setup = dataclasses.replace(sim.trial_setup("boom", 0), peak_torque_n_m=1e300)
-    trial = sim.run_trial(scene, setup)
+    scene = hammering.build_scene(models["hammer"])
+    setup = dataclasses.replace(hammering.trial_setup("boom", 0), peak_torque_n_m=1e300)
+    trial = hammering.run_trial(scene, setup)
     assert trial.status == "unstable" and trial.depth_m == 0.0
 
 
 def test_trial_status_paths():
-    assert sim.trial_status(0.004, touched=True, unstable=False) == "ok"
-    assert sim.trial_status(0.0, touched=False, unstable=False) == "miss"
-    assert sim.trial_status(-0.001, touched=True, unstable=False) == "negative"
-    assert sim.trial_status(0.004, touched=True, unstable=True) == "unstable"
-    assert sim.trial_status(float("nan"), touched=True, unstable=False) == "unstable"
-    assert set(sim.TRIAL_STATUSES) == {"ok", "miss", "negative", "unstable"}
+    assert hammering.trial_status(0.004, touched=True, unstable=False) == "ok"
+    assert hammering.trial_status(0.0, touched=False, unstable=False) == "miss"
+    assert hammering.trial_status(-0.001, touched=True, unstable=False) == "negative"
+    assert hammering.trial_status(0.004, touched=True, unstable=True) == "unstable"
+    assert hammering.trial_status(float("nan"), touched=True, unstable=False) == "unstable"
+    assert set(TRIAL_STATUSES) == {"ok", "miss", "negative", "unstable"}
 
 
 def test_the_trial_ends_early_once_the_nail_has_stopped(results):
@@ -197,9 +200,10 @@ def test_the_trial_ends_early_once_the_nail_has_stopped(results):
 
 
 def test_mjcf_saves_and_reloads(models, tmp_path):
-    xml = sim.save_mjcf(models["hammer"], tmp_path / "hammer.xml")
+    scene = hammering.build_scene(models["hammer"])
+    xml = scene.xml()
+    (tmp_path / "hammer.xml").write_text(xml, encoding="utf-8")
     reloaded = mujoco.MjModel.from_xml_path(str(tmp_path / "hammer.xml"))
-    scene = sim.build_scene(models["hammer"])
     assert "<mujoco" in xml
     assert (reloaded.nbody, reloaded.ngeom, reloaded.nmesh) == (scene.model.nbody, scene.model.ngeom, scene.model.nmesh)
 
@@ -216,7 +220,7 @@ def test_mjcf_saves_and_reloads(models, tmp_path):
     ([0.9999, 1.0001, 1.4, 2.6], None, 1),           # epsilon binning around 1 mm
 ])
 def test_mode_with_epsilon_one_millimetre(depths_mm, n_trials, expected_mm):
-    mode = sim.mode_depth_m([d / 1000.0 for d in depths_mm], n_trials)
+    mode = binned_mode([d / 1000.0 for d in depths_mm], 1e-3, n_trials)
     assert mode == pytest.approx(expected_mm / 1000.0, abs=1e-12)
 
 
@@ -229,9 +233,9 @@ def test_depth_categories(depth_mm, category):
 
 def test_results_score_their_trials(results):
     for result in results.values():
-        assert result.mode_m == sim.mode_depth_m(result.depths_m, N_TRIALS)
-        assert result.category == depth_category(result.mode_m)
-        assert len(result.depths_m) == len(result.statuses) == N_TRIALS
+        assert result.mode == binned_mode(result.outcomes, 1e-3, N_TRIALS)
+        assert result.category == depth_category(result.mode)
+        assert len(result.outcomes) == len(result.statuses) == N_TRIALS
 
 
 def test_the_built_in_hammer_drives_the_nail_very_well_and_the_pencil_not_at_all(results):

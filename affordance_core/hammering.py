@@ -28,27 +28,33 @@ swing its +X face down towards the nail.
 from __future__ import annotations
 
 import copy
-import hashlib
 import math
-import os
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from affordance_core.arm import Arm, hill_torque_n_m
+from affordance_core.arm import Arm, elbow_m, hill_torque_n_m
 from affordance_core.categories import depth_category
-from affordance_core.io import atomic_path
 from affordance_core.materials import density_kg_m3
 from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
+from affordance_core.trials import stable_seed
 
+NAME = "hammering"
+SUMMARY = "a person's arm swings the tool at a nail in wood; the nail's depth"
+OUTCOME = "nail depth"
+UNIT = "m"
+BIN_WIDTH = 1e-3
+"""The mode's epsilon: 1 mm (thesis 4.7.1)."""
+DISPLAY = (1000.0, "mm")
+EDGES = "depth >= 10 mm: 4, > 5 mm: 3, > 1 mm: 2, else 1 (DESIGN.md, the Gazebo plugin)"
+FRAME_INTERVAL_S = 0.01
+RATINGS_CSV = "groundtruth_hammering_nail.csv"
 SIM_VERSION = "3"
 """Bumped whenever a change here can change a trial's depth (it is part of variant ids)."""
+category = depth_category
 
-TRIAL_STATUSES = ("ok", "miss", "negative", "unstable")
-"""ok: the nail was struck and the depth read; miss: no tool-nail contact in the contact window;
-negative: the nail came out; unstable: NaN state or a MuJoCo warning."""
 
 @dataclass(frozen=True)
 class SceneParams:
@@ -186,21 +192,10 @@ class Trial:
     simulated_s: float
     setup: TrialSetup
 
-
-@dataclass(frozen=True)
-class TrialsResult:
-    """A variant's trials and their score (thesis 4.7.1)."""
-
-    depths_m: tuple[float, ...]
-    statuses: tuple[str, ...]
-    mode_m: float
-    category: int
-    trials: tuple[Trial, ...] = field(default=(), repr=False)
-
-    def to_dict(self) -> dict:
-        """The mode (m), its category and each trial's depth (m) and status."""
-        return {"mode_m": self.mode_m, "category": self.category, "trials_m": list(self.depths_m),
-                "trial_status": list(self.statuses)}
+    @property
+    def outcome(self) -> float:
+        """The task's outcome: the nail depth, m."""
+        return self.depth_m
 
 
 # ------------------------------------------------------------------ scene
@@ -214,14 +209,6 @@ def nail_mass_kg(params: SceneParams = SceneParams()) -> float:
     head = math.pi * p.nail_head_radius_m**2 * p.nail_head_height_m
     shank = math.pi * p.nail_shank_radius_m**2 * (p.nail_length_m - p.nail_head_height_m)
     return density_kg_m3("carbon_steel") * (head + shank)
-
-
-def elbow_m(model: ToolModel, arm: Arm) -> np.ndarray:
-    """The elbow in the positioned tool's frame (3,), m: on the grasp axis, the forearm's length below the
-    grip, which is ``grip_from_end_m`` above the grasp part's end (or halfway up a short grasp part)."""
-    grasp = model.parts[model.grasp_label].mesh(8, 16)[0][:, 2]
-    grip_z = grasp.min() + min(arm.grip_from_end_m, 0.5 * float(np.ptp(grasp)))
-    return np.array([0.0, 0.0, grip_z - arm.elbow_to_grip_m])
 
 
 @dataclass(frozen=True)
@@ -385,21 +372,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
                  tool_inertia_max_kg_m2=float(np.max(model.principal_inertia_kg_m2)))
 
 
-def save_mjcf(model: ToolModel, path: str | os.PathLike[str], params: SceneParams = SceneParams()) -> str:
-    """Write the tool's hammering world as MJCF to ``path`` (meshes inline) and return the XML."""
-    xml = build_spec(model, params)[0].to_xml()
-    with atomic_path(path) as tmp:
-        tmp.write_text(xml, encoding="utf-8")
-    return xml
-
-
 # ------------------------------------------------------------------ trials
-def stable_seed(seed: str | int, trial: int) -> np.random.Generator:
-    """A generator seeded from a stable id (a variant id string or an int) and the trial index."""
-    digest = hashlib.sha256(f"{seed}".encode()).digest()
-    return np.random.default_rng([int.from_bytes(digest[:8], "little"), int(trial)])
-
-
 def trial_setup(seed: str | int, trial: int, params: SceneParams = SceneParams()) -> TrialSetup:
     """The random draws of trial ``trial`` of the variant ``seed``: a Gaussian aim error, a uniform swing arc,
     a uniform effort."""
@@ -542,33 +515,9 @@ def _nail_gap_m(m: mujoco.MjModel, d: mujoco.MjData, scene: Scene, reach_m: floa
     return min(mujoco.mj_geomDistance(m, d, int(g), head, reach_m, None) for g in scene.tool_geoms)
 
 
-def simulate_trials(model: ToolModel, n_trials: int = 10, seed: str | int = 0,
-                    params: SceneParams = SceneParams(), scene: Scene | None = None) -> TrialsResult:
-    """Run ``n_trials`` randomised trials of a tool and score them (mode with epsilon 1 mm, category).
-
-    ``seed`` is the variant's stable id; a prebuilt ``scene`` (of this model) replaces ``params``.
-    """
-    scene = scene or build_scene(model, params)
-    trials = tuple(run_trial(scene, trial_setup(seed, i, scene.params)) for i in range(n_trials))
-    depths = tuple(t.depth_m for t in trials)
-    mode = mode_depth_m(depths, n_trials)
-    return TrialsResult(depths_m=depths, statuses=tuple(t.status for t in trials), mode_m=mode,
-                        category=depth_category(mode), trials=trials)
-
-
-# ------------------------------------------------------------------ score
-def mode_depth_m(depths_m: Sequence[float], n_trials: int | None = None) -> float:
-    """Mode with epsilon 1 mm (thesis 4.7.1): the most common whole millimetre, m.
-
-    Depths are rounded to integer millimetre bins; non-finite and negative
-    depths count 0, and so does every missing trial up to ``n_trials``. Ties
-    go to the smallest bin, as Matlab's ``mode`` does.
-    """
-    mm = [int(round(d * 1000.0)) if math.isfinite(d) and d > 0 else 0 for d in depths_m]
-    mm += [0] * max(0, (n_trials or 0) - len(mm))
-    if not mm:
-        return 0.0
-    values, counts = np.unique(np.array(mm), return_counts=True)
-    return float(values[np.argmax(counts)]) / 1000.0  # np.unique sorts, argmax takes the first (smallest) tie
-
-
+def camera(scene: Scene) -> dict:
+    """Where a side view of the blow looks from (-Y, so the swing is seen in profile): MuJoCo free-camera
+    settings. The elbow sits level with the nail head; the raised tool reaches tool_radius_m above it."""
+    nail_x = scene.params.target_distance_m
+    return {"lookat": [0.5 * (nail_x + scene.pivot_m[0]), 0.0, scene.pivot_m[2] + 0.3 * scene.tool_radius_m],
+            "distance": 2.6 * max(scene.tool_radius_m, 0.15), "azimuth": 90.0, "elevation": -8.0}

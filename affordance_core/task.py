@@ -1,0 +1,91 @@
+"""Tasks: what a tool is asked to do, each with its own world, seeded trial, outcome and categories.
+
+A task module (``hammering``, ``scooping``) owns its scene builder, its trial
+(seeded, randomised like a person's repetitions), its outcome with units, the
+category edges of that outcome and how the tool is held for it. Everything
+downstream (the simulate and score commands, reports) names its task.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import ModuleType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # this module stays light: the CLI reads the task names before it imports numpy
+    from affordance_core.model import ToolModel
+    from affordance_core.trials import TrialsResult
+
+DEFAULT_TASK = "hammering"
+
+
+@dataclass(frozen=True)
+class Task:
+    """A task: its name, outcome (``unit``; the mode's ``bin_width`` in that unit; ``display``: a factor and
+    unit for people), category edges in words, simulator version, ToolWeb's ratings file, and its world's
+    functions (``build_scene(model)``, ``trial_setup(seed, i, params)``, ``run_trial(scene, setup,
+    observer)``, ``camera(scene)``, ``category(outcome)``)."""
+
+    name: str
+    summary: str
+    outcome: str
+    unit: str
+    bin_width: float
+    display: tuple[float, str]
+    edges: str
+    sim_version: str
+    ratings_csv: str
+    category: Callable[[float], int]
+    build_scene: Callable
+    trial_setup: Callable
+    run_trial: Callable
+    camera: Callable
+    frame_interval_s: float
+
+    @classmethod
+    def from_module(cls, module: ModuleType) -> "Task":
+        return cls(name=module.NAME, summary=module.SUMMARY, outcome=module.OUTCOME, unit=module.UNIT,
+                   bin_width=module.BIN_WIDTH, display=module.DISPLAY, edges=module.EDGES,
+                   sim_version=module.SIM_VERSION, ratings_csv=module.RATINGS_CSV, category=module.category,
+                   build_scene=module.build_scene, trial_setup=module.trial_setup, run_trial=module.run_trial,
+                   camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S)
+
+    def simulate(self, model: ToolModel, n_trials: int = 10, seed: str | int = 0, *, scene=None,
+                 params=None) -> TrialsResult:
+        """Run ``n_trials`` seeded trials of a positioned tool and score them: the mode of their outcomes
+        (epsilon ``bin_width``) and its category. ``seed`` is the variant's stable id; a prebuilt
+        ``scene`` (of this model) replaces ``params`` (the world's constants; the task's defaults if None)."""
+        from affordance_core.trials import TrialsResult, binned_mode
+
+        if scene is None:
+            scene = self.build_scene(model) if params is None else self.build_scene(model, params)
+        trials = tuple(self.run_trial(scene, self.trial_setup(seed, i, scene.params)) for i in range(n_trials))
+        outcomes = tuple(float(t.outcome) for t in trials)
+        mode = binned_mode(outcomes, self.bin_width, n_trials)
+        return TrialsResult(outcomes=outcomes, statuses=tuple(t.status for t in trials), mode=mode,
+                            category=self.category(mode), unit=self.unit, trials=trials)
+
+    def shown(self, value: float) -> str:
+        """An outcome as people read it: ``12 mm``, ``7 grains``."""
+        factor, unit = self.display
+        return f"{value * factor:.0f} {unit}"
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "summary": self.summary, "outcome": self.outcome, "unit": self.unit,
+                "categories": self.edges, "sim_version": self.sim_version, "ratings": self.ratings_csv}
+
+
+TASK_MODULES = {"hammering": "affordance_core.hammering"}
+"""Every task by name, and the module that owns its world (imported when first asked for: MuJoCo is slow to
+import and most commands need one task at most)."""
+
+
+@functools.cache
+def get_task(name: str) -> Task:
+    """The task called ``name``; a ValueError naming the known ones otherwise."""
+    if name not in TASK_MODULES:
+        raise ValueError(f"unknown task {name!r} (tasks: {', '.join(TASK_MODULES)})")
+    return Task.from_module(importlib.import_module(TASK_MODULES[name]))

@@ -1,0 +1,58 @@
+"""What every task's trials share: seeds from a stable id, the mode of a variant's trials and their result.
+
+A trial is one seeded, randomised attempt of a task with one tool (a blow at a
+nail, a scoop of grains); a variant's score is the mode of its ten trials
+(thesis 4.7.1) binned at the task's resolution, and the category of that mode.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TRIAL_STATUSES = ("ok", "miss", "negative", "unstable")
+"""ok: the outcome was read; miss: the tool never reached what it acts on; negative: it came out below
+zero (a nail pulled out); unstable: NaN state or a MuJoCo warning."""
+
+
+@dataclass(frozen=True)
+class TrialsResult:
+    """A variant's trials and their score: each trial's outcome (in ``unit``) and status, their mode, its
+    category. ``unit`` names the outcome's keys in ``to_dict`` (``mode_m`` for a nail depth in m)."""
+
+    outcomes: tuple[float, ...]
+    statuses: tuple[str, ...]
+    mode: float
+    category: int
+    unit: str = "m"
+    trials: tuple = field(default=(), repr=False)
+
+    def to_dict(self) -> dict:
+        """The mode, its category and each trial's outcome and status."""
+        return {f"mode_{self.unit}": self.mode, "category": self.category, f"trials_{self.unit}": list(self.outcomes),
+                "trial_status": list(self.statuses)}
+
+
+def stable_seed(seed: str | int, trial: int) -> np.random.Generator:
+    """A generator seeded from a stable id (a variant id string or an int) and the trial index."""
+    digest = hashlib.sha256(f"{seed}".encode()).digest()
+    return np.random.default_rng([int.from_bytes(digest[:8], "little"), int(trial)])
+
+
+def binned_mode(values: Sequence[float], bin_width: float, n_trials: int | None = None) -> float:
+    """Mode with epsilon ``bin_width`` (thesis 4.7.1): the most common whole bin, in the values' unit.
+
+    Values are rounded to whole bins; non-finite and negative values count 0,
+    and so does every missing trial up to ``n_trials``. Ties go to the smallest
+    bin, as Matlab's ``mode`` does.
+    """
+    bins = [int(round(v / bin_width)) if math.isfinite(v) and v > 0 else 0 for v in values]
+    bins += [0] * max(0, (n_trials or 0) - len(bins))
+    if not bins:
+        return 0.0
+    found, counts = np.unique(np.array(bins), return_counts=True)
+    return float(found[np.argmax(counts)]) * bin_width  # np.unique sorts, argmax takes the first (smallest) tie
