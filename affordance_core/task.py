@@ -78,7 +78,7 @@ class Task:
                 "categories": self.edges, "sim_version": self.sim_version, "ratings": self.ratings_csv}
 
 
-TASK_MODULES = {"hammering": "affordance_core.hammering"}
+TASK_MODULES = {"hammering": "affordance_core.hammering", "scooping_grains": "affordance_core.scooping"}
 """Every task by name, and the module that owns its world (imported when first asked for: MuJoCo is slow to
 import and most commands need one task at most)."""
 

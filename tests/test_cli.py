@@ -154,6 +154,33 @@ def test_simulate_with_labels_frames_and_mjcf(tmp_path, toolweb):
     assert mujoco.MjModel.from_xml_path(str(mjcf)).nbody > 3
 
 
+def test_tasks_lists_every_task_with_its_outcome_and_edges():
+    result = affordance("tasks", "--json")
+    assert result.returncode == 0, result.stderr
+    tasks = {t["name"]: t for t in json.loads(result.stdout)["tasks"]}
+    assert set(tasks) == {"hammering", "scooping_grains"}
+    assert tasks["hammering"]["unit"] == "m" and tasks["scooping_grains"]["unit"] == "grains"
+    assert "grains held >" in tasks["scooping_grains"]["categories"]
+
+
+def test_simulate_a_toolweb_mug_scooping_grains_with_frames(tmp_path, toolweb):
+    frames, mjcf = tmp_path / "frames", tmp_path / "world.xml"
+    result = affordance("simulate", str(toolweb / "mug_1_3dwh.ply"), "--task", "scooping_grains", "--mass", "0.36",
+                        "--trials", "1", "--frames", str(frames), "--mjcf", str(mjcf), "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert out["task"] == "scooping_grains" and out["mode_grains"] >= 5 and out["category"] >= 3
+    assert {"trials_grains", "trial_status", "pairs", "sim_version"} <= set(out) and "mode_m" not in out
+    pngs = sorted(frames.glob("frame_*.png"))
+    assert len(pngs) > 10 and pngs[0].read_bytes()[:4] == b"\x89PNG"
+    import mujoco
+
+    assert mujoco.MjModel.from_xml_path(str(mjcf)).nbody > 50  # the tool and the grains
+    text = affordance("simulate", "pencil", "--task", "scooping_grains", "--trials", "1")
+    assert text.returncode == 0, text.stderr
+    assert "grains held (mode of 1 trials) 0 grains, category 1" in text.stdout
+
+
 @pytest.mark.parametrize("args, message", [
     (["simulate", "hammer", "--grasp-label", "1"], "give both --grasp-label and --action-label"),
     (["simulate", "hammer", "--grasp-label", "1", "--action-label", "9"], "has no part 9"),

@@ -1,0 +1,370 @@
+"""The scooping task in MuJoCo: the tool, held as a person holds a spoon, dips into a box of grains and
+lifts; the grains it holds.
+
+From the group's Gazebo world (issue 20): spheres of radius 14.5 mm and 0.1 g,
+friction 0.1, five layers deep; the tool turns about an elbow at 1 rad/s
+through 90 degrees into the box, waits, and turns back up; the outcome is the
+number of grains held above the action part's lowest point after the lift.
+Here the forearm turns from level (pointing +X) to hanging straight down and
+back, and the tool is driven kinematically (a mocap body: a person's arm does
+not slow down for grains of 0.1 g).
+
+How the tool is held: a superquadric is convex, so a part whose points leave
+some of its surface bare (a mug's mouth, a spoon's hollow) is built as a wall
+over the covered cells (``shells``), open where the points are not. The hand
+turns the tool about its grasp axis (pronation) and tilts it in the swing
+plane (the wrist) so that the action part's mouth faces up when the forearm
+is level: a spoon is held flat, a mug upright, a ladle with its bowl hanging
+below the hand. A closed tool is held as positioned, its -X side up. On the
+way down the mouth trails; on the way up it leads, so the grains it meets
+fall in. The box is placed under the action part's sweep and filled three
+layers deep there (the world's box: 5 x 7 x 5 grains).
+
+World frame: table top (the box's floor) at z = 0, the elbow at x = y = 0,
+the swing about +Y.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from affordance_core import shells
+from affordance_core.arm import Arm, elbow_m
+from affordance_core.model import ToolModel
+from affordance_core.trials import stable_seed
+
+NAME = "scooping_grains"
+SUMMARY = "the held tool dips into a box of grains and lifts; the grains it holds"
+OUTCOME = "grains held"
+UNIT = "grains"
+BIN_WIDTH = 1.0
+DISPLAY = (1.0, "grains")
+EDGES_GRAINS = (0.5, 2.5, 6.5)
+"""Category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
+Chosen by leave-one-family-out cross-validation on ToolWeb's ratings (benchmarks/scooping_calibration.py)."""
+EDGES = f"grains held > {EDGES_GRAINS[2]:g}: 4, > {EDGES_GRAINS[1]:g}: 3, > {EDGES_GRAINS[0]:g}: 2, else 1"
+FRAME_INTERVAL_S = 0.05
+RATINGS_CSV = "groundtruth_scooping_grains.csv"
+SIM_VERSION = "1"
+"""Bumped whenever a change here can change a trial's count."""
+
+
+def category(grains: float) -> int:
+    """The category of a mode of grains held (``EDGES_GRAINS``)."""
+    return 1 + int(sum(grains > edge for edge in EDGES_GRAINS))
+
+
+@dataclass(frozen=True)
+class SceneParams:
+    """Everything about the scooping world but the tool. SI units.
+
+    From the world: the grains' radius, mass and friction, the swing's speed
+    and arc. Chosen: the waits, the clearance under the tool, the
+    wall of an open part and the trial-to-trial spread of the hold.
+    """
+
+    grain_radius_m: float = 0.0145
+    grain_mass_kg: float = 1e-4
+    grain_friction: float = 0.1
+    layers: int = 3
+    """The world's box was 5 grains deep and 7 long; here the box runs the length of the tool's sweep below
+    the grains' top, and 3 layers keep its count near the world's 175."""
+    min_footprint_grains: tuple[int, int] = (5, 5)
+    max_grains: int = 300
+    swing_speed_rad_s: float = 1.0
+    swing_arc_rad: float = 0.5 * math.pi
+    settle_s: float = 0.4
+    """Grains fall into place before the tool moves."""
+    wait_s: float = 0.5
+    hold_s: float = 0.5
+    """The lifted tool is held still this long before the grains are counted."""
+    clearance_m: float = 0.01
+    """Gap between the box's floor and the lowest point the tool's action part reaches."""
+    wall_m: float = 0.003
+    """Wall of an open part built from its covered cells."""
+    timestep_s: float = 0.004
+    """The kinematic tool moves at most 2 mm a step (0.5 m from the elbow at 1 rad/s), a seventh of a grain."""
+    solver_iterations: int = 20
+    """Projected Gauss-Seidel sweeps a step: MuJoCo's Newton solver slows to 80 ms a step on a settled pile."""
+    arm: Arm = Arm()
+    elbow_jitter_m: float = 0.01
+    """Half-range of the uniform trial-to-trial shift of the elbow, along X and Y."""
+    roll_jitter_rad: float = 0.15
+    """Half-range of the uniform error of the hold's turn about the grasp axis (about 9 degrees)."""
+    n_eta: int = 8
+    n_omega: int = 16
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """A compiled scooping world: the model, the tool's pose at each forearm angle and the grains."""
+
+    model: mujoco.MjModel
+    spec: mujoco.MjSpec
+    params: SceneParams
+    tool_vertices_m: np.ndarray
+    """Every collision vertex of the held tool relative to the elbow, forearm level, as held (n, 3), m."""
+    action_vertices_m: np.ndarray
+    """The action part's collision vertices in the positioned frame (n, 3), m."""
+    mouth: np.ndarray | None
+    """The action part's mouth in the positioned frame (3,), None when it is closed."""
+    grip_m: np.ndarray
+    """The hand's centre in the positioned frame (3,), m."""
+    elbow_m: np.ndarray
+    """The elbow in the world (3,), m."""
+    grain_lattice_m: np.ndarray
+    tool_body: int
+    grain_bodies: np.ndarray
+    open_parts: tuple[int, ...]
+
+    def xml(self) -> str:
+        return self.spec.to_xml()
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """A trial's draws: the elbow's shift (m, X and Y), the hold's roll error (rad), the grains' jitter (n, 3) m."""
+
+    elbow_shift_m: tuple[float, float]
+    roll_error_rad: float
+    grain_jitter_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One scoop: the grains held after the lift, status ("ok" or "unstable") and the time simulated (s)."""
+
+    grains_held: int
+    status: str
+    simulated_s: float
+    setup: TrialSetup
+
+    @property
+    def outcome(self) -> float:
+        return float(self.grains_held)
+
+
+def _rotation(axis: int, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r = np.eye(3)
+    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+    return r
+
+
+def forearm_rotation(angle_rad: float) -> np.ndarray:
+    """The swing about +Y: 0 leaves the forearm level along +X; pi/2 hangs it straight down."""
+    return _rotation(1, angle_rad)
+
+
+def tool_shapes(model: ToolModel, params: SceneParams = SceneParams()) -> tuple[dict[int, list[np.ndarray]], dict]:
+    """Each part's collision pieces in the positioned frame (label -> vertex sets, m) and the action part's
+    mouth (3,) or None. An open part is its wall over the covered cells; a closed one its solid mesh. Cells
+    count as covered by any of the tool's points, so a part split in two halves closes up again, and where
+    they lie inside another part."""
+    points = model.cloud.points
+    reach = shells.reach_m(points)
+    pieces, mouth = {}, None
+    for label, sq in model.parts.items():
+        others = [other for key, other in model.parts.items() if key != label]
+        covered = shells.coverage(sq, points, params.n_eta, params.n_omega, reach, others)
+        if shells.is_open(covered):
+            pieces[label] = shells.shell_pieces(sq, covered, params.wall_m)
+        else:
+            pieces[label] = [sq.mesh(params.n_eta, params.n_omega)[0]]
+        if label == model.action_label:
+            mouth = shells.mouth_direction(sq, covered) if shells.is_open(covered) else None
+    return pieces, {"mouth": mouth}
+
+
+def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.ndarray:
+    """The hand's rotation of the positioned tool (grasp axis +Z, action part up) into the level forearm's
+    frame (forearm along +X): turned about the grasp axis so the mouth lies in the swing plane on the -X
+    side, then tilted in that plane so the mouth faces +Z. A closed tool (``mouth`` None) lies along the
+    forearm, its -X side up."""
+    if mouth is None:
+        return forearm_rotation(0.5 * math.pi) @ _rotation(2, roll_error_rad)
+    roll = math.pi - math.atan2(mouth[1], mouth[0])
+    turned = _rotation(2, roll) @ mouth  # (-sin phi, 0, cos phi): phi from +Z towards -X
+    phi = math.atan2(-turned[0], turned[2])
+    # Tilting by phi about +Y takes the mouth to +Z; phi = pi/2 lays the tool along the forearm.
+    return forearm_rotation(phi) @ _rotation(2, roll + roll_error_rad)
+
+
+def _grip_m(model: ToolModel, arm: Arm) -> np.ndarray:
+    """The grip (the hand's centre) in the positioned tool's frame, m: on the grasp axis above the elbow."""
+    return elbow_m(model, arm) + np.array([0.0, 0.0, arm.elbow_to_grip_m])
+
+
+def _held(points_m: np.ndarray, grip_m: np.ndarray, hold: np.ndarray, arm: Arm) -> np.ndarray:
+    """Positioned-frame points (n, 3) relative to the elbow with the forearm level along +X."""
+    return np.array([arm.elbow_to_grip_m, 0.0, 0.0]) + (points_m - grip_m) @ hold.T
+
+
+def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
+    """Build and compile the scooping world of a positioned tool."""
+    p = params
+    pieces, found = tool_shapes(model, p)
+    hold = hold_rotation(found["mouth"])
+    grip = _grip_m(model, p.arm)
+    every = np.vstack([v for vs in pieces.values() for v in vs])
+    action = np.vstack(pieces[model.action_label])
+    held_every = _held(every, grip, hold, p.arm)
+    held_action = _held(action, grip, hold, p.arm)
+    angles = np.linspace(0.0, p.swing_arc_rad, 19)
+    swept = np.stack([held_action @ forearm_rotation(a).T for a in angles])  # (angles, n, 3)
+    # The elbow so high that the action part's lowest point passes the clearance above the floor; the box
+    # under every pose in which the action part is below the grains' top, a grain to spare, so a full
+    # mouth rises out of the grains before it meets a wall.
+    elbow = np.array([0.0, 0.0, p.clearance_m - float(swept[:, :, 2].min())])
+    diameter = 2.0 * p.grain_radius_m
+    fill_m = p.layers * diameter
+    buried = swept[swept[:, :, 2].min(axis=1) + elbow[2] < fill_m + diameter]
+    lo = buried[:, :, :2].min(axis=(0, 1)) - diameter
+    hi = buried[:, :, :2].max(axis=(0, 1)) + diameter
+    counts = np.maximum(np.ceil((hi - lo) / (1.02 * diameter)).astype(int), p.min_footprint_grains)
+    counts[0] = min(counts[0], p.max_grains // (p.layers * counts[1]))
+    size = counts * 1.02 * diameter
+    centre = np.array([hi[0] - 0.5 * size[0], 0.5 * (lo[1] + hi[1])])  # a cut box keeps the rising end
+
+    spec = mujoco.MjSpec()
+    spec.modelname = f"scooping_{model.name}"
+    spec.option.timestep = p.timestep_s
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.solver = mujoco.mjtSolver.mjSOL_PGS
+    spec.option.iterations = p.solver_iterations
+    world = spec.worldbody
+    world.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, -1.0, 2.0],
+                    dir=[0.0, 0.5, -1.0], diffuse=[0.8, 0.8, 0.8])
+    # Grains meet grains, the box and the tool; the box and the tool never meet (the tool is kinematic).
+    # Grains slide on grains and the box without friction (condim 1: a quarter of the solver's rows; at
+    # 0.1 the world's friction barely holds a pile), and on the tool with it, which a flat blade needs.
+    static = dict(contype=1, conaffinity=0, condim=1)
+    rough = dict(contype=1, conaffinity=0, condim=3, friction=[p.grain_friction, 0.005, 0.0001])
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.01], **static)
+    wall_height = fill_m + 2 * diameter
+    for k, (axis, sign) in enumerate(((0, -1), (0, 1), (1, -1), (1, 1))):
+        half = [0.5 * size[0] + 0.005, 0.5 * size[1] + 0.005, 0.5 * wall_height]
+        half[axis] = 0.005
+        pos = [centre[0], centre[1], 0.5 * wall_height]
+        pos[axis] += sign * (0.5 * size[axis] + 0.005)
+        world.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=pos,
+                       rgba=[0.6, 0.4, 0.2, 0.3], **static)
+    tool = world.add_body(name="tool", mocap=True)
+    open_parts = []
+    for label in sorted(pieces):
+        if len(pieces[label]) > 1:
+            open_parts.append(label)
+        for i, vertices in enumerate(pieces[label]):
+            name = f"part_{label}_{i}"
+            spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())
+            tool.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **rough,
+                          rgba=[0.8, 0.3, 0.2, 1.0] if label == model.action_label else [0.6, 0.5, 0.3, 1.0])
+    ix, iy, iz = np.meshgrid(*(np.arange(n) for n in (*counts, p.layers)), indexing="ij")
+    lattice = np.column_stack([centre[0] - 0.5 * size[0] + (ix.ravel() + 0.5) * 1.02 * diameter,
+                               centre[1] - 0.5 * size[1] + (iy.ravel() + 0.5) * 1.02 * diameter,
+                               p.grain_radius_m + iz.ravel() * 1.02 * diameter])
+    for i, position in enumerate(lattice):
+        grain = world.add_body(name=f"grain_{i}", pos=position.tolist())
+        grain.add_freejoint()
+        grain.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[p.grain_radius_m, 0, 0], mass=p.grain_mass_kg,
+                       contype=1, conaffinity=1, condim=1, friction=[p.grain_friction, 0.005, 0.0001],
+                       rgba=[0.9, 0.85, 0.5, 1.0])
+    m = spec.compile()
+    body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+    return Scene(model=m, spec=spec, params=p, tool_vertices_m=held_every, action_vertices_m=action,
+                 mouth=found["mouth"], grip_m=grip, elbow_m=elbow, grain_lattice_m=lattice, tool_body=body("tool"),
+                 grain_bodies=np.array([body(f"grain_{i}") for i in range(len(lattice))]),
+                 open_parts=tuple(open_parts))
+
+
+def trial_setup(seed: str | int, trial: int, params: SceneParams = SceneParams()) -> TrialSetup:
+    """The random draws of trial ``trial`` of the variant ``seed``: the elbow's shift, the hold's roll error
+    and a jitter of the grains' starting lattice (a tenth of a radius), all uniform."""
+    rng = stable_seed(seed, trial)
+    shift = rng.uniform(-1.0, 1.0, 2) * params.elbow_jitter_m
+    roll = float(rng.uniform(-1.0, 1.0)) * params.roll_jitter_rad
+    jitter = rng.uniform(-0.1, 0.1, (params.max_grains, 3)) * params.grain_radius_m
+    return TrialSetup(elbow_shift_m=(float(shift[0]), float(shift[1])), roll_error_rad=roll, grain_jitter_m=jitter)
+
+
+def forearm_angle_rad(t_s: float, params: SceneParams = SceneParams()) -> float:
+    """The forearm's angle at time ``t_s``: level while the grains settle, down at the swing's speed, a wait,
+    back up, level for the hold."""
+    p = params
+    down = p.swing_arc_rad / p.swing_speed_rad_s
+    t = t_s - p.settle_s
+    if t <= 0.0:
+        return 0.0
+    if t < down:
+        return t * p.swing_speed_rad_s
+    if t < down + p.wait_s:
+        return p.swing_arc_rad
+    return max(0.0, p.swing_arc_rad - (t - down - p.wait_s) * p.swing_speed_rad_s)
+
+
+def trial_duration_s(params: SceneParams = SceneParams()) -> float:
+    p = params
+    return p.settle_s + 2.0 * p.swing_arc_rad / p.swing_speed_rad_s + p.wait_s + p.hold_s
+
+
+def _quat(rotation: np.ndarray) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation).ravel())
+    return quat
+
+
+def run_trial(scene: Scene, setup: TrialSetup,
+              observer: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> Trial:
+    """Simulate one scoop in a fresh ``MjData`` of the scene's model (thread-safe) and count the grains held.
+
+    ``observer(model, data)``, if given, is called at the start and after every step.
+    """
+    p, m = scene.params, scene.model
+    d = mujoco.MjData(m)
+    hold = hold_rotation(scene.mouth, setup.roll_error_rad)
+    elbow = scene.elbow_m + np.array([*setup.elbow_shift_m, 0.0])
+    along = np.array([p.arm.elbow_to_grip_m, 0.0, 0.0])
+    n = len(scene.grain_bodies)
+    qpos = d.qpos.reshape(-1, 7) if m.nq == 7 * n else None
+    if qpos is not None:
+        qpos[:, :3] += setup.grain_jitter_m[:n]
+
+    def place(angle: float) -> None:
+        swing = forearm_rotation(angle) @ hold
+        d.mocap_pos[0] = elbow + forearm_rotation(angle) @ along - swing @ scene.grip_m
+        d.mocap_quat[0] = _quat(swing)
+
+    place(0.0)
+    mujoco.mj_forward(m, d)
+    if observer is not None:
+        observer(m, d)
+    end = trial_duration_s(p)
+    unstable = False
+    while d.time < end - 0.5 * p.timestep_s:
+        place(forearm_angle_rad(d.time + p.timestep_s, p))
+        mujoco.mj_step(m, d)
+        if observer is not None:
+            observer(m, d)
+        if d.warning.number.any() or not np.isfinite(d.qpos).all():
+            unstable = True
+            break
+    if unstable:
+        return Trial(grains_held=0, status="unstable", simulated_s=float(d.time), setup=setup)
+    # The action part's lowest point as the lift ends: the forearm level, the tool as held this trial.
+    lowest = float((elbow + along + (scene.action_vertices_m - scene.grip_m) @ hold.T)[:, 2].min())
+    held = int(np.sum(d.xpos[scene.grain_bodies, 2] > lowest))
+    return Trial(grains_held=held, status="ok", simulated_s=float(d.time), setup=setup)
+
+
+def camera(scene: Scene) -> dict:
+    """A side view (-Y) of the swing and the box: MuJoCo free-camera settings."""
+    reach = float(np.max(np.linalg.norm(scene.tool_vertices_m, axis=1)))
+    return {"lookat": [0.4 * reach, 0.0, 0.45 * scene.elbow_m[2]], "distance": 2.0 * max(reach, 0.25),
+            "azimuth": 90.0, "elevation": -12.0}

@@ -1,0 +1,105 @@
+"""Open parts: where a fitted superquadric's surface has no points of its part, and the shell that leaves.
+
+A superquadric is convex, so a bowl, a mug or a spoon's bowl fitted by one is
+solid and holds nothing. Their points say otherwise: they cover the
+superquadric's surface except where the part is open (a mug's mouth, the
+hollow side of a spoon). ``coverage`` marks the cells of the surface's
+(eta, omega) grid that have points near them; ``shell_pieces`` turns the
+covered cells into a wall of the given thickness, one small convex piece per
+cell, so a physics engine that collides convex shapes sees the cavity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from affordance_core.superquadric import Superquadric
+
+N_ETA, N_OMEGA = 12, 24
+"""Cells of the surface grid, pole to pole and around."""
+OPEN_SHARE = 0.1
+"""A part counts as open when at least this share of its surface cells has no points near it."""
+
+
+def grid_angles(sq: Superquadric, n_eta: int = N_ETA, n_omega: int = N_OMEGA) -> tuple[np.ndarray, np.ndarray]:
+    """The cell edges' latitudes (n_eta + 1,) and longitudes (n_omega + 1,), spread as ``Superquadric.mesh``."""
+    return sq.grid_angles(n_eta, n_omega)
+
+
+def reach_m(points: np.ndarray) -> float:
+    """How near a point must be for a cell to count as covered, m: three median point spacings, at least 4 mm."""
+    if len(points) < 2:
+        return 0.004
+    spacing = cKDTree(points).query(points, k=2)[0][:, 1]
+    return max(0.004, 3.0 * float(np.median(spacing)))
+
+
+def coverage(sq: Superquadric, points: np.ndarray, n_eta: int = N_ETA, n_omega: int = N_OMEGA,
+             reach: float | None = None, others: Sequence[Superquadric] = ()) -> np.ndarray:
+    """(n_eta, n_omega) bool: the cell's centre or a corner has one of ``points`` (n, 3; m) within ``reach`` m
+    (``reach_m`` when None), or its centre lies inside one of ``others`` (a handle's end hidden in a head is
+    not an opening). Corners are tried too, so a cell the points cross only near its edge still counts."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    if len(points) == 0:
+        return np.zeros((n_eta, n_omega), bool)
+    reach = reach_m(points) if reach is None else reach
+    eta, omega = grid_angles(sq, n_eta, n_omega)
+    centre_eta, centre_omega = 0.5 * (eta[:-1] + eta[1:]), 0.5 * (omega[:-1] + omega[1:])
+    tree = cKDTree(points)
+    grid_e, grid_w = np.meshgrid(centre_eta, centre_omega, indexing="ij")
+    centres = sq.surface_points(grid_e.ravel(), grid_w.ravel())
+    covered = np.zeros(n_eta * n_omega, bool)
+    for other in others:
+        covered |= other.inside_outside(centres) < 1.0
+    covered = covered.reshape(n_eta, n_omega)
+    for sample_eta, sample_omega in ((centre_eta, centre_omega), (eta[:-1], omega[:-1]), (eta[1:], omega[1:])):
+        grid_e, grid_w = np.meshgrid(sample_eta, sample_omega, indexing="ij")
+        near = tree.query(sq.surface_points(grid_e.ravel(), grid_w.ravel()), distance_upper_bound=reach)[0]
+        covered |= np.isfinite(near).reshape(n_eta, n_omega)
+    return covered
+
+
+def is_open(covered: np.ndarray) -> bool:
+    """Whether a part with this coverage is open (``OPEN_SHARE`` of its cells bare)."""
+    return bool(np.mean(~covered) >= OPEN_SHARE)
+
+
+def _cell_corners(sq: Superquadric, n_eta: int, n_omega: int) -> np.ndarray:
+    """(n_eta, n_omega, 4, 3): each cell's four corners on the surface, world m."""
+    eta, omega = grid_angles(sq, n_eta, n_omega)
+    grid_e, grid_w = np.meshgrid(eta, omega, indexing="ij")
+    corners = sq.surface_points(grid_e.ravel(), grid_w.ravel()).reshape(n_eta + 1, n_omega + 1, 3)
+    return np.stack([corners[:-1, :-1], corners[:-1, 1:], corners[1:, 1:], corners[1:, :-1]], axis=2)
+
+
+def mouth_direction(sq: Superquadric, covered: np.ndarray) -> np.ndarray | None:
+    """The unit direction (3,) the bare cells face, their area-weighted outward normal; None when closed."""
+    if covered.all():
+        return None
+    n_eta, n_omega = covered.shape
+    corners = _cell_corners(sq, n_eta, n_omega)
+    # Each cell's area vector: half the cross product of its diagonals; outward by the superquadric's normal.
+    area = 0.5 * np.cross(corners[:, :, 2] - corners[:, :, 0], corners[:, :, 3] - corners[:, :, 1])
+    centre = corners.mean(axis=2)
+    outward = np.sign(np.sum(area * (centre - sq.centroid), axis=-1, keepdims=True))
+    total = np.sum((area * outward)[~covered], axis=0)
+    norm = float(np.linalg.norm(total))
+    return total / norm if norm > 1e-12 else None
+
+
+def shell_pieces(sq: Superquadric, covered: np.ndarray, thickness_m: float) -> list[np.ndarray]:
+    """The covered cells as a wall ``thickness_m`` thick: one (8, 3) vertex set per cell (world m), the cell's
+    corners and the same moved inward along the surface normal. Each set's convex hull is one piece."""
+    n_eta, n_omega = covered.shape
+    corners = _cell_corners(sq, n_eta, n_omega)[covered]  # (k, 4, 3)
+    if len(corners) == 0:
+        return []
+    flat = corners.reshape(-1, 3)
+    normals = sq.surface_normals(flat)
+    # The wall is never thicker than a third of the way to the centre, so thin parts keep a wall.
+    depth = np.minimum(thickness_m, np.linalg.norm(flat - sq.centroid, axis=1) / 3.0)[:, None]
+    inner = (flat - depth * normals).reshape(corners.shape)
+    return list(np.concatenate([corners, inner], axis=1))

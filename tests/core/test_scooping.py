@@ -1,0 +1,108 @@
+"""The scooping task: open parts from their points, the hold, a compiled world that steps without
+warnings, grains held by a mug and not by a pencil, seeded trials."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from affordance_core import assembly, scooping, shells
+from affordance_core.superquadric import Superquadric
+from affordance_core.task import TASK_MODULES, get_task
+
+SCOOPING = get_task("scooping_grains")
+
+
+def sphere_cloud(keep) -> tuple[Superquadric, np.ndarray]:
+    sq = Superquadric(a1=0.04, a2=0.04, a3=0.04, e1=1.0, e2=1.0)
+    points = sq.sample_surface(4000, seed=1)
+    return sq, points[keep(points)]
+
+
+def test_a_fully_sampled_part_is_closed_and_a_bowl_is_open_facing_its_bare_side():
+    sq, everywhere = sphere_cloud(lambda p: np.ones(len(p), bool))
+    assert shells.coverage(sq, everywhere).all()
+    assert shells.mouth_direction(sq, shells.coverage(sq, everywhere)) is None
+    _, bowl = sphere_cloud(lambda p: p[:, 2] < 0.01)  # the upper cap missing: a bowl open to +Z
+    covered = shells.coverage(sq, bowl)
+    assert shells.is_open(covered)
+    mouth = shells.mouth_direction(sq, covered)
+    assert mouth[2] > 0.95
+    pieces = shells.shell_pieces(sq, covered, 0.003)
+    assert len(pieces) == covered.sum() and all(p.shape == (8, 3) for p in pieces)
+    # Every piece lies in the wall: between the surface and 3 mm inside it.
+    radii = np.linalg.norm(np.vstack(pieces), axis=1)
+    assert radii.max() <= 0.04 + 1e-6 and radii.min() >= 0.04 - 0.003 - 1e-6
+
+
+def test_a_surface_hidden_inside_another_part_is_not_an_opening():
+    sq, points = sphere_cloud(lambda p: p[:, 2] < 0.02)
+    cap = Superquadric(a1=0.05, a2=0.05, a3=0.03, e1=1.0, e2=1.0, translation=np.array([0.0, 0.0, 0.045]))
+    assert shells.is_open(shells.coverage(sq, points))
+    assert not shells.is_open(shells.coverage(sq, points, others=[cap]))
+
+
+def test_the_hold_turns_the_mouth_up_with_the_forearm_level():
+    for mouth in ([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.7, 0.0, -0.7]):
+        mouth = np.asarray(mouth) / np.linalg.norm(mouth)
+        hold = scooping.hold_rotation(mouth)
+        np.testing.assert_allclose(hold @ mouth, [0.0, 0.0, 1.0], atol=1e-9)
+        np.testing.assert_allclose(hold @ hold.T, np.eye(3), atol=1e-12)
+    # A closed tool lies along the forearm (+Z to +X), its -X side up.
+    hold = scooping.hold_rotation(None)
+    np.testing.assert_allclose(hold @ [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(hold @ [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], atol=1e-12)
+
+
+def test_the_forearm_goes_down_a_quarter_turn_waits_and_comes_back():
+    p = scooping.SceneParams()
+    down = p.settle_s + p.swing_arc_rad / p.swing_speed_rad_s
+    assert scooping.forearm_angle_rad(0.0) == 0.0
+    assert scooping.forearm_angle_rad(down + 0.5 * p.wait_s) == pytest.approx(0.5 * math.pi)
+    assert scooping.forearm_angle_rad(scooping.trial_duration_s()) == 0.0
+
+
+@pytest.fixture(scope="module")
+def mug(toolweb):
+    tool = assembly.load(str(toolweb / "mug_1_3dwh.ply"))
+    return assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.36)).first_model
+
+
+@pytest.fixture(scope="module")
+def pencil():
+    tool = assembly.load("pencil")
+    return assembly.tool_pairs(tool, assembly.resolve_mass(tool)).first_model
+
+
+def test_the_world_compiles_and_steps_without_warnings(mug):
+    scene = SCOOPING.build_scene(mug)
+    assert scene.open_parts  # the mug's body has a mouth
+    assert len(scene.grain_bodies) <= scene.params.max_grains
+    # The box is filled below the tool: every grain starts under the lowest point the raised tool holds.
+    assert scene.grain_lattice_m[:, 2].max() < scene.elbow_m[2]
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_step(scene.model, data, nstep=50)
+    assert not data.warning.number.any() and np.isfinite(data.qpos).all()
+
+
+def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
+    held = SCOOPING.simulate(mug, 1, seed="test")
+    assert held.statuses == ("ok",) and held.mode >= 5
+    nothing = SCOOPING.simulate(pencil, 1, seed="test")
+    assert nothing.statuses == ("ok",) and nothing.mode == 0.0 and nothing.category == 1
+    again = SCOOPING.simulate(pencil, 1, seed="test")
+    assert again.outcomes == nothing.outcomes
+    assert held.to_dict().keys() == {"mode_grains", "category", "trials_grains", "trial_status"}
+
+
+def test_categories_follow_the_stated_edges():
+    low, mid, high = scooping.EDGES_GRAINS
+    assert [scooping.category(g) for g in (0, low + 0.5, mid + 0.5, high + 0.5)] == [1, 2, 3, 4]
+
+
+def test_every_task_is_named_and_an_unknown_one_is_refused():
+    assert list(TASK_MODULES) == ["hammering", "scooping_grains"]
+    assert {get_task(name).name for name in TASK_MODULES} == set(TASK_MODULES)
+    with pytest.raises(ValueError, match="unknown task 'cutting'.*hammering, scooping_grains"):
+        get_task("cutting")
