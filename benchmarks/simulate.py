@@ -1,12 +1,13 @@
-"""Benchmark the hammering simulator: trials per second on one core and on several.
+"""Benchmark a task's simulator: trials per second on one core and on several.
 
-Each repeat runs ``--trials`` randomised trials of each built-in tool (hammer,
-pencil, frying pan), on one thread and on a pool of ``--workers`` threads
+Each repeat runs ``--trials`` randomised trials of ``--task`` (hammering by
+default) with each built-in tool (hammer, pencil, frying pan), on one thread and on a pool of ``--workers`` threads
 (MuJoCo releases the GIL inside ``mj_step``; every trial steps its own copy of
 the model) and of as many forked processes. Scene building is timed apart. Reported: median trials per second
-over ``--repeats``, as a markdown table, and the mode depth of each tool.
+over ``--repeats``, as a markdown table, and the mode outcome of each tool.
 
     PYTHONPATH=. python benchmarks/simulate.py --trials 40 --repeats 3 --workers 2
+    PYTHONPATH=. python benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2
 """
 
 from __future__ import annotations
@@ -22,14 +23,12 @@ import statistics  # noqa: E402
 import time  # noqa: E402
 from concurrent.futures import ThreadPoolExecutor  # noqa: E402
 
-from affordance_core import hammering  # noqa: E402
-from affordance_core.task import get_task  # noqa: E402
-from affordance_core.trials import TRIAL_STATUSES  # noqa: E402
 from affordance_core.model import build_tool_model  # noqa: E402
+from affordance_core.task import DEFAULT_TASK, TASK_MODULES, Task, get_task  # noqa: E402
 from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
+from affordance_core.trials import TRIAL_STATUSES  # noqa: E402
 
 TOOLS = ("hammer", "pencil", "fryingpan")
-HAMMERING = get_task("hammering")
 
 
 def built_in_model(name: str):
@@ -38,21 +37,22 @@ def built_in_model(name: str):
                             tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
 
 
-_JOBS: list = []  # forked worker processes inherit the scenes through this, nothing is pickled
+_JOBS: list = []  # forked worker processes inherit the task and scenes through this, nothing is pickled
 
 
 def _run_job(index: int) -> float:
-    return hammering.run_trial(*_JOBS[index]).depth_m
+    task, scene, setup = _JOBS[index]
+    return task.run_trial(scene, setup).outcome
 
 
-def trials_per_second(jobs, workers: int, kind: str) -> float:
+def trials_per_second(task: Task, jobs, workers: int, kind: str) -> float:
     start = time.perf_counter()
     if workers == 1:
         for scene, setup in jobs:
-            hammering.run_trial(scene, setup)
+            task.run_trial(scene, setup)
     elif kind == "threads":
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(lambda job: hammering.run_trial(*job), jobs))
+            list(pool.map(lambda job: task.run_trial(*job), jobs))
     else:
         with multiprocessing.get_context("fork").Pool(workers) as pool:
             pool.map(_run_job, range(len(jobs)), chunksize=max(1, len(jobs) // (4 * workers)))
@@ -61,35 +61,39 @@ def trials_per_second(jobs, workers: int, kind: str) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", choices=list(TASK_MODULES), default=DEFAULT_TASK)
     parser.add_argument("--trials", type=int, default=40, help="trials per tool per repeat")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
 
+    task = get_task(args.task)
     models = {name: built_in_model(name) for name in TOOLS}
     start = time.perf_counter()
-    scenes = {name: hammering.build_scene(model) for name, model in models.items()}
+    scenes = {name: task.build_scene(model) for name, model in models.items()}
     build_ms = (time.perf_counter() - start) / len(scenes) * 1000.0
-    jobs = [(scenes[name], hammering.trial_setup(f"bench-{name}", i)) for name in TOOLS for i in range(args.trials)]
-    _JOBS[:] = jobs
+    jobs = [(scenes[name], task.trial_setup(f"bench-{name}", i, scenes[name].params))
+            for name in TOOLS for i in range(args.trials)]
+    _JOBS[:] = [(task, *job) for job in jobs]
     rates = {(1, "one thread"): [], (args.workers, "threads"): [], (args.workers, "processes"): []}
     for _ in range(args.repeats):
         for workers, kind in rates:
-            rates[workers, kind].append(trials_per_second(jobs, workers, kind))
+            rates[workers, kind].append(trials_per_second(task, jobs, workers, kind))
 
-    print(f"{len(jobs)} trials a repeat ({args.trials} each of {', '.join(TOOLS)}), "
+    print(f"{task.name}: {len(jobs)} trials a repeat ({args.trials} each of {', '.join(TOOLS)}), "
           f"median of {args.repeats} repeats; scene build {build_ms:.1f} ms a tool\n")
     print("| cores | how | trials/s | ms/trial per core |")
     print("|---:|---|---:|---:|")
     for (workers, kind), values in rates.items():
         rate = statistics.median(values)
-        print(f"| {workers} | {kind} | {rate:.0f} | {1000.0 * workers / rate:.1f} |")
-    print("\n| tool | mode depth (mm) | category | statuses |")
+        print(f"| {workers} | {kind} | {rate:.3g} | {1000.0 * workers / rate:.1f} |")
+    shown = task.outcome if task.display[1] in task.outcome else f"{task.outcome} ({task.display[1]})"
+    print(f"\n| tool | mode {shown} | category | statuses |")
     print("|---|---:|---:|---|")
     for name in TOOLS:
-        result = HAMMERING.simulate(models[name], 10, seed=f"builtin-{name}", scene=scenes[name])
+        result = task.simulate(models[name], 10, seed=f"builtin-{name}", scene=scenes[name])
         statuses = ", ".join(f"{s} {result.statuses.count(s)}" for s in TRIAL_STATUSES if s in result.statuses)
-        print(f"| {name} | {result.mode * 1000:.0f} | {result.category} | {statuses} |")
+        print(f"| {name} | {result.mode * task.display[0]:.0f} | {result.category} | {statuses} |")
 
 
 if __name__ == "__main__":
