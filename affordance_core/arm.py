@@ -1,6 +1,6 @@
 """A person's striking arm: forearm and hand of adult anthropometry, driven at the elbow by a muscle.
 
-The hammering scene (``sim``) swings the tool with this arm instead of a motor:
+The hammering scene (``hammering``) swings the tool with this arm instead of a motor:
 the forearm and hand carry their own inertia, the elbow's extensors give a
 torque that falls with joint speed (Hill 1938), so a light tool moves at
 about the arm's speed and carries little energy while a heavy head slows the

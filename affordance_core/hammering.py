@@ -1,4 +1,4 @@
-"""The hammering task in MuJoCo: a person's arm swings the tool at a nail; randomised trials and their score.
+"""The hammering task in MuJoCo: a person's arm swings the tool at a nail, in seeded, randomised trials.
 
 ../shared/DESIGN.md "Hammering task"; thesis 4.6-4.7 and 5.3-5.4; the strike
 model is docs/strike.md. A wood box stands on a table with a common nail in

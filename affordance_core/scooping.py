@@ -46,7 +46,8 @@ BIN_WIDTH = 1.0
 DISPLAY = (1.0, "grains")
 EDGES_GRAINS = (0.5, 2.5, 6.5)
 """Category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
-Chosen by leave-one-family-out cross-validation on ToolWeb's ratings (benchmarks/scooping_calibration.py)."""
+Chosen by leave-one-family-out cross-validation on ToolWeb's ratings (benchmarks/task_calibration.py,
+benchmarks/scooping_calibration.md)."""
 EDGES = f"grains held > {EDGES_GRAINS[2]:g}: 4, > {EDGES_GRAINS[1]:g}: 3, > {EDGES_GRAINS[0]:g}: 2, else 1"
 FRAME_INTERVAL_S = 0.05
 RATINGS_CSV = "groundtruth_scooping_grains.csv"
@@ -162,24 +163,35 @@ def forearm_rotation(angle_rad: float) -> np.ndarray:
     return _rotation(1, angle_rad)
 
 
-def tool_shapes(model: ToolModel, params: SceneParams = SceneParams()) -> tuple[dict[int, list[np.ndarray]], dict]:
-    """Each part's collision pieces in the positioned frame (label -> vertex sets, m) and the action part's
-    mouth (3,) or None. An open part is its wall over the covered cells; a closed one its solid mesh. Cells
-    count as covered by any of the tool's points, so a part split in two halves closes up again, and where
-    they lie inside another part."""
+@dataclass(frozen=True)
+class ToolShapes:
+    """A tool's collision pieces in the positioned frame (label -> vertex sets, m), its open parts and the
+    action part's mouth (3,), None when the action part is closed."""
+
+    pieces: dict[int, list[np.ndarray]]
+    open_parts: tuple[int, ...]
+    mouth: np.ndarray | None
+
+
+def tool_shapes(model: ToolModel, params: SceneParams = SceneParams()) -> ToolShapes:
+    """An open part is its wall over the covered cells; a closed one (or one with no covered cell to build a
+    wall of) its solid mesh. Cells count as covered by any of the tool's points, so a part split in two halves
+    closes up again, and where they lie inside another part."""
     points = model.cloud.points
     reach = shells.reach_m(points)
-    pieces, mouth = {}, None
+    pieces, open_parts, mouth = {}, [], None
     for label, sq in model.parts.items():
         others = [other for key, other in model.parts.items() if key != label]
         covered = shells.coverage(sq, points, params.n_eta, params.n_omega, reach, others)
-        if shells.is_open(covered):
-            pieces[label] = shells.shell_pieces(sq, covered, params.wall_m)
+        wall = shells.shell_pieces(sq, covered, params.wall_m) if shells.is_open(covered) else []
+        if wall:
+            pieces[label] = wall
+            open_parts.append(label)
+            if label == model.action_label:
+                mouth = shells.mouth_direction(sq, covered)
         else:
             pieces[label] = [sq.mesh(params.n_eta, params.n_omega)[0]]
-        if label == model.action_label:
-            mouth = shells.mouth_direction(sq, covered) if shells.is_open(covered) else None
-    return pieces, {"mouth": mouth}
+    return ToolShapes(pieces=pieces, open_parts=tuple(open_parts), mouth=mouth)
 
 
 def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.ndarray:
@@ -209,8 +221,9 @@ def _held(points_m: np.ndarray, grip_m: np.ndarray, hold: np.ndarray, arm: Arm) 
 def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     """Build and compile the scooping world of a positioned tool."""
     p = params
-    pieces, found = tool_shapes(model, p)
-    hold = hold_rotation(found["mouth"])
+    shapes = tool_shapes(model, p)
+    pieces = shapes.pieces
+    hold = hold_rotation(shapes.mouth)
     grip = _grip_m(model, p.arm)
     every = np.vstack([v for vs in pieces.values() for v in vs])
     action = np.vstack(pieces[model.action_label])
@@ -257,10 +270,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
         world.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=pos,
                        rgba=[0.6, 0.4, 0.2, 0.3], **static)
     tool = world.add_body(name="tool", mocap=True)
-    open_parts = []
     for label in sorted(pieces):
-        if len(pieces[label]) > 1:
-            open_parts.append(label)
         for i, vertices in enumerate(pieces[label]):
             name = f"part_{label}_{i}"
             spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())
@@ -279,9 +289,9 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     m = spec.compile()
     body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
     return Scene(model=m, spec=spec, params=p, tool_vertices_m=held_every, action_vertices_m=action,
-                 mouth=found["mouth"], grip_m=grip, elbow_m=elbow, grain_lattice_m=lattice, tool_body=body("tool"),
+                 mouth=shapes.mouth, grip_m=grip, elbow_m=elbow, grain_lattice_m=lattice, tool_body=body("tool"),
                  grain_bodies=np.array([body(f"grain_{i}") for i in range(len(lattice))]),
-                 open_parts=tuple(open_parts))
+                 open_parts=shapes.open_parts)
 
 
 def trial_setup(seed: str | int, trial: int, params: SceneParams = SceneParams()) -> TrialSetup:
@@ -332,9 +342,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
     elbow = scene.elbow_m + np.array([*setup.elbow_shift_m, 0.0])
     along = np.array([p.arm.elbow_to_grip_m, 0.0, 0.0])
     n = len(scene.grain_bodies)
-    qpos = d.qpos.reshape(-1, 7) if m.nq == 7 * n else None
-    if qpos is not None:
-        qpos[:, :3] += setup.grain_jitter_m[:n]
+    d.qpos.reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # every joint is a grain's free joint
 
     def place(angle: float) -> None:
         swing = forearm_rotation(angle) @ hold

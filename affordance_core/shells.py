@@ -24,11 +24,6 @@ OPEN_SHARE = 0.1
 """A part counts as open when at least this share of its surface cells has no points near it."""
 
 
-def grid_angles(sq: Superquadric, n_eta: int = N_ETA, n_omega: int = N_OMEGA) -> tuple[np.ndarray, np.ndarray]:
-    """The cell edges' latitudes (n_eta + 1,) and longitudes (n_omega + 1,), spread as ``Superquadric.mesh``."""
-    return sq.grid_angles(n_eta, n_omega)
-
-
 def reach_m(points: np.ndarray) -> float:
     """How near a point must be for a cell to count as covered, m: three median point spacings, at least 4 mm."""
     if len(points) < 2:
@@ -39,14 +34,15 @@ def reach_m(points: np.ndarray) -> float:
 
 def coverage(sq: Superquadric, points: np.ndarray, n_eta: int = N_ETA, n_omega: int = N_OMEGA,
              reach: float | None = None, others: Sequence[Superquadric] = ()) -> np.ndarray:
-    """(n_eta, n_omega) bool: the cell's centre or a corner has one of ``points`` (n, 3; m) within ``reach`` m
-    (``reach_m`` when None), or its centre lies inside one of ``others`` (a handle's end hidden in a head is
-    not an opening). Corners are tried too, so a cell the points cross only near its edge still counts."""
+    """(n_eta, n_omega) bool: the cell's centre or one of two opposite corners has one of ``points`` (n, 3; m)
+    within ``reach`` m (``reach_m`` when None), or its centre lies inside one of ``others`` (a handle's end
+    hidden in a head is not an opening). Corners are tried too, so a cell the points cross only near its edge
+    still counts."""
     points = np.asarray(points, float).reshape(-1, 3)
     if len(points) == 0:
         return np.zeros((n_eta, n_omega), bool)
     reach = reach_m(points) if reach is None else reach
-    eta, omega = grid_angles(sq, n_eta, n_omega)
+    eta, omega = sq.grid_angles(n_eta, n_omega)
     centre_eta, centre_omega = 0.5 * (eta[:-1] + eta[1:]), 0.5 * (omega[:-1] + omega[1:])
     tree = cKDTree(points)
     grid_e, grid_w = np.meshgrid(centre_eta, centre_omega, indexing="ij")
@@ -69,7 +65,7 @@ def is_open(covered: np.ndarray) -> bool:
 
 def _cell_corners(sq: Superquadric, n_eta: int, n_omega: int) -> np.ndarray:
     """(n_eta, n_omega, 4, 3): each cell's four corners on the surface, world m."""
-    eta, omega = grid_angles(sq, n_eta, n_omega)
+    eta, omega = sq.grid_angles(n_eta, n_omega)
     grid_e, grid_w = np.meshgrid(eta, omega, indexing="ij")
     corners = sq.surface_points(grid_e.ravel(), grid_w.ravel()).reshape(n_eta + 1, n_omega + 1, 3)
     return np.stack([corners[:-1, :-1], corners[:-1, 1:], corners[1:, 1:], corners[1:, :-1]], axis=2)

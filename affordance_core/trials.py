@@ -50,9 +50,10 @@ def binned_mode(values: Sequence[float], bin_width: float, n_trials: int | None 
     and so does every missing trial up to ``n_trials``. Ties go to the smallest
     bin, as Matlab's ``mode`` does.
     """
-    bins = [int(round(v / bin_width)) if math.isfinite(v) and v > 0 else 0 for v in values]
+    per_unit = 1.0 / bin_width  # exact for 1 mm (1000.0): v * 1000.0 and b / 1000.0 are what hammering has always used
+    bins = [int(round(v * per_unit)) if math.isfinite(v) and v > 0 else 0 for v in values]
     bins += [0] * max(0, (n_trials or 0) - len(bins))
     if not bins:
         return 0.0
     found, counts = np.unique(np.array(bins), return_counts=True)
-    return float(found[np.argmax(counts)]) * bin_width  # np.unique sorts, argmax takes the first (smallest) tie
+    return float(found[np.argmax(counts)]) / per_unit  # np.unique sorts, argmax takes the first (smallest) tie

@@ -91,7 +91,6 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
     modes = np.array([r["mode"] for r in ok], float)
     ratings = np.array([r["rating"] for r in ok])
     families = np.array([r["family"] for r in ok])
-    grid = EDGE_GRID[task.name]
     held_out = np.zeros(len(ok), int)
     chosen_for = {}
     for family in sorted(set(families)):

@@ -190,6 +190,7 @@ def test_simulate_a_toolweb_mug_scooping_grains_with_frames(tmp_path, toolweb):
     (["simulate", "hammer", "--mass", "inf"], "mass must be a positive, finite number of kg"),
     (["score", "hammer", "--mass", "nan"], "mass must be a positive, finite number of kg"),
     (["fit", "hammer", "--grasp-point", "1,2"], "expected x,y,z in metres"),
+    (["simulate", "hammer", "--task", "cutting_lasagna"], "'cutting_lasagna' is not one of"),
 ])
 def test_simulate_and_fit_bad_input(args, message):
     result = affordance(*args)
