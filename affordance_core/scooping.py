@@ -6,8 +6,9 @@ friction 0.1, five layers deep; the tool turns about an elbow at 1 rad/s
 through 90 degrees into the box, waits, and turns back up; the outcome is the
 number of grains held above the action part's lowest point after the lift.
 Here the forearm turns from level (pointing +X) to hanging straight down and
-back, and the tool is driven kinematically (a mocap body: a person's arm does
-not slow down for grains of 0.1 g).
+back. The hand is driven kinematically (a mocap body: a person's arm does not
+slow down for grains of 0.1 g) and the tool, a free body of its own mass, is
+welded to it softly, so grains meet a moving tool and a jam gives a little.
 
 How the tool is held: a superquadric is convex, so a part whose points leave
 some of its surface bare (a mug's mouth, a spoon's hollow) is built as a wall
@@ -18,7 +19,8 @@ is level: a spoon is held flat, a mug upright, a ladle with its bowl hanging
 below the hand. A closed tool is held as positioned, its -X side up. On the
 way down the mouth trails; on the way up it leads, so the grains it meets
 fall in. The box is placed under the action part's sweep and filled three
-layers deep there (the world's box: 5 x 7 x 5 grains).
+layers deep there (the world's box: 5 x 7 x 5 grains); where the sweep is
+longer than 300 grains allow, the box is cut at the shallow end.
 
 World frame: table top (the box's floor) at z = 0, the elbow at x = y = 0,
 the swing about +Y.
@@ -44,14 +46,15 @@ OUTCOME = "grains held"
 UNIT = "grains"
 BIN_WIDTH = 1.0
 DISPLAY = (1.0, "grains")
-EDGES_GRAINS = (0.5, 2.5, 6.5)
+EDGES_GRAINS = (20.5, 25.5, 30.5)
 """Category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
-Chosen by leave-one-family-out cross-validation on ToolWeb's ratings (benchmarks/task_calibration.py,
-benchmarks/scooping_calibration.md)."""
+Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration.py; held out by family in
+benchmarks/scooping_calibration.md). Simulator version 2 orders tools poorly (frying pans hold more than
+bowls), so the choice falls back to calling almost every tool 1, people's most common rating."""
 EDGES = f"grains held > {EDGES_GRAINS[2]:g}: 4, > {EDGES_GRAINS[1]:g}: 3, > {EDGES_GRAINS[0]:g}: 2, else 1"
 FRAME_INTERVAL_S = 0.05
 RATINGS_CSV = "groundtruth_scooping_grains.csv"
-SIM_VERSION = "1"
+SIM_VERSION = "2"
 """Bumped whenever a change here can change a trial's count."""
 
 
@@ -88,8 +91,10 @@ class SceneParams:
     """Gap between the box's floor and the lowest point the tool's action part reaches."""
     wall_m: float = 0.003
     """Wall of an open part built from its covered cells."""
+    grip_timeconst_s: float = 0.02
+    """Time constant of the hand's weld to the tool (MuJoCo's default stiffness for a soft constraint)."""
     timestep_s: float = 0.004
-    """The kinematic tool moves at most 2 mm a step (0.5 m from the elbow at 1 rad/s), a seventh of a grain."""
+    """The hand moves 2 mm a step 0.5 m from the elbow at 1 rad/s, a seventh of a grain."""
     solver_iterations: int = 20
     """Projected Gauss-Seidel sweeps a step: MuJoCo's Newton solver slows to 80 ms a step on a settled pile."""
     arm: Arm = Arm()
@@ -97,8 +102,9 @@ class SceneParams:
     """Half-range of the uniform trial-to-trial shift of the elbow, along X and Y."""
     roll_jitter_rad: float = 0.15
     """Half-range of the uniform error of the hold's turn about the grasp axis (about 9 degrees)."""
-    n_eta: int = 8
-    n_omega: int = 16
+    n_eta: int = 16
+    n_omega: int = 32
+    """The open parts' surface grid: at 8 x 16 a mug's rim cells close its mouth to 4 cm, barely a grain."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,7 +249,9 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     counts = np.maximum(np.ceil((hi - lo) / (1.02 * diameter)).astype(int), p.min_footprint_grains)
     counts[0] = min(counts[0], p.max_grains // (p.layers * counts[1]))
     size = counts * 1.02 * diameter
-    centre = np.array([hi[0] - 0.5 * size[0], 0.5 * (lo[1] + hi[1])])  # a cut box keeps the rising end
+    # A cut box keeps the end under the bottom of the swing, where the tool is deepest and scoops; the cut end
+    # is where the tool skims the grains' top.
+    centre = np.array([lo[0] + 0.5 * size[0], 0.5 * (lo[1] + hi[1])])
 
     spec = mujoco.MjSpec()
     spec.modelname = f"scooping_{model.name}"
@@ -255,7 +263,8 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     world = spec.worldbody
     world.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, -1.0, 2.0],
                     dir=[0.0, 0.5, -1.0], diffuse=[0.8, 0.8, 0.8])
-    # Grains meet grains, the box and the tool; the box and the tool never meet (the tool is kinematic).
+    # Grains meet grains, the box and the tool; the box and the tool never meet (the box is built round the
+    # sweep, and the hand keeps the tool on it).
     # Grains slide on grains and the box without friction (condim 1: a quarter of the solver's rows; at
     # 0.1 the world's friction barely holds a pile), and on the tool with it, which a flat blade needs.
     static = dict(contype=1, conaffinity=0, condim=1)
@@ -269,13 +278,31 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
         pos[axis] += sign * (0.5 * size[axis] + 0.005)
         world.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=pos,
                        rgba=[0.6, 0.4, 0.2, 0.3], **static)
-    tool = world.add_body(name="tool", mocap=True)
-    for label in sorted(pieces):
+    # The hand is kinematic (a mocap body); the tool is a free body of the tool's own mass welded to it, so
+    # grains meet a tool that moves (friction acts on their slip over it) and that gives a little where
+    # grains jam, as a hand does, instead of a teleported shape that squeezes them out of the box.
+    world.add_body(name="hand", mocap=True)
+    tool = world.add_body(name="tool")
+    tool.add_freejoint(name="tool_free")
+    labels = [model.grasp_label] + sorted(set(model.parts) - {model.grasp_label})
+    for k, label in enumerate(labels):
+        sq = model.parts[label]
+        props = sq.mass_properties()
+        body = tool if k == 0 else tool.add_body(name=f"body_{label}")  # a massless root would be rejected
+        inertia = props.inertia_kg_m2(model.density_kg_m3)
+        body.explicitinertial = True
+        body.mass = model.density_kg_m3 * props.volume_m3
+        body.ipos = props.centroid_m.tolist()
+        body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
         for i, vertices in enumerate(pieces[label]):
             name = f"part_{label}_{i}"
             spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())
-            tool.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **rough,
+            body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **rough,
                           rgba=[0.8, 0.3, 0.2, 1.0] if label == model.action_label else [0.6, 0.5, 0.3, 1.0])
+    # data: anchor, relative position and quaternion (the frames coincide), torque scale.
+    spec.add_equality(name="grip", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand",
+                      name2="tool", solref=[p.grip_timeconst_s, 1.0],
+                      data=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
     ix, iy, iz = np.meshgrid(*(np.arange(n) for n in (*counts, p.layers)), indexing="ij")
     lattice = np.column_stack([centre[0] - 0.5 * size[0] + (ix.ravel() + 0.5) * 1.02 * diameter,
                                centre[1] - 0.5 * size[1] + (iy.ravel() + 0.5) * 1.02 * diameter,
@@ -342,7 +369,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
     elbow = scene.elbow_m + np.array([*setup.elbow_shift_m, 0.0])
     along = np.array([p.arm.elbow_to_grip_m, 0.0, 0.0])
     n = len(scene.grain_bodies)
-    d.qpos.reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # every joint is a grain's free joint
+    d.qpos[7:].reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # the tool's free joint, then the grains'
 
     def place(angle: float) -> None:
         swing = forearm_rotation(angle) @ hold
@@ -350,6 +377,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
         d.mocap_quat[0] = _quat(swing)
 
     place(0.0)
+    d.qpos[:3], d.qpos[3:7] = d.mocap_pos[0], d.mocap_quat[0]
     mujoco.mj_forward(m, d)
     if observer is not None:
         observer(m, d)
@@ -365,8 +393,9 @@ def run_trial(scene: Scene, setup: TrialSetup,
             break
     if unstable:
         return Trial(grains_held=0, status="unstable", simulated_s=float(d.time), setup=setup)
-    # The action part's lowest point as the lift ends: the forearm level, the tool as held this trial.
-    lowest = float((elbow + along + (scene.action_vertices_m - scene.grip_m) @ hold.T)[:, 2].min())
+    # The action part's lowest point as the lift ends, where the tool is.
+    pose = d.xmat[scene.tool_body].reshape(3, 3)
+    lowest = float((d.xpos[scene.tool_body] + scene.action_vertices_m @ pose.T)[:, 2].min())
     held = int(np.sum(d.xpos[scene.grain_bodies, 2] > lowest))
     return Trial(grains_held=held, status="ok", simulated_s=float(d.time), setup=setup)
 

@@ -169,7 +169,10 @@ def test_simulate_a_toolweb_mug_scooping_grains_with_frames(tmp_path, toolweb):
                         "--trials", "1", "--frames", str(frames), "--mjcf", str(mjcf), "--json")
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
-    assert out["task"] == "scooping_grains" and out["mode_grains"] >= 5 and out["category"] >= 3
+    assert out["task"] == "scooping_grains" and out["mode_grains"] >= 5
+    from affordance_core import scooping
+
+    assert out["category"] == scooping.category(out["mode_grains"])
     assert {"trials_grains", "trial_status", "pairs", "sim_version"} <= set(out) and "mode_m" not in out
     pngs = sorted(frames.glob("frame_*.png"))
     assert len(pngs) > 10 and pngs[0].read_bytes()[:4] == b"\x89PNG"

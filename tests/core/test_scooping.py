@@ -86,6 +86,19 @@ def test_the_world_compiles_and_steps_without_warnings(mug):
     assert not data.warning.number.any() and np.isfinite(data.qpos).all()
 
 
+def test_the_box_lies_under_the_bottom_of_the_swing_even_when_cut(mug):
+    pan = assembly.load("fryingpan")
+    for model in (mug, assembly.tool_pairs(pan, assembly.resolve_mass(pan)).first_model):
+        scene = SCOOPING.build_scene(model)
+        hold = scooping.hold_rotation(scene.mouth)
+        held = scooping._held(scene.action_vertices_m, scene.grip_m, hold, scene.params.arm)
+        bottom = scene.elbow_m + held @ scooping.forearm_rotation(0.5 * math.pi).T  # the forearm hanging
+        grains_x = scene.grain_lattice_m[:, 0]
+        assert grains_x.min() - scene.params.grain_radius_m <= bottom[:, 0].min()
+        assert bottom[:, 0].max() <= grains_x.max() + scene.params.grain_radius_m
+    assert len(scene.grain_bodies) > scene.params.max_grains - 3 * 7  # the pan's long sweep cut the box
+
+
 def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
     held = SCOOPING.simulate(mug, 1, seed="test")
     assert held.statuses == ("ok",) and held.mode >= 5
