@@ -38,6 +38,7 @@ import numpy as np
 from affordance_core.arm import Arm, elbow_m, hill_torque_n_m
 from affordance_core.categories import depth_category
 from affordance_core.materials import density_kg_m3
+from affordance_core.mjcf import set_inertial, tool_part_bodies
 from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
 from affordance_core.trials import stable_seed
 
@@ -304,28 +305,16 @@ def _build_spec(model: ToolModel, params: SceneParams) -> tuple[mujoco.MjSpec, n
     hand = forearm.add_body(name="hand", pos=(arm.forearm.length_m * along).tolist())
     skin = dict(contype=0, conaffinity=0, rgba=[0.85, 0.7, 0.6, 0.6])
     for body, segment, radius in ((forearm, arm.forearm, 0.03), (hand, arm.hand, 0.025)):
-        body.explicitinertial = True
-        body.mass = segment.mass_kg(arm.body_mass_kg)
-        body.ipos = (segment.com_share * segment.length_m * along).tolist()
-        inertia = segment.inertia_kg_m2(arm.body_mass_kg, along, swing_axis)
-        body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+        set_inertial(body, segment.mass_kg(arm.body_mass_kg), segment.com_share * segment.length_m * along,
+                     segment.inertia_kg_m2(arm.body_mass_kg, along, swing_axis))
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, 0.0, 0.0],
                       fromto=[0.0, 0.0, 0.0, *(segment.length_m * along)], **skin)
 
     tool = world.add_body(name="tool", pos=base.tolist())
     tool.add_freejoint(name="tool_free")
-    # A massless root would be rejected; it carries the grasp part, the other parts ride in welded children.
-    labels = [model.grasp_label] + sorted(set(model.parts) - {model.grasp_label})
     meshes = []
-    for i, label in enumerate(labels):
+    for label, body in tool_part_bodies(tool, model).items():
         sq = model.parts[label]
-        props = sq.mass_properties()
-        body = tool if i == 0 else tool.add_body(name=f"part_{label}")
-        inertia = props.inertia_kg_m2(model.density_kg_m3)
-        body.explicitinertial = True
-        body.mass = model.density_kg_m3 * props.volume_m3
-        body.ipos = props.centroid_m.tolist()
-        body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
         vertices, faces = sq.mesh(p.mesh_n_eta, p.mesh_n_omega)
         meshes.append(vertices)
         spec.add_mesh(name=f"part_{label}", uservert=vertices.ravel().tolist(), userface=faces.ravel().tolist())

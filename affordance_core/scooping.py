@@ -37,6 +37,7 @@ import numpy as np
 
 from affordance_core import shells
 from affordance_core.arm import Arm, elbow_m
+from affordance_core.mjcf import tool_part_bodies
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
@@ -284,16 +285,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     world.add_body(name="hand", mocap=True)
     tool = world.add_body(name="tool")
     tool.add_freejoint(name="tool_free")
-    labels = [model.grasp_label] + sorted(set(model.parts) - {model.grasp_label})
-    for k, label in enumerate(labels):
-        sq = model.parts[label]
-        props = sq.mass_properties()
-        body = tool if k == 0 else tool.add_body(name=f"body_{label}")  # a massless root would be rejected
-        inertia = props.inertia_kg_m2(model.density_kg_m3)
-        body.explicitinertial = True
-        body.mass = model.density_kg_m3 * props.volume_m3
-        body.ipos = props.centroid_m.tolist()
-        body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+    for label, body in tool_part_bodies(tool, model).items():
         for i, vertices in enumerate(pieces[label]):
             name = f"part_{label}_{i}"
             spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())

@@ -1,0 +1,33 @@
+"""MuJoCo scene pieces every task's world shares: a body's inertial and a positioned tool's part bodies."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from affordance_core.model import ToolModel
+
+
+def set_inertial(body: mujoco.MjsBody, mass_kg: float, centre_m, inertia_kg_m2: np.ndarray) -> None:
+    """Give ``body`` an explicit inertial: mass (kg), centre of mass in its frame (m), full 3x3 inertia about
+    that centre (kg*m^2)."""
+    body.explicitinertial = True
+    body.mass = mass_kg
+    body.ipos = list(map(float, centre_m))
+    i = inertia_kg_m2
+    body.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
+
+
+def tool_part_bodies(tool: mujoco.MjsBody, model: ToolModel) -> dict[int, mujoco.MjsBody]:
+    """One body per part of a positioned tool, each with its superquadric's mass and inertia at the tool's
+    density: the grasp part in ``tool`` itself (a massless root would be rejected), the others in welded
+    children named ``part_<label>``. Label -> body, for the task to add its collision geoms to."""
+    labels = [model.grasp_label] + sorted(set(model.parts) - {model.grasp_label})
+    bodies = {}
+    for i, label in enumerate(labels):
+        props = model.parts[label].mass_properties()
+        body = tool if i == 0 else tool.add_body(name=f"part_{label}")
+        set_inertial(body, model.density_kg_m3 * props.volume_m3, props.centroid_m,
+                     props.inertia_kg_m2(model.density_kg_m3))
+        bodies[label] = body
+    return bodies
