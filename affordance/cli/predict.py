@@ -8,10 +8,10 @@ from pathlib import Path
 import click
 
 from affordance.cli.app import cli
-from affordance_core.task import DEFAULT_TASK, get_task
 from affordance.cli.options import (TOOL_HELP, both_labels_or_neither, emit, json_option, label_options, load_tool,
                                     mass_options, points_option, predictor_names_option, resegment_option,
                                     store_option, task_option, tool_mass, trials_option, units_options)
+from affordance_core.task import DEFAULT_TASK, get_task
 
 _PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's deepest "
                "of the N most plausible (0: every ordered pair of the 4 largest parts)")
@@ -66,9 +66,9 @@ def _print_simulated(task, summary: dict, frames_dir: Path | None, mjcf_path: Pa
 
 
 @cli.command(help=f"Simulate a person using TOOL for a task in MuJoCo (hammering a nail by default): ten "
-                  f"randomised trials and their mode. Without --grasp-label and --action-label the tool is held by its most plausible (grasp, "
-                  f"action) pair (--pairs N: the deepest of the N most plausible); an unlabelled file is "
-                  f"segmented first. TOOL is {TOOL_HELP}.")
+                  f"randomised trials and their mode. Without --grasp-label and --action-label the tool is held "
+                  f"by its most plausible (grasp, action) pair (--pairs N: the best of the N most plausible); an "
+                  f"unlabelled file is segmented first. TOOL is {TOOL_HELP}.")
 @click.argument("tool")
 @task_option
 @label_options()
