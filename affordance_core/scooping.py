@@ -380,7 +380,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
         mujoco.mj_step(m, d)
         if observer is not None:
             observer(m, d)
-        if d.warning.number.any() or not np.isfinite(d.qpos).all():
+        if d.warning.number.any() or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             unstable = True
             break
     if unstable:
