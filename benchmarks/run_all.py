@@ -60,7 +60,7 @@ BENCHMARKS = (
               "--out {out}/calibration.md", 15),
     Benchmark("calibration_scooping", "Calibration of scooping grains (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task scooping_grains --out {{out}}/scooping_calibration.json",
-              120),
+              40),
     Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
               f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
               "--out {out}/segmentation_clean.json", 6),
