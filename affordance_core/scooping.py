@@ -53,7 +53,8 @@ Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration
 benchmarks/scooping_calibration.md). Simulator version 2 orders tools poorly (frying pans hold more than
 bowls), so the choice falls back to calling almost every tool 1, people's most common rating."""
 EDGES = f"grains held > {EDGES_GRAINS[2]:g}: 4, > {EDGES_GRAINS[1]:g}: 3, > {EDGES_GRAINS[0]:g}: 2, else 1"
-FRAME_INTERVAL_S = 0.05
+FRAME_INTERVAL_S = 0.1
+"""A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
 RATINGS_CSV = "groundtruth_scooping_grains.csv"
 SIM_VERSION = "2"
 """Bumped whenever a change here can change a trial's count."""
