@@ -106,7 +106,8 @@ class SceneParams:
     """Half-range of the uniform error of the hold's turn about the grasp axis (about 9 degrees)."""
     n_eta: int = 16
     n_omega: int = 32
-    """The open parts' surface grid: at 8 x 16 a mug's rim cells close its mouth to 4 cm, barely a grain."""
+    """Surface grid of every part: an open part's cells, a closed part's mesh. At 8 x 16 a mug's rim cells closed
+    its mouth to 4 cm, barely a grain."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -281,8 +282,8 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
         world.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=pos,
                        rgba=[0.6, 0.4, 0.2, 0.3], **static)
     # The hand is kinematic (a mocap body); the tool is a free body of the tool's own mass welded to it, so
-    # grains meet a tool that moves (friction acts on their slip over it) and that gives a little where
-    # grains jam, as a hand does, instead of a teleported shape that squeezes them out of the box.
+    # grains meet a tool that moves (a mocap body has no velocity in its contacts, so friction would act on
+    # the grains' own motion, not their slip over the tool) and that gives a little where grains jam.
     world.add_body(name="hand", mocap=True)
     tool = world.add_body(name="tool")
     tool.add_freejoint(name="tool_free")

@@ -1,10 +1,12 @@
 """Benchmark a task's simulator: trials per second on one core and on several.
 
 Each repeat runs ``--trials`` randomised trials of ``--task`` (hammering by
-default) with each built-in tool (hammer, pencil, frying pan), on one thread and on a pool of ``--workers`` threads
-(MuJoCo releases the GIL inside ``mj_step``; every trial steps its own copy of
-the model) and of as many forked processes. Scene building is timed apart. Reported: median trials per second
-over ``--repeats``, as a markdown table, and the mode outcome of each tool.
+default) with each built-in tool (hammer, pencil, frying pan), on one thread,
+on a pool of ``--workers`` threads (MuJoCo releases the GIL inside
+``mj_step``; every trial steps its own copy of the model) and on as many
+forked processes. Scene building is timed apart. Reported: median trials per
+second over ``--repeats``, as a markdown table, and the mode outcome of each
+tool.
 
     PYTHONPATH=. python benchmarks/simulate.py --trials 40 --repeats 3 --workers 2
     PYTHONPATH=. python benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2
