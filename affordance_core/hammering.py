@@ -38,7 +38,7 @@ import numpy as np
 from affordance_core.arm import Arm, elbow_m, hill_torque_n_m
 from affordance_core.categories import depth_category
 from affordance_core.materials import density_kg_m3
-from affordance_core.mjcf import set_inertial, tool_part_bodies
+from affordance_core.mjcf import axis_rotation, set_inertial, tool_part_bodies
 from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
 from affordance_core.trials import stable_seed
 
@@ -49,6 +49,7 @@ UNIT = "m"
 BIN_WIDTH = 1e-3
 """The mode's epsilon: 1 mm (thesis 4.7.1)."""
 DISPLAY = (1000.0, "mm")
+TRIAL_DECIMALS = 1
 EDGES = "depth >= 10 mm: 4, > 5 mm: 3, > 1 mm: 2, else 1 (DESIGN.md, the Gazebo plugin)"
 FRAME_INTERVAL_S = 0.01
 RATINGS_CSV = "groundtruth_hammering_nail.csv"
@@ -233,13 +234,8 @@ def nominal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> Blow:
     angle = 0.5 * math.pi - math.atan2(to_centre[0], to_centre[2])
     vertices = action.mesh(params.mesh_n_eta, params.mesh_n_omega)[0]
     band = vertices[np.abs(vertices[:, 1]) <= params.nail_head_radius_m]
-    posed = ((band if len(band) else vertices) - elbow) @ _rotation_y(angle).T
+    posed = ((band if len(band) else vertices) - elbow) @ axis_rotation(1, angle).T
     return Blow(elbow_m=elbow, contact_angle_rad=angle, strike_from_elbow_m=posed[np.argmin(posed[:, 2])])
-
-
-def _rotation_y(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def build_spec(model: ToolModel, params: SceneParams = SceneParams()) -> tuple[mujoco.MjSpec, np.ndarray]:
@@ -394,7 +390,7 @@ def _start(scene: Scene, setup: TrialSetup) -> tuple[mujoco.MjModel, mujoco.MjDa
     angle = scene.contact_angle_rad - setup.swing_arc_rad
     d.qpos[scene.hinge_qpos] = angle
     q = scene.tool_qpos
-    d.qpos[q:q + 3] = pivot + _rotation_y(angle) @ (scene.tool_base_m + shift - pivot)
+    d.qpos[q:q + 3] = pivot + axis_rotation(1, angle) @ (scene.tool_base_m + shift - pivot)
     d.qpos[q + 3:q + 7] = [math.cos(0.5 * angle), 0.0, math.sin(0.5 * angle), 0.0]
     mujoco.mj_forward(m, d)
     return m, d

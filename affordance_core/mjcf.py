@@ -1,6 +1,9 @@
-"""MuJoCo scene pieces every task's world shares: a body's inertial and a positioned tool's part bodies."""
+"""MuJoCo scene pieces every task's world shares: a body's inertial, a positioned tool's part bodies, turns about
+an axis and their quaternions."""
 
 from __future__ import annotations
+
+import math
 
 import mujoco
 import numpy as np
@@ -31,3 +34,19 @@ def tool_part_bodies(tool: mujoco.MjsBody, model: ToolModel) -> dict[int, mujoco
                      props.inertia_kg_m2(model.density_kg_m3))
         bodies[label] = body
     return bodies
+
+
+def axis_rotation(axis: int, angle_rad: float) -> np.ndarray:
+    """The rotation (3, 3) by ``angle_rad`` about world axis ``axis`` (0 X, 1 Y, 2 Z), right-handed."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r = np.eye(3)
+    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+    return r
+
+
+def quaternion(rotation: np.ndarray) -> np.ndarray:
+    """MuJoCo's unit quaternion (w, x, y, z) of a rotation matrix (3, 3)."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation).ravel())
+    return quat

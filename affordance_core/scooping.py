@@ -37,7 +37,7 @@ import numpy as np
 
 from affordance_core import shells
 from affordance_core.arm import Arm, elbow_m
-from affordance_core.mjcf import tool_part_bodies
+from affordance_core.mjcf import axis_rotation, quaternion, tool_part_bodies
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
@@ -159,48 +159,9 @@ class Trial:
         return float(self.grains_held)
 
 
-def _rotation(axis: int, angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    r = np.eye(3)
-    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
-    return r
-
-
 def forearm_rotation(angle_rad: float) -> np.ndarray:
     """The swing about +Y: 0 leaves the forearm level along +X; pi/2 hangs it straight down."""
-    return _rotation(1, angle_rad)
-
-
-@dataclass(frozen=True)
-class ToolShapes:
-    """A tool's collision pieces in the positioned frame (label -> vertex sets, m), its open parts and the
-    action part's mouth (3,), None when the action part is closed."""
-
-    pieces: dict[int, list[np.ndarray]]
-    open_parts: tuple[int, ...]
-    mouth: np.ndarray | None
-
-
-def tool_shapes(model: ToolModel, params: SceneParams = SceneParams()) -> ToolShapes:
-    """An open part is its wall over the covered cells; a closed one (or one with no covered cell to build a
-    wall of) its solid mesh. Cells count as covered by any of the tool's points, so a part split in two halves
-    closes up again, and where they lie inside another part."""
-    points = model.cloud.points
-    reach = shells.reach_m(points)
-    pieces, open_parts, mouth = {}, [], None
-    for label, sq in model.parts.items():
-        others = [other for key, other in model.parts.items() if key != label]
-        covered = shells.coverage(sq, points, params.n_eta, params.n_omega, reach, others)
-        wall = shells.shell_pieces(sq, covered, params.wall_m) if shells.is_open(covered) else []
-        if wall:
-            pieces[label] = wall
-            open_parts.append(label)
-            if label == model.action_label:
-                mouth = shells.mouth_direction(sq, covered)
-        else:
-            pieces[label] = [sq.mesh(params.n_eta, params.n_omega)[0]]
-    return ToolShapes(pieces=pieces, open_parts=tuple(open_parts), mouth=mouth)
+    return axis_rotation(1, angle_rad)
 
 
 def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.ndarray:
@@ -209,12 +170,12 @@ def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.n
     side, then tilted in that plane so the mouth faces +Z. A closed tool (``mouth`` None) lies along the
     forearm, its -X side up."""
     if mouth is None:
-        return forearm_rotation(0.5 * math.pi) @ _rotation(2, roll_error_rad)
+        return forearm_rotation(0.5 * math.pi) @ axis_rotation(2, roll_error_rad)
     roll = math.pi - math.atan2(mouth[1], mouth[0])
-    turned = _rotation(2, roll) @ mouth  # (-sin phi, 0, cos phi): phi from +Z towards -X
+    turned = axis_rotation(2, roll) @ mouth  # (-sin phi, 0, cos phi): phi from +Z towards -X
     phi = math.atan2(-turned[0], turned[2])
     # Tilting by phi about +Y takes the mouth to +Z; phi = pi/2 lays the tool along the forearm.
-    return forearm_rotation(phi) @ _rotation(2, roll + roll_error_rad)
+    return forearm_rotation(phi) @ axis_rotation(2, roll + roll_error_rad)
 
 
 def _grip_m(model: ToolModel, arm: Arm) -> np.ndarray:
@@ -230,7 +191,7 @@ def _held(points_m: np.ndarray, grip_m: np.ndarray, hold: np.ndarray, arm: Arm) 
 def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     """Build and compile the scooping world of a positioned tool."""
     p = params
-    shapes = tool_shapes(model, p)
+    shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m)
     pieces = shapes.pieces
     hold = hold_rotation(shapes.mouth)
     grip = _grip_m(model, p.arm)
@@ -345,12 +306,6 @@ def trial_duration_s(params: SceneParams = SceneParams()) -> float:
     return p.settle_s + 2.0 * p.swing_arc_rad / p.swing_speed_rad_s + p.wait_s + p.hold_s
 
 
-def _quat(rotation: np.ndarray) -> np.ndarray:
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation).ravel())
-    return quat
-
-
 def run_trial(scene: Scene, setup: TrialSetup,
               observer: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> Trial:
     """Simulate one scoop in a fresh ``MjData`` of the scene's model (thread-safe) and count the grains held.
@@ -368,7 +323,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
     def place(angle: float) -> None:
         swing = forearm_rotation(angle) @ hold
         d.mocap_pos[0] = elbow + forearm_rotation(angle) @ along - swing @ scene.grip_m
-        d.mocap_quat[0] = _quat(swing)
+        d.mocap_quat[0] = quaternion(swing)
 
     place(0.0)
     d.qpos[:3], d.qpos[3:7] = d.mocap_pos[0], d.mocap_quat[0]

@@ -12,11 +12,16 @@ cell, so a physics engine that collides convex shapes sees the cavity.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from affordance_core.superquadric import Superquadric
+
+if TYPE_CHECKING:
+    from affordance_core.model import ToolModel
 
 N_ETA, N_OMEGA = 12, 24
 """Cells of the surface grid, pole to pole and around."""
@@ -99,3 +104,35 @@ def shell_pieces(sq: Superquadric, covered: np.ndarray, thickness_m: float) -> l
     depth = np.minimum(thickness_m, np.linalg.norm(flat - sq.centroid, axis=1) / 3.0)[:, None]
     inner = (flat - depth * normals).reshape(corners.shape)
     return list(np.concatenate([corners, inner], axis=1))
+
+
+@dataclass(frozen=True)
+class ToolShapes:
+    """A tool's collision pieces in the positioned frame (label -> vertex sets, m), its open parts and the
+    action part's mouth (3,), None when the action part is closed."""
+
+    pieces: dict[int, list[np.ndarray]]
+    open_parts: tuple[int, ...]
+    mouth: np.ndarray | None
+
+
+def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float) -> ToolShapes:
+    """An open part is its wall (``wall_m`` thick) over the covered cells of an (n_eta, n_omega) grid; a closed
+    one (or one with no covered cell to build a wall of) its solid mesh on that grid. Cells count as covered by
+    any of the tool's points, so a part split in two halves closes up again, and where they lie inside another
+    part."""
+    points = model.cloud.points
+    reach = reach_m(points)
+    pieces, open_parts, mouth = {}, [], None
+    for label, sq in model.parts.items():
+        others = [other for key, other in model.parts.items() if key != label]
+        covered = coverage(sq, points, n_eta, n_omega, reach, others)
+        wall = shell_pieces(sq, covered, wall_m) if is_open(covered) else []
+        if wall:
+            pieces[label] = wall
+            open_parts.append(label)
+            if label == model.action_label:
+                mouth = mouth_direction(sq, covered)
+        else:
+            pieces[label] = [sq.mesh(n_eta, n_omega)[0]]
+    return ToolShapes(pieces=pieces, open_parts=tuple(open_parts), mouth=mouth)

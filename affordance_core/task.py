@@ -25,7 +25,7 @@ DEFAULT_TASK = "hammering"
 @dataclass(frozen=True)
 class Task:
     """A task: its name, outcome (``unit``; the mode's ``bin_width`` in that unit; ``display``: a factor and
-    unit for people), category edges in words, simulator version, ToolWeb's ratings file, and its world's
+    unit for people, ``trial_decimals`` for one trial), category edges in words, simulator version, ToolWeb's ratings file, and its world's
     functions (``build_scene(model)``, ``trial_setup(seed, i, params)``, ``run_trial(scene, setup,
     observer)``, ``camera(scene)``, ``category(outcome)``)."""
 
@@ -44,6 +44,8 @@ class Task:
     run_trial: Callable
     camera: Callable
     frame_interval_s: float
+    trial_decimals: int = 0
+    """Decimals of one trial's outcome as people read it (a nail's depth to 0.1 mm)."""
 
     @classmethod
     def from_module(cls, module: ModuleType) -> "Task":
@@ -51,7 +53,8 @@ class Task:
                    bin_width=module.BIN_WIDTH, display=module.DISPLAY, edges=module.EDGES,
                    sim_version=module.SIM_VERSION, ratings_csv=module.RATINGS_CSV, category=module.category,
                    build_scene=module.build_scene, trial_setup=module.trial_setup, run_trial=module.run_trial,
-                   camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S)
+                   camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S,
+                   trial_decimals=getattr(module, "TRIAL_DECIMALS", 0))
 
     def simulate(self, model: ToolModel, n_trials: int = 10, seed: str | int = 0, *, scene=None,
                  params=None) -> TrialsResult:
@@ -68,10 +71,13 @@ class Task:
         return TrialsResult(outcomes=outcomes, statuses=tuple(t.status for t in trials), mode=mode,
                             category=self.category(mode), unit=self.unit, trials=trials)
 
-    def shown(self, value: float) -> str:
-        """An outcome as people read it: ``12 mm``, ``7 grains``."""
-        factor, unit = self.display
-        return f"{value * factor:.0f} {unit}"
+    def shown(self, value: float, decimals: int = 0) -> str:
+        """An outcome as people read it: ``12 mm``, ``7 grains``, ``75 %``."""
+        return f"{self.number(value, decimals)} {self.display[1]}"
+
+    def number(self, value: float, decimals: int = 0) -> str:
+        """An outcome's number in the unit people read: ``12``, ``12.3`` with one decimal."""
+        return f"{value * self.display[0]:.{decimals}f}"
 
     def to_dict(self) -> dict:
         return {"name": self.name, "summary": self.summary, "outcome": self.outcome, "unit": self.unit,

@@ -1,7 +1,7 @@
 """Benchmark a task's simulator: trials per second on one core and on several.
 
 Each repeat runs ``--trials`` randomised trials of ``--task`` (hammering by
-default) with each built-in tool (hammer, pencil, frying pan), on one thread,
+default) with each of ``--tools`` (built-ins; the hammer, pencil and frying pan by default), on one thread,
 on a pool of ``--workers`` threads (MuJoCo releases the GIL inside
 ``mj_step``; every trial steps its own copy of the model) and on as many
 forked processes. Scene building is timed apart. Reported: median trials per
@@ -67,22 +67,27 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=40, help="trials per tool per repeat")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--tools", default=",".join(TOOLS), help="built-in tools, comma-separated")
     args = parser.parse_args()
+    tools = tuple(args.tools.split(","))
+    unknown = sorted(set(tools) - set(BUILTIN_TOOLS))
+    if unknown:
+        parser.error(f"unknown built-in tool(s) {', '.join(unknown)} (built-ins: {', '.join(BUILTIN_TOOLS)})")
 
     task = get_task(args.task)
-    models = {name: built_in_model(name) for name in TOOLS}
+    models = {name: built_in_model(name) for name in tools}
     start = time.perf_counter()
     scenes = {name: task.build_scene(model) for name, model in models.items()}
     build_ms = (time.perf_counter() - start) / len(scenes) * 1000.0
     jobs = [(scenes[name], task.trial_setup(f"bench-{name}", i, scenes[name].params))
-            for name in TOOLS for i in range(args.trials)]
+            for name in tools for i in range(args.trials)]
     _JOBS[:] = [(task, *job) for job in jobs]
     rates = {(1, "one thread"): [], (args.workers, "threads"): [], (args.workers, "processes"): []}
     for _ in range(args.repeats):
         for workers, kind in rates:
             rates[workers, kind].append(trials_per_second(task, jobs, workers, kind))
 
-    print(f"{task.name}: {len(jobs)} trials a repeat ({args.trials} each of {', '.join(TOOLS)}), "
+    print(f"{task.name}: {len(jobs)} trials a repeat ({args.trials} each of {', '.join(tools)}), "
           f"median of {args.repeats} repeats; scene build {build_ms:.1f} ms a tool\n")
     print("| cores | how | trials/s | ms/trial per core |")
     print("|---:|---|---:|---:|")
@@ -92,10 +97,10 @@ def main() -> None:
     shown = task.outcome if task.display[1] in task.outcome else f"{task.outcome} ({task.display[1]})"
     print(f"\n| tool | mode {shown} | category | statuses |")
     print("|---|---:|---:|---|")
-    for name in TOOLS:
+    for name in tools:
         result = task.simulate(models[name], 10, seed=f"builtin-{name}", scene=scenes[name])
         statuses = ", ".join(f"{s} {result.statuses.count(s)}" for s in TRIAL_STATUSES if s in result.statuses)
-        print(f"| {name} | {result.mode * task.display[0]:.0f} | {result.category} | {statuses} |")
+        print(f"| {name} | {task.number(result.mode)} | {result.category} | {statuses} |")
 
 
 if __name__ == "__main__":

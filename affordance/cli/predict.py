@@ -48,17 +48,17 @@ def _simulated(task, pairs, mass, n_trials: int, labels_given: bool, frames_dir:
 
 
 def _print_simulated(task, summary: dict, frames_dir: Path | None, mjcf_path: Path | None) -> None:
-    factor, unit = task.display
+    unit = task.display[1]
     outcomes, mode = summary[f"trials_{task.unit}"], summary[f"mode_{task.unit}"]
     click.echo(f"{summary['tool']}: {task.outcome} (mode of {len(outcomes)} trials) {task.shown(mode)}, "
                f"category {summary['category']}; grasp part {summary['grasp_part']}, action part "
                f"{summary['action_part']}, {summary['pair_choice']} (mass {summary['mass_kg']:.3f} kg, "
                f"{summary['mass_source']})")
-    shown = (f"{v * factor:.1f}" if unit == "mm" else f"{v * factor:g}" for v in outcomes)
+    shown = (task.number(v, task.trial_decimals) for v in outcomes)
     click.echo(f"  trials ({unit}): " + " ".join(v if s == "ok" else s for v, s in zip(shown, summary["trial_status"])))
     if len(summary["pairs"]) > 1:
         click.echo(f"  pairs (grasp->action: mode {unit}): " + ", ".join(
-            f"{p['grasp_part']}->{p['action_part']}: {p[f'mode_{task.unit}'] * factor:.0f}" for p in summary["pairs"]))
+            f"{p['grasp_part']}->{p['action_part']}: {task.number(p[f'mode_{task.unit}'])}" for p in summary["pairs"]))
     if "frames" in summary:
         click.echo(f"  wrote {len(summary['frames'])} frames to {frames_dir}")
     if mjcf_path is not None:
