@@ -1,6 +1,6 @@
 """Tasks: what a tool is asked to do, each with its own world, seeded trial, outcome and categories.
 
-A task module (``hammering``, ``scooping``) owns its scene builder, its trial
+A task module (``hammering``, ``lifting``, ``scooping``) owns its scene builder, its trial
 (seeded, randomised like a person's repetitions), its outcome with units, the
 category edges of that outcome and how the tool is held for it. Everything
 downstream (the simulate and score commands, reports) names its task.
@@ -84,7 +84,8 @@ class Task:
                 "categories": self.edges, "sim_version": self.sim_version, "ratings": self.ratings_csv}
 
 
-TASK_MODULES = {"hammering": "affordance_core.hammering", "scooping_grains": "affordance_core.scooping"}
+TASK_MODULES = {"hammering": "affordance_core.hammering", "lifting_pancake": "affordance_core.lifting",
+                "scooping_grains": "affordance_core.scooping"}
 """Every task by name, and the module that owns its world (imported when first asked for: MuJoCo is slow to
 import and most commands need one task at most)."""
 

@@ -49,6 +49,9 @@ BENCHMARKS = (
     Benchmark("simulate", "Simulation", f"{PY} benchmarks/simulate.py --trials 40 --repeats 3 --workers 2", 3),
     Benchmark("simulate_scooping", "Simulation: scooping grains",
               f"{PY} benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2", 6),
+    Benchmark("simulate_lifting", "Simulation: lifting a pancake",
+              f"{PY} benchmarks/simulate.py --task lifting_pancake --tools spatula,pencil,fryingpan --trials 6 "
+              "--repeats 3 --workers 2", 4),
     Benchmark("factory", "The data factory", f"{PY} benchmarks/factory.py --repeats 1", 4),
     Benchmark("runners", "Task runners: threads and Dask",
               f"{PY} benchmarks/factory.py --runners threads,dask1,dask2 --limit 40 --repeats 2", 5),
@@ -61,6 +64,9 @@ BENCHMARKS = (
     Benchmark("calibration_scooping", "Calibration of scooping grains (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task scooping_grains --out {{out}}/scooping_calibration.json",
               40),
+    Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
+              f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
+              20),
     Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
               f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
               "--out {out}/segmentation_clean.json", 6),

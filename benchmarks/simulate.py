@@ -10,6 +10,7 @@ tool.
 
     PYTHONPATH=. python benchmarks/simulate.py --trials 40 --repeats 3 --workers 2
     PYTHONPATH=. python benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2
+    PYTHONPATH=. python benchmarks/simulate.py --task lifting_pancake --tools spatula,pencil,fryingpan --trials 6 --repeats 3
 """
 
 from __future__ import annotations

@@ -43,8 +43,10 @@ from affordance_core.scoring import trial_seed  # noqa: E402
 from affordance_core.task import get_task  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
-EDGE_GRID = {"scooping_grains": (0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 16.5, 20.5, 25.5, 30.5)}
-"""Candidate edges per task, in its unit (half-grains: a mode is a whole number of grains)."""
+EDGE_GRID = {"scooping_grains": (0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 16.5, 20.5, 25.5, 30.5),
+             "lifting_pancake": (0.025, 0.075, 0.125, 0.175, 0.275, 0.375, 0.475, 0.575, 0.675, 0.775, 0.875)}
+"""Candidate edges per task, in its unit, halfway between the mode's bins (a whole number of grains; a share in
+steps of 5%)."""
 
 
 def simulate_tool(job: tuple) -> dict:

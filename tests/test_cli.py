@@ -158,9 +158,11 @@ def test_tasks_lists_every_task_with_its_outcome_and_edges():
     result = affordance("tasks", "--json")
     assert result.returncode == 0, result.stderr
     tasks = {t["name"]: t for t in json.loads(result.stdout)["tasks"]}
-    assert set(tasks) == {"hammering", "scooping_grains"}
+    assert set(tasks) == {"hammering", "lifting_pancake", "scooping_grains"}
     assert tasks["hammering"]["unit"] == "m" and tasks["scooping_grains"]["unit"] == "grains"
+    assert tasks["lifting_pancake"]["unit"] == "share"
     assert "grains held >" in tasks["scooping_grains"]["categories"]
+    assert "share lifted >" in tasks["lifting_pancake"]["categories"]
 
 
 def test_simulate_a_toolweb_mug_scooping_grains_with_frames(tmp_path, toolweb):
@@ -182,6 +184,17 @@ def test_simulate_a_toolweb_mug_scooping_grains_with_frames(tmp_path, toolweb):
     text = affordance("simulate", "pencil", "--task", "scooping_grains", "--trials", "1")
     assert text.returncode == 0, text.stderr
     assert "grains held (mode of 1 trials) 0 grains, category 1" in text.stdout
+
+
+def test_simulate_lifting_a_pancake_with_a_built_in_tool():
+    result = affordance("simulate", "pencil", "--task", "lifting_pancake", "--trials", "1", "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert out["task"] == "lifting_pancake" and out["trial_status"] == ["ok"]
+    assert 0.0 <= out["mode_share"] <= 1.0 and "mode_m" not in out
+    from affordance_core import lifting
+
+    assert out["category"] == lifting.category(out["mode_share"])
 
 
 @pytest.mark.parametrize("args, message", [

@@ -115,7 +115,7 @@ def test_categories_follow_the_stated_edges():
 
 
 def test_every_task_is_named_and_an_unknown_one_is_refused():
-    assert list(TASK_MODULES) == ["hammering", "scooping_grains"]
+    assert list(TASK_MODULES) == ["hammering", "lifting_pancake", "scooping_grains"]
     assert {get_task(name).name for name in TASK_MODULES} == set(TASK_MODULES)
-    with pytest.raises(ValueError, match="unknown task 'cutting'.*hammering, scooping_grains"):
+    with pytest.raises(ValueError, match="unknown task 'cutting'.*hammering, lifting_pancake, scooping_grains"):
         get_task("cutting")
