@@ -18,6 +18,7 @@ echo "quickstart: store $AFFORDANCE_HOME (the affordance command's default; expo
 for tool in hammer pencil fryingpan; do
   .venv/bin/affordance score "$tool"
 done
+.venv/bin/affordance simulate spatula --task lifting_pancake
 if [ "$AFFORDANCE_HOME" = "$HOME/.affordance" ]; then
   echo "quickstart: done; 'source .venv/bin/activate', and every affordance command finds this store"
 else

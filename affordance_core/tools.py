@@ -168,8 +168,25 @@ def _frying_pan() -> BuiltinTool:
     )
 
 
-BUILTIN_TOOLS: dict[str, BuiltinTool] = {tool.name: tool for tool in (_claw_hammer(), _pencil(), _frying_pan())}
-"""The built-in tools by name: ``hammer``, ``pencil``, ``fryingpan``."""
+def _spatula() -> BuiltinTool:
+    # A nylon pancake turner: a wooden handle 12 cm, a blade 10 x 7.5 cm and 2.5 mm thick in line with it, its
+    # face towards +X. (A 1.5 mm steel blade is as real, but its two faces lie within one normal-estimation
+    # neighbourhood: 4% of its estimated normals point inwards.)
+    handle = Superquadric(0.008, 0.012, 0.06, e1=0.3, e2=0.6, rotation=_Z_UP, translation=[0.0, 0.0, 0.06])
+    blade = Superquadric(0.00125, 0.0375, 0.05, e1=0.1, e2=0.3, rotation=_Z_UP, translation=[0.0, 0.0, 0.17])
+    return BuiltinTool(
+        name="spatula",
+        description="pancake turner, 22 cm: wooden handle, thin nylon blade 10 x 7.5 cm",
+        parts=(Part(1, "handle", handle, "wood"), Part(2, "blade", blade, "plastic")),
+        grasp_label=1,
+        action_label=2,
+    )
+
+
+BUILTIN_TOOLS: dict[str, BuiltinTool] = {tool.name: tool for tool in (_claw_hammer(), _pencil(), _frying_pan(),
+                                                                      _spatula())}
+"""The built-in tools by name: ``hammer``, ``pencil``, ``fryingpan``, ``spatula`` (the canonical tool for lifting a
+pancake)."""
 
 
 def builtin_tool(name: str) -> BuiltinTool:

@@ -18,7 +18,10 @@ from affordance_core.tools import BUILTIN_TOOLS
 
 # The pencil's sharpened tip starts at the body's full width: the crease between
 # them is convex, so concave cuts cannot find it (auto's width-profile cut does).
-CONVEX_JUNCTION = {"pencil"}
+# The spatula's 2.5 mm blade butts onto the rounded end of its handle: the few
+# points of that end's rim make too short a concave crease for LCCP's cuts
+# (Rand 0.71 clean), while the step in width is plain to auto's profile cut.
+CONVEX_JUNCTION = {"pencil", "spatula"}
 
 
 def noisy(cloud: ToolCloud, share: float, seed: int = 0) -> ToolCloud:
