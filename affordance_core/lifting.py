@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -50,14 +50,32 @@ OUTCOME = "pancake lifted"
 UNIT = "share"
 BIN_WIDTH = 0.05
 DISPLAY = (100.0, "%")
-EDGES_SHARE = (0.125, 0.375, 0.625)
+EDGES_SHARE = (0.025, 0.675, 0.775)
 """Category edges of the mode, share of the pancake's mass lifted clear: more than the first is 2, the second
-3, the third 4."""
+3, the third 4. Chosen with ``SceneParams.clear_m`` on ToolWeb's ratings by best exact agreement
+(benchmarks/task_calibration.py; held out by family in benchmarks/lifting_calibration.md)."""
 EDGES = f"share lifted > {EDGES_SHARE[2]:g}: 4, > {EDGES_SHARE[1]:g}: 3, > {EDGES_SHARE[0]:g}: 2, else 1"
 FRAME_INTERVAL_S = 0.05
 RATINGS_CSV = "groundtruth_lifting_pancake.csv"
 SIM_VERSION = "1"
-"""Bumped whenever a change here can change a trial's share."""
+"""Bumped whenever a change here can change a trial's share (the calibration's trials were read at every
+candidate clear height, so choosing one did not)."""
+
+
+CLEAR_GRID_M = (0.012, 0.02, 0.03, 0.04, 0.05)
+"""Candidate heights of "lifted clear", m: from the pancake's underside a thickness off the pan to the blade's
+height less a pancake's radius. A pancake draped over a fork hangs lower than one lying on a spatula; how high
+counts as lifted is the task's second calibrated constant."""
+
+
+def share_above(heights_m, clear_m: float) -> float:
+    """The share of the pancake's spheres whose centres lie above ``clear_m`` (equal masses: of its mass)."""
+    return float(np.mean(np.asarray(heights_m) > clear_m))
+
+
+def outcome_choices() -> dict[str, Callable[["Trial"], float]]:
+    """A trial's outcome at each candidate clear height, for the calibration to choose among."""
+    return {f"clear {1000 * h:g} mm": (lambda trial, h=h: share_above(trial.heights_m, h)) for h in CLEAR_GRID_M}
 
 
 def category(share: float) -> int:
@@ -102,9 +120,10 @@ class SceneParams:
     lift_m: float = 0.06
     lift_speed_m_s: float = 0.1
     """The hand rises at this speed and the tool levels on the way (its tip down no more)."""
-    clear_m: float = 0.012
-    """A sphere is lifted clear when its centre is this high above the pan after the hold: its underside a
-    pancake's thickness off the pan."""
+    clear_m: float = 0.05
+    """A sphere is lifted clear when its centre is this high above the pan after the hold (the blade rises
+    6 cm): what lies on the blade counts, what hangs from it does not. Calibrated: chosen from
+    ``CLEAR_GRID_M`` with the category edges (benchmarks/task_calibration.py), by every family's fold."""
     settle_s: float = 0.2
     wait_s: float = 0.2
     hold_s: float = 0.5
@@ -171,12 +190,14 @@ class TrialSetup:
 
 @dataclass(frozen=True)
 class Trial:
-    """One lift: the share of the pancake lifted clear, status ("ok" or "unstable") and the time simulated (s)."""
+    """One lift: the share of the pancake lifted clear, status ("ok" or "unstable"), the time simulated (s) and
+    the height of each of the pancake's spheres at the end (m; empty when unstable)."""
 
     share_lifted: float
     status: str
     simulated_s: float
     setup: TrialSetup
+    heights_m: tuple[float, ...] = field(default=(), repr=False)
 
     @property
     def outcome(self) -> float:
@@ -409,8 +430,9 @@ def run_trial(scene: Scene, setup: TrialSetup,
             return Trial(share_lifted=0.0, status="unstable", simulated_s=float(d.time), setup=setup)
         if d.time > p.max_trial_s:
             break
-    lifted = float(np.mean(d.geom_xpos[scene.pancake_geoms, 2] > p.clear_m))
-    return Trial(share_lifted=lifted, status="ok", simulated_s=float(d.time), setup=setup)
+    heights = tuple(float(z) for z in d.geom_xpos[scene.pancake_geoms, 2])
+    return Trial(share_lifted=share_above(heights, p.clear_m), status="ok", simulated_s=float(d.time), setup=setup,
+                 heights_m=heights)
 
 
 def camera(scene: Scene) -> dict:

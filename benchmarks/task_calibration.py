@@ -5,16 +5,20 @@ ones segmented with ``auto``) is fitted, given its measured mass, held by its
 most plausible (grasp, action) pair and simulated with ten trials; the trials'
 mode is its outcome (``affordance simulate TOOL --task NAME`` gives the same).
 The physics comes from the task's world (``affordance_core/<task>.py``); the
-only calibrated constants are the three category edges of the outcome, chosen
-from a grid: for each tool family (``evaluation.tool_family``) the edges with
-the best exact agreement on all the other families (ties: lower mean category
-difference, then lower edges), and the held-out family is judged with them.
+calibrated constants are the three category edges of the outcome, chosen
+from a grid, and, for a task whose outcome has a constant of its own
+(``Task.outcome_choices``: lifting's height of "lifted clear"), that
+constant from its candidates, chosen with the edges: for each tool family
+(``evaluation.tool_family``) the choice with the best exact agreement on all
+the other families (ties: lower mean category difference, then the earlier
+candidate and lower edges), and the held-out family is judged with it.
 The figures quoted are those held-out ones; the edges chosen on all families,
 those the task ships with, are printed beside them; OUT (JSON) and OUT with
 ``.md`` (a page, per family and per tool) are written. The simulations are
 kept in ``--cache`` (one JSON line per tool), so a rerun only judges.
 
     PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --out benchmarks/scooping_calibration.json
+    PYTHONPATH=. python benchmarks/task_calibration.py --task lifting_pancake --out benchmarks/lifting_calibration.json
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from affordance_core.io import atomic_path, load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.scoring import trial_seed  # noqa: E402
 from affordance_core.task import get_task  # noqa: E402
+from affordance_core.trials import binned_mode  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 EDGE_GRID = {"scooping_grains": (0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 16.5, 20.5, 25.5, 30.5),
@@ -63,10 +68,13 @@ def simulate_tool(job: tuple) -> dict:
             return {"file": path.stem, "tool": path.stem, "error": str(err)}
     (pair, model), = pairs.models.items()
     result = task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))
+    choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices().items()}
+               if task.outcome_choices else None)
     return {"file": path.stem, "tool": pairs.cloud.name, "class": tool_class(path.name), "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented, "pair": list(pair),
             "outcomes": list(result.outcomes), "statuses": list(result.statuses), "mode": result.mode,
-            "sim_version": task.sim_version, "seconds": time.perf_counter() - started}
+            "sim_version": task.sim_version, "seconds": time.perf_counter() - started,
+            **({"choices": choices} if choices else {})}
 
 
 def categories(modes: np.ndarray, edges: tuple[float, ...]) -> np.ndarray:
@@ -78,39 +86,56 @@ def scores(cats: np.ndarray, ratings: np.ndarray) -> dict:
             "mean_abs_diff": float(np.mean(abs(cats - ratings))), "bias": float(np.mean(cats - ratings))}
 
 
-def choose(modes: np.ndarray, ratings: np.ndarray, grid: tuple[float, ...]) -> tuple[float, ...]:
-    """The increasing edges closest to the ratings: exact agreement, then mean difference, then the lowest."""
+def choose(modes_by: dict[str, np.ndarray], ratings: np.ndarray, grid: tuple[float, ...],
+           rows: np.ndarray) -> tuple[str, tuple[float, ...]]:
+    """The outcome (of ``modes_by``'s, in order) and increasing edges closest to the ``rows``' ratings: exact
+    agreement, then mean difference, then the earlier outcome and the lower edges."""
     best = None
-    for edges in itertools.combinations(grid, 3):
-        s = scores(categories(modes, edges), ratings)
-        key = (-s["exact"], s["mean_abs_diff"], edges)
-        best = key if best is None or key < best else best
-    return best[2]
+    for rank, (name, modes) in enumerate(modes_by.items()):
+        for edges in itertools.combinations(grid, 3):
+            s = scores(categories(modes[rows], edges), ratings[rows])
+            key = (-s["exact"], s["mean_abs_diff"], rank, edges, name)
+            best = key if best is None or key < best else best
+    return best[4], best[3]
+
+
+def _spearman(modes: np.ndarray, ratings: np.ndarray) -> float:
+    return float(spearmanr(modes, ratings).statistic) if np.ptp(modes) > 0 else float("nan")
 
 
 def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
-    """Held-out-family and in-sample agreement of simulated tools (cache rows) with their ratings."""
-    modes = np.array([r["mode"] for r in ok], float)
+    """Held-out-family and in-sample agreement of simulated tools (cache rows) with their ratings. A task with
+    outcome choices (``Task.outcome_choices``) has the choice made with the edges, on the same folds."""
+    if task.outcome_choices:
+        names = list(task.outcome_choices())
+        modes_by = {name: np.array([binned_mode(r["choices"][name], task.bin_width, trials) for r in ok])
+                    for name in names}
+    else:
+        modes_by = {"": np.array([r["mode"] for r in ok], float)}
     ratings = np.array([r["rating"] for r in ok])
     families = np.array([r["family"] for r in ok])
-    held_out = np.zeros(len(ok), int)
+    held_out, held_out_modes = np.zeros(len(ok), int), np.zeros(len(ok))
     chosen_for = {}
     for family in sorted(set(families)):
         inside = families == family
-        edges = choose(modes[~inside], ratings[~inside], grid)
-        chosen_for[family] = edges
-        held_out[inside] = categories(modes[inside], edges)
-    on_all = choose(modes, ratings, grid)
-    rho = float(spearmanr(modes, ratings).statistic) if np.ptp(modes) > 0 else float("nan")
+        name, edges = choose(modes_by, ratings, grid, ~inside)
+        chosen_for[family] = (name, edges)
+        held_out_modes[inside] = modes_by[name][inside]
+        held_out[inside] = categories(held_out_modes[inside], edges)
+    on_all_name, on_all = choose(modes_by, ratings, grid, np.ones(len(ok), bool))
+    modes = modes_by[on_all_name]
     majority = int(np.bincount(ratings).argmax())
     summary = {"task": task.name, "unit": task.unit, "sim_version": task.sim_version, "tools": len(ok),
-               "trials": trials, "edge_grid": list(grid),
-               "held_out_family": {**scores(held_out, ratings), "spearman": rho},
-               "in_sample": {**scores(categories(modes, on_all), ratings), "spearman": rho},
+               "trials": trials, "edge_grid": list(grid), "outcome_grid": [n for n in modes_by if n],
+               "held_out_family": {**scores(held_out, ratings), "spearman": _spearman(held_out_modes, ratings)},
+               "in_sample": {**scores(categories(modes, on_all), ratings), "spearman": _spearman(modes, ratings)},
                "majority_class": {"category": majority, "exact": float(np.mean(ratings == majority))},
-               "chosen_on_all": list(on_all), "chosen_per_family": {f: list(e) for f, e in chosen_for.items()},
-               "per_tool": [{"tool": r["tool"], "family": r["family"], "rating": r["rating"], "mode": r["mode"],
-                             "held_out_category": int(c)} for r, c in zip(ok, held_out)],
+               "chosen_outcome_on_all": on_all_name, "chosen_on_all": list(on_all),
+               "chosen_per_family": {f: list(e) for f, (_, e) in chosen_for.items()},
+               "chosen_outcome_per_family": {f: n for f, (n, _) in chosen_for.items()},
+               "per_tool": [{"tool": r["tool"], "family": r["family"], "rating": r["rating"], "mode": float(m),
+                             "held_out_mode": float(h), "held_out_category": int(c)}
+                            for r, m, h, c in zip(ok, modes, held_out_modes, held_out)],
                "date": time.strftime("%Y-%m-%d")}
     return summary
 
@@ -123,7 +148,10 @@ def markdown(summary: dict) -> str:
              f"{summary['tools']} rated ToolWeb tools, each held by its most plausible (grasp, action) pair, "
              f"{summary['trials']} trials each. Calibrated: the three category edges of the mode ({unit}), from "
              f"{', '.join(f'{e:g}' for e in summary['edge_grid'])}; for each family they are chosen on the "
-             f"others. Chosen on all families: **{', '.join(f'{e:g}' for e in summary['chosen_on_all'])} {unit}**.",
+             f"others. Chosen on all families: **{', '.join(f'{e:g}' for e in summary['chosen_on_all'])} {unit}**."
+             + (f" The outcome is chosen with them, from {', '.join(summary['outcome_grid'])}: on all families "
+                f"**{summary['chosen_outcome_on_all']}**; the mode below is under it, each family's held-out "
+                "categories under the one chosen on the others." if summary["outcome_grid"] else ""),
              "", "| measure | held-out family | in sample |", "| --- | --- | --- |",
              f"| exact agreement with human ratings | **{cv['exact']:.0%}** | {ins['exact']:.0%} |",
              f"| within one category | {cv['within_one']:.0%} | {ins['within_one']:.0%} |",
@@ -137,10 +165,12 @@ def markdown(summary: dict) -> str:
     on_all = summary["chosen_on_all"]
     for family, edges in summary["chosen_per_family"].items():
         rows = [r for r in summary["per_tool"] if r["family"] == family]
+        if summary["outcome_grid"]:
+            edges = [*edges, summary["chosen_outcome_per_family"][family]]
         ratings = np.array([r["rating"] for r in rows])
         held = np.array([r["held_out_category"] for r in rows])
         modes = np.array([r["mode"] for r in rows], float)
-        lines.append(f"| {family} | {len(rows)} | {', '.join(f'{e:g}' for e in edges)} | "
+        lines.append(f"| {family} | {len(rows)} | {', '.join(e if isinstance(e, str) else f'{e:g}' for e in edges)} | "
                      f"{np.mean(held == ratings):.0%} | {np.mean(categories(modes, on_all) == ratings):.0%} | "
                      f"{''.join(map(str, held))} | {''.join(map(str, ratings))} | {modes.min():g}-{modes.max():g} |")
     lines += ["", "## Per tool (held out)", "", f"| tool | mode {unit} | category | rating |", "| --- | --- | --- | --- |"]
@@ -171,7 +201,8 @@ def main() -> None:
     if cache.exists():
         for line in cache.read_text().splitlines():
             row = json.loads(line)
-            if row.get("sim_version") == task.sim_version and len(row.get("outcomes", ())) == args.trials:
+            if (row.get("sim_version") == task.sim_version and len(row.get("outcomes", ())) == args.trials
+                    and (task.outcome_choices is None or "choices" in row)):
                 done[row["file"]] = row
     jobs = [(task.name, t.path, t.mass_kg, t.rating, args.trials) for t in labelled
             if t.path.stem not in done and not args.judge_only]

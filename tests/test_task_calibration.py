@@ -1,0 +1,48 @@
+"""benchmarks/task_calibration.py's judging: edges, and an outcome's own constant, chosen on the other families."""
+
+import importlib.util
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "task_calibration.py"
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    spec = importlib.util.spec_from_file_location("task_calibration", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def rows(high_for_good: dict[str, float]) -> list[dict]:
+    """Four families of two tools, rated 1 and 4; each outcome choice gives its share to the good tool."""
+    out = []
+    for family in ("a", "b", "c", "d"):
+        for rating in (1, 4):
+            share = {name: (value if rating == 4 else 0.0) for name, value in high_for_good.items()}
+            out.append({"tool": f"{family}_{rating}", "family": family, "rating": rating, "mode": share["low"],
+                        "choices": {name: [v] * 3 for name, v in share.items()}})
+    return out
+
+
+def test_the_outcome_that_tells_tools_apart_is_chosen_on_the_other_families(calibration):
+    # Under "low" every tool lifts nothing; under "high" the good ones lift everything.
+    task = SimpleNamespace(name="lifting_pancake", unit="share", sim_version="1", bin_width=0.05,
+                           outcome_choices=lambda: {"low": None, "high": None})
+    summary = calibration.judge(task, rows({"low": 0.0, "high": 1.0}), 3, (0.025, 0.475, 0.875))
+    assert summary["chosen_outcome_on_all"] == "high"
+    assert set(summary["chosen_outcome_per_family"].values()) == {"high"}
+    assert summary["held_out_family"]["exact"] == 1.0 and summary["held_out_family"]["spearman"] > 0.8
+    assert [r["held_out_category"] for r in summary["per_tool"]] == [1, 4] * 4
+
+
+def test_a_task_without_choices_is_judged_by_its_modes(calibration):
+    task = SimpleNamespace(name="scooping_grains", unit="grains", sim_version="2", bin_width=1.0,
+                           outcome_choices=None)
+    table = [{**r, "mode": 30.0 * (r["rating"] == 4)} for r in rows({"low": 0.0})]
+    summary = calibration.judge(task, table, 3, (0.5, 12.5, 25.5))
+    assert summary["outcome_grid"] == [] and summary["chosen_on_all"] == [0.5, 12.5, 25.5]
+    assert summary["held_out_family"]["exact"] == 1.0
