@@ -8,7 +8,7 @@ commit, seconds and exit status per benchmark) to ``<out>/manifest.json``;
 then a report, ``<out>/benchmarks.md``: the machine and date once, and per
 benchmark its command and its own markdown output. A rerun skips the
 benchmarks the manifest already has (``--again`` runs them anew), so an
-interrupted run resumes. About 3.5 hours on this project's 2-core machine;
+interrupted run resumes. About 5 hours on this project's 2-core machine;
 ``--list`` gives each benchmark's estimate, ``--only`` a subset.
 
     PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --out benchmarks/runs/2026-12-19
