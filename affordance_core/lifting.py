@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 
 from affordance_core import shells
-from affordance_core.mjcf import axis_rotation, quaternion, tool_part_bodies
+from affordance_core.mjcf import axis_rotation, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
@@ -107,8 +107,9 @@ class SceneParams:
     a hot pan."""
     tool_friction: float = 0.3
     """The pancake on the tool, a cool steel or nylon blade: half its grip on the pan, so the pan holds what the
-    blade has not yet reached while the blade slides under it. At 0.3 on both the built-in spatula pushed the
-    pancake ahead on some trials; at 0.15 on the blade the pancake slid off it as it rose."""
+    blade has not yet reached while the blade slides under it. At 0.3 on both the built-in spatula lifted
+    40-91% of the pancake over four trials (100% at these values; both read at 12 mm); at 0.15 on the blade
+    the pancake slid off it as it rose."""
     approach_gap_m: float = 0.02
     """The tool's front starts this far short of the pancake's near edge."""
     jab_speed_m_s: float = 0.5
@@ -128,7 +129,8 @@ class SceneParams:
     wait_s: float = 0.2
     hold_s: float = 0.5
     max_trial_s: float = 4.0
-    """A trial that has not finished by then (it never has) is read as it stands."""
+    """A cap on a trial's simulated time: one still going then (the longest slide at top speed, the lift and
+    the hold take under 3 s) is read as it stands."""
     min_tilt_rad: float = math.radians(5.0)
     max_tilt_rad: float = math.radians(30.0)
     """The tool tips its front down towards the pan by at least 5 degrees, so the front edge meets the pan
@@ -277,36 +279,16 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # as far as a person follows a pancake pushed ahead.
     travel = p.approach_gap_m + 4.0 * p.pancake_radius_m + float(held_action[:, 0].max() - hold[0] @ centre)
 
-    spec = mujoco.MjSpec()
-    spec.modelname = f"lifting_{model.name}"
+    spec = world_spec(f"lifting_{model.name}", p.timestep_s, p.solver_iterations)
     spec.memory = 64 << 20  # bytes: a tool under the pancake meets a hundred spheres at once
-    spec.option.timestep = p.timestep_s
-    spec.option.gravity = [0.0, 0.0, -9.81]
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.solver = mujoco.mjtSolver.mjSOL_PGS
-    spec.option.iterations = p.solver_iterations
     world = spec.worldbody
-    world.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, -1.0, 2.0],
-                    dir=[0.0, 0.5, -1.0], diffuse=[0.8, 0.8, 0.8])
     # Collision bits: the pan meets the tool and the pancake, the tool meets the pancake, the pancake's tiles
     # do not meet each other (their welds keep them apart) and a pair takes the larger friction, so the
     # pancake's spheres carry none of their own.
     world.add_geom(name="pan", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.01], contype=1, conaffinity=3,
                    condim=3, friction=[p.pan_friction, 0.005, 0.0001], rgba=[0.35, 0.35, 0.38, 1.0])
-    world.add_body(name="hand", mocap=True)
-    tool = world.add_body(name="tool")
-    tool.add_freejoint(name="tool_free")
-    for label, body in tool_part_bodies(tool, model).items():
-        for i, vertices in enumerate(pieces[label]):
-            name = f"part_{label}_{i}"
-            spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())
-            body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, contype=1, conaffinity=2,
-                          condim=3, friction=[p.tool_friction, 0.005, 0.0001],
-                          rgba=[0.8, 0.3, 0.2, 1.0] if label == model.action_label else [0.6, 0.5, 0.3, 1.0])
-    # data: anchor, relative position and quaternion (the frames coincide), torque scale.
-    spec.add_equality(name="grip", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand",
-                      name2="tool", solref=[p.grip_timeconst_s, 1.0],
-                      data=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    held_tool(spec, model, pieces, p.grip_timeconst_s, contype=1, conaffinity=2, condim=3,
+              friction=[p.tool_friction, 0.005, 0.0001])
     cells = _pancake_lattice(p)
     sphere_mass = p.pancake_mass_kg / len(cells)
     n = int(p.pancake_radius_m / p.lattice_m)

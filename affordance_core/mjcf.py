@@ -36,6 +36,45 @@ def tool_part_bodies(tool: mujoco.MjsBody, model: ToolModel) -> dict[int, mujoco
     return bodies
 
 
+def world_spec(name: str, timestep_s: float, solver_iterations: int) -> mujoco.MjSpec:
+    """A task's world: gravity, implicit-fast integration, projected Gauss-Seidel with ``solver_iterations``
+    (MuJoCo's Newton solver slows to a crawl on a hundred touching bodies) and a light."""
+    spec = mujoco.MjSpec()
+    spec.modelname = name
+    spec.option.timestep = timestep_s
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.solver = mujoco.mjtSolver.mjSOL_PGS
+    spec.option.iterations = solver_iterations
+    spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, -1.0, 2.0],
+                             dir=[0.0, 0.5, -1.0], diffuse=[0.8, 0.8, 0.8])
+    return spec
+
+
+def held_tool(spec: mujoco.MjSpec, model: ToolModel, pieces: dict[int, list[np.ndarray]], grip_timeconst_s: float,
+              **collision) -> None:
+    """A kinematic hand (the mocap body ``hand``) and the tool, a free body ``tool`` of its own mass welded to it
+    (time constant ``grip_timeconst_s``; the frames coincide), its parts' collision ``pieces`` (label -> convex
+    vertex sets in the positioned frame, m) as meshes ``part_<label>_<i>`` with the ``collision`` attributes.
+
+    The tool is not itself the mocap body: a mocap body has no velocity in its contacts, so friction would act
+    on what it touches as if it stood still."""
+    world = spec.worldbody
+    world.add_body(name="hand", mocap=True)
+    tool = world.add_body(name="tool")
+    tool.add_freejoint(name="tool_free")
+    for label, body in tool_part_bodies(tool, model).items():
+        for i, vertices in enumerate(pieces[label]):
+            name = f"part_{label}_{i}"
+            spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())
+            body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **collision,
+                          rgba=[0.8, 0.3, 0.2, 1.0] if label == model.action_label else [0.6, 0.5, 0.3, 1.0])
+    # data: anchor, relative position and quaternion (the frames coincide), torque scale.
+    spec.add_equality(name="grip", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand",
+                      name2="tool", solref=[grip_timeconst_s, 1.0],
+                      data=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+
+
 def axis_rotation(axis: int, angle_rad: float) -> np.ndarray:
     """The rotation (3, 3) by ``angle_rad`` about world axis ``axis`` (0 X, 1 Y, 2 Z), right-handed."""
     c, s = math.cos(angle_rad), math.sin(angle_rad)

@@ -37,7 +37,7 @@ import numpy as np
 
 from affordance_core import shells
 from affordance_core.arm import Arm, elbow_m
-from affordance_core.mjcf import axis_rotation, quaternion, tool_part_bodies
+from affordance_core.mjcf import axis_rotation, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
@@ -217,16 +217,8 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # is where the tool skims the grains' top.
     centre = np.array([lo[0] + 0.5 * size[0], 0.5 * (lo[1] + hi[1])])
 
-    spec = mujoco.MjSpec()
-    spec.modelname = f"scooping_{model.name}"
-    spec.option.timestep = p.timestep_s
-    spec.option.gravity = [0.0, 0.0, -9.81]
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.solver = mujoco.mjtSolver.mjSOL_PGS
-    spec.option.iterations = p.solver_iterations
+    spec = world_spec(f"scooping_{model.name}", p.timestep_s, p.solver_iterations)
     world = spec.worldbody
-    world.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, -1.0, 2.0],
-                    dir=[0.0, 0.5, -1.0], diffuse=[0.8, 0.8, 0.8])
     # Grains meet grains, the box and the tool; the box and the tool never meet (the box is built round the
     # sweep, and the hand keeps the tool on it).
     # Grains slide on grains and the box without friction (condim 1: a quarter of the solver's rows; at
@@ -243,21 +235,8 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
         world.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=pos,
                        rgba=[0.6, 0.4, 0.2, 0.3], **static)
     # The hand is kinematic (a mocap body); the tool is a free body of the tool's own mass welded to it, so
-    # grains meet a tool that moves (a mocap body has no velocity in its contacts, so friction would act on
-    # the grains' own motion, not their slip over the tool) and that gives a little where grains jam.
-    world.add_body(name="hand", mocap=True)
-    tool = world.add_body(name="tool")
-    tool.add_freejoint(name="tool_free")
-    for label, body in tool_part_bodies(tool, model).items():
-        for i, vertices in enumerate(pieces[label]):
-            name = f"part_{label}_{i}"
-            spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())
-            body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **rough,
-                          rgba=[0.8, 0.3, 0.2, 1.0] if label == model.action_label else [0.6, 0.5, 0.3, 1.0])
-    # data: anchor, relative position and quaternion (the frames coincide), torque scale.
-    spec.add_equality(name="grip", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand",
-                      name2="tool", solref=[p.grip_timeconst_s, 1.0],
-                      data=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    # grains meet a tool that moves and that gives a little where grains jam.
+    held_tool(spec, model, pieces, p.grip_timeconst_s, **rough)
     ix, iy, iz = np.meshgrid(*(np.arange(n) for n in (*counts, p.layers)), indexing="ij")
     lattice = np.column_stack([centre[0] - 0.5 * size[0] + (ix.ravel() + 0.5) * 1.02 * diameter,
                                centre[1] - 0.5 * size[1] + (iy.ravel() + 0.5) * 1.02 * diameter,
