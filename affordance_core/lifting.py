@@ -235,7 +235,8 @@ def tilt_rad(vertices_m: np.ndarray, action_m: np.ndarray, level: np.ndarray, pa
     return params.max_tilt_rad
 
 
-def tool_pieces(model: ToolModel, params: SceneParams = SceneParams()) -> tuple[dict[int, list[np.ndarray]], np.ndarray | None]:
+def tool_pieces(model: ToolModel,
+                params: SceneParams = SceneParams()) -> tuple[dict[int, list[np.ndarray]], np.ndarray | None]:
     """The tool's collision pieces (label -> vertex sets in the positioned frame, m) and the action part's mouth
     (None unless it is built open).
 
@@ -320,8 +321,9 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
                               data=[float(anchor[0]), float(anchor[1]), 0.0, 0, 0, 0, 0, 0, 0, 0, 1.0, 0.0])
     m = spec.compile()
     pancake = np.array([g for g in range(m.ngeom) if m.geom_contype[g] == 2])
-    return Scene(model=m, spec=spec, params=p, level=level, tilt_rad=tilt, tool_vertices_m=every, action_vertices_m=action,
-                 action_centre_m=centre, travel_m=travel, tool_body=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "tool"),
+    return Scene(model=m, spec=spec, params=p, level=level, tilt_rad=tilt, tool_vertices_m=every,
+                 action_vertices_m=action, action_centre_m=centre, travel_m=travel,
+                 tool_body=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "tool"),
                  pancake_geoms=pancake)
 
 
@@ -330,7 +332,8 @@ def trial_setup(seed: str | int, trial: int, params: SceneParams = SceneParams()
     hold's heading error, both uniform."""
     rng = stable_seed(seed, trial)
     shift, yaw = rng.uniform(-1.0, 1.0, 2)
-    return TrialSetup(side_shift_m=float(shift) * params.side_jitter_m, yaw_error_rad=float(yaw) * params.yaw_jitter_rad)
+    return TrialSetup(side_shift_m=float(shift) * params.side_jitter_m,
+                      yaw_error_rad=float(yaw) * params.yaw_jitter_rad)
 
 
 def jab_speed_m_s(speed_m_s: float, ahead_m: float, left_m: float, dt_s: float,

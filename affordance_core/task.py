@@ -1,7 +1,7 @@
 """Tasks: what a tool is asked to do, each with its own world, seeded trial, outcome and categories.
 
-A task module (``hammering``, ``lifting``, ``scooping``) owns its scene builder, its trial
-(seeded, randomised like a person's repetitions), its outcome with units, the
+A task module (``hammering``, ``lifting``, ``scooping``) owns its scene builder, its
+trial (seeded, randomised like a person's repetitions), its outcome with units, the
 category edges of that outcome and how the tool is held for it. Everything
 downstream (the simulate and score commands, reports) names its task.
 """
@@ -25,9 +25,9 @@ DEFAULT_TASK = "hammering"
 @dataclass(frozen=True)
 class Task:
     """A task: its name, outcome (``unit``; the mode's ``bin_width`` in that unit; ``display``: a factor and
-    unit for people, ``trial_decimals`` for one trial), category edges in words, simulator version, ToolWeb's ratings file, and its world's
-    functions (``build_scene(model)``, ``trial_setup(seed, i, params)``, ``run_trial(scene, setup,
-    observer)``, ``camera(scene)``, ``category(outcome)``)."""
+    unit for people, ``trial_decimals`` for one trial), category edges in words, simulator version, ToolWeb's
+    ratings file, and its world's functions (``build_scene(model)``, ``trial_setup(seed, i, params)``,
+    ``run_trial(scene, setup, observer)``, ``camera(scene)``, ``category(outcome)``)."""
 
     name: str
     summary: str
