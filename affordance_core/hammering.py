@@ -38,7 +38,7 @@ import numpy as np
 from affordance_core.arm import Arm, elbow_m, hill_torque_n_m
 from affordance_core.categories import depth_category
 from affordance_core.materials import density_kg_m3
-from affordance_core.mjcf import axis_rotation, set_inertial, tool_part_bodies
+from affordance_core.mjcf import axis_rotation, diverged, set_inertial, tool_part_bodies
 from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
 from affordance_core.trials import stable_seed
 
@@ -438,7 +438,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
         if observer is not None:
             observer(m, d)
         t = d.time
-        if d.warning.number.any() or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if diverged(d):
             unstable = True
             break
         touching = bool(d.ncon) and _touches(d, nail_geoms)

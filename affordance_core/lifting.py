@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 
 from affordance_core import shells
-from affordance_core.mjcf import axis_rotation, held_tool, quaternion, world_spec
+from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
@@ -73,9 +73,9 @@ def share_above(heights_m, clear_m: float) -> float:
     return float(np.mean(np.asarray(heights_m) > clear_m))
 
 
-def outcome_choices() -> dict[str, Callable[["Trial"], float]]:
-    """A trial's outcome at each candidate clear height, for the calibration to choose among."""
-    return {f"clear {1000 * h:g} mm": (lambda trial, h=h: share_above(trial.heights_m, h)) for h in CLEAR_GRID_M}
+OUTCOME_CHOICES: dict[str, Callable[["Trial"], float]] = {
+    f"clear {1000 * h:g} mm": (lambda trial, h=h: share_above(trial.heights_m, h)) for h in CLEAR_GRID_M}
+"""A trial's outcome at each candidate clear height, for the calibration to choose among."""
 
 
 def category(share: float) -> int:
@@ -292,8 +292,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
               friction=[p.tool_friction, 0.005, 0.0001])
     cells = _pancake_lattice(p)
     sphere_mass = p.pancake_mass_kg / len(cells)
-    n = int(p.pancake_radius_m / p.lattice_m)
-    tile_of = (cells + n) // p.tile_cells
+    tile_of = (cells - cells.min(axis=0)) // p.tile_cells
     tiles = sorted({tuple(t) for t in tile_of})
     centres = {}
     for key in tiles:
@@ -411,7 +410,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
         mujoco.mj_step(m, d)
         if observer is not None:
             observer(m, d)
-        if d.warning.number.any() or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if diverged(d):
             return Trial(share_lifted=0.0, status="unstable", simulated_s=float(d.time), setup=setup)
         if d.time > p.max_trial_s:
             break

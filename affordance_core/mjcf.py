@@ -1,5 +1,5 @@
-"""MuJoCo scene pieces every task's world shares: a body's inertial, a positioned tool's part bodies, turns about
-an axis and their quaternions."""
+"""MuJoCo scene pieces every task's world shares: a body's inertial, a positioned tool's part bodies, the
+solver and the held tool, the check that a run went wrong, turns about an axis and their quaternions."""
 
 from __future__ import annotations
 
@@ -73,6 +73,11 @@ def held_tool(spec: mujoco.MjSpec, model: ToolModel, pieces: dict[int, list[np.n
     spec.add_equality(name="grip", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand",
                       name2="tool", solref=[grip_timeconst_s, 1.0],
                       data=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+
+
+def diverged(data: mujoco.MjData) -> bool:
+    """Whether a simulation has gone wrong: a MuJoCo warning was raised, or a position or velocity is not finite."""
+    return bool(data.warning.number.any()) or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
 
 
 def axis_rotation(axis: int, angle_rad: float) -> np.ndarray:

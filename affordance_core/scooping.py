@@ -37,7 +37,7 @@ import numpy as np
 
 from affordance_core import shells
 from affordance_core.arm import Arm, elbow_m
-from affordance_core.mjcf import axis_rotation, held_tool, quaternion, world_spec
+from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
@@ -316,7 +316,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
         mujoco.mj_step(m, d)
         if observer is not None:
             observer(m, d)
-        if d.warning.number.any() or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if diverged(d):
             unstable = True
             break
     if unstable:

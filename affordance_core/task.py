@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import importlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING
 
@@ -46,9 +46,10 @@ class Task:
     frame_interval_s: float
     trial_decimals: int = 0
     """Decimals of one trial's outcome as people read it (a nail's depth to 0.1 mm)."""
-    outcome_choices: Callable[[], dict] | None = None
+    outcome_choices: dict[str, Callable] | None = field(default=None, compare=False)
     """For a task whose outcome has a calibrated constant of its own (how high counts as lifted): a trial's
-    outcome under each candidate, by name, for ``benchmarks/task_calibration.py`` to choose among."""
+    outcome under each candidate (name -> function of the trial), for ``benchmarks/task_calibration.py`` to
+    choose among."""
 
     @classmethod
     def from_module(cls, module: ModuleType) -> "Task":
@@ -58,7 +59,7 @@ class Task:
                    build_scene=module.build_scene, trial_setup=module.trial_setup, run_trial=module.run_trial,
                    camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S,
                    trial_decimals=getattr(module, "TRIAL_DECIMALS", 0),
-                   outcome_choices=getattr(module, "outcome_choices", None))
+                   outcome_choices=getattr(module, "OUTCOME_CHOICES", None))
 
     def simulate(self, model: ToolModel, n_trials: int = 10, seed: str | int = 0, *, scene=None,
                  params=None) -> TrialsResult:

@@ -68,7 +68,7 @@ def simulate_tool(job: tuple) -> dict:
             return {"file": path.stem, "tool": path.stem, "error": str(err)}
     (pair, model), = pairs.models.items()
     result = task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))
-    choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices().items()}
+    choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices.items()}
                if task.outcome_choices else None)
     return {"file": path.stem, "tool": pairs.cloud.name, "class": tool_class(path.name), "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented, "pair": list(pair),
@@ -107,7 +107,7 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
     """Held-out-family and in-sample agreement of simulated tools (cache rows) with their ratings. A task with
     outcome choices (``Task.outcome_choices``) has the choice made with the edges, on the same folds."""
     if task.outcome_choices:
-        names = list(task.outcome_choices())
+        names = list(task.outcome_choices)
         modes_by = {name: np.array([binned_mode(r["choices"][name], task.bin_width, trials) for r in ok])
                     for name in names}
     else:

@@ -31,7 +31,7 @@ def rows(high_for_good: dict[str, float]) -> list[dict]:
 def test_the_outcome_that_tells_tools_apart_is_chosen_on_the_other_families(calibration):
     # Under "low" every tool lifts nothing; under "high" the good ones lift everything.
     task = SimpleNamespace(name="lifting_pancake", unit="share", sim_version="1", bin_width=0.05,
-                           outcome_choices=lambda: {"low": None, "high": None})
+                           outcome_choices={"low": None, "high": None})
     summary = calibration.judge(task, rows({"low": 0.0, "high": 1.0}), 3, (0.025, 0.475, 0.875))
     assert summary["chosen_outcome_on_all"] == "high"
     assert set(summary["chosen_outcome_per_family"].values()) == {"high"}
