@@ -4,7 +4,8 @@
 #   prefect deploy --all                 # from the repository root, with the .venv active
 #   prefect worker start --pool affordance-process
 #
-# Deployments: nightly dataset regeneration, the nightly train/evaluate pipeline, and ad hoc runs of each flow.
+# Deployments: nightly dataset regeneration, the nightly train/evaluate pipeline, a weekly lifting dataset, and ad
+# hoc runs of each flow (generate's for any task).
 name: affordance-factory
 prefect-version: 3.9.4
 
@@ -35,10 +36,30 @@ deployments:
         timezone: UTC
     work_pool: *process_pool
 
+  - name: weekly-lifting
+    description: >-
+      Regenerate the lifting_pancake dataset every Sunday: the built-in spatula and pencil and a
+      Sobol design of 32 variants each, ten trials per variant. A lifting trial takes seconds
+      (hammering's: milliseconds), so a first run takes about an hour on two cores; stored
+      variants are skipped after it.
+    entrypoint: flows/generate.py:generate_dataset
+    tags: [dataset, lifting_pancake]
+    parameters:
+      base_tools: [spatula, pencil]
+      method: sobol
+      n: 32
+      task: lifting_pancake
+      dataset: lifting_pancake
+    schedules:
+      - cron: "0 4 * * 0"
+        timezone: UTC
+    work_pool: *process_pool
+
   - name: adhoc
     description: >-
-      generate_dataset on demand, e.g.
+      generate_dataset on demand, for any task, e.g.
       prefect deployment run generate-dataset/adhoc -p base_tools='["fryingpan"]' -p method=sobol -p n=256 -p dataset=pans
+      prefect deployment run generate-dataset/adhoc -p base_tools='["spatula"]' -p task=scooping_grains -p dataset=scooping_grains
     entrypoint: flows/generate.py:generate_dataset
     tags: [dataset]
     parameters:

@@ -17,8 +17,8 @@ analytically with torch in float64 and each step is one small linear solve.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from typing import TYPE_CHECKING
 
@@ -28,6 +28,7 @@ from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.task import DEFAULT_TASK
 from affordance_core.tools import BUILTIN_TOOLS
 
 if TYPE_CHECKING:
@@ -95,9 +96,10 @@ class Net:
 class Predictor:
     """A trained ensemble: its input names, scaler, nets and how it was made.
 
-    ``predict`` takes raw inputs (m, rad, kg*m^2, kg) and gives depth in m.
-    ``metrics``: test-set numbers of the ensemble and per member; ``meta``:
-    training dataset id and hash, rows, creation time (filled by the caller).
+    ``predict`` takes raw inputs (m, rad, kg*m^2, kg) and gives its task's
+    outcome (:attr:`task`; a nail's depth in m). ``metrics``: test-set numbers
+    of the ensemble and per member; ``meta``: task, training dataset id and
+    hash, rows, creation time (filled by the caller).
     """
 
     name: str
@@ -112,8 +114,13 @@ class Predictor:
     log_inputs: tuple[str, ...] = ()
     log_depth: bool = False
 
+    @property
+    def task(self) -> str:
+        """The task it predicts the outcome of (hammering for one trained before there were others)."""
+        return str(self.meta.get("task", DEFAULT_TASK))
+
     def predict_members(self, x: np.ndarray) -> np.ndarray:
-        """Depth (m) per member and row: (members, n)."""
+        """The outcome (a depth in m) per member and row: (members, n)."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if x.shape[1] != len(self.inputs):
             raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
@@ -123,7 +130,7 @@ class Predictor:
         return _depth_from_target(out) if self.log_depth else out
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean depth (m) and the ensemble's standard deviation (m) per row."""
+        """Mean outcome (a depth in m) and the ensemble's standard deviation per row."""
         members = self.predict_members(x)
         return members.mean(axis=0), members.std(axis=0)
 
@@ -288,17 +295,20 @@ def train_net(z_train: np.ndarray, y_train: np.ndarray, z_val: np.ndarray, y_val
     return Net(w1, b1, w2, float(b2)), {"epochs": epoch, "stop": stop, "val_mse_std": best_val}
 
 
-def regression_metrics(depth_true_m: np.ndarray, depth_pred_m: np.ndarray) -> dict[str, float]:
-    """RMSE (m), R^2 and exact / within-one category agreement."""
-    depth_true_m, depth_pred_m = np.asarray(depth_true_m, float), np.asarray(depth_pred_m, float)
-    if len(depth_true_m) == 0:
-        return {"rmse_m": float("nan"), "r2": float("nan"), "category_exact": float("nan"),
+def regression_metrics(y_true: np.ndarray, y_pred: np.ndarray, category: Callable[[float], int] = depth_category,
+                       unit: str = "m") -> dict[str, float]:
+    """RMSE (``rmse_<unit>``: a nail depth's ``rmse_m``), R^2 and exact / within-one agreement of the outcome's
+    ``category``."""
+    y_true, y_pred = np.asarray(y_true, float), np.asarray(y_pred, float)
+    rmse = f"rmse_{unit}"
+    if len(y_true) == 0:
+        return {rmse: float("nan"), "r2": float("nan"), "category_exact": float("nan"),
                 "category_within_one": float("nan")}
-    residual = depth_pred_m - depth_true_m
-    spread = float(np.sum((depth_true_m - depth_true_m.mean()) ** 2))
-    cat_true = np.array([depth_category(d) for d in depth_true_m])
-    cat_pred = np.array([depth_category(d) for d in depth_pred_m])
-    return {"rmse_m": float(np.sqrt(np.mean(residual ** 2))),
+    residual = y_pred - y_true
+    spread = float(np.sum((y_true - y_true.mean()) ** 2))
+    cat_true = np.array([category(float(d)) for d in y_true])
+    cat_pred = np.array([category(float(d)) for d in y_pred])
+    return {rmse: float(np.sqrt(np.mean(residual ** 2))),
             "r2": float(1 - np.sum(residual ** 2) / spread) if spread > 0 else float("nan"),
             "category_exact": float(np.mean(cat_true == cat_pred)),
             "category_within_one": float(np.mean(np.abs(cat_true - cat_pred) <= 1))}
@@ -306,11 +316,13 @@ def regression_metrics(depth_true_m: np.ndarray, depth_pred_m: np.ndarray) -> di
 
 def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.ndarray, *, members: int = 10,
                     split_seed: int = 0, meta: Mapping[str, object] | None = None,
-                    log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False) -> Predictor:
-    """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, depth in m).
+                    log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False,
+                    category: Callable[[float], int] = depth_category, unit: str = "m") -> Predictor:
+    """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, outcome): a
+    nail's depth in m by default, else a task's outcome in ``unit``, graded by ``category``.
 
     Inputs (the ``log_inputs`` as logs) are standardised on the training rows
-    (constant columns get scale 1); so is the target, depth in m or, with
+    (constant columns get scale 1); so is the target, the outcome or, with
     ``log_depth``, log(1 + depth in mm). Metrics: the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
     """
@@ -342,9 +354,9 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.nda
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
                           log_depth=log_depth)
     members_pred = predictor.predict_members(x[test])
-    member_metrics = [regression_metrics(y_m[test], p) for p in members_pred]
+    member_metrics = [regression_metrics(y_m[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
-               "test": regression_metrics(y_m[test], members_pred.mean(axis=0)),
+               "test": regression_metrics(y_m[test], members_pred.mean(axis=0), category, unit),
                "test_members_mean": {k: float(np.mean([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
@@ -367,7 +379,8 @@ MIN_TRAINING_ROWS = 20
 
 
 def training_rows(table, spec: PredictorSpec, held_out_classes: tuple[str, ...] = ()):
-    """The spec's inputs, mode depths (m), masses (kg) and bases from a dataset table (``pyarrow.Table``).
+    """The spec's inputs, mode outcomes (the task's unit), masses (kg) and bases from a dataset table
+    (``pyarrow.Table``).
 
     Only the spec's bases are kept, less the held-out ones: a base is held out
     when its tool class (``evaluation.tool_class``) is in ``held_out_classes``
@@ -381,32 +394,55 @@ def training_rows(table, spec: PredictorSpec, held_out_classes: tuple[str, ...] 
     table = table.filter(keep) if len(bases) else table
     x = np.column_stack([table.column(name).to_numpy(zero_copy_only=False) for name in spec.inputs]) \
         if table.num_rows else np.zeros((0, len(spec.inputs)))
-    y = table.column("mode_depth_m").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
+    y = table.column("mode_outcome").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
     mass = table.column("mass_kg").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
     finite = np.isfinite(x).all(axis=1) & np.isfinite(y) & np.isfinite(mass)
     bases = np.array(table.column("base").to_pylist(), dtype=object)
     return x[finite], y[finite], mass[finite], sorted(set(bases[finite]))
 
 
-def baselines(depth_m: np.ndarray, mass_kg: np.ndarray) -> dict:
+def baselines(outcomes: np.ndarray, mass_kg: np.ndarray, category: Callable[[float], int] = depth_category) -> dict:
     """The majority category and mass-only thresholds (kg) of the training rows, for evaluation's baselines."""
-    categories = [depth_category(float(d)) for d in depth_m]
+    categories = [category(float(d)) for d in outcomes]
     return {"majority_category": majority_category(categories),
             "mass_thresholds_kg": fit_mass_thresholds(mass_kg, categories)}
 
 
+def table_task(table, where: str) -> str:
+    """The task whose rows a dataset table holds (hammering's when it holds none); more than one is bad input
+    naming ``where``."""
+    tasks = sorted(set(table.column("task").to_pylist()))
+    if len(tasks) > 1:
+        raise ToolInputError(where, f"holds rows of several tasks ({', '.join(tasks)}); a predictor learns one")
+    return tasks[0] if tasks else DEFAULT_TASK
+
+
+def task_specs(task: str) -> dict[str, PredictorSpec]:
+    """The predictors a task trains: hammering's are the thesis' three and ours; another task's is ours,
+    learning its outcome as it is (a log of 1 + mm suits nail depths only)."""
+    if task == DEFAULT_TASK:
+        return PREDICTOR_SPECS
+    ours = PREDICTOR_SPECS[OURS]
+    return {OURS: replace(ours, log_depth=False, description=ours.description.replace("ours:", f"ours, {task}:"))}
+
+
 def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: str, where: str, members: int = 0,
                      held_out_classes: tuple[str, ...] = (), meta: Mapping[str, object] | None = None) -> Predictor:
-    """Predictor ``spec`` trained on a dataset table's rows (:func:`training_rows`), named ``registered``,
-    with ``members`` nets (0: the spec's), its training data, bases and baselines in its meta (with
-    ``meta``'s entries); too few usable rows are bad input naming ``where``."""
+    """Predictor ``spec`` trained on a dataset table's rows (:func:`training_rows`) for the table's task,
+    named ``registered``, with ``members`` nets (0: the spec's), its task, training data, bases and
+    baselines in its meta (with ``meta``'s entries); too few usable rows are bad input naming ``where``."""
+    from affordance_core.task import get_task
+
+    task = get_task(table_task(table, where))
     x, y, mass, bases = training_rows(table, spec, held_out_classes)
     if len(x) < MIN_TRAINING_ROWS:
         raise ToolInputError(where, f"{len(x)} usable rows for {spec.name} (bases "
                              f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
-    columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"mode_depth_m": y}
-    meta = {"dataset": dataset, "dataset_hash": table_hash(columns), "rows": int(len(x)), "bases": bases,
-            "held_out_classes": list(held_out_classes), **(meta or {}), "description": spec.description,
-            "baselines": baselines(y, mass), "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"mode_outcome": y}
+    meta = {"task": task.name, "unit": task.unit, "dataset": dataset, "dataset_hash": table_hash(columns),
+            "rows": int(len(x)), "bases": bases, "held_out_classes": list(held_out_classes), **(meta or {}),
+            "description": spec.description, "baselines": baselines(y, mass, task.category),
+            "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     return train_predictor(registered, spec.inputs, x, y, members=members or spec.members, meta=meta,
-                           log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth)
+                           log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth,
+                           category=task.category, unit=task.unit)

@@ -1,9 +1,10 @@
 """Dataset rows: one variant of a base tool altered, built, simulated and scored, or its failure.
 
-A row holds the variant's design (base, method, requested vector), the
-realised tool's predictor inputs (``model.feature_row``), its trials and
-their mode; columns as ``storage.dataset.DATASET_SCHEMA``. ``base_key``
-names the base's geometry, so rows of an older base are told apart.
+A row holds the variant's design (base, method, requested vector, task),
+the realised tool's predictor inputs (``model.feature_row``), its trials'
+outcomes and their mode, in the task's unit (hammering: nail depth in m);
+columns as ``storage.dataset.DATASET_SCHEMA``. ``base_key`` names the base's
+geometry and the task's simulator, so rows of an older base are told apart.
 """
 
 from __future__ import annotations
@@ -13,19 +14,20 @@ import json
 import time
 from datetime import datetime, timezone
 
-from affordance_core import hammering
 from affordance_core.model import ToolModel, feature_row
-from affordance_core.task import get_task
+from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.variants import Variant, apply_vector
 
 N_TRIALS = 10
 """Trials per variant; the row's depth is their mode (thesis 4.6)."""
 
 
-def base_key(model: ToolModel) -> str:
-    """16 hex chars identifying the base tool's geometry, density and ``hammering.SIM_VERSION``."""
+def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
+    """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
+    as before there were others) and its simulator version."""
+    named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
-                       f"sim={hammering.SIM_VERSION}".encode())
+                       f"{named}sim={sim_version(task)}".encode())
     for label in sorted(model.parts):
         sq = model.parts[label]
         h.update(repr((label, *sq.parameters().values())).encode())
@@ -44,21 +46,23 @@ def _design(variant: Variant, base_key: str, method_params: str) -> dict:
     return {"variant_id": variant.variant_id, "base": variant.base_name, "base_key": base_key,
             "method": variant.method,
             "parameter": variant.parameter, "method_params": method_params,
-            "requested_vector": list(variant.vector), "sim_version": hammering.SIM_VERSION}
+            "requested_vector": list(variant.vector), "task": variant.task,
+            "sim_version": sim_version(variant.task)}
 
 
 def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params: str,
                 n_trials: int = N_TRIALS) -> dict:
-    """Alter the base tool (its key: :func:`base_key`), build its scene, run the trials and score them:
-    one dataset row."""
+    """Alter the base tool (its key: :func:`base_key`), build the variant's task's scene, run the trials and
+    score them: one dataset row."""
     started = time.perf_counter()
+    task = get_task(variant.task)
     model = apply_vector(base, variant.vector)
-    scene = hammering.build_scene(model)
-    result = get_task(hammering.NAME).simulate(model, n_trials, seed=variant.variant_id, scene=scene)
+    scene = task.build_scene(model)
+    result = task.simulate(model, n_trials, seed=variant.variant_id, scene=scene)
     return {**_design(variant, base_key, method_params), **feature_row(model),
             "density_kg_m3": float(model.density_kg_m3),
-            "trial_depths_m": [float(d) for d in result.outcomes], "trial_statuses": list(result.statuses),
-            "mode_depth_m": float(result.mode), "category": int(result.category),
+            "trial_outcomes": [float(d) for d in result.outcomes], "trial_statuses": list(result.statuses),
+            "mode_outcome": float(result.mode), "category": int(result.category),
             "mjcf_sha256": hashlib.sha256(scene.xml().encode()).hexdigest(),
             "wall_time_s": time.perf_counter() - started, "created_at": _now(), "error": None}
 

@@ -1,4 +1,5 @@
-"""A whole tool, judged: each (grasp, action) pair's predicted or simulated nail depth; the best pair wins.
+"""A whole tool, judged: each (grasp, action) pair's predicted or simulated outcome (a nail's depth by default);
+the best pair wins.
 
 ``predict_pairs`` and ``simulate_pairs`` judge the positioned models of
 ``assembly.tool_pairs``; predictors read each model's ``model.feature_row``.
@@ -15,25 +16,30 @@ from affordance_core.assembly import ToolPairs
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS, Predictor
 from affordance_core.model import feature_row
-from affordance_core.categories import depth_category
 from affordance_core.task import DEFAULT_TASK, Task, get_task
 from affordance_core.trials import TrialsResult
 
 
 @dataclass(frozen=True)
 class Prediction:
-    """One predictor's verdict on one pair: depth (m), its category and the ensemble spread (m)."""
+    """One predictor's verdict on one pair: its task's outcome (a depth in m), the outcome's category and the
+    ensemble spread (the outcome's unit)."""
 
-    depth_m: float
+    outcome: float
     category: int
-    std_m: float
+    std: float
+    task: str = DEFAULT_TASK
 
     def to_dict(self) -> dict:
-        return {"depth_m": self.depth_m, "category": self.category, "std_m": self.std_m}
+        """Hammering's as ``depth_m`` and ``std_m``; another task's by its unit (``share``, ``std_share``)."""
+        if self.task == DEFAULT_TASK:
+            return {"depth_m": self.outcome, "category": self.category, "std_m": self.std}
+        unit = get_task(self.task).unit
+        return {unit: self.outcome, "category": self.category, f"std_{unit}": self.std}
 
 
 def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tuple[int, int], dict[str, Prediction]]:
-    """Every predictor's prediction for every pair."""
+    """Every predictor's prediction for every pair, graded by its task's categories."""
     keys = list(pairs.models)
     rows = [feature_row(pairs.models[key]) for key in keys]
     out: dict[tuple[int, int], dict[str, Prediction]] = {key: {} for key in keys}
@@ -41,16 +47,17 @@ def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tup
         unknown = sorted(set(predictor.inputs) - set(rows[0]))
         if unknown:
             raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
-        depth, std = predictor.predict_named(rows)
-        for key, d, s in zip(keys, depth, std):
-            out[key][predictor.name] = Prediction(float(d), depth_category(float(d)), float(s))
+        category = get_task(predictor.task).category
+        outcome, std = predictor.predict_named(rows)
+        for key, d, s in zip(keys, outcome, std):
+            out[key][predictor.name] = Prediction(float(d), category(float(d)), float(s), predictor.task)
     return out
 
 
 def best_pair(predictions: Mapping[tuple[int, int], Mapping[str, Prediction]], predictor: str) -> tuple[int, int]:
-    """The pair ``predictor`` expects to drive the nail deepest (the first proposed among equals)."""
+    """The pair ``predictor`` expects the best outcome of (the deepest nail; the first proposed among equals)."""
     keys = list(predictions)
-    return keys[int(np.argmax([predictions[k][predictor].depth_m for k in keys]))]
+    return keys[int(np.argmax([predictions[k][predictor].outcome for k in keys]))]
 
 
 def trial_seed(tool_name: str, pair: tuple[int, int], task: Task | None = None) -> str:

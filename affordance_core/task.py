@@ -101,3 +101,11 @@ def get_task(name: str) -> Task:
     if name not in TASK_MODULES:
         raise ValueError(f"unknown task {name!r} (tasks: {', '.join(TASK_MODULES)})")
     return Task.from_module(importlib.import_module(TASK_MODULES[name]))
+
+
+def sim_version(name: str) -> str:
+    """Task ``name``'s simulator version as its module says at call time (ids and keys name it; MuJoCo is
+    imported only now)."""
+    if name not in TASK_MODULES:
+        raise ValueError(f"unknown task {name!r} (tasks: {', '.join(TASK_MODULES)})")
+    return str(importlib.import_module(TASK_MODULES[name]).SIM_VERSION)

@@ -25,6 +25,8 @@ from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES, ToolModel, build_tool_model, principal_axis
 from affordance_core.superquadric import E_MAX, E_MIN, K_MAX, Superquadric
+from affordance_core import task as tasks
+from affordance_core.task import DEFAULT_TASK, TASK_MODULES
 
 A_MIN_M = 1e-3
 """Smallest action semi-axis, m."""
@@ -78,12 +80,6 @@ SWEEP_STEPS: Mapping[str, Step] = {
 
 
 # ---------------------------------------------------------------- variants
-def _sim_version() -> str:
-    from affordance_core import hammering  # lazy: MuJoCo is not needed to make variants
-
-    return str(hammering.SIM_VERSION)
-
-
 def _rounded(vector: Iterable[float]) -> list[str]:
     out = []
     for v in vector:
@@ -92,16 +88,20 @@ def _rounded(vector: Iterable[float]) -> list[str]:
     return out
 
 
-def variant_id(base_name: str, vector: Sequence[float], sim_version: str | None = None) -> str:
-    """16 hex chars of sha256 over the base tool name, the rounded vector and the simulator version."""
-    version = _sim_version() if sim_version is None else sim_version
-    payload = "|".join([base_name, ",".join(_rounded(vector)), f"sim={version}"])
+def variant_id(base_name: str, vector: Sequence[float], sim_version: str | None = None,
+               task: str = DEFAULT_TASK) -> str:
+    """16 hex chars of sha256 over the base tool name, the rounded vector, the task (hammering's ids name
+    none, as before there were others) and its simulator version."""
+    version = tasks.sim_version(task) if sim_version is None else sim_version
+    named = [] if task == DEFAULT_TASK else [f"task={task}"]
+    payload = "|".join([base_name, ",".join(_rounded(vector)), *named, f"sim={version}"])
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
 class Variant:
-    """One tool variant: a base tool, how it was made and the requested 10-vector (m, rad).
+    """One tool variant: a base tool, how it was made, the requested 10-vector (m, rad) and the task it is
+    simulated for.
 
     parameter: the one vector entry changed (sweep), else None (base or
     Sobol). The vector is the request; ``apply_vector`` realises it and the
@@ -113,6 +113,7 @@ class Variant:
     method: str
     parameter: str | None
     vector: tuple[float, ...]
+    task: str = DEFAULT_TASK
 
     def __post_init__(self) -> None:
         vector = tuple(float(v) for v in self.vector)
@@ -122,21 +123,23 @@ class Variant:
             raise ValueError(f"variant method is 'sweep' or 'sobol', got {self.method!r}")
         if self.parameter is not None and self.parameter not in VECTOR_NAMES:
             raise ValueError(f"unknown vector entry {self.parameter!r}")
+        if self.task not in TASK_MODULES:
+            raise ValueError(f"unknown task {self.task!r} (tasks: {', '.join(TASK_MODULES)})")
         object.__setattr__(self, "vector", vector)
 
     @property
     def variant_id(self) -> str:
-        """Stable id: base name, vector (rounded to 1e-9) and ``hammering.SIM_VERSION`` at call time."""
-        return variant_id(self.base_name, self.vector)
+        """Stable id: base name, vector (rounded to 1e-9), task and its simulator version at call time."""
+        return variant_id(self.base_name, self.vector, task=self.task)
 
     @property
     def named_vector(self) -> dict[str, float]:
         return dict(zip(VECTOR_NAMES, self.vector))
 
     def to_dict(self) -> dict[str, object]:
-        """A flat record (id, base, method, parameter, the ten entries) for a table."""
+        """A flat record (id, base, method, parameter, task, the ten entries) for a table."""
         return {"variant_id": self.variant_id, "base": self.base_name, "method": self.method,
-                "parameter": self.parameter, **self.named_vector}
+                "parameter": self.parameter, "task": self.task, **self.named_vector}
 
 
 # ---------------------------------------------------------------- clamping
@@ -462,3 +465,17 @@ def sobol(bounds: VectorBounds, n: int, seed: int, base_name: str, *,
     vectors = np.clip(space, low, high)
     return [Variant(base_name, "sobol", None, tuple(clamp_vector(v, base) if base is not None else v))
             for v in vectors]
+
+
+def design_variants(model: ToolModel, name: str, method: str, *, n: int = 256, steps: int = 18, seed: int = 0,
+                    task: str = DEFAULT_TASK) -> list[Variant]:
+    """The variants of base tool ``model`` (called ``name``) for ``task``: a one-at-a-time :func:`sweep`,
+    or the base itself and a :func:`sobol` design of ``n`` over the shipped bounds."""
+    if method == "sweep":
+        designed = sweep(model, name, steps=steps)
+    elif method == "sobol":
+        itself = Variant(name, "sobol", None, tuple(clamp_vector(model.vector, model)))
+        designed = [itself] + sobol(shipped_bounds(), n, seed, name, base=model)
+    else:
+        raise ValueError(f"method is 'sweep' or 'sobol', got {method!r}")
+    return [replace(v, task=task) for v in designed]

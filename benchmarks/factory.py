@@ -160,7 +160,7 @@ def main() -> None:
 
     rows = pairs[0][0]["out"]
     n = len(rows)
-    trials = sum(len(r["trial_depths_m"]) for r in rows if r["error"] is None)
+    trials = sum(len(r["trial_outcomes"]) for r in rows if r["error"] is None)
     print(f"{n} variants of {', '.join(bases)} ({trials} trials), {args.workers} workers, {args.repeats} "
           f"interleaved repeats; ephemeral server start {server_s:.1f} s\n")
     print("| run | wall s | CPU s | server CPU s | drain s | variants/s | trials/s | vs plain, wall | "

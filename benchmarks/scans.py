@@ -128,7 +128,7 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
     out = {"pair": pair, "pairs": pairs}
     if predictor is not None and mass_kg is not None:
         p = predict_pairs(pairs, [predictor])[pair][predictor.name]
-        out.update(category=p.category, depth_m=p.depth_m)
+        out.update(category=p.category, depth_m=p.outcome)
         if simulate:
             out["sim_category"] = simulate_pairs(pairs)[pair].category
     return out

@@ -1,4 +1,7 @@
-"""Dataset generation: design variants of base tools, simulate one task per variant, store as results arrive.
+"""Dataset generation: design variants of base tools, simulate one Prefect task per variant, store as results arrive.
+
+Every variant is simulated for one task (``affordance_core.task``: hammering
+by default), the dataset's: a dataset holds one task's rows.
 
 Variants already stored with results are skipped; the rest fan out on a
 thread pool sized to the cores (MuJoCo releases the GIL) or on a Dask
@@ -29,14 +32,15 @@ from prefect.artifacts import create_progress_artifact, create_table_artifact, u
 from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
-from affordance_core import variants as design
 from affordance_core.assembly import BASE_POINTS
 from affordance_core.materials import DEFAULT_MATERIAL
 from affordance_core.rows import N_TRIALS, failed_row, method_params
+from affordance_core.task import DEFAULT_TASK, get_task
 from affordance_core.tools import BUILTIN_TOOLS
+from affordance_core.variants import design_variants
 from flows.configure import configure
-from storage.dataset import (DEFAULT_DATASET, aside_path, claim_bases, dataset_path, failed_path, read_dataset,
-                             stored_variants_of, upgrade_layout, use_version, write_batch)
+from storage.dataset import (aside_path, claim_bases, dataset_path, default_dataset, failed_path, read_dataset,
+                             require_task, stored_variants_of, upgrade_layout, use_version, write_batch)
 from tasks.simulate import build_base, simulate_variant
 
 configure()  # before a server starts: task-run events in batches (see flows.configure)
@@ -53,6 +57,7 @@ class GenerateSummary:
     folder and the folder that keeps failed variants with their errors."""
 
     dataset: str
+    task: str
     path: str
     designed: int
     stored: int
@@ -93,17 +98,6 @@ def _cancel(jobs) -> None:
                 pass
 
 
-def design_variants(model, name: str, method: str, *, n: int, steps: int, seed: int) -> list[design.Variant]:
-    """The variants of one base tool: a one-at-a-time sweep, or the base itself and a Sobol design over the
-    shipped bounds."""
-    if method == "sweep":
-        return design.sweep(model, name, steps=steps)
-    if method == "sobol":
-        itself = design.Variant(name, "sobol", None, tuple(design.clamp_vector(model.vector, model)))
-        return [itself] + design.sobol(design.shipped_bounds(), n, seed, name, base=model)
-    raise ValueError(f"method is 'sweep' or 'sobol', got {method!r}")
-
-
 def base_mass(spec: str, masses: dict[str, float]) -> float | None:
     """The measured mass (kg) ``masses`` gives a base, by its file stem in lower case, else None."""
     return masses.get(Path(spec).stem.lower())
@@ -116,7 +110,7 @@ def _artifact_key(dataset: str) -> str:
 @flow(name="simulate-variants", log_prints=False)
 def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int, dataset: str, store: str | None,
               grasp_label: int | None, action_label: int | None, material: str | None, n_points: int,
-              n_trials: int, batch_rows: int, masses: dict[str, float] | None) -> GenerateSummary:
+              n_trials: int, batch_rows: int, masses: dict[str, float] | None, task: str) -> GenerateSummary:
     logger = get_run_logger()
     started = time.perf_counter()
     params = method_params(method, steps=steps, n=n, seed=seed)
@@ -128,18 +122,18 @@ def _simulate(base_tools: list[str], method: str, n: int, steps: int, seed: int,
             logger.warning("%s: no measured mass in the masses given; its mass is guessed from the volume its "
                            "scan encloses times %s's density", spec, material or DEFAULT_MATERIAL)
         futures.append(build_base.submit(spec, grasp_label, action_label, None if mass_kg else material, n_points,
-                                         mass_kg))
+                                         mass_kg, task))
     bases = [future.result() for future in futures]
     names = [base.model.name for base in bases]
     with claim_bases(dataset, names, store, on_wait=lambda name: logger.info(
             "%s: another run is generating it into dataset %s; waiting for it to finish", name, dataset)):
         return _simulate_claimed(base_tools, bases, method, n, steps, seed, dataset, store, n_trials, batch_rows,
-                                 params, started)
+                                 params, started, task)
 
 
 def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, steps: int, seed: int, dataset: str,
                       store: str | None, n_trials: int, batch_rows: int, params: str,
-                      started: float) -> GenerateSummary:
+                      started: float, task: str) -> GenerateSummary:
     """The rest of a run, its base tools claimed: what is stored is read only now, so a run that waited
     for another finds that one's rows."""
     logger = get_run_logger()
@@ -155,11 +149,12 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
     jobs = {}  # future -> (variant, base key)
     designed = skipped = 0
     for spec, base in zip(base_tools, bases):
-        variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed)
+        variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed, task=task)
         designed += len(variants)
         todo = [v for v in variants if stored.get(v.variant_id) != base.key]
         skipped += len(variants) - len(todo)
-        logger.info("%s: %d %s variants, %d already stored", spec, len(variants), method, len(variants) - len(todo))
+        logger.info("%s: %d %s variants for %s, %d already stored", spec, len(variants), method, task,
+                    len(variants) - len(todo))
         model_pickle = base.model_pickle  # pickled once per base; each task is sent the same bytes
         for v in todo:
             jobs[simulate_variant.submit(model_pickle, base.key, v, params, n_trials)] = (v, base.key)
@@ -203,25 +198,27 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
     if batch or not jobs:
         flush()
     seconds = time.perf_counter() - started
-    summary = GenerateSummary(dataset=dataset, path=str(dataset_path(dataset, store)), designed=designed,
+    summary = GenerateSummary(dataset=dataset, task=task, path=str(dataset_path(dataset, store)), designed=designed,
                               stored=skipped, done=done, cached=cached, failed=failed, seconds=seconds,
                               trials_per_s=(done - cached) * n_trials / seconds,
                               failed_path=str(failed_path(dataset, store)))
     create_table_artifact([summary.to_dict()], key=_artifact_key(dataset),
-                          description=f"generate {method} of {', '.join(base_tools)}")
+                          description=f"generate {method} of {', '.join(base_tools)} for {task}")
     logger.info("summary: %s", summary.to_dict())
     return summary
 
 
 @flow(name="generate-dataset", log_prints=False)
 def generate_dataset(base_tools: list[str], method: Literal["sweep", "sobol"] = "sweep", n: int = 256,
-                     dataset: str = DEFAULT_DATASET, store: str | None = None,
+                     dataset: str | None = None, store: str | None = None,
                      runner: Literal["threads", "dask"] = "threads", dask_address: str | None = None,
                      steps: int = 18, seed: int = 0, grasp_label: int | None = None,
                      action_label: int | None = None, material: str | None = None, n_points: int = BASE_POINTS,
                      n_trials: int = N_TRIALS, workers: int | None = None,
-                     batch_rows: int = BATCH_ROWS, masses: dict[str, float] | None = None) -> GenerateSummary:
-    """Simulate every variant of ``base_tools`` (built-in names or labelled files) into ``dataset``.
+                     batch_rows: int = BATCH_ROWS, masses: dict[str, float] | None = None,
+                     task: str = DEFAULT_TASK) -> GenerateSummary:
+    """Simulate every variant of ``base_tools`` (built-in names or labelled files) for ``task`` into
+    ``dataset`` (default: ``storage.dataset.default_dataset(task)``; a dataset holds one task's rows).
 
     ``method``: ``sweep`` (``steps`` each way per entry) or ``sobol`` (``n``
     vectors, ``seed``, plus the base itself). Labels and ``material`` apply to
@@ -231,7 +228,9 @@ def generate_dataset(base_tools: list[str], method: Literal["sweep", "sobol"] = 
     root is ``store``, else ``$AFFORDANCE_HOME``, else ``~/.affordance``.
     Results are written every ``batch_rows`` variants (or ``BATCH_S`` seconds).
     """
-    dataset_path(dataset, store)  # a bad name fails before any work
+    get_task(task)  # so do an unknown task, a bad dataset name and a dataset of another task
+    dataset = dataset or default_dataset(task)
+    require_task(dataset, task, store)
     return _simulate.with_options(task_runner=task_runner(runner, dask_address, workers))(
         base_tools, method, n, steps, seed, dataset, store, grasp_label, action_label, material, n_points, n_trials,
-        batch_rows, masses)
+        batch_rows, masses, task)

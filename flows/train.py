@@ -19,9 +19,10 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import class_folds
-from affordance_core.learning import PREDICTOR_SPECS
+from affordance_core.learning import task_specs
+from affordance_core.task import DEFAULT_TASK, get_task
 from flows.configure import configure
-from storage.dataset import DEFAULT_DATASET, dataset_path, read_dataset
+from storage.dataset import DEFAULT_DATASET, dataset_path, dataset_task, read_dataset
 from tasks.learn import train_one
 
 configure()  # the environment before a server starts (see flows.configure)
@@ -32,13 +33,17 @@ THESIS_PREDICTORS = ("HO", "HP+I", "HP-I")
 @flow(name="train-predictors", task_runner=ThreadPoolTaskRunner(max_workers=os.cpu_count() or 1))
 def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | None = None, store: str | None = None,
                      members: int = 10, folds: int = 0) -> list[dict]:
-    """Train ``predictors`` (default: the thesis' three) on ``dataset``; returns one summary per ensemble."""
+    """Train ``predictors`` of the dataset's task (default: hammering's thesis three, another task's MB+IM)
+    on ``dataset``; returns one summary per ensemble."""
     logger = get_run_logger()
-    names = list(predictors or THESIS_PREDICTORS)
-    unknown = [n for n in names if n not in PREDICTOR_SPECS]
+    task_name = dataset_task(dataset, store) or DEFAULT_TASK
+    specs = task_specs(task_name)
+    names = list(predictors or (THESIS_PREDICTORS if task_name == DEFAULT_TASK else tuple(specs)))
+    unknown = [n for n in names if n not in specs]
     if unknown:
-        raise ToolInputError(None, f"unknown predictors: {', '.join(unknown)} (known: {', '.join(PREDICTOR_SPECS)})")
-    if folds and all(PREDICTOR_SPECS[n].bases is not None for n in names):
+        raise ToolInputError(None, f"unknown predictors of {task_name}: {', '.join(unknown)} "
+                                   f"(known: {', '.join(specs)})")
+    if folds and all(specs[n].bases is not None for n in names):
         raise ToolInputError(dataset_path(dataset, store), f"--folds applies to predictors that learn from every "
                                                            f"base (MB+IM), not {', '.join(names)}")
     run_id = uuid.uuid4().hex[:12]  # ties a predictor to the fold ensembles trained with it
@@ -46,13 +51,14 @@ def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | Non
     if folds:
         bases = sorted(set(read_dataset(dataset, store).column("base").to_pylist()))
         for name in names:
-            if PREDICTOR_SPECS[name].bases is None:
+            if specs[name].bases is None:
                 for fold, classes in enumerate(class_folds(bases, folds)):
                     jobs.append(train_one.submit(name, dataset, store, members, tuple(classes), fold, run_id))
     summaries = [job.result() for job in jobs]
+    task = get_task(task_name)
     for s in summaries:
-        logger.info("%s: %d rows, test RMSE %.2f mm, R^2 %.3f, category exact %.0f%%", s["predictor"], s["rows"],
-                    1e3 * s["rmse_m"], s["r2"], 100 * s["category_exact"])
+        logger.info("%s: %d rows, test RMSE %s, R^2 %.3f, category exact %.0f%%", s["predictor"], s["rows"],
+                    task.shown(s[f"rmse_{task.unit}"], 2), s["r2"], 100 * s["category_exact"])
     create_table_artifact(summaries, key="train-" + dataset.lower().replace("_", "-").replace(".", "-"),
-                          description=f"predictors trained on dataset {dataset}")
+                          description=f"predictors of {task_name} trained on dataset {dataset}")
     return summaries

@@ -49,9 +49,11 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+import affordance_core
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.task import DEFAULT_TASK
 from storage._parquet import read_table, schema_mismatch
 
 DEFAULT_HOME = Path("~/.affordance")
@@ -60,13 +62,16 @@ DEFAULT_DATASET = "default"
 LEGACY_BASE_KEY = ""
 """The base key of rows from files written before rows carried one: stale once their base is generated again."""
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+SHIPPED_DATASETS_DIR = Path(affordance_core.__file__).resolve().parent / "data" / "datasets"
+"""Datasets shipped in the package: the rows the shipped predictors learnt from."""
 CLAIM_POLL_S = 0.2
 """How often a run waiting for another run's claim on a base tool looks again."""
 
 DATASET_SCHEMA = pa.schema(
     [pa.field("variant_id", pa.string(), nullable=False),
      pa.field("base", pa.string(), nullable=False),
-     pa.field("base_key", pa.string(), nullable=False),         # the base's geometry, density, sim version
+     pa.field("base_key", pa.string(), nullable=False),         # the base's geometry, density, task, sim version
+     pa.field("task", pa.string(), nullable=False),             # affordance_core.task: one task per dataset
      pa.field("method", pa.string(), nullable=False),           # sweep | sobol
      pa.field("parameter", pa.string()),                         # the entry a sweep changed; null: base, Sobol
      pa.field("method_params", pa.string(), nullable=False),    # JSON: {"steps": 18} or {"n": 256, "seed": 0}
@@ -76,9 +81,9 @@ DATASET_SCHEMA = pa.schema(
     + [pa.field("mass_kg", pa.float64()), pa.field("density_kg_m3", pa.float64())]
     + [pa.field(name, pa.float64()) for name in COM_NAMES]
     + [pa.field("x_offset_m", pa.float64()),
-       pa.field("trial_depths_m", pa.list_(pa.float64())),
+       pa.field("trial_outcomes", pa.list_(pa.float64())),     # in the task's unit (hammering: depth, m)
        pa.field("trial_statuses", pa.list_(pa.string())),      # affordance_core.trials.TRIAL_STATUSES
-       pa.field("mode_depth_m", pa.float64()),
+       pa.field("mode_outcome", pa.float64()),
        pa.field("category", pa.int8()),                          # 1..4
        pa.field("sim_version", pa.string(), nullable=False),
        pa.field("mjcf_sha256", pa.string()),
@@ -86,15 +91,19 @@ DATASET_SCHEMA = pa.schema(
        pa.field("created_at", pa.timestamp("us", tz="UTC"), nullable=False),
        pa.field("error", pa.string())]                           # null on success; else the failure, results null
 )
-"""One row per variant. A failed variant keeps its id, design and error; its results are null."""
+"""One row per variant. A failed variant keeps its id, design and error; its results are null. Outcomes are in
+the task's unit (``Task.unit``): a nail's depth in m, the share of a pancake lifted, grains held."""
+LEGACY_COLUMNS = {"trial_depths_m": "trial_outcomes", "mode_depth_m": "mode_outcome"}
+"""Columns of files written before datasets had a task (all hammering's), by their names now."""
 
 
 @dataclass(frozen=True)
 class DatasetInfo:
-    """Counts of a stored dataset: rows per base tool, failures, category histogram, files, and where the
-    failures are kept."""
+    """Counts of a stored dataset: its task, rows per base tool, failures, category histogram, files, and
+    where the failures are kept."""
 
     path: Path
+    task: str | None
     rows_by_base: dict[str, int]
     failed_by_base: dict[str, int]
     categories: dict[int, int]
@@ -102,7 +111,7 @@ class DatasetInfo:
     failed_path: Path
 
     def to_dict(self) -> dict:
-        return {"path": str(self.path), "files": self.files, "rows": sum(self.rows_by_base.values()),
+        return {"path": str(self.path), "task": self.task, "files": self.files, "rows": sum(self.rows_by_base.values()),
                 "rows_by_base": self.rows_by_base, "failed_by_base": self.failed_by_base,
                 "failed_path": str(self.failed_path), "categories": {str(k): v for k, v in self.categories.items()}}
 
@@ -117,6 +126,37 @@ def _checked_name(name: str, what: str) -> str:
     if not _NAME.match(name):
         raise ToolInputError(name, f"not a usable {what} name (letters, digits, '_', '.', '-')")
     return name
+
+
+def default_dataset(task: str = DEFAULT_TASK) -> str:
+    """The dataset a task's rows go to when none is named: ``default`` for hammering, else the task's name."""
+    return DEFAULT_DATASET if task == DEFAULT_TASK else _checked_name(task, "dataset")
+
+
+def shipped_dataset(name: str = DEFAULT_DATASET) -> pa.Table:
+    """The rows of dataset ``name`` shipped in the package (``ship_dataset``): what its shipped predictors
+    learnt from, sorted by base and id; an unshipped name raises ``ToolInputError``."""
+    path = SHIPPED_DATASETS_DIR / f"{_checked_name(name, 'dataset')}.parquet"
+    if not path.is_file():
+        raise ToolInputError(path, "no such shipped dataset")
+    table = _legacy_upgraded(read_table(path))
+    detail = schema_mismatch(table, DATASET_SCHEMA)
+    if detail:
+        raise ToolInputError(path, f"does not match the dataset schema ({detail})")
+    return table.cast(DATASET_SCHEMA)
+
+
+def ship_dataset(name: str, store: str | os.PathLike[str] | None = None, folder: Path | None = None) -> Path:
+    """Write dataset ``name``'s rows (``read_dataset``) as one Parquet file in the package, beside the
+    predictors trained on it (``scripts/ship_predictors.py --dataset``); returns the file."""
+    path = (folder or SHIPPED_DATASETS_DIR) / f"{_checked_name(name, 'dataset')}.parquet"
+    table = read_dataset(name, store)
+    if not table.num_rows:
+        raise ToolInputError(dataset_path(name, store), "no rows to ship")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+    return path
 
 
 def dataset_path(name: str, store: str | os.PathLike[str] | None = None) -> Path:
@@ -233,13 +273,25 @@ def _failed_files(name: str, store) -> list[Path]:
     return [f for folder in sorted(p for p in root.iterdir() if p.is_dir()) for f in _parquet_files(folder)]
 
 
-def _read_file(path: Path, base: str | None = None) -> pa.Table:
-    """One checked file: the dataset schema (old files without ``base_key`` get the legacy key), and only
-    rows of the base tool its folder names."""
-    table = read_table(path)
-    if "base_key" not in table.schema.names and "base" in table.schema.names:
+def _legacy_upgraded(table: pa.Table) -> pa.Table:
+    """A table of an older schema in the current one: no ``base_key``, the legacy key; no ``task``,
+    hammering's (its depth columns renamed)."""
+    names = table.schema.names
+    if "base_key" not in names and "base" in names:
         column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
-        table = table.add_column(table.schema.get_field_index("base") + 1, DATASET_SCHEMA.field("base_key"), column)
+        table = table.add_column(names.index("base") + 1, DATASET_SCHEMA.field("base_key"), column)
+    names = table.schema.names
+    if "task" not in names and "base_key" in names:
+        table = table.rename_columns([LEGACY_COLUMNS.get(n, n) for n in names])
+        column = pa.array([DEFAULT_TASK] * table.num_rows, pa.string())
+        table = table.add_column(names.index("base_key") + 1, DATASET_SCHEMA.field("task"), column)
+    return table
+
+
+def _read_file(path: Path, base: str | None = None) -> pa.Table:
+    """One checked file: the dataset schema (an older schema's files upgraded, ``_legacy_upgraded``), and
+    only rows of the base tool its folder names."""
+    table = _legacy_upgraded(read_table(path))
     detail = schema_mismatch(table, DATASET_SCHEMA)
     if detail:
         raise ToolInputError(path, f"does not match the dataset schema ({detail})")
@@ -300,6 +352,29 @@ def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
         failed = _one_per_id(failed.filter(pc.invert(pc.is_in(failed.column("variant_id"), value_set=done))))
         current = _concat([current, failed])
     return _sorted(current)
+
+
+def dataset_task(name: str, store: str | os.PathLike[str] | None = None) -> str | None:
+    """The task whose rows dataset ``name`` holds (each dataset holds one), else None: no rows yet."""
+    folders = [dataset_path(name, store), aside_path(name, store)]
+    for path in sorted(p for folder in folders if folder.is_dir() for p in folder.rglob("*.parquet")
+                       if not p.name.startswith(".")):
+        table = _legacy_upgraded(read_table(path))
+        detail = schema_mismatch(table, DATASET_SCHEMA)
+        if detail:
+            raise ToolInputError(path, f"does not match the dataset schema ({detail})")
+        tasks = table.column("task")
+        if len(tasks):
+            return tasks[0].as_py()
+    return None
+
+
+def require_task(name: str, task: str, store: str | os.PathLike[str] | None = None) -> None:
+    """Refuse (``ToolInputError`` naming the dataset) to put ``task``'s rows in a dataset of another task's."""
+    held = dataset_task(name, store)
+    if held not in (None, task):
+        raise ToolInputError(dataset_path(name, store), f"holds rows of task {held}, not {task}: a dataset holds "
+                                                        f"one task's rows (name another dataset)")
 
 
 def base_keys_of(table: pa.Table) -> dict[str, str]:
@@ -435,12 +510,14 @@ def _checked_rows(rows: Sequence[dict]) -> pa.Table:
         keys = set(table.filter(pc.equal(table.column("base"), base)).column("base_key").to_pylist())
         if len(keys) > 1:
             raise ValueError(f"a batch holds rows of one version of each base tool, {base} has {len(keys)}")
+    if len(set(table.column("task").to_pylist())) > 1:
+        raise ValueError("a batch holds rows of one task")
     return table
 
 
 def write_batch(rows: Sequence[dict], name: str, store: str | os.PathLike[str] | None = None) -> list[Path]:
-    """Write result rows (one version of each base tool) under the dataset's write lock; returns the files
-    written.
+    """Write result rows (one version of each base tool, one task: the dataset's) under the dataset's write
+    lock; returns the files written.
 
     Rows are checked against ``DATASET_SCHEMA`` before anything is written. Successes go into the dataset
     folder, one file per base tool, less variants it already holds; failures beside it. A row of a new
@@ -449,9 +526,11 @@ def write_batch(rows: Sequence[dict], name: str, store: str | os.PathLike[str] |
     if not rows:
         return []
     table = _checked_rows(rows)
+    task = table.column("task")[0].as_py()
     dataset_path(name, store).mkdir(parents=True, exist_ok=True)
     written = []
     with _write_lock(name, store):
+        require_task(name, task, store)
         _upgrade_locked(name, store)
         for base in sorted(set(table.column("base").to_pylist())):
             written += _write_base(table.filter(pc.equal(table.column("base"), base)), name, store, base)
@@ -505,6 +584,6 @@ def dataset_info(name: str, store: str | os.PathLike[str] | None = None) -> Data
         target[base] = target.get(base, 0) + 1
         if not bad:
             categories[category] = categories.get(category, 0) + 1
-    return DatasetInfo(path=path, rows_by_base=rows, failed_by_base=fails,
+    return DatasetInfo(path=path, task=dataset_task(name, store), rows_by_base=rows, failed_by_base=fails,
                        categories=dict(sorted(categories.items())), files=len(dataset_files(name, store)),
                        failed_path=failed_path(name, store))

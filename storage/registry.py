@@ -4,6 +4,10 @@ Layout under the store root (see ``storage.dataset.store_root``)::
 
     models/<predictor>/<model id>.json
 
+A predictor of a task other than hammering is registered with its task,
+``MB+IM@lifting_pancake`` (``task_model_name``); a fold ensemble with its
+fold, ``MB+IM@fold3``.
+
 A model id is a hash of the predictor's weights, metrics and metadata, less
 the metadata that says when and in which run it was trained
 (``VOLATILE_META``), so training the same predictor on the same rows again
@@ -29,6 +33,7 @@ import affordance_core
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.learning import Predictor
+from affordance_core.task import DEFAULT_TASK
 from storage.dataset import store_root
 
 _FOLD_MARK = "@fold"  # MB+IM@fold3: fold 3 of a run of train --folds
@@ -39,7 +44,7 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+@-]*$")
 
 @dataclass(frozen=True)
 class RegistryEntry:
-    """One stored or shipped predictor: name, id, where, when and its test metrics."""
+    """One stored or shipped predictor: name, id, where, when, its task and its test metrics."""
 
     name: str
     model_id: str
@@ -47,11 +52,12 @@ class RegistryEntry:
     created_at: str
     shipped: bool
     dataset: str | None
+    task: str
     test_metrics: dict
 
     def to_dict(self) -> dict:
         return {"name": self.name, "model_id": self.model_id, "path": str(self.path), "created_at": self.created_at,
-                "shipped": self.shipped, "dataset": self.dataset, "test": self.test_metrics}
+                "shipped": self.shipped, "dataset": self.dataset, "task": self.task, "test": self.test_metrics}
 
 
 def _checked(name: str) -> str:
@@ -109,7 +115,7 @@ def _entry(path: Path, shipped: bool) -> RegistryEntry:
     predictor = read_predictor(path)
     return RegistryEntry(name=predictor.name, model_id=model_id(predictor), path=path,
                          created_at=str(predictor.meta.get("created_at", "")), shipped=shipped,
-                         dataset=predictor.meta.get("dataset"),
+                         dataset=predictor.meta.get("dataset"), task=predictor.task,
                          test_metrics=dict(predictor.metrics.get("test", {})))
 
 
@@ -144,6 +150,12 @@ def load_predictor(name: str, store: str | os.PathLike[str] | None = None, *,
     known = sorted({e.name for e in list_predictors(store, shipped=shipped)})
     raise ToolInputError(name, "no such predictor" + (f" (known: {', '.join(known)})" if known else
                                                       "; train one with 'affordance train'"))
+
+
+def task_model_name(name: str, task: str = DEFAULT_TASK) -> str:
+    """The registry name of predictor ``name`` of ``task``: hammering's by its own name (``MB+IM``), another
+    task's with the task (``MB+IM@lifting_pancake``)."""
+    return name if task == DEFAULT_TASK else f"{name}@{task}"
 
 
 def fold_name(name: str, fold: int | None) -> str:

@@ -2,8 +2,10 @@
 
 Schema (one row per variant, keyed by ``variant_id``): ``variant_id``,
 ``base``, ``method`` (sweep | sobol), ``parameter`` (the entry a sweep
-changed; null for the base and for Sobol), and the ten vector entries by
-name (float64, m and rad). Writes are atomic; reads check the schema.
+changed; null for the base and for Sobol), ``task`` (what the variant is
+simulated for; a table written before tasks reads as hammering's), and the
+ten vector entries by name (float64, m and rad). Writes are atomic; reads
+check the schema.
 """
 
 from __future__ import annotations
@@ -18,12 +20,14 @@ import pyarrow.parquet as pq
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.model import VECTOR_NAMES
+from affordance_core.task import DEFAULT_TASK
 from affordance_core.variants import Variant
 from storage._parquet import read_table, schema_mismatch
 
 VARIANT_SCHEMA = pa.schema(
     [pa.field("variant_id", pa.string(), nullable=False), pa.field("base", pa.string(), nullable=False),
-     pa.field("method", pa.string(), nullable=False), pa.field("parameter", pa.string())]
+     pa.field("method", pa.string(), nullable=False), pa.field("parameter", pa.string()),
+     pa.field("task", pa.string(), nullable=False)]
     + [pa.field(name, pa.float64(), nullable=False) for name in VECTOR_NAMES]
 )
 
@@ -49,12 +53,19 @@ def read_variants(path: str | os.PathLike[str]) -> list[Variant]:
     if not path.is_file():
         raise ToolInputError(path, "no such variant table")
     table = read_table(path)
+    if "task" not in table.schema.names and "parameter" in table.schema.names:
+        table = table.add_column(table.schema.get_field_index("parameter") + 1, VARIANT_SCHEMA.field("task"),
+                                 pa.array([DEFAULT_TASK] * table.num_rows, pa.string()))
     detail = schema_mismatch(table, VARIANT_SCHEMA)
     if detail:
         raise ToolInputError(path, f"not a variant table ({detail})")
     variants = []
     for row in table.to_pylist():
-        variant = Variant(row["base"], row["method"], row["parameter"], tuple(row[n] for n in VECTOR_NAMES))
+        try:
+            variant = Variant(row["base"], row["method"], row["parameter"], tuple(row[n] for n in VECTOR_NAMES),
+                              row["task"])
+        except ValueError as err:
+            raise ToolInputError(path, f"variant {row['variant_id']}: {err}") from None
         if variant.variant_id != row["variant_id"]:
             raise ToolInputError(path, f"variant {row['variant_id']} does not match its vector "
                                        "(written by another simulator version?)")

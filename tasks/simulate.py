@@ -25,10 +25,12 @@ from affordance_core.assembly import BASE_POINTS, base_model
 from affordance_core.errors import ToolInputError
 from affordance_core.model import ToolModel
 from affordance_core.rows import N_TRIALS
+from affordance_core.task import DEFAULT_TASK
 from affordance_core.variants import Variant
 
-VARIANT_TIMEOUT_S = 120.0
-"""A variant takes 0.1-0.5 s; one stuck past this is stopped and retried."""
+VARIANT_TIMEOUT_S = 600.0
+"""A hammering variant takes 0.1-0.5 s, one of lifting or scooping 20-60 s (ten trials of 2-6 s); one stuck
+past this is stopped and retried."""
 VARIANT_RETRIES = 2
 RETRY_DELAYS_S = [1.0, 5.0]
 
@@ -41,7 +43,8 @@ def retryable(task, task_run, state) -> bool:
 
 @dataclass(frozen=True, eq=False)
 class BaseTool:
-    """A positioned base tool and its key (``rows.base_key``: its parts, cloud, density, simulator version)."""
+    """A positioned base tool and its key (``rows.base_key``: its parts, cloud, density, task, simulator
+    version)."""
 
     model: ToolModel
     key: str
@@ -58,8 +61,10 @@ class BaseTool:
 
 @task(cache_policy=NO_CACHE, timeout_seconds=600, task_run_name="build-base-{spec}")
 def build_base(spec: str, grasp_label: int | None = None, action_label: int | None = None,
-               material: str | None = None, n_points: int = BASE_POINTS, mass_kg: float | None = None) -> BaseTool:
-    """The base tool by built-in name or tool file (``affordance_core.assembly.base_model``).
+               material: str | None = None, n_points: int = BASE_POINTS, mass_kg: float | None = None,
+               task_name: str = DEFAULT_TASK) -> BaseTool:
+    """The base tool by built-in name or tool file (``affordance_core.assembly.base_model``), keyed for
+    ``task_name``.
 
     A file the core cannot make a tool model of is bad input, reported as ``ToolInputError`` naming it
     (the numerical errors a degenerate cloud can raise included), not as a crash of the run.
@@ -71,7 +76,7 @@ def build_base(spec: str, grasp_label: int | None = None, action_label: int | No
         raise
     except (ValueError, IndexError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError) as err:
         raise ToolInputError(spec, f"cannot be made into a tool model ({type(err).__name__}: {err})") from None
-    return BaseTool(model, rows.base_key(model))
+    return BaseTool(model, rows.base_key(model, task_name))
 
 
 @task(cache_policy=(INPUTS - "base_pickle") + TASK_SOURCE, retries=VARIANT_RETRIES, retry_delay_seconds=RETRY_DELAYS_S,

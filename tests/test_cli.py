@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -241,9 +242,12 @@ def test_variants_sweep_and_sobol(tmp_path):
     variants = read_variants(sweep_path)
     assert 300 <= len(variants) <= 400  # about the thesis' 360 per base tool
     assert len({v.variant_id for v in variants}) == len(variants)
-    result = affordance("variants", "pencil", "--method", "sobol", "--n", "100", "--out", str(sobol_path))
+    result = affordance("variants", "pencil", "--method", "sobol", "--n", "100", "--task", "lifting_pancake",
+                        "--out", str(sobol_path))
     assert result.returncode == 0, result.stderr
-    assert len(read_variants(sobol_path)) == 128
+    sobol = read_variants(sobol_path)  # the pencil itself, then 128 Sobol vectors: as generate designs them
+    assert len(sobol) == 129 and {v.task for v in sobol} == {"lifting_pancake"}
+    assert sobol[0].variant_id != replace(sobol[0], task="hammering").variant_id
     result = affordance("variants", "hammer", "--out", str(tmp_path / "v.csv"))
     assert result.returncode == 2 and "must be a .parquet file" in result.stderr
 

@@ -8,7 +8,7 @@ import click
 
 from affordance.cli.app import Failed, cli, run_flow
 from affordance.cli.options import (TOOL_HELP, emit, json_option, label_options, load_tool, points_option, stacked,
-                                    store_option)
+                                    store_option, task_option, trials_option)
 from affordance_core.cloud import require_parts
 from affordance_core.errors import ToolInputError
 from affordance_core.materials import DEFAULT_MATERIAL
@@ -45,17 +45,19 @@ def _check_base(base: str, grasp_label: int | None, action_label: int | None, po
 
 
 @cli.command(help="Write tool variants' model vectors to a Parquet table: a one-at-a-time sweep of BASE's "
-                  "vector (thesis 4.4) or a Sobol design over the bounds learnt from the ToolWeb tools. "
+                  "vector (thesis 4.4) or BASE itself and a Sobol design over the bounds learnt from the ToolWeb "
+                  "tools, as generate designs them for --task. "
                   f"BASE is {TOOL_HELP}; a file must carry part labels.")
 @click.argument("base")
 @design_options
+@task_option
 @label_options("label of the part held (files)", "label of the part that strikes (files)")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help=".parquet table to write")
-def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label: int | None,
+def variants(base: str, method: str, n: int, steps: int, seed: int, task_name: str, grasp_label: int | None,
              action_label: int | None, out: Path) -> None:
-    from affordance_core import variants as variant_design
     from affordance_core.assembly import base_model
+    from affordance_core.variants import design_variants
     from storage.variants import write_variants
 
     if out.suffix.lower() != ".parquet":
@@ -63,17 +65,14 @@ def variants(base: str, method: str, n: int, steps: int, seed: int, grasp_label:
     loaded = _check_base(base, grasp_label, action_label, points=30_000)
     model = base_model(base if loaded is None else loaded, grasp_label=grasp_label, action_label=action_label,
                        n_points=30_000)
-    if method == "sweep":
-        designed = variant_design.sweep(model, model.cloud.name, steps=steps)
-    else:
-        designed = variant_design.sobol(variant_design.shipped_bounds(), n, seed, model.cloud.name, base=model)
+    designed = design_variants(model, model.cloud.name, method, n=n, steps=steps, seed=seed, task=task_name)
     write_variants(designed, out)
-    click.echo(f"wrote {out}: {len(designed)} {method} variants of {model.cloud.name}")
+    click.echo(f"wrote {out}: {len(designed)} {method} variants of {model.cloud.name} for {task_name}")
 
 
 def _print_generated(summary: dict) -> None:
     s = summary
-    click.echo(f"dataset {s['dataset']} at {s['path']}: {s['designed']} variants designed, {s['stored']} already "
+    click.echo(f"dataset {s['dataset']} ({s['task']}) at {s['path']}: {s['designed']} variants designed, {s['stored']} already "
                f"stored, {s['done']} done ({s['cached']} from cache), {s['failed']} failed; "
                f"{s['trials_per_s']:.0f} trials/s, {s['seconds']:.1f} s")
 
@@ -88,14 +87,18 @@ def _check_generated(summary) -> None:
         raise Failed(f"dataset {summary.dataset}: nothing was produced ({summary.designed} variants designed)")
 
 
-@cli.command(help="Simulate every variant of each --base tool (a sweep or a Sobol design, ten trials each) "
+@cli.command(help="Simulate every variant of each --base tool (a sweep or a Sobol design, ten trials each) for "
+                  "a task (hammering by default) "
                   "through the Prefect flow generate_dataset and store the results in a Parquet dataset. "
                   "With no Prefect server configured it runs in Prefect's ephemeral mode. "
                   f"A base is {TOOL_HELP}; a file without --grasp-label and --action-label is segmented if "
                   "unlabelled and held by its most plausible part pair.")
 @click.option("--base", "bases", multiple=True, required=True, help="a base tool (repeatable)")
 @design_options
-@click.option("--dataset", default="default", show_default=True, help="dataset name")
+@task_option
+@trials_option
+@click.option("--dataset", help="dataset name (default: 'default' for hammering, else the task's name); a "
+                                "dataset holds one task's rows")
 @store_option
 @click.option("--runner", type=click.Choice(["threads", "dask"]), default="threads", show_default=True,
               help="threads: one per core; dask: a local cluster, or --dask-address")
@@ -109,16 +112,18 @@ def _check_generated(summary) -> None:
 @click.option("--batch-rows", default=32, show_default=True, type=click.IntRange(1, 100_000),
               help="rows per batch file written as results arrive")
 @json_option("print the summary as one JSON object")
-def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int, dataset: str, store: Path | None,
-             runner: str, dask_address: str | None, workers: int | None, grasp_label: int | None,
-             action_label: int | None, material: str | None, masses_csv: Path | None, points: int, batch_rows: int,
-             as_json: bool) -> None:
+def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int, task_name: str, n_trials: int,
+             dataset: str | None, store: Path | None, runner: str, dask_address: str | None, workers: int | None,
+             grasp_label: int | None, action_label: int | None, material: str | None, masses_csv: Path | None,
+             points: int, batch_rows: int, as_json: bool) -> None:
     from affordance_core.evaluation import read_masses
-    from storage.dataset import dataset_path, read_dataset
+    from storage.dataset import dataset_path, default_dataset, read_dataset, require_task
 
     if dask_address and runner != "dask":
         raise click.UsageError("--dask-address needs --runner dask")
+    dataset = dataset or default_dataset(task_name)
     dataset_path(dataset, store)
+    require_task(dataset, task_name, store)
     masses = read_masses(masses_csv) if masses_csv is not None else None
     for base in bases:  # a bad base fails before Prefect starts
         _check_base(base, grasp_label, action_label, points)
@@ -128,7 +133,7 @@ def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int,
     summary = run_flow(generate_dataset, list(bases), method=method, n=n, steps=steps, seed=seed, dataset=dataset,
                        store=None if store is None else str(store), runner=runner, dask_address=dask_address,
                        workers=workers, grasp_label=grasp_label, action_label=action_label, material=material,
-                       n_points=points, batch_rows=batch_rows, masses=masses)
+                       n_points=points, n_trials=n_trials, batch_rows=batch_rows, masses=masses, task=task_name)
     emit(summary.to_dict(), as_json, _print_generated)
     _check_generated(summary)
 
@@ -157,7 +162,8 @@ def _print_dataset(payload: dict) -> None:
     from storage.dataset import DATASET_SCHEMA
 
     rows_by_base, failed_by_base = payload["rows_by_base"], payload["failed_by_base"]
-    click.echo(f"dataset {payload['dataset']} at {payload['path']}: {payload['rows']} variants in {payload['files']} files")
+    click.echo(f"dataset {payload['dataset']} ({payload['task'] or 'no rows yet'}) at {payload['path']}: "
+               f"{payload['rows']} variants in {payload['files']} files")
     for base in sorted(set(rows_by_base) | set(failed_by_base)):
         click.echo(f"  {base}: {rows_by_base.get(base, 0)} rows, {failed_by_base.get(base, 0)} failed")
     if failed_by_base:

@@ -12,20 +12,31 @@ from affordance.cli.options import emit, json_option, predictor_names_option, st
 from affordance_core.errors import ToolInputError
 
 
+def _rmse_shown(metrics: dict, task_name: str) -> str:
+    """A predictor's test RMSE in its task's display unit (``-`` when it has none)."""
+    from affordance_core.task import get_task
+
+    task = get_task(task_name)
+    rmse = metrics.get(f"rmse_{task.unit}")
+    return "-" if rmse is None else task.shown(rmse, 2)
+
+
 def _print_trained(result: dict) -> None:
     for s in result["predictors"]:
-        click.echo(f"{s['predictor']}: {s['members']} nets on {s['rows']} rows; test RMSE {1e3 * s['rmse_m']:.2f} mm, "
-                   f"R^2 {s['r2']:.3f}, category exact {100 * s['category_exact']:.0f}% -> {s['path']}")
+        click.echo(f"{s['predictor']}: {s['members']} nets on {s['rows']} rows of {s['task']}; test RMSE "
+                   f"{_rmse_shown(s, s['task'])}, R^2 {s['r2']:.3f}, category exact {100 * s['category_exact']:.0f}% "
+                   f"-> {s['path']}")
 
 
 @cli.command(help="Train predictors on a stored dataset (Prefect flow train_predictors) into the model registry. "
-                  "Default: the thesis' HO, HP+I and HP-I on the default dataset. MB+IM, ours, learns from every "
+                  "Default: the thesis' HO, HP+I and HP-I on the default dataset (hammering); a dataset of another "
+                  "task trains MB+IM of that task (registered as MB+IM@TASK). MB+IM, ours, learns from every "
                   "base tool of its dataset; --folds K also trains K ensembles that each leave a K-th of the tool "
                   "families (ToolWeb classes and their near-synonyms) out, which `evaluate` uses to judge each tool "
                   "by nets that never saw a ToolWeb tool of its family (the built-in tools stay in every fold).")
 @click.option("--dataset", default="default", show_default=True, help="dataset to learn from")
 @click.option("--predictor", "predictors", multiple=True,
-              help="HO, HP+I, HP-I or MB+IM (repeatable; default: HO, HP+I, HP-I)")
+              help="HO, HP+I, HP-I or MB+IM (repeatable; default: HO, HP+I, HP-I; another task: MB+IM)")
 @click.option("--members", default=10, show_default=True, type=click.IntRange(1, 100), help="nets per ensemble")
 @click.option("--folds", default=0, show_default=True, type=click.IntRange(0, 50),
               help="class folds for MB+IM's honest evaluation (0: none)")
@@ -33,14 +44,20 @@ def _print_trained(result: dict) -> None:
 @json_option("print the summaries as one JSON object")
 def train(dataset: str, predictors: tuple[str, ...], members: int, folds: int, store: Path | None,
           as_json: bool) -> None:
-    from affordance_core.learning import PREDICTOR_SPECS
-    from storage.dataset import dataset_path
+    from affordance_core.learning import PREDICTOR_SPECS, task_specs
+    from affordance_core.task import DEFAULT_TASK
+    from storage.dataset import dataset_path, dataset_task
 
     unknown = [p for p in predictors if p not in PREDICTOR_SPECS]
     if unknown:
         raise click.UsageError(f"unknown predictor {unknown[0]!r} (known: {', '.join(PREDICTOR_SPECS)})")
     if not dataset_path(dataset, store).is_dir():
         raise ToolInputError(dataset_path(dataset, store), "no such dataset; build it with 'affordance generate'")
+    task_name = dataset_task(dataset, store) or DEFAULT_TASK
+    specs = task_specs(task_name)
+    unknown = [p for p in predictors if p not in specs]
+    if unknown:
+        raise click.UsageError(f"predictor {unknown[0]!r} is not one of {task_name}'s (known: {', '.join(specs)})")
     from flows.train import train_predictors
 
     summaries = run_flow(train_predictors, dataset, list(predictors) or None, None if store is None else str(store),
@@ -50,9 +67,8 @@ def train(dataset: str, predictors: tuple[str, ...], members: int, folds: int, s
 
 def _print_registry(result: dict) -> None:
     for e in result["predictors"]:
-        rmse = e["test"].get("rmse_m")
         click.echo(f"{e['name']:<14} {'shipped' if e['shipped'] else 'stored':<7} {e['model_id']} {e['created_at']:<25} "
-                   f"dataset {e['dataset']}, test RMSE {'-' if rmse is None else f'{1e3 * rmse:.2f} mm'}")
+                   f"{e['task']}, dataset {e['dataset']}, test RMSE {_rmse_shown(e['test'], e['task'])}")
 
 
 @cli.command(help="List the predictors in the registry (stored, newest first) and those shipped in the package.")

@@ -11,6 +11,7 @@ from affordance.cli.app import cli
 from affordance.cli.options import (TOOL_HELP, both_labels_or_neither, emit, json_option, label_options, load_tool,
                                     mass_options, points_option, predictor_names_option, resegment_option,
                                     store_option, task_option, tool_mass, trials_option, units_options)
+from affordance_core.errors import ToolInputError
 from affordance_core.task import DEFAULT_TASK, get_task
 
 _PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's deepest "
@@ -123,22 +124,26 @@ def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> tuple[dict, s
     return result, primary
 
 
-def _print_scored(result: dict, primary: str) -> None:
+def _print_scored(task, result: dict, primary: str) -> None:
     from affordance_core.categories import CATEGORY_NAMES
 
     best_for = f", best for {primary}" if result["pairs_tried"] > 1 else ""
     click.echo(f"{result['tool']}: grasp part {result['grasp_part']}, action part {result['action_part']} "
                f"({result['pair_choice']}{best_for}; mass {result['mass_kg']:.3f} kg, {result['mass_source']}"
                f"{'; segmented automatically' if result['segmented'] else ''})")
+    value, spread = ("depth_m", "std_m") if task.name == DEFAULT_TASK else (task.unit, f"std_{task.unit}")
     for name, p in result["predictions"].items():
-        click.echo(f"  {name:<6} {1e3 * p['depth_m']:6.1f} mm +- {1e3 * p['std_m']:.1f}  category {p['category']} "
+        click.echo(f"  {name:<6} {task.shown(p[value], 1):>8} +- {task.number(p[spread], 1)}  category {p['category']} "
                    f"({CATEGORY_NAMES[p['category']]}), pair {p['grasp_part']}->{p['action_part']}")
     click.echo(f"  {result['seconds']:.2f} s")
 
 
-@cli.command(help=f"Predict how well TOOL hammers a nail: segment it if unlabelled, hold it by its most "
-                  f"plausible (grasp, action) pair (--pairs N: each predictor's deepest of N). TOOL is {TOOL_HELP}.")
+@cli.command(help=f"Predict how well TOOL does a task (hammering a nail by default): segment it if unlabelled, "
+                  f"hold it by its most plausible (grasp, action) pair (--pairs N: each predictor's best of N). "
+                  f"Another task's predictor is the MB+IM trained on its dataset (affordance generate --task T, "
+                  f"then affordance train --dataset T). TOOL is {TOOL_HELP}.")
 @click.argument("tool")
+@task_option
 @mass_options
 @predictor_names_option
 @label_options(grasp_help="label of the part held (with --action-label: only that pair)")
@@ -148,18 +153,36 @@ def _print_scored(result: dict, primary: str) -> None:
 @store_option
 @units_options
 @json_option()
-def score(tool: str, mass_kg: float | None, material: str | None, names: tuple[str, ...], grasp_label: int | None,
-          action_label: int | None, n_pairs: int, resegment: bool, points: int, store: Path | None,
-          units: str, scale: float | None, as_json: bool) -> None:
+def score(tool: str, task_name: str, mass_kg: float | None, material: str | None, names: tuple[str, ...],
+          grasp_label: int | None, action_label: int | None, n_pairs: int, resegment: bool, points: int,
+          store: Path | None, units: str, scale: float | None, as_json: bool) -> None:
     from affordance_core.assembly import tool_pairs
-    from storage.registry import load_predictor, shipped_names
+    from affordance_core.learning import OURS
+    from storage.registry import load_predictor, shipped_names, task_model_name
 
     started = time.perf_counter()
+    task = get_task(task_name)
     both_labels_or_neither(grasp_label, action_label)
+    if task.name == DEFAULT_TASK:
+        wanted = list(names or shipped_names())
+    else:
+        wanted = [task_model_name(n, task.name) for n in (names or (OURS,))]
+    try:
+        predictors = [load_predictor(n, store) for n in wanted]
+    except ToolInputError as err:
+        if task.name == DEFAULT_TASK or not err.problem.startswith("no such predictor"):
+            raise
+        raise ToolInputError(err.source, f"no such predictor of {task.name} in the store; train one: affordance "
+                                       f"generate --task {task.name} --base TOOL, then affordance train "
+                                       f"--dataset {task.name}") from None
+    for p in predictors:
+        if p.task != task.name:
+            raise ToolInputError(p.name, f"predicts {p.task}, not {task.name}")
     loaded = load_tool(tool, points, units=units, scale=scale)
     mass = tool_mass(loaded, mass_kg, material)
-    predictors = [load_predictor(n, store) for n in (names or shipped_names())]
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
                        max_pairs=n_pairs or None)
     result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
-    emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(r, primary))
+    if task.name != DEFAULT_TASK:
+        result = {"tool": result["tool"], "task": task.name, **result}
+    emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(task, r, primary))

@@ -39,7 +39,7 @@ def test_a_turned_tool_gets_the_same_model_and_predictions(toolweb, predictors, 
         predictions = predict_pairs(pairs, predictors)[pair]
         answers.append((pair, pairs.cloud.labels, model.vector, model.principal_inertia_kg_m2,
                         {p: predictions[p].category for p in predictions},
-                        {p: predictions[p].depth_m for p in predictions}))
+                        {p: predictions[p].outcome for p in predictions}))
     pair, labels, vector, inertia, categories, depths = answers[0]
     for other in answers[1:]:
         assert other[0] == pair

@@ -49,7 +49,7 @@ def test_predictions_and_simulations_pick_their_deepest_pair(hammer_pairs):
     predictions = predict_pairs(hammer_pairs, predictors)
     for name in ("HP-I", "MB+IM"):
         pair = best_pair(predictions, name)
-        assert predictions[pair][name].depth_m == max(p[name].depth_m for p in predictions.values())
+        assert predictions[pair][name].outcome == max(p[name].outcome for p in predictions.values())
     results = simulate_pairs(hammer_pairs, n_trials=3)
     assert results[deepest(results)].mode == max(r.mode for r in results.values())
     assert results[(1, 2)].category >= 3

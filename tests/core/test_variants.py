@@ -183,9 +183,19 @@ def test_variant_ids_stable_and_sensitive(monkeypatch):
     assert V.Variant("pencil", "sweep", None, vector).variant_id != v.variant_id
     negative_zero = V.Variant("hammer", "sweep", None, vector[:5] + (-0.0,) + vector[6:])
     assert negative_zero.variant_id == V.Variant("hammer", "sweep", None, vector[:5] + (0.0,) + vector[6:]).variant_id
+    # another task's variant of the same vector is another variant, its task in the payload
+    lifting = V.Variant("hammer", "sweep", None, vector, "lifting_pancake")
+    named = "hammer|" + ",".join(f"{x:.9f}" for x in vector) + f"|task=lifting_pancake|sim={lifting_sim_version()}"
+    assert lifting.variant_id == hashlib.sha256(named.encode()).hexdigest()[:16] != v.variant_id
     old = v.variant_id
     monkeypatch.setattr(hammering, "SIM_VERSION", hammering.SIM_VERSION + "-next")
     assert v.variant_id != old
+
+
+def lifting_sim_version() -> str:
+    from affordance_core import lifting
+
+    return lifting.SIM_VERSION
 
 
 def test_variant_validation():
@@ -195,8 +205,10 @@ def test_variant_validation():
         V.Variant("hammer", "grid", None, (1.0,) * 10)
     with pytest.raises(ValueError):
         V.Variant("hammer", "sweep", "a4", (1.0,) * 10)
+    with pytest.raises(ValueError, match="unknown task 'juggling'"):
+        V.Variant("hammer", "sweep", None, (1.0,) * 10, "juggling")
     row = V.Variant("hammer", "sweep", "a1", tuple(range(10))).to_dict()
-    assert row["parameter"] == "a1" and row["dist_centers"] == 9.0 and len(row) == 14
+    assert row["parameter"] == "a1" and row["dist_centers"] == 9.0 and row["task"] == "hammering" and len(row) == 15
 
 
 def _fitted_like_vectors():

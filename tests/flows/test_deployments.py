@@ -6,6 +6,8 @@ import inspect
 import yaml
 from prefect import Flow
 
+from affordance_core.tools import BUILTIN_TOOLS
+from storage.dataset import default_dataset
 from tests.conftest import REPO_ROOT
 
 
@@ -22,3 +24,7 @@ def test_deployments_point_at_flows_with_valid_parameters():
         assert deployment["work_pool"]["name"] == "affordance-process"
     nightly = next(d for d in deployments if d["name"] == "nightly-default")
     assert nightly["schedules"][0]["cron"] == "0 2 * * *"
+    lifting = next(d for d in deployments if d["name"] == "weekly-lifting")  # a task's own dataset, regenerated
+    assert lifting["parameters"]["task"] == "lifting_pancake" == default_dataset(lifting["parameters"]["task"])
+    assert lifting["parameters"]["dataset"] == "lifting_pancake" and set(lifting["parameters"]["base_tools"]) <= set(
+        BUILTIN_TOOLS)

@@ -52,7 +52,7 @@ def test_tiny_dataset_then_rerun_served_from_store(prefect_server, tmp_path):
     table = read_dataset("tiny", tmp_path)
     assert table.num_rows == 19 and len(set(table.column("variant_id").to_pylist())) == 19
     assert len(dataset_files("tiny", tmp_path)) == 3  # batches of 8, 8, 3
-    assert all(len(d) == 10 for d in table.column("trial_depths_m").to_pylist())
+    assert all(len(d) == 10 for d in table.column("trial_outcomes").to_pylist())
     assert set(table.column("category").to_pylist()) == {1}  # a pencil drives no nail
     again = generate_dataset(["pencil"], steps=1, dataset="tiny", store=str(tmp_path))
     assert (again.stored, again.done) == (19, 0)
@@ -65,7 +65,7 @@ def test_tiny_dataset_then_rerun_served_from_store(prefect_server, tmp_path):
     assert info.returncode == 0, info.stderr
     payload = json.loads(info.stdout)
     assert payload["rows_by_base"] == {"pencil": 19} and payload["categories"] == {"1": 19}
-    assert payload["schema"]["mode_depth_m"] == "double"
+    assert payload["schema"]["mode_outcome"] == "double"
 
 
 def test_a_task_that_raises_once_is_retried(prefect_server, tmp_path, first_variants, uncached):
@@ -106,7 +106,7 @@ def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_serv
     failed = {r["parameter"]: r for r in table if r["error"] is not None}
     assert failed[None]["error"] == "RuntimeError: the simulator crashed"
     assert failed["a2"]["error"] == "ValueError: this shape can't be realised"
-    assert failed["a2"]["mode_depth_m"] is None
+    assert failed["a2"]["mode_outcome"] is None
     assert not {r["variant_id"] for r in failed.values()} & set(stored_variants("broken", tmp_path))  # a rerun tries again
 
 

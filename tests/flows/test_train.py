@@ -1,4 +1,5 @@
-"""train_predictors against a real Prefect server: the default dataset reproduces the shipped predictors."""
+"""train_predictors against a real Prefect server: the shipped default dataset is what the quickstart simulates, and
+training on it reproduces the shipped predictors."""
 
 from __future__ import annotations
 
@@ -10,27 +11,49 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import flows.generate as generate
+import tasks.simulate as simulate
+from affordance_core.assembly import base_model
 from affordance_core.learning import PREDICTOR_SPECS
+from affordance_core.variants import design_variants
 from flows.generate import generate_dataset
 from flows.train import train_predictors
-from storage.dataset import read_dataset, write_batch
+from storage.dataset import read_dataset, shipped_dataset, write_batch
 from storage.registry import SHIPPED_DIR, list_predictors, load_predictor, read_predictor
 from tests.conftest import REPO_ROOT
 
 TOLERANCE_M = 0.5e-3
 """Retrained and shipped predictions may differ by this much (mm-level: a category is 4-5 mm wide)."""
+SAMPLE_EVERY = 12
+"""Every 12th variant of the default design is simulated again: about 50 of its 601."""
 
 
 @pytest.fixture(scope="module")
-def default_store(prefect_server, tmp_path_factory):
-    """The default dataset, built as the quickstart builds it: sweeps of the built-in hammer and pencil."""
+def default_store(tmp_path_factory):
+    """A store holding the shipped default dataset: sweeps of the built-in hammer and pencil, as the quickstart
+    builds them, the rows the shipped thesis predictors learnt from."""
     store = tmp_path_factory.mktemp("store")
-    summary = generate_dataset(["hammer", "pencil"], "sweep", store=str(store))
-    assert summary.failed == 0
+    write_batch(shipped_dataset("default").to_pylist(), "default", store)
     return store
 
 
-def test_retrained_thesis_predictors_agree_with_the_shipped_ones(default_store):
+def test_the_shipped_default_dataset_is_what_the_quickstart_simulates(prefect_server, tmp_path, monkeypatch):
+    shipped = {r["variant_id"]: r for r in shipped_dataset("default").to_pylist()}
+    designed = [v.variant_id for name in ("hammer", "pencil")
+                for v in design_variants(base_model(name), name, "sweep")]
+    assert sorted(designed) == sorted(shipped)  # the whole default design, each variant once
+    monkeypatch.setattr(generate, "design_variants", lambda *a, **kw: design_variants(*a, **kw)[::SAMPLE_EVERY])
+    monkeypatch.setattr(generate, "simulate_variant", simulate.simulate_variant.with_options(refresh_cache=True))
+    summary = generate_dataset(["hammer", "pencil"], "sweep", store=str(tmp_path))
+    assert summary.failed == 0 and summary.done >= 40
+    for fresh in read_dataset("default", tmp_path).to_pylist():
+        kept = shipped[fresh["variant_id"]]
+        volatile = {"created_at", "wall_time_s"}
+        assert {k: v for k, v in fresh.items() if k not in volatile} == {k: v for k, v in kept.items()
+                                                                         if k not in volatile}, fresh["variant_id"]
+
+
+def test_retrained_thesis_predictors_agree_with_the_shipped_ones(prefect_server, default_store):
     summaries = train_predictors("default", store=str(default_store))
     assert [s["predictor"] for s in summaries] == ["HO", "HP+I", "HP-I"]
     table = read_dataset("default", default_store)
@@ -45,7 +68,7 @@ def test_retrained_thesis_predictors_agree_with_the_shipped_ones(default_store):
         assert fresh.metrics["test"]["category_exact"] > 0.9
 
 
-def test_fold_ensembles_are_registered_with_their_held_out_classes(default_store):
+def test_fold_ensembles_are_registered_with_their_held_out_classes(prefect_server, default_store):
     summaries = train_predictors("default", ["MB+IM"], store=str(default_store), members=2, folds=2)
     names = sorted(s["predictor"] for s in summaries)
     assert names == ["MB+IM", "MB+IM@fold0", "MB+IM@fold1"]
@@ -57,14 +80,14 @@ def test_fold_ensembles_are_registered_with_their_held_out_classes(default_store
                                if e.name == "MB+IM@fold0")).meta["rows"] == 601
 
 
-def test_unknown_predictor_and_empty_dataset_fail_clearly(default_store):
-    with pytest.raises(ValueError, match="unknown predictors: XX"):
+def test_unknown_predictor_and_empty_dataset_fail_clearly(prefect_server, default_store):
+    with pytest.raises(ValueError, match="unknown predictors of hammering: XX"):
         train_predictors("default", ["XX"], store=str(default_store))
     with pytest.raises(ValueError, match="0 usable rows"):
         train_predictors("nothing", ["HO"], store=str(default_store))
 
 
-def test_training_again_on_the_same_rows_stores_one_model(default_store):
+def test_training_again_on_the_same_rows_stores_one_model(prefect_server, default_store):
     before = set((default_store / "models" / "HO").glob("*.json"))
     first = train_predictors("default", ["HO"], store=str(default_store), members=2)
     again = train_predictors("default", ["HO"], store=str(default_store), members=2)

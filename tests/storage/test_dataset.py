@@ -12,24 +12,25 @@ import pytest
 
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES
-from storage.dataset import (DATASET_SCHEMA, LEGACY_BASE_KEY, aside_path, base_keys, claim_bases, dataset_files,
-                             dataset_info, dataset_path, failed_path, read_dataset, store_root, stored_variants,
-                             upgrade_layout, version_ids, write_batch)
+from storage.dataset import (DATASET_SCHEMA, LEGACY_BASE_KEY, LEGACY_COLUMNS, aside_path, base_keys, claim_bases,
+                             dataset_files, dataset_info, dataset_path, dataset_task, default_dataset, failed_path,
+                             read_dataset, store_root, stored_variants, upgrade_layout, version_ids, write_batch)
 
 T0 = datetime(2026, 1, 1, tzinfo=timezone.utc)
 
 
 def row(vid: str, base: str = "hammer", *, error: str | None = None, depth_m: float = 0.012,
-        at: datetime = T0, key: str = "k1") -> dict:
-    design = {"variant_id": vid, "base": base, "base_key": key, "method": "sweep", "parameter": "a1", "method_params": '{"steps": 18}',
+        at: datetime = T0, key: str = "k1", task: str = "hammering") -> dict:
+    design = {"variant_id": vid, "base": base, "base_key": key, "task": task, "method": "sweep", "parameter": "a1",
+              "method_params": '{"steps": 18}',
               "requested_vector": [0.1] * 10, "sim_version": "2", "wall_time_s": 0.3, "created_at": at,
               "error": error}
     if error is not None:
         return design
     return {**design, **{n: 0.1 for n in VECTOR_NAMES}, "inertia_1_kg_m2": 1e-4, "inertia_2_kg_m2": 2e-3,
             "inertia_3_kg_m2": 2e-3, "mass_kg": 0.7, "density_kg_m3": 2000.0, "com_x_m": 0.01, "com_y_m": 0.0,
-            "com_z_m": 0.2, "x_offset_m": 0.05, "trial_depths_m": [depth_m] * 10, "trial_statuses": ["ok"] * 10,
-            "mode_depth_m": depth_m, "category": 4, "mjcf_sha256": "ab" * 32}
+            "com_z_m": 0.2, "x_offset_m": 0.05, "trial_outcomes": [depth_m] * 10, "trial_statuses": ["ok"] * 10,
+            "mode_outcome": depth_m, "category": 4, "mjcf_sha256": "ab" * 32}
 
 
 def test_store_root_precedence(tmp_path, monkeypatch):
@@ -56,7 +57,7 @@ def test_round_trip_one_folder_per_base(tmp_path):
     assert table.schema.equals(DATASET_SCHEMA)
     assert table.column("variant_id").to_pylist() == ["a1", "a2", "p1"]
     back = table.to_pylist()[0]
-    assert back["trial_depths_m"] == [0.012] * 10 and back["created_at"] == T0 and back["category"] == 4
+    assert back["trial_outcomes"] == [0.012] * 10 and back["created_at"] == T0 and back["category"] == 4
     info = dataset_info("demo", tmp_path)
     assert info.rows_by_base == {"hammer": 2, "pencil": 1} and info.categories == {4: 3} and info.files == 2
     frame = pd.read_parquet(dataset_path("demo", tmp_path))  # the base column is the rows' own, a string
@@ -80,7 +81,7 @@ def test_failures_kept_beside_the_dataset_and_replaced_by_a_later_success(tmp_pa
     assert plain_ids(dataset_path("demo", tmp_path)) == ["a1"]  # a plain reader sees no failed row
     assert plain_ids(failed_path("demo", tmp_path)) == ["a2"]
     failed = read_dataset("demo", tmp_path, include_failed=True).to_pylist()
-    assert failed[1]["error"] == "RuntimeError: boom" and failed[1]["mode_depth_m"] is None
+    assert failed[1]["error"] == "RuntimeError: boom" and failed[1]["mode_outcome"] is None
     assert dataset_info("demo", tmp_path).failed_by_base == {"hammer": 1}
     write_batch([row("a2", at=T0 - timedelta(1))], "demo", tmp_path)  # an older success still beats the failure
     assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [None, None]
@@ -96,7 +97,7 @@ def test_rows_of_a_changed_base_are_set_aside_and_come_back_with_their_version(t
                  row("a2", at=T0 + timedelta(1), key="k2", error="ValueError: no")], "demo", tmp_path)
     assert base_keys("demo", tmp_path) == {"hammer": "k2", "pencil": "k1"}
     assert stored_variants("demo", tmp_path) == {"a1": "k2", "p1": "k1"}  # no row of the old hammer counts
-    assert read_dataset("demo", tmp_path).column("mode_depth_m").to_pylist() == [0.002, 0.012]
+    assert read_dataset("demo", tmp_path).column("mode_outcome").to_pylist() == [0.002, 0.012]
     assert plain_ids(dataset_path("demo", tmp_path)) == ["a1", "p1"]
     assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [
         None, "ValueError: no", None]
@@ -110,10 +111,15 @@ def test_rows_of_a_changed_base_are_set_aside_and_come_back_with_their_version(t
         write_batch([row("a5", key="k1"), row("a6", key="k3")], "demo", tmp_path)
 
 
+def _old_schema(rows, drop_key=False) -> pa.Table:
+    """Rows as files written before datasets had a task held them: hammering's depth columns, no task."""
+    table = pa.Table.from_pylist(rows, schema=DATASET_SCHEMA).drop_columns(["task"])
+    table = table.rename_columns([{v: k for k, v in LEGACY_COLUMNS.items()}.get(n, n) for n in table.schema.names])
+    return table.drop_columns(["base_key"]) if drop_key else table
+
+
 def _old_layout(store, rows, drop_key=False):
-    table = pa.Table.from_pylist(rows, schema=DATASET_SCHEMA)
-    if drop_key:
-        table = table.drop_columns(["base_key"])
+    table = _old_schema(rows, drop_key)
     path = dataset_path("old", store) / "base=hammer" / "batch-0000000000000000.parquet"
     path.parent.mkdir(parents=True)
     pq.write_table(table, path)
@@ -124,6 +130,39 @@ def test_files_from_before_base_keys_read_as_legacy(tmp_path):
     _old_layout(tmp_path, [row("a1")], drop_key=True)
     assert stored_variants("old", tmp_path) == {"a1": LEGACY_BASE_KEY}
     assert read_dataset("old", tmp_path).schema.equals(DATASET_SCHEMA)
+
+
+def test_files_from_before_tasks_read_as_hammering_with_their_depths_as_outcomes(tmp_path):
+    write_batch([row("a1", depth_m=0.004)], "demo", tmp_path)
+    path = dataset_path("demo", tmp_path) / "pencil" / "old.parquet"
+    path.parent.mkdir()
+    pq.write_table(_old_schema([row("p1", "pencil", depth_m=0.002)]), path)
+    assert "mode_depth_m" in pq.read_schema(path).names and "task" not in pq.read_schema(path).names
+    table = read_dataset("demo", tmp_path)
+    assert table.column("task").to_pylist() == ["hammering", "hammering"]
+    assert table.column("mode_outcome").to_pylist() == [0.004, 0.002]
+    assert dataset_task("demo", tmp_path) == "hammering"
+
+
+def test_a_dataset_holds_one_task(tmp_path):
+    assert dataset_task("demo", tmp_path) is None and dataset_info_task_free(tmp_path)
+    assert default_dataset() == "default" and default_dataset("lifting_pancake") == "lifting_pancake"
+    write_batch([row("l1", "spatula", depth_m=0.9, task="lifting_pancake")], "demo", tmp_path)
+    assert dataset_task("demo", tmp_path) == "lifting_pancake"
+    assert dataset_info("demo", tmp_path).task == "lifting_pancake"
+    with pytest.raises(ToolInputError, match="holds rows of task lifting_pancake, not hammering"):
+        write_batch([row("a1")], "demo", tmp_path)
+    with pytest.raises(ValueError, match="rows of one task"):
+        write_batch([row("a1", "spatula", task="lifting_pancake"), row("a2", "spatula")], "other", tmp_path)
+    assert read_dataset("demo", tmp_path).column("variant_id").to_pylist() == ["l1"]
+    assert not dataset_path("other", tmp_path).exists() or not dataset_files("other", tmp_path)
+
+
+def dataset_info_task_free(store) -> bool:
+    """A dataset not yet written has no task, and no folder to count."""
+    with pytest.raises(ToolInputError, match="no such dataset"):
+        dataset_info("demo", store)
+    return True
 
 
 def test_an_old_layout_dataset_is_rewritten_for_plain_readers(tmp_path):

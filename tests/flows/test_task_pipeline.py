@@ -1,0 +1,88 @@
+"""A task other than hammering through the product as a user drives it: generate its rows, keep them apart from
+hammering's, train its MB+IM and score a tool with it (real Prefect server, the installed command line)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
+from storage.dataset import read_dataset, write_batch
+from tests.conftest import REPO_ROOT
+from tests.storage.test_dataset import row
+
+
+@pytest.fixture
+def affordance(prefect_server):
+    env = {**os.environ, "PREFECT_API_URL": prefect_server}
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "affordance", *args], capture_output=True, text=True,
+                              cwd=REPO_ROOT, env=env, timeout=600)
+    return run
+
+
+def test_lifting_rows_are_generated_into_their_own_dataset(affordance, tmp_path):
+    result = affordance("generate", "--base", "spatula", "--task", "lifting_pancake", "--method", "sobol", "--n", "1",
+                        "--trials", "2", "--store", str(tmp_path), "--json")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert (summary["dataset"], summary["task"], summary["done"], summary["failed"]) == (
+        "lifting_pancake", "lifting_pancake", 2, 0)
+    table = read_dataset("lifting_pancake", tmp_path)
+    assert set(table.column("task").to_pylist()) == {"lifting_pancake"}
+    assert all(len(t) == 2 for t in table.column("trial_outcomes").to_pylist())
+    trials = table.column("trial_outcomes").to_pylist()
+    assert all(0.0 <= s <= 1.0 for t in trials for s in t)
+    assert max(min(t) for t in trials) > 0.2  # the spatula itself lifts a good part of the pancake in each trial
+    refused = affordance("generate", "--base", "hammer", "--dataset", "lifting_pancake", "--store", str(tmp_path))
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1
+    assert "holds rows of task lifting_pancake, not hammering" in refused.stderr
+    info = json.loads(affordance("dataset", "info", "lifting_pancake", "--store", str(tmp_path), "--json").stdout)
+    assert info["task"] == "lifting_pancake" and info["rows_by_base"] == {"spatula": 2}
+
+
+def _lifting_rows(n: int) -> list[dict]:
+    """Rows of spatula variants whose lifted share follows the blade's width (a1), as a lifting dataset's
+    would: enough of them to train on without simulating hundreds of lifts."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for i in range(n):
+        a1 = rng.uniform(0.01, 0.05)
+        share = float(np.clip((a1 - 0.01) / 0.03, 0.0, 1.0))
+        features = {**{name: float(rng.uniform(0.05, 0.5)) for name in VECTOR_NAMES}, "a1": a1,
+                    **{name: float(rng.uniform(1e-5, 1e-3)) for name in INERTIA_NAMES},
+                    **{name: float(rng.uniform(-0.01, 0.2)) for name in COM_NAMES}, "mass_kg": 0.05 + a1}
+        rows.append({**row(f"l{i}", "spatula", depth_m=share, task="lifting_pancake"), **features,
+                     "category": 1 + int(share > 0.025) + int(share > 0.675) + int(share > 0.775)})
+    return rows
+
+
+def test_a_lifting_predictor_is_trained_registered_and_scores_with_its_task(affordance, tmp_path):
+    write_batch(_lifting_rows(80), "lifting_rows", tmp_path)
+    result = affordance("train", "--dataset", "lifting_rows", "--members", "2", "--store", str(tmp_path), "--json")
+    assert result.returncode == 0, result.stderr
+    [trained] = json.loads(result.stdout)["predictors"]
+    assert (trained["predictor"], trained["task"]) == ("MB+IM@lifting_pancake", "lifting_pancake")
+    assert "rmse_share" in trained and trained["r2"] > 0.5
+    listed = json.loads(affordance("predictors", "--store", str(tmp_path), "--json").stdout)["predictors"]
+    assert {(e["name"], e["task"]) for e in listed if not e["shipped"]} == {("MB+IM@lifting_pancake", "lifting_pancake")}
+    assert all(e["task"] == "hammering" for e in listed if e["shipped"])
+    scored = affordance("score", "spatula", "--task", "lifting_pancake", "--store", str(tmp_path), "--json")
+    assert scored.returncode == 0, scored.stderr
+    out = json.loads(scored.stdout)
+    [(name, prediction)] = out["predictions"].items()
+    assert out["task"] == "lifting_pancake" and name == "MB+IM@lifting_pancake"
+    assert {"share", "std_share", "category"} <= set(prediction) and "depth_m" not in prediction
+    assert prediction["category"] in (1, 2, 3, 4)
+    text = affordance("score", "spatula", "--task", "lifting_pancake", "--store", str(tmp_path))
+    assert text.returncode == 0 and " % +- " in text.stdout
+    missing = affordance("score", "spatula", "--task", "scooping_grains", "--store", str(tmp_path))
+    assert missing.returncode == 2 and missing.stderr.count("\n") == 1
+    assert "no such predictor of scooping_grains" in missing.stderr and "affordance train --dataset scooping_grains" \
+        in missing.stderr
+    hammer_only = affordance("train", "--dataset", "lifting_rows", "--predictor", "HO", "--store", str(tmp_path))
+    assert hammer_only.returncode == 2 and "predictor 'HO' is not one of lifting_pancake's" in hammer_only.stderr
