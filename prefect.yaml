@@ -39,8 +39,8 @@ deployments:
   - name: weekly-lifting
     description: >-
       Regenerate the lifting_pancake dataset every Sunday: the built-in spatula and pencil and a
-      Sobol design of 32 variants each, ten trials per variant. A lifting trial takes seconds
-      (hammering's: milliseconds), so a first run takes about an hour on two cores; stored
+      Sobol design of 32 variants each, ten trials per variant. A lifting trial takes 0.7 s of a
+      core (hammering's: 15 ms), so a first run takes about 5 minutes on two cores; stored
       variants are skipped after it.
     entrypoint: flows/generate.py:generate_dataset
     tags: [dataset, lifting_pancake]
@@ -59,13 +59,13 @@ deployments:
     description: >-
       generate_dataset on demand, for any task, e.g.
       prefect deployment run generate-dataset/adhoc -p base_tools='["fryingpan"]' -p method=sobol -p n=256 -p dataset=pans
-      prefect deployment run generate-dataset/adhoc -p base_tools='["spatula"]' -p task=scooping_grains -p dataset=scooping_grains
+      prefect deployment run generate-dataset/adhoc -p base_tools='["spatula"]' -p task=scooping_grains
+      (without -p dataset, a task's rows go to its own dataset: default for hammering, else the task's name)
     entrypoint: flows/generate.py:generate_dataset
     tags: [dataset]
     parameters:
       base_tools: [hammer, pencil]
       method: sweep
-      dataset: default
     work_pool: *process_pool
 
   - name: nightly-train-evaluate

@@ -1,7 +1,8 @@
-"""Predictors of nail depth from the tool model: small MLPs trained by Levenberg-Marquardt (thesis 4.8).
+"""Predictors of a task's outcome (a nail's depth by default) from the tool model: small MLPs trained by
+Levenberg-Marquardt (thesis 4.8).
 
 Each net is the thesis' two-layer perceptron: standardised inputs, ``HIDDEN``
-sigmoid units, one linear output (standardised depth), MSE. Training is
+sigmoid units, one linear output (the standardised outcome), MSE. Training is
 MATLAB ``trainlm``'s: a damped Gauss-Newton step on the full Jacobian with
 the damping ``mu`` raised until the error falls, a 70/15/15
 train/validation/test split and early stopping after ``MAX_FAIL``
@@ -314,7 +315,7 @@ def regression_metrics(y_true: np.ndarray, y_pred: np.ndarray, category: Callabl
             "category_within_one": float(np.mean(np.abs(cat_true - cat_pred) <= 1))}
 
 
-def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.ndarray, *, members: int = 10,
+def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarray, *, members: int = 10,
                     split_seed: int = 0, meta: Mapping[str, object] | None = None,
                     log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False,
                     category: Callable[[float], int] = depth_category, unit: str = "m") -> Predictor:
@@ -326,12 +327,12 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.nda
     ``log_depth``, log(1 + depth in mm). Metrics: the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
     """
-    x, y_m = np.asarray(x, dtype=float), np.asarray(y_m, dtype=float)
-    if x.ndim != 2 or x.shape[1] != len(inputs) or len(x) != len(y_m):
-        raise ValueError(f"x must be (n, {len(inputs)}) beside n depths, got {x.shape} and {y_m.shape}")
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.ndim != 2 or x.shape[1] != len(inputs) or len(x) != len(y):
+        raise ValueError(f"x must be (n, {len(inputs)}) beside n outcomes, got {x.shape} and {y.shape}")
     if len(x) < 20:
         raise ValueError(f"{name}: {len(x)} rows are too few to train on (need at least 20)")
-    if not (np.isfinite(x).all() and np.isfinite(y_m).all()):
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
         raise ValueError(f"{name}: the training rows hold NaN or infinite values")
     inputs, log_inputs = tuple(inputs), tuple(log_inputs)
     if set(log_inputs) - set(inputs):
@@ -340,7 +341,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.nda
     xl = _logged(x, inputs, log_inputs)
     x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
-    target = _target_from_depth(y_m) if log_depth else y_m
+    target = _target_from_depth(y) if log_depth else y
     y_mean, y_scale = float(target[train].mean()), float(target[train].std()) or 1.0
     z, t = (xl - x_mean) / x_scale, (target - y_mean) / y_scale
     import torch
@@ -354,9 +355,9 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y_m: np.nda
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
                           log_depth=log_depth)
     members_pred = predictor.predict_members(x[test])
-    member_metrics = [regression_metrics(y_m[test], p, category, unit) for p in members_pred]
+    member_metrics = [regression_metrics(y[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
-               "test": regression_metrics(y_m[test], members_pred.mean(axis=0), category, unit),
+               "test": regression_metrics(y[test], members_pred.mean(axis=0), category, unit),
                "test_members_mean": {k: float(np.mean([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}

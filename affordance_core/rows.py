@@ -19,7 +19,7 @@ from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.variants import Variant, apply_vector
 
 N_TRIALS = 10
-"""Trials per variant; the row's depth is their mode (thesis 4.6)."""
+"""Trials per variant; the row's outcome is their mode (thesis 4.6)."""
 
 
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:

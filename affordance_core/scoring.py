@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from affordance_core.assembly import ToolPairs
+from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS, Predictor
 from affordance_core.model import feature_row
@@ -47,7 +48,8 @@ def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tup
         unknown = sorted(set(predictor.inputs) - set(rows[0]))
         if unknown:
             raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
-        category = get_task(predictor.task).category
+        # hammering's categories without importing its world (MuJoCo): scoring stays quick to start
+        category = depth_category if predictor.task == DEFAULT_TASK else get_task(predictor.task).category
         outcome, std = predictor.predict_named(rows)
         for key, d, s in zip(keys, outcome, std):
             out[key][predictor.name] = Prediction(float(d), category(float(d)), float(s), predictor.task)

@@ -40,8 +40,9 @@ from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import design_variants
 from flows.configure import configure
 from storage.dataset import (aside_path, claim_bases, dataset_path, default_dataset, failed_path, read_dataset,
-                             require_task, stored_variants_of, upgrade_layout, use_version, write_batch)
-from tasks.simulate import build_base, simulate_variant
+                             require_task, require_trials, stored_variants_of, upgrade_layout, use_version,
+                             write_batch)
+from tasks.simulate import SLOW_TASK_VARIANT_TIMEOUT_S, build_base, simulate_variant
 
 configure()  # before a server starts: task-run events in batches (see flows.configure)
 
@@ -52,9 +53,9 @@ BATCH_S = 20.0
 
 @dataclass(frozen=True)
 class GenerateSummary:
-    """What a generate run did: variants designed, skipped as already stored, simulated, served from
-    the task cache, failed after their retries; trials simulated per second of wall time; the dataset's
-    folder and the folder that keeps failed variants with their errors."""
+    """What a generate run did, into which dataset and for which task: variants designed, skipped as already
+    stored, simulated, served from the task cache, failed after their retries; trials simulated per second
+    of wall time; the dataset's folder and the folder that keeps failed variants with their errors."""
 
     dataset: str
     task: str
@@ -138,14 +139,18 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
     for another finds that one's rows."""
     logger = get_run_logger()
     if upgrade_layout(dataset, store):
-        logger.info("dataset %s: rewritten in the current layout (old files kept in %s)", dataset,
-                    aside_path(dataset, store) / "legacy")
+        logger.info("dataset %s: rewritten in the current layout and schema (files of the old layout kept in %s)",
+                    dataset, aside_path(dataset, store) / "legacy")
     for spec, base in zip(base_tools, bases):
         if use_version(dataset, base.model.name, base.key, store):
             logger.warning("%s: the dataset held rows of another version of this base tool (its file, labels, "
                            "mass or the simulator changed): they are set aside, and this version's rows are "
                            "the dataset's", spec)
-    stored = stored_variants_of(read_dataset(dataset, store))  # read once: what is done
+    held = read_dataset(dataset, store)  # read once: what is done
+    require_trials(held, n_trials, dataset_path(dataset, store))
+    stored = stored_variants_of(held)
+    simulate = simulate_variant if task == DEFAULT_TASK else simulate_variant.with_options(
+        timeout_seconds=SLOW_TASK_VARIANT_TIMEOUT_S)
     jobs = {}  # future -> (variant, base key)
     designed = skipped = 0
     for spec, base in zip(base_tools, bases):
@@ -157,7 +162,7 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
                     len(variants) - len(todo))
         model_pickle = base.model_pickle  # pickled once per base; each task is sent the same bytes
         for v in todo:
-            jobs[simulate_variant.submit(model_pickle, base.key, v, params, n_trials)] = (v, base.key)
+            jobs[simulate.submit(model_pickle, base.key, v, params, n_trials)] = (v, base.key)
     progress = create_progress_artifact(0.0, key=_artifact_key(dataset) + "-progress",
                                         description=f"variants of dataset {dataset} simulated")
     done = cached = failed = 0

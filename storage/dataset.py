@@ -53,7 +53,7 @@ import affordance_core
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
-from affordance_core.task import DEFAULT_TASK
+from affordance_core.task import DEFAULT_TASK, TASK_MODULES
 from storage._parquet import read_table, schema_mismatch
 
 DEFAULT_HOME = Path("~/.affordance")
@@ -356,6 +356,11 @@ def read_dataset(name: str, store: str | os.PathLike[str] | None = None, *,
 
 def dataset_task(name: str, store: str | os.PathLike[str] | None = None) -> str | None:
     """The task whose rows dataset ``name`` holds (each dataset holds one), else None: no rows yet."""
+    with _read_lock(name, store):
+        return _dataset_task_locked(name, store)
+
+
+def _dataset_task_locked(name: str, store) -> str | None:
     folders = [dataset_path(name, store), aside_path(name, store)]
     for path in sorted(p for folder in folders if folder.is_dir() for p in folder.rglob("*.parquet")
                        if not p.name.startswith(".")):
@@ -369,12 +374,24 @@ def dataset_task(name: str, store: str | os.PathLike[str] | None = None) -> str 
     return None
 
 
-def require_task(name: str, task: str, store: str | os.PathLike[str] | None = None) -> None:
-    """Refuse (``ToolInputError`` naming the dataset) to put ``task``'s rows in a dataset of another task's."""
-    held = dataset_task(name, store)
+def require_task(name: str, task: str, store: str | os.PathLike[str] | None = None, *, locked: bool = False) -> None:
+    """Refuse (``ToolInputError`` naming the dataset) to put ``task``'s rows in a dataset of another task's
+    (``locked``: the caller holds the write lock)."""
+    held = _dataset_task_locked(name, store) if locked else dataset_task(name, store)
     if held not in (None, task):
         raise ToolInputError(dataset_path(name, store), f"holds rows of task {held}, not {task}: a dataset holds "
                                                         f"one task's rows (name another dataset)")
+
+
+def require_trials(table: pa.Table, n_trials: int, where: str | os.PathLike[str]) -> None:
+    """Refuse (``ToolInputError`` naming ``where``) to add rows of ``n_trials`` trials to a dataset (its rows:
+    ``table``) whose rows have another count: a stored variant is not simulated again, so the modes would mix
+    counts."""
+    done = table.filter(pc.is_null(table.column("error")))
+    counts = sorted(set(pc.list_value_length(done.column("trial_outcomes")).to_pylist())) if done.num_rows else []
+    if counts and counts != [n_trials]:
+        raise ToolInputError(where, f"holds rows of {', '.join(map(str, counts))} trials, not {n_trials}: a "
+                                    f"dataset's modes are of one trial count (name another dataset)")
 
 
 def base_keys_of(table: pa.Table) -> dict[str, str]:
@@ -510,8 +527,11 @@ def _checked_rows(rows: Sequence[dict]) -> pa.Table:
         keys = set(table.filter(pc.equal(table.column("base"), base)).column("base_key").to_pylist())
         if len(keys) > 1:
             raise ValueError(f"a batch holds rows of one version of each base tool, {base} has {len(keys)}")
-    if len(set(table.column("task").to_pylist())) > 1:
+    tasks = set(table.column("task").to_pylist())
+    if len(tasks) > 1:
         raise ValueError("a batch holds rows of one task")
+    if tasks - set(TASK_MODULES):
+        raise ValueError(f"rows of an unknown task: {', '.join(sorted(tasks - set(TASK_MODULES)))}")
     return table
 
 
@@ -530,18 +550,46 @@ def write_batch(rows: Sequence[dict], name: str, store: str | os.PathLike[str] |
     dataset_path(name, store).mkdir(parents=True, exist_ok=True)
     written = []
     with _write_lock(name, store):
-        require_task(name, task, store)
+        require_task(name, task, store, locked=True)
         _upgrade_locked(name, store)
         for base in sorted(set(table.column("base").to_pylist())):
             written += _write_base(table.filter(pc.equal(table.column("base"), base)), name, store, base)
     return written
 
 
+def _pre_task_files(name: str, store) -> list[Path]:
+    """Files of the current layout (rows, failures, versions set aside) written before rows carried a task;
+    the old layout's and ``legacy/`` are not among them."""
+    found = []
+    for folder in (dataset_path(name, store), aside_path(name, store)):
+        for path in sorted(folder.rglob("*.parquet")) if folder.is_dir() else []:
+            top = path.relative_to(folder).parts[0]
+            if path.name.startswith(".") or top == "legacy" or top.startswith("base="):
+                continue
+            try:
+                names = pq.read_schema(path).names
+            except (pa.ArrowInvalid, OSError) as err:
+                raise ToolInputError(path, f"not a readable Parquet file ({err})") from None
+            if "task" not in names:
+                found.append(path)
+    return found
+
+
 def _upgrade_locked(name: str, store) -> bool:
-    """Rewrite an old-layout dataset (``base=`` folders) in the new one; the old files go to ``legacy/``."""
+    """Rewrite an old-layout dataset (``base=`` folders) in the new one, the old files moved to ``legacy/``,
+    and files of rows from before tasks in the current schema, in place (hammering's, their depth columns
+    renamed: the same values), so plain readers see one schema. Whether anything was rewritten."""
+    pre_task = _pre_task_files(name, store)
+    for path in pre_task:
+        table = _legacy_upgraded(read_table(path))
+        detail = schema_mismatch(table, DATASET_SCHEMA)
+        if detail:
+            raise ToolInputError(path, f"does not match the dataset schema ({detail})")
+        with atomic_path(path) as tmp:
+            pq.write_table(table.cast(DATASET_SCHEMA), tmp)
     legacy = _legacy_files(name, store)
     if not legacy:
-        return False
+        return bool(pre_task)
     table = _concat([_read_file(path) for path in legacy])
     current = base_keys_of(table)
     for base in sorted(current):
@@ -564,8 +612,8 @@ def _upgrade_locked(name: str, store) -> bool:
 
 
 def upgrade_layout(name: str, store: str | os.PathLike[str] | None = None) -> bool:
-    """Rewrite dataset ``name`` in the current layout if it is of the old one; whether it was."""
-    if not _legacy_files(name, store):
+    """Rewrite dataset ``name`` in the current layout and schema if it is of an old one; whether it was."""
+    if not _legacy_files(name, store) and not _pre_task_files(name, store):
         return False
     with _write_lock(name, store):
         return _upgrade_locked(name, store)

@@ -33,7 +33,7 @@ import affordance_core
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.learning import Predictor
-from affordance_core.task import DEFAULT_TASK
+from affordance_core.task import DEFAULT_TASK, TASK_MODULES
 from storage.dataset import store_root
 
 _FOLD_MARK = "@fold"  # MB+IM@fold3: fold 3 of a run of train --folds
@@ -103,8 +103,10 @@ def read_predictor(path: str | os.PathLike[str]) -> Predictor:
     """One predictor file; an unreadable or malformed one raises ``ToolInputError`` naming it."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-        return Predictor.from_dict(data)
+        predictor = Predictor.from_dict(json.loads(path.read_text()))
+        if predictor.task not in TASK_MODULES:
+            raise ValueError(f"unknown task {predictor.task!r}")
+        return predictor
     except FileNotFoundError:
         raise ToolInputError(path, "no such predictor file") from None
     except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:

@@ -28,9 +28,10 @@ from affordance_core.rows import N_TRIALS
 from affordance_core.task import DEFAULT_TASK
 from affordance_core.variants import Variant
 
-VARIANT_TIMEOUT_S = 600.0
-"""A hammering variant takes 0.1-0.5 s, one of lifting or scooping 20-60 s (ten trials of 2-6 s); one stuck
-past this is stopped and retried."""
+VARIANT_TIMEOUT_S = 120.0
+"""A hammering variant takes 0.1-0.5 s; one stuck past this is stopped and retried."""
+SLOW_TASK_VARIANT_TIMEOUT_S = 600.0
+"""The same for a variant of lifting or scooping, 15-60 s (ten trials of 1.5-6 s)."""
 VARIANT_RETRIES = 2
 RETRY_DELAYS_S = [1.0, 5.0]
 

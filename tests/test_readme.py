@@ -91,8 +91,14 @@ def test_a_readme_command_names_what_exists(line):
         assert script.is_file() and script.stat().st_mode & 0o111, f"{program} is not an executable script ({line})"
 
 
-@pytest.mark.parametrize("line", [c for c in readme_commands()
-                                  if c.startswith("affordance ") and c.split()[1] in CHEAP])
+def _cheap(line: str) -> bool:
+    """A command to run here: a cheap subcommand, and not a score of another task, which needs that task's
+    predictor trained in the store first (tests/flows/test_task_pipeline.py trains one and scores with it)."""
+    words = line.split()
+    return words[0] == "affordance" and words[1] in CHEAP and not (words[1] == "score" and "--task" in words)
+
+
+@pytest.mark.parametrize("line", [c for c in readme_commands() if _cheap(c)])
 def test_a_cheap_readme_command_runs_as_written(line, tmp_path, monkeypatch, toolweb):
     monkeypatch.chdir(tmp_path)  # outputs (--out pencil.ply, ...) land here
     monkeypatch.setenv("AFFORDANCE_HOME", str(tmp_path / "store"))  # the default store, empty

@@ -117,7 +117,7 @@ def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int,
              grasp_label: int | None, action_label: int | None, material: str | None, masses_csv: Path | None,
              points: int, batch_rows: int, as_json: bool) -> None:
     from affordance_core.evaluation import read_masses
-    from storage.dataset import dataset_path, default_dataset, read_dataset, require_task
+    from storage.dataset import dataset_path, default_dataset, read_dataset, require_task, require_trials
 
     if dask_address and runner != "dask":
         raise click.UsageError("--dask-address needs --runner dask")
@@ -127,7 +127,8 @@ def generate(bases: tuple[str, ...], method: str, n: int, steps: int, seed: int,
     masses = read_masses(masses_csv) if masses_csv is not None else None
     for base in bases:  # a bad base fails before Prefect starts
         _check_base(base, grasp_label, action_label, points)
-    read_dataset(dataset, store, include_failed=True)  # so does a corrupt or foreign file in the dataset
+    # so do a corrupt or foreign file in the dataset, and rows of another trial count
+    require_trials(read_dataset(dataset, store, include_failed=True), n_trials, dataset_path(dataset, store))
     from flows.generate import generate_dataset
 
     summary = run_flow(generate_dataset, list(bases), method=method, n=n, steps=steps, seed=seed, dataset=dataset,

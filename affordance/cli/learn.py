@@ -13,9 +13,13 @@ from affordance_core.errors import ToolInputError
 
 
 def _rmse_shown(metrics: dict, task_name: str) -> str:
-    """A predictor's test RMSE in its task's display unit (``-`` when it has none)."""
-    from affordance_core.task import get_task
+    """A predictor's test RMSE in its task's display unit (``-`` when it has none); hammering's without
+    importing its world (MuJoCo), so listing the registry stays quick."""
+    from affordance_core.task import DEFAULT_TASK, get_task
 
+    if task_name == DEFAULT_TASK:
+        rmse = metrics.get("rmse_m")
+        return "-" if rmse is None else f"{1e3 * rmse:.2f} mm"
     task = get_task(task_name)
     rmse = metrics.get(f"rmse_{task.unit}")
     return "-" if rmse is None else task.shown(rmse, 2)
@@ -112,7 +116,9 @@ def evaluate(tools_dir: Path, labels_csv: Path, out_dir: Path, names: tuple[str,
         warnings.simplefilter("ignore")  # the flow warns about left-out rows itself
         read_labels(labels_csv, tools_dir)  # bad labels fail before Prefect starts
     for name in names:
-        load_predictor(name, store)
+        predictor = load_predictor(name, store)
+        if predictor.task != "hammering":
+            raise ToolInputError(name, f"predicts {predictor.task}: evaluate judges hammering's predictors only")
     from flows.evaluate import evaluate_predictors
 
     report = run_flow(evaluate_predictors, str(tools_dir), str(labels_csv), str(out_dir), list(names) or None,

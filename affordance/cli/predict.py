@@ -131,10 +131,13 @@ def _print_scored(task, result: dict, primary: str) -> None:
     click.echo(f"{result['tool']}: grasp part {result['grasp_part']}, action part {result['action_part']} "
                f"({result['pair_choice']}{best_for}; mass {result['mass_kg']:.3f} kg, {result['mass_source']}"
                f"{'; segmented automatically' if result['segmented'] else ''})")
-    value, spread = ("depth_m", "std_m") if task.name == DEFAULT_TASK else (task.unit, f"std_{task.unit}")
     for name, p in result["predictions"].items():
-        click.echo(f"  {name:<6} {task.shown(p[value], 1):>8} +- {task.number(p[spread], 1)}  category {p['category']} "
-                   f"({CATEGORY_NAMES[p['category']]}), pair {p['grasp_part']}->{p['action_part']}")
+        if task is None:  # hammering
+            shown = f"{1e3 * p['depth_m']:6.1f} mm +- {1e3 * p['std_m']:.1f}"
+        else:
+            shown = f"{task.shown(p[task.unit], 1):>8} +- {task.number(p[f'std_{task.unit}'], 1)}"
+        click.echo(f"  {name:<6} {shown}  category {p['category']} ({CATEGORY_NAMES[p['category']]}), "
+                   f"pair {p['grasp_part']}->{p['action_part']}")
     click.echo(f"  {result['seconds']:.2f} s")
 
 
@@ -158,31 +161,42 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
           store: Path | None, units: str, scale: float | None, as_json: bool) -> None:
     from affordance_core.assembly import tool_pairs
     from affordance_core.learning import OURS
-    from storage.registry import load_predictor, shipped_names, task_model_name
+    from storage.registry import load_predictor, shipped_names
 
     started = time.perf_counter()
-    task = get_task(task_name)
     both_labels_or_neither(grasp_label, action_label)
-    if task.name == DEFAULT_TASK:
-        wanted = list(names or shipped_names())
+    if task_name == DEFAULT_TASK:  # hammering's world (MuJoCo) is not imported: scoring stays quick to start
+        task, predictors = None, [load_predictor(n, store) for n in (names or shipped_names())]
     else:
-        wanted = [task_model_name(n, task.name) for n in (names or (OURS,))]
-    try:
-        predictors = [load_predictor(n, store) for n in wanted]
-    except ToolInputError as err:
-        if task.name == DEFAULT_TASK or not err.problem.startswith("no such predictor"):
-            raise
-        raise ToolInputError(err.source, f"no such predictor of {task.name} in the store; train one: affordance "
-                                       f"generate --task {task.name} --base TOOL, then affordance train "
-                                       f"--dataset {task.name}") from None
+        task = get_task(task_name)
+        predictors = [_task_predictor(n, task.name, store) for n in (names or (OURS,))]
     for p in predictors:
-        if p.task != task.name:
-            raise ToolInputError(p.name, f"predicts {p.task}, not {task.name}")
+        if p.task != task_name:
+            raise ToolInputError(p.name, f"predicts {p.task}, not {task_name}")
     loaded = load_tool(tool, points, units=units, scale=scale)
     mass = tool_mass(loaded, mass_kg, material)
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
                        max_pairs=n_pairs or None)
     result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
-    if task.name != DEFAULT_TASK:
+    if task is not None:
         result = {"tool": result["tool"], "task": task.name, **result}
     emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(task, r, primary))
+
+
+def _task_predictor(name: str, task_name: str, store: Path | None):
+    """Predictor ``name`` (``MB+IM``, or its registry name ``MB+IM@TASK``) of a task other than hammering, from
+    the store; one that is not there says how to train it."""
+    from affordance_core.learning import task_specs
+    from storage.registry import load_predictor, task_model_name
+
+    spec = name.removesuffix(f"@{task_name}")
+    if spec not in task_specs(task_name):
+        raise ToolInputError(name, f"is not a predictor of {task_name} (known: {', '.join(task_specs(task_name))})")
+    try:
+        return load_predictor(task_model_name(spec, task_name), store)
+    except ToolInputError as err:
+        if not err.problem.startswith("no such predictor"):
+            raise
+        raise ToolInputError(err.source, f"no such predictor of {task_name} in the store; train one: affordance "
+                                         f"generate --task {task_name} --base TOOL, then affordance train "
+                                         f"--dataset {task_name}") from None

@@ -14,7 +14,8 @@ from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES
 from storage.dataset import (DATASET_SCHEMA, LEGACY_BASE_KEY, LEGACY_COLUMNS, aside_path, base_keys, claim_bases,
                              dataset_files, dataset_info, dataset_path, dataset_task, default_dataset, failed_path,
-                             read_dataset, store_root, stored_variants, upgrade_layout, version_ids, write_batch)
+                             read_dataset, require_trials, store_root, stored_variants, upgrade_layout, version_ids,
+                             write_batch)
 
 T0 = datetime(2026, 1, 1, tzinfo=timezone.utc)
 
@@ -142,6 +143,20 @@ def test_files_from_before_tasks_read_as_hammering_with_their_depths_as_outcomes
     assert table.column("task").to_pylist() == ["hammering", "hammering"]
     assert table.column("mode_outcome").to_pylist() == [0.004, 0.002]
     assert dataset_task("demo", tmp_path) == "hammering"
+    # the next write rewrites the old file in the current schema, in place, so plain readers see one schema
+    write_batch([row("a2")], "demo", tmp_path)
+    assert pq.read_schema(path).equals(DATASET_SCHEMA, check_metadata=False)
+    assert sorted(pd.read_parquet(dataset_path("demo", tmp_path))["mode_outcome"]) == [0.002, 0.004, 0.012]
+    assert read_dataset("demo", tmp_path).column("variant_id").to_pylist() == ["a1", "a2", "p1"]
+
+
+def test_a_dataset_holds_one_trial_count(tmp_path):
+    write_batch([row("a1"), row("a2", error="RuntimeError: x")], "demo", tmp_path)
+    table = read_dataset("demo", tmp_path, include_failed=True)
+    require_trials(table, 10, "demo")  # the failure's null trials do not count
+    with pytest.raises(ToolInputError, match="demo: holds rows of 10 trials, not 3"):
+        require_trials(table, 3, "demo")
+    require_trials(read_dataset("empty", tmp_path), 3, "empty")  # nothing stored: any count
 
 
 def test_a_dataset_holds_one_task(tmp_path):
@@ -152,6 +167,8 @@ def test_a_dataset_holds_one_task(tmp_path):
     assert dataset_info("demo", tmp_path).task == "lifting_pancake"
     with pytest.raises(ToolInputError, match="holds rows of task lifting_pancake, not hammering"):
         write_batch([row("a1")], "demo", tmp_path)
+    with pytest.raises(ValueError, match="rows of an unknown task: juggling"):
+        write_batch([row("j1", task="juggling")], "other", tmp_path)
     with pytest.raises(ValueError, match="rows of one task"):
         write_batch([row("a1", "spatula", task="lifting_pancake"), row("a2", "spatula")], "other", tmp_path)
     assert read_dataset("demo", tmp_path).column("variant_id").to_pylist() == ["l1"]

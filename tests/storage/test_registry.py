@@ -10,7 +10,7 @@ import pytest
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import train_predictor
 from storage.registry import (list_predictors, load_predictor, model_id, read_predictor, save_predictor,
-                              ship_predictor, shipped_names)
+                              ship_predictor, shipped_names, task_model_name)
 
 
 def tiny(name="T", created="2026-01-01T00:00:00+00:00", seed=0):
@@ -67,6 +67,14 @@ def test_unknown_and_corrupt_predictors_fail_clearly(tmp_path):
     bad.write_text('{"name": "T"}')
     with pytest.raises(ToolInputError, match="KeyError"):
         read_predictor(bad)
+    juggler = save_predictor(dataclasses.replace(tiny(), meta={"task": "juggling"}), tmp_path)
+    with pytest.raises(ToolInputError, match="not a readable predictor file .*unknown task 'juggling'"):
+        read_predictor(juggler)
+
+
+def test_a_task_s_predictor_is_registered_with_its_task():
+    assert task_model_name("MB+IM") == "MB+IM" and task_model_name("MB+IM", "lifting_pancake") == "MB+IM@lifting_pancake"
+    assert tiny().task == "hammering"  # a predictor whose meta names no task is hammering's, as all were before
 
 
 def test_ship_writes_the_package_file_form(tmp_path):
