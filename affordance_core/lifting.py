@@ -50,14 +50,14 @@ OUTCOME = "pancake lifted"
 UNIT = "share"
 BIN_WIDTH = 0.05
 DISPLAY = (100.0, "%")
-EDGES_SHARE = (0.025, 0.675, 0.775)
+EDGES_SHARE = (0.025, 0.575, 0.675)
 """Category edges of the mode, share of the pancake's mass lifted clear: more than the first is 2, the second
 3, the third 4. Chosen with ``SceneParams.clear_m`` on ToolWeb's ratings by best exact agreement
 (benchmarks/task_calibration.py; held out by family in benchmarks/lifting_calibration.md)."""
 EDGES = f"share lifted > {EDGES_SHARE[2]:g}: 4, > {EDGES_SHARE[1]:g}: 3, > {EDGES_SHARE[0]:g}: 2, else 1"
 FRAME_INTERVAL_S = 0.05
 RATINGS_CSV = "groundtruth_lifting_pancake.csv"
-SIM_VERSION = "1"
+SIM_VERSION = "2"
 """Bumped whenever a change here can change a trial's share (the calibration's trials were read at every
 candidate clear height, so choosing one did not)."""
 
@@ -145,7 +145,9 @@ class SceneParams:
     n_eta: int = 16
     n_omega: int = 32
     timestep_s: float = 0.002
-    solver_iterations: int = 20
+    solver_iterations: int = 100
+    """Newton's iterations at most (MuJoCo's default; it stops at its tolerance, after 1-8 a step here,
+    median 4). Until version 2, 20 of projected Gauss-Seidel, at 2.4 times the time of a trial."""
     side_jitter_m: float = 0.01
     """Half-range of the uniform trial-to-trial shift of the approach across it (Y)."""
     yaw_jitter_rad: float = 0.1
@@ -280,7 +282,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # as far as a person follows a pancake pushed ahead.
     travel = p.approach_gap_m + 4.0 * p.pancake_radius_m + float(held_action[:, 0].max() - hold[0] @ centre)
 
-    spec = world_spec(f"lifting_{model.name}", p.timestep_s, p.solver_iterations)
+    spec = world_spec(f"lifting_{model.name}", p.timestep_s, p.solver_iterations, newton=True)
     spec.memory = 64 << 20  # bytes: a tool under the pancake meets a hundred spheres at once
     world = spec.worldbody
     # Collision bits: the pan meets the tool and the pancake, the tool meets the pancake, the pancake's tiles

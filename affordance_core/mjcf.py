@@ -36,15 +36,19 @@ def tool_part_bodies(tool: mujoco.MjsBody, model: ToolModel) -> dict[int, mujoco
     return bodies
 
 
-def world_spec(name: str, timestep_s: float, solver_iterations: int) -> mujoco.MjSpec:
-    """A task's world: gravity, implicit-fast integration, projected Gauss-Seidel with ``solver_iterations``
-    (MuJoCo's Newton solver slows to a crawl on a hundred touching bodies) and a light."""
+def world_spec(name: str, timestep_s: float, solver_iterations: int, newton: bool = False) -> mujoco.MjSpec:
+    """A task's world: gravity, implicit-fast integration, a light and its solver: projected Gauss-Seidel
+    with ``solver_iterations`` (MuJoCo's Newton solver slows to a crawl on a hundred touching bodies, a box of
+    grains), or with ``newton`` Newton's on sparse Jacobians (a pancake of 15 welded tiles: 2.4 times PGS's
+    speed, whose dense projection and solve of ~200 constraint rows took three quarters of each step)."""
     spec = mujoco.MjSpec()
     spec.modelname = name
     spec.option.timestep = timestep_s
     spec.option.gravity = [0.0, 0.0, -9.81]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.solver = mujoco.mjtSolver.mjSOL_PGS
+    spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON if newton else mujoco.mjtSolver.mjSOL_PGS
+    if newton:
+        spec.option.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
     spec.option.iterations = solver_iterations
     spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, -1.0, 2.0],
                              dir=[0.0, 0.5, -1.0], diffuse=[0.8, 0.8, 0.8])

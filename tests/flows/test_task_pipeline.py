@@ -9,9 +9,10 @@ import sys
 import numpy as np
 import pytest
 
+from affordance_core import lifting
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
 from storage.dataset import read_dataset, write_batch
-from tests.conftest import REPO_ROOT
+from tests.conftest import REPO_ROOT, TOOLWEB
 from tests.storage.test_dataset import row
 
 
@@ -43,6 +44,9 @@ def test_lifting_rows_are_generated_into_their_own_dataset(affordance, tmp_path)
     assert "holds rows of task lifting_pancake, not hammering" in refused.stderr
     info = json.loads(affordance("dataset", "info", "lifting_pancake", "--store", str(tmp_path), "--json").stdout)
     assert info["task"] == "lifting_pancake" and info["rows_by_base"] == {"spatula": 2}
+    # a stored variant is not simulated again, so ten-trial rows would mix with these two-trial ones
+    tenfold = affordance("generate", "--base", "spatula", "--task", "lifting_pancake", "--store", str(tmp_path))
+    assert tenfold.returncode == 2 and "holds rows of 2 trials, not 10" in tenfold.stderr
 
 
 def _lifting_rows(n: int) -> list[dict]:
@@ -57,7 +61,7 @@ def _lifting_rows(n: int) -> list[dict]:
                     **{name: float(rng.uniform(1e-5, 1e-3)) for name in INERTIA_NAMES},
                     **{name: float(rng.uniform(-0.01, 0.2)) for name in COM_NAMES}, "mass_kg": 0.05 + a1}
         rows.append({**row(f"l{i}", "spatula", depth_m=share, task="lifting_pancake"), **features,
-                     "category": 1 + int(share > 0.025) + int(share > 0.675) + int(share > 0.775)})
+                     "category": lifting.category(share)})
     return rows
 
 
@@ -86,3 +90,14 @@ def test_a_lifting_predictor_is_trained_registered_and_scores_with_its_task(affo
         in missing.stderr
     hammer_only = affordance("train", "--dataset", "lifting_rows", "--predictor", "HO", "--store", str(tmp_path))
     assert hammer_only.returncode == 2 and "predictor 'HO' is not one of lifting_pancake's" in hammer_only.stderr
+    by_name = affordance("score", "spatula", "--task", "lifting_pancake", "--predictor", "MB+IM@lifting_pancake",
+                         "--store", str(tmp_path), "--json")
+    assert by_name.returncode == 0 and json.loads(by_name.stdout)["predictions"] == out["predictions"]
+    wrong = affordance("score", "spatula", "--task", "lifting_pancake", "--predictor", "HO", "--store", str(tmp_path))
+    assert wrong.returncode == 2 and "HO: is not a predictor of lifting_pancake (known: MB+IM)" in wrong.stderr
+    crossed = affordance("score", "hammer", "--predictor", "MB+IM@lifting_pancake", "--store", str(tmp_path))
+    assert crossed.returncode == 2 and "predicts lifting_pancake, not hammering" in crossed.stderr
+    judged = affordance("evaluate", "--tools", str(TOOLWEB), "--labels",
+                        str(TOOLWEB / "groundtruth_hammering_nail.csv"), "--out", str(tmp_path / "report"),
+                        "--predictor", "MB+IM@lifting_pancake", "--store", str(tmp_path))
+    assert judged.returncode == 2 and "evaluate judges hammering's predictors only" in judged.stderr
