@@ -66,7 +66,10 @@ BENCHMARKS = (
               40),
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
-              20),
+              15),
+    Benchmark("mbim_lifting", "Lifting: MB+IM against its simulator, held out by family",
+              f"{PY} benchmarks/task_predictor.py --task lifting_pancake --store {{out}}/lifting_store --generate "
+              "--out {out}/lifting_mbim_folds.json", 35),
     Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
               f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
               "--out {out}/segmentation_clean.json", 6),

@@ -1,11 +1,16 @@
 """A task's MB+IM against its own simulator, held out by family: how often the fold ensemble that never saw a
 tool's family gives the category the simulator gave that tool's variants.
 
+    PYTHONPATH=. .venv/bin/python benchmarks/task_predictor.py --task lifting_pancake --store /tmp/lift \\
+        --generate --out benchmarks/lifting_mbim_folds.json
+
+With ``--generate`` it first builds the task's dataset in the store, as these commands would (the flows
+in-process: every rated ToolWeb tool of the task, its measured mass, ``--n`` Sobol variants and itself,
+``--trials`` each), and trains MB+IM with ``--folds`` family folds on it::
+
     AFFORDANCE_HOME=/tmp/lift affordance generate --task lifting_pancake --method sobol --n 4 --trials 5 \\
         --masses ../shared/data/toolweb/groundtruth_lifting_pancake.csv --base ... (every rated ToolWeb tool)
     AFFORDANCE_HOME=/tmp/lift affordance train --dataset lifting_pancake --predictor MB+IM --folds 5
-    PYTHONPATH=. .venv/bin/python benchmarks/task_predictor.py --task lifting_pancake --store /tmp/lift \\
-        --out benchmarks/lifting_mbim_folds.json
 
 Every row of the task's dataset (a base tool itself or one of its Sobol variants, simulated) is predicted by
 the MB+IM fold of the same training run that held its family out (``judging.choose_predictor``); built-in
@@ -17,6 +22,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
+import warnings
 from collections import defaultdict
 from datetime import date
 from pathlib import Path
@@ -24,15 +31,37 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+TOOLWEB = Path(__file__).resolve().parents[2] / "shared" / "data" / "toolweb"
 
 from affordance_core.io import atomic_path  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
-from affordance_core.evaluation import tool_class  # noqa: E402
+from affordance_core.evaluation import read_labels, tool_class  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
 from affordance_core.task import get_task  # noqa: E402
 from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
 from storage.dataset import default_dataset, read_dataset  # noqa: E402
 from storage.registry import fold_groups, task_model_name  # noqa: E402
+
+
+def generate_and_train(task, dataset: str, args) -> None:
+    """The task's dataset of every rated ToolWeb tool and its Sobol variants, then MB+IM with family folds."""
+    from flows.generate import generate_dataset
+    from flows.train import train_predictors
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # rows listed twice, files with re-estimated normals: the data's own
+        labelled, _ = read_labels(args.toolweb / task.ratings_csv, args.toolweb)
+    labelled = labelled[::max(1, len(labelled) // args.limit)][: args.limit] if args.limit else labelled
+    summary = generate_dataset([str(t.path) for t in labelled], "sobol", n=args.n, dataset=dataset, store=args.store,
+                               n_trials=args.trials, masses={t.path.stem.lower(): t.mass_kg for t in labelled},
+                               task=task.name)
+    print(f"generated {summary.done} variants of {len(labelled)} tools ({summary.failed} failed), "
+          f"{summary.trials_per_s:.2f} trials/s, {summary.seconds / 60:.1f} min", flush=True)
+    if summary.failed:
+        sys.exit(f"error: {summary.failed} variants failed; their errors are in {summary.failed_path}")
+    started = time.perf_counter()
+    train_predictors(dataset, [OURS], args.store, folds=args.folds)
+    print(f"trained {OURS} and {args.folds} folds in {time.perf_counter() - started:.0f} s", flush=True)
 
 
 def judge(task, table, group) -> dict:
@@ -86,17 +115,26 @@ def main() -> None:
     parser.add_argument("--store", required=True, help="the store the dataset and the fold ensembles are in")
     parser.add_argument("--dataset", help="default: the task's own (its name)")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--generate", action="store_true", help="first generate the dataset and train the folds")
+    parser.add_argument("--toolweb", type=Path, default=TOOLWEB)
+    parser.add_argument("--n", type=int, default=4, help="Sobol variants of each tool (with --generate)")
+    parser.add_argument("--trials", type=int, default=5, help="trials of each variant (with --generate)")
+    parser.add_argument("--folds", type=int, default=5, help="family folds of MB+IM (with --generate)")
+    parser.add_argument("--limit", type=int, help="only N of the rated tools, spread over the families (with "
+                                                  "--generate; a quick look)")
     args = parser.parse_args()
     task = get_task(args.task)
     dataset = args.dataset or default_dataset(task.name)
+    if args.generate:
+        generate_and_train(task, dataset, args)
     table = read_dataset(dataset, args.store)
     group = fold_groups([task_model_name(OURS, task.name)], args.store)[task_model_name(OURS, task.name)]
     if len(group) < 2:
         sys.exit(f"error: {args.store}: no fold ensembles of {task_model_name(OURS, task.name)} (train --folds K)")
     summary = {"task": task.name, "dataset": dataset, "dataset_rows": table.num_rows, "sim_version": task.sim_version,
                "folds": len(group) - 1, "date": date.today().isoformat(),
-               "command": f"PYTHONPATH=. .venv/bin/python benchmarks/task_predictor.py --task {task.name} "
-                          f"--store {args.store} --out {args.out}", **judge(task, table, group)}
+               "command": "PYTHONPATH=. .venv/bin/python benchmarks/task_predictor.py " + " ".join(sys.argv[1:]),
+               **judge(task, table, group)}
     with atomic_path(args.out) as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")
     with atomic_path(args.out.with_suffix(".md")) as tmp:
