@@ -14,8 +14,8 @@ from affordance.cli.options import (TOOL_HELP, both_labels_or_neither, emit, jso
 from affordance_core.errors import ToolInputError
 from affordance_core.task import DEFAULT_TASK, get_task
 
-_PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's deepest "
-               "of the N most plausible (0: every ordered pair of the 4 largest parts)")
+_PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's best "
+               "(deepest) of the N most plausible (0: every ordered pair of the 4 largest parts)")
 
 
 def _simulated(task, pairs, mass, n_trials: int, labels_given: bool, frames_dir: Path | None,
@@ -125,6 +125,7 @@ def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> tuple[dict, s
 
 
 def _print_scored(task, result: dict, primary: str) -> None:
+    """The score command's lines; ``task`` None for hammering (its world is not imported to print a depth)."""
     from affordance_core.categories import CATEGORY_NAMES
 
     best_for = f", best for {primary}" if result["pairs_tried"] > 1 else ""

@@ -73,7 +73,8 @@ def test_a_lifting_predictor_is_trained_registered_and_scores_with_its_task(affo
     assert (trained["predictor"], trained["task"]) == ("MB+IM@lifting_pancake", "lifting_pancake")
     assert "rmse_share" in trained and trained["r2"] > 0.5
     listed = json.loads(affordance("predictors", "--store", str(tmp_path), "--json").stdout)["predictors"]
-    assert {(e["name"], e["task"]) for e in listed if not e["shipped"]} == {("MB+IM@lifting_pancake", "lifting_pancake")}
+    stored = {(e["name"], e["task"]) for e in listed if not e["shipped"]}
+    assert stored == {("MB+IM@lifting_pancake", "lifting_pancake")}
     assert all(e["task"] == "hammering" for e in listed if e["shipped"])
     scored = affordance("score", "spatula", "--task", "lifting_pancake", "--store", str(tmp_path), "--json")
     assert scored.returncode == 0, scored.stderr

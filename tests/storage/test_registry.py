@@ -73,7 +73,8 @@ def test_unknown_and_corrupt_predictors_fail_clearly(tmp_path):
 
 
 def test_a_task_s_predictor_is_registered_with_its_task():
-    assert task_model_name("MB+IM") == "MB+IM" and task_model_name("MB+IM", "lifting_pancake") == "MB+IM@lifting_pancake"
+    assert task_model_name("MB+IM") == "MB+IM"
+    assert task_model_name("MB+IM", "lifting_pancake") == "MB+IM@lifting_pancake"
     assert tiny().task == "hammering"  # a predictor whose meta names no task is hammering's, as all were before
 
 
