@@ -95,17 +95,20 @@ TASK_MODULES = {"hammering": "affordance_core.hammering", "lifting_pancake": "af
 import and most commands need one task at most)."""
 
 
+def known_task(name: str) -> str:
+    """``name`` if it is a task's; a ValueError naming the known ones otherwise (nothing is imported)."""
+    if name not in TASK_MODULES:
+        raise ValueError(f"unknown task {name!r} (tasks: {', '.join(TASK_MODULES)})")
+    return name
+
+
 @functools.cache
 def get_task(name: str) -> Task:
     """The task called ``name``; a ValueError naming the known ones otherwise."""
-    if name not in TASK_MODULES:
-        raise ValueError(f"unknown task {name!r} (tasks: {', '.join(TASK_MODULES)})")
-    return Task.from_module(importlib.import_module(TASK_MODULES[name]))
+    return Task.from_module(importlib.import_module(TASK_MODULES[known_task(name)]))
 
 
 def sim_version(name: str) -> str:
     """Task ``name``'s simulator version as its module says at call time (ids and keys name it; MuJoCo is
     imported only now)."""
-    if name not in TASK_MODULES:
-        raise ValueError(f"unknown task {name!r} (tasks: {', '.join(TASK_MODULES)})")
-    return str(importlib.import_module(TASK_MODULES[name]).SIM_VERSION)
+    return str(importlib.import_module(TASK_MODULES[known_task(name)]).SIM_VERSION)

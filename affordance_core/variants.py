@@ -26,7 +26,7 @@ from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES, ToolModel, build_tool_model, principal_axis
 from affordance_core.superquadric import E_MAX, E_MIN, K_MAX, Superquadric
 from affordance_core import task as tasks
-from affordance_core.task import DEFAULT_TASK, TASK_MODULES
+from affordance_core.task import DEFAULT_TASK, known_task
 
 A_MIN_M = 1e-3
 """Smallest action semi-axis, m."""
@@ -123,8 +123,7 @@ class Variant:
             raise ValueError(f"variant method is 'sweep' or 'sobol', got {self.method!r}")
         if self.parameter is not None and self.parameter not in VECTOR_NAMES:
             raise ValueError(f"unknown vector entry {self.parameter!r}")
-        if self.task not in TASK_MODULES:
-            raise ValueError(f"unknown task {self.task!r} (tasks: {', '.join(TASK_MODULES)})")
+        known_task(self.task)
         object.__setattr__(self, "vector", vector)
 
     @property

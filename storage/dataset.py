@@ -139,11 +139,7 @@ def shipped_dataset(name: str = DEFAULT_DATASET) -> pa.Table:
     path = SHIPPED_DATASETS_DIR / f"{_checked_name(name, 'dataset')}.parquet"
     if not path.is_file():
         raise ToolInputError(path, "no such shipped dataset")
-    table = _legacy_upgraded(read_table(path))
-    detail = schema_mismatch(table, DATASET_SCHEMA)
-    if detail:
-        raise ToolInputError(path, f"does not match the dataset schema ({detail})")
-    return table.cast(DATASET_SCHEMA)
+    return _schema_checked(path)
 
 
 def ship_dataset(name: str, store: str | os.PathLike[str] | None = None, folder: Path | None = None) -> Path:
@@ -288,17 +284,23 @@ def _legacy_upgraded(table: pa.Table) -> pa.Table:
     return table
 
 
-def _read_file(path: Path, base: str | None = None) -> pa.Table:
-    """One checked file: the dataset schema (an older schema's files upgraded, ``_legacy_upgraded``), and
-    only rows of the base tool its folder names."""
+def _schema_checked(path: Path) -> pa.Table:
+    """One file in the dataset schema (an older schema's upgraded, ``_legacy_upgraded``); another schema is
+    bad input naming it."""
     table = _legacy_upgraded(read_table(path))
     detail = schema_mismatch(table, DATASET_SCHEMA)
     if detail:
         raise ToolInputError(path, f"does not match the dataset schema ({detail})")
+    return table.cast(DATASET_SCHEMA)
+
+
+def _read_file(path: Path, base: str | None = None) -> pa.Table:
+    """One checked file (:func:`_schema_checked`) holding only rows of the base tool its folder names."""
+    table = _schema_checked(path)
     base = base if base is not None else path.parent.name.removeprefix("base=")
     if table.num_rows and set(table.column("base").to_pylist()) != {base}:
         raise ToolInputError(path, f"holds rows of another base tool than its folder '{base}'")
-    return table.cast(DATASET_SCHEMA)
+    return table
 
 
 def _concat(tables: list[pa.Table]) -> pa.Table:
@@ -364,11 +366,7 @@ def _dataset_task_locked(name: str, store) -> str | None:
     folders = [dataset_path(name, store), aside_path(name, store)]
     for path in sorted(p for folder in folders if folder.is_dir() for p in folder.rglob("*.parquet")
                        if not p.name.startswith(".")):
-        table = _legacy_upgraded(read_table(path))
-        detail = schema_mismatch(table, DATASET_SCHEMA)
-        if detail:
-            raise ToolInputError(path, f"does not match the dataset schema ({detail})")
-        tasks = table.column("task")
+        tasks = _schema_checked(path).column("task")
         if len(tasks):
             return tasks[0].as_py()
     return None
@@ -581,12 +579,9 @@ def _upgrade_locked(name: str, store) -> bool:
     renamed: the same values), so plain readers see one schema. Whether anything was rewritten."""
     pre_task = _pre_task_files(name, store)
     for path in pre_task:
-        table = _legacy_upgraded(read_table(path))
-        detail = schema_mismatch(table, DATASET_SCHEMA)
-        if detail:
-            raise ToolInputError(path, f"does not match the dataset schema ({detail})")
+        table = _schema_checked(path)
         with atomic_path(path) as tmp:
-            pq.write_table(table.cast(DATASET_SCHEMA), tmp)
+            pq.write_table(table, tmp)
     legacy = _legacy_files(name, store)
     if not legacy:
         return bool(pre_task)

@@ -33,7 +33,7 @@ import affordance_core
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
 from affordance_core.learning import Predictor
-from affordance_core.task import DEFAULT_TASK, TASK_MODULES
+from affordance_core.task import DEFAULT_TASK, known_task
 from storage.dataset import store_root
 
 _FOLD_MARK = "@fold"  # MB+IM@fold3: fold 3 of a run of train --folds
@@ -104,8 +104,7 @@ def read_predictor(path: str | os.PathLike[str]) -> Predictor:
     path = Path(path)
     try:
         predictor = Predictor.from_dict(json.loads(path.read_text()))
-        if predictor.task not in TASK_MODULES:
-            raise ValueError(f"unknown task {predictor.task!r}")
+        known_task(predictor.task)
         return predictor
     except FileNotFoundError:
         raise ToolInputError(path, "no such predictor file") from None

@@ -10,12 +10,13 @@ import click
 from affordance.cli.app import Failed, cli, run_flow
 from affordance.cli.options import emit, json_option, predictor_names_option, store_option, trials_option
 from affordance_core.errors import ToolInputError
+from affordance_core.task import DEFAULT_TASK
 
 
 def _rmse_shown(metrics: dict, task_name: str) -> str:
     """A predictor's test RMSE in its task's display unit (``-`` when it has none); hammering's without
     importing its world (MuJoCo), so listing the registry stays quick."""
-    from affordance_core.task import DEFAULT_TASK, get_task
+    from affordance_core.task import get_task
 
     if task_name == DEFAULT_TASK:
         rmse = metrics.get("rmse_m")
@@ -49,7 +50,6 @@ def _print_trained(result: dict) -> None:
 def train(dataset: str, predictors: tuple[str, ...], members: int, folds: int, store: Path | None,
           as_json: bool) -> None:
     from affordance_core.learning import PREDICTOR_SPECS, task_specs
-    from affordance_core.task import DEFAULT_TASK
     from storage.dataset import dataset_path, dataset_task
 
     unknown = [p for p in predictors if p not in PREDICTOR_SPECS]
@@ -117,7 +117,7 @@ def evaluate(tools_dir: Path, labels_csv: Path, out_dir: Path, names: tuple[str,
         read_labels(labels_csv, tools_dir)  # bad labels fail before Prefect starts
     for name in names:
         predictor = load_predictor(name, store)
-        if predictor.task != "hammering":
+        if predictor.task != DEFAULT_TASK:
             raise ToolInputError(name, f"predicts {predictor.task}: evaluate judges hammering's predictors only")
     from flows.evaluate import evaluate_predictors
 
