@@ -14,6 +14,7 @@ import pytest
 import flows.generate as generate
 import tasks.simulate as simulate
 from affordance_core.assembly import base_model
+from affordance_core.hammering import BIN_WIDTH as BIN_M
 from affordance_core.learning import PREDICTOR_SPECS
 from affordance_core.variants import design_variants
 from flows.generate import generate_dataset
@@ -48,9 +49,30 @@ def test_the_shipped_default_dataset_is_what_the_quickstart_simulates(prefect_se
     assert summary.failed == 0 and summary.done >= 40
     for fresh in read_dataset("default", tmp_path).to_pylist():
         kept = shipped[fresh["variant_id"]]
-        volatile = {"created_at", "wall_time_s"}
-        assert {k: v for k, v in fresh.items() if k not in volatile} == {k: v for k, v in kept.items()
-                                                                         if k not in volatile}, fresh["variant_id"]
+        assert_same_row(fresh, kept)
+
+
+VOLATILE = {"created_at", "wall_time_s"}
+MACHINE_HASHES = {"base_key", "mjcf_sha256"}
+"""Hashes of full-precision floats: another CPU's last-bit rounding (its SIMD paths) changes them."""
+SIM_OUTCOMES = {"trial_outcomes", "mode_outcome", "category"}
+
+
+def assert_same_row(fresh: dict, kept: dict) -> None:
+    """The same variant simulated here and where the shipped rows were made: the design and the tool's features to
+    the last few bits; each trial's depth within a bin, since a blow amplifies the last bits' difference (0.3 mm
+    between two Xeons); the mode within a bin and the category the same wherever the mode is."""
+    vid = fresh["variant_id"]
+    exact = set(fresh) - VOLATILE - MACHINE_HASHES - SIM_OUTCOMES
+    floats = {k for k in exact if isinstance(kept[k], float) or isinstance(kept[k], list) and kept[k]
+              and isinstance(kept[k][0], float)}
+    assert {k: fresh[k] for k in exact - floats} == {k: kept[k] for k in exact - floats}, vid
+    for k in floats:
+        assert fresh[k] == pytest.approx(kept[k], rel=1e-9, abs=1e-12), (vid, k)
+    assert fresh["trial_outcomes"] == pytest.approx(kept["trial_outcomes"], abs=BIN_M), vid
+    assert fresh["mode_outcome"] == pytest.approx(kept["mode_outcome"], abs=BIN_M + 1e-12), vid
+    if fresh["mode_outcome"] == pytest.approx(kept["mode_outcome"], abs=1e-12):
+        assert fresh["category"] == kept["category"], vid
 
 
 def test_retrained_thesis_predictors_agree_with_the_shipped_ones(prefect_server, default_store):
