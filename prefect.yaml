@@ -96,7 +96,8 @@ deployments:
 
   - name: evaluate-adhoc
     description: >-
-      evaluate_predictors on demand, e.g. on ToolWeb:
+      evaluate_predictors on demand, e.g. on ToolWeb (another task: -p task=lifting_pancake with its
+      labels_csv, groundtruth_lifting_pancake.csv, and out_dir):
       prefect deployment run evaluate-predictors/evaluate-adhoc -p tools_dir=../shared/data/toolweb
       -p labels_csv=../shared/data/toolweb/groundtruth_hammering_nail.csv -p out_dir=reports/toolweb
     entrypoint: flows/evaluate.py:evaluate_predictors
@@ -105,4 +106,5 @@ deployments:
       tools_dir: ../shared/data/toolweb
       labels_csv: ../shared/data/toolweb/groundtruth_hammering_nail.csv
       out_dir: reports/toolweb
+      task: hammering
     work_pool: *process_pool

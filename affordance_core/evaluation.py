@@ -1,9 +1,10 @@
 """Judging predictors the thesis' way (chapter 7): against human ratings and against the simulator.
 
-Per tool: each predictor's depth and category, the simulator's own result and
+Per tool: each predictor's outcome (a nail's depth, a share of the pancake
+lifted, grains held: the task's) and category, the simulator's own result and
 the human rating. Per predictor (and for the simulator and two baselines):
 mean absolute category difference (the thesis' "accuracy", lower is better),
-exact and within-one agreement, Spearman of depth against rating, and mean
+exact and within-one agreement, Spearman of outcome against rating, and mean
 absolute category difference from the simulator. The baselines never see a
 rating: the majority class and mass thresholds are fitted on the simulated
 training rows only.
@@ -211,20 +212,20 @@ def spearman(x: Sequence[float], y: Sequence[float]) -> float:
     return float(spearmanr(x, y).statistic)
 
 
-def summarise(tools: Sequence[Mapping], judges: Sequence[str]) -> dict[str, dict]:
+def summarise(tools: Sequence[Mapping], judges: Sequence[str], key: str = "depth_m") -> dict[str, dict]:
     """Per judge (predictor, ``simulator``, baseline): agreement with ratings and with the simulator.
 
-    ``tools``: rows with ``rating``, ``simulator`` {category, depth_m} and, per
-    judge, ``judges[name]`` {category, depth_m (optional)}.
+    ``tools``: rows with ``rating`` and, per judge, ``judges[name]`` {category,
+    the outcome under ``key`` (``task.outcome_key``; a baseline has none)}.
     """
     ratings = [t["rating"] for t in tools]
     sim_cats = [t["judges"]["simulator"]["category"] for t in tools]
     out = {}
     for name in judges:
         cats = [t["judges"][name]["category"] for t in tools]
-        depths = [t["judges"][name].get("depth_m") for t in tools]
+        outcomes = [t["judges"][name].get(key) for t in tools]
         entry = {"tools": len(tools), **agreement(cats, ratings)}
-        entry["spearman_depth_rating"] = spearman(depths, ratings) if None not in depths else float("nan")
+        entry["spearman_outcome_rating"] = spearman(outcomes, ratings) if None not in outcomes else float("nan")
         if name != "simulator":
             entry["vs_simulator"] = agreement(cats, sim_cats)
         out[name] = entry
@@ -276,24 +277,33 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def report_outcome(task_name: str) -> dict:
+    """What a report's outcomes are: the task, its key in each judge's entry, and how people read them."""
+    from affordance_core.task import get_task, outcome_key
+
+    task = get_task(task_name)
+    return {"task": task.name, "name": task.outcome, "key": outcome_key(task.name), "factor": task.display[0],
+            "unit": task.display[1], "decimals": task.trial_decimals}
+
+
 def report_markdown(report: Mapping) -> str:
     """The report's tables as Markdown: summary, per class, per tool."""
-    judges = report["judges"]
+    judges, outcome = report["judges"], report["outcome"]
     seen = {n: p.get("tools_of_a_seen_family", 0) for n, p in report.get("predictors", {}).items()}
     honesty = ("Every tool was judged by nets that never trained on a ToolWeb tool of its family." if not any(seen.values())
                else "**Not held out:** " + ", ".join(f"{n} judged {c} tools with nets that trained on their family"
                                                      for n, c in seen.items() if c) + ".")
-    lines = [f"# Evaluation: {report['tools_dir']}", "",
+    lines = [f"# Evaluation, {outcome['task']}: {report['tools_dir']}", "",
              f"{len(report['tools'])} tools, labels {report['labels']}, each held by its "
              f"{report.get('pair_choice', 'most plausible pairs')}. Category difference: |judge - human rating|, "
              "lower is better (the thesis' accuracy). " + honesty, "",
-             "| judge | mean abs category diff | exact | within one | Spearman depth~rating | "
+             f"| judge | mean abs category diff | exact | within one | Spearman {outcome['name']}~rating | "
              "mean abs diff vs simulator |", "| --- | --- | --- | --- | --- | --- |"]
     for name in judges:
         s = report["summary"][name]
         vs = s.get("vs_simulator", {}).get("mean_abs_category_diff", float("nan"))
         lines.append(f"| {name} | {s['mean_abs_category_diff']:.2f} | {100 * s['exact']:.0f}% | "
-                     f"{100 * s['within_one']:.0f}% | {_fmt(s['spearman_depth_rating'])} | {_fmt(vs)} |")
+                     f"{100 * s['within_one']:.0f}% | {_fmt(s['spearman_outcome_rating'])} | {_fmt(vs)} |")
     thesis = [j for j in ("HO", "HP+I", "HP-I") if j in report["summary"]]
     if len(thesis) == 3:
         ranked = sorted(thesis, key=lambda j: report["summary"][j]["mean_abs_category_diff"])
@@ -307,14 +317,16 @@ def report_markdown(report: Mapping) -> str:
               "| class | tools | " + " | ".join(judges) + " |", "| --- | --- | " + " | ".join("---" for _ in judges) + " |"]
     for c, row in report["per_class"].items():
         lines.append(f"| {c} | {row['tools']} | " + " | ".join(f"{row[j]:.2f}" for j in judges) + " |")
-    lines += ["", "## Per tool (category, depth mm)", "",
+    lines += ["", f"## Per tool (category, {outcome['name']} in {outcome['unit']})", "",
               "| tool | rating | " + " | ".join(judges) + " | grasp -> action |",
               "| --- | --- | " + " | ".join("---" for _ in judges) + " | --- |"]
     for t in report["tools"]:
         cells = []
         for j in judges:
             v = t["judges"][j]
-            cells.append(f"{v['category']}" + (f" ({1e3 * v['depth_m']:.1f})" if v.get("depth_m") is not None else ""))
+            value = v.get(outcome["key"])
+            cells.append(f"{v['category']}" + ("" if value is None else
+                                               f" ({outcome['factor'] * value:.{outcome['decimals']}f})"))
         lines.append(f"| {t['tool']} | {t['rating']} | " + " | ".join(cells) + f" | {t['grasp_part']} -> "
                      f"{t['action_part']} |")
     if report.get("errors"):
@@ -347,7 +359,8 @@ def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str], tools_per_
         ax.set_xlim(-0.6, tools_per_row - 0.4)
         ax.set_ylabel("|cat - rating|", fontsize=8)
     axes[0, 0].legend(fontsize=7, ncol=len(judges), loc="upper left", bbox_to_anchor=(0, 1.35))
-    fig.suptitle(f"Per-tool category difference from the human rating, {len(tools)} tools (lower is better)",
+    fig.suptitle(f"{report['outcome']['task']}: per-tool category difference from the human rating, {len(tools)} "
+                 "tools (lower is better)",
                  fontsize=10, y=0.995)
     fig.tight_layout()
     return save_png(fig, path)
@@ -374,7 +387,8 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
         for i, v in enumerate(values):
             ax.text(i, v, fmt.format(v), ha="center", va="bottom", fontsize=8)
         ax.tick_params(axis="x", rotation=30, labelsize=8)
-    fig.suptitle(f"{len(report['tools'])} tools: predictors, the simulator and baselines", fontsize=10)
+    fig.suptitle(f"{report['outcome']['task']}, {len(report['tools'])} tools: predictors, the simulator and "
+                 "baselines", fontsize=10)
     fig.tight_layout()
     return save_png(fig, path)
 

@@ -1,4 +1,5 @@
-"""One labelled tool judged: every predictor (the fold that never saw its family), the simulator, the baselines."""
+"""One labelled tool judged for a task: every predictor (the fold that never saw its family), the simulator, the
+baselines."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from affordance_core.io import load_tool
 from affordance_core.learning import Predictor
 from affordance_core.mass import tool_mass
 from affordance_core.scoring import best_pair, deepest, predict_pairs, simulate_pairs
+from affordance_core.task import DEFAULT_TASK, get_task, outcome_key
 from affordance_core.tools import BUILTIN_TOOLS
 
 
@@ -29,9 +31,9 @@ def choose_predictor(predictors: list[Predictor], cls: str) -> tuple[Predictor, 
 
 
 def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], primary: str,
-               n_trials: int = 10, n_pairs: int = NATURAL_PAIRS) -> dict:
-    """Every judge's category (and depth) for one tool held by its ``n_pairs`` most plausible pairs: each
-    predictor at its deepest of them, the simulator at its."""
+               n_trials: int = 10, n_pairs: int = NATURAL_PAIRS, task: str = DEFAULT_TASK) -> dict:
+    """Every judge's category (and ``task``'s outcome) for one tool held by its ``n_pairs`` most plausible
+    pairs: each predictor (of ``task``) at its best of them, the simulator at its."""
     started = time.perf_counter()
     cls = tool_class(tool.path.name)
     with warnings.catch_warnings():
@@ -49,9 +51,9 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
         p = predictions[pair][predictor.name]
         judges[name] = {**p.to_dict(), "grasp_part": pair[0], "action_part": pair[1], "model": predictor.name}
         held_out[name] = unseen
-    results = simulate_pairs(pairs, n_trials)
+    results = simulate_pairs(pairs, n_trials, get_task(task))
     sim_pair = deepest(results)
-    judges["simulator"] = {"depth_m": results[sim_pair].mode, "category": results[sim_pair].category,
+    judges["simulator"] = {outcome_key(task): results[sim_pair].mode, "category": results[sim_pair].category,
                            "grasp_part": sim_pair[0], "action_part": sim_pair[1]}
     base = chosen[primary][0].meta.get("baselines", {})
     judges["majority"] = {"category": int(base.get("majority_category", 1))}

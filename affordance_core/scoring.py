@@ -17,7 +17,7 @@ from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS, Predictor
 from affordance_core.model import feature_row
-from affordance_core.task import DEFAULT_TASK, Task, get_task
+from affordance_core.task import DEFAULT_TASK, Task, get_task, outcome_key
 from affordance_core.trials import TrialsResult
 
 
@@ -32,11 +32,10 @@ class Prediction:
     task: str = DEFAULT_TASK
 
     def to_dict(self) -> dict:
-        """Hammering's as ``depth_m`` and ``std_m``; another task's by its unit (``share``, ``std_share``)."""
-        if self.task == DEFAULT_TASK:
-            return {"depth_m": self.outcome, "category": self.category, "std_m": self.std}
-        unit = get_task(self.task).unit
-        return {unit: self.outcome, "category": self.category, f"std_{unit}": self.std}
+        """Keyed by ``task.outcome_key``: hammering's ``depth_m`` and ``std_m``, another task's by its unit
+        (``share``, ``std_share``)."""
+        key = outcome_key(self.task)
+        return {key: self.outcome, "category": self.category, "std_m" if key == "depth_m" else f"std_{key}": self.std}
 
 
 def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tuple[int, int], dict[str, Prediction]]:

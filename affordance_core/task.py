@@ -108,6 +108,12 @@ def get_task(name: str) -> Task:
     return Task.from_module(importlib.import_module(TASK_MODULES[known_task(name)]))
 
 
+def outcome_key(name: str) -> str:
+    """The key task ``name``'s outcome goes by in JSON and reports: hammering's ``depth_m`` (so named before
+    there were other tasks; nothing is imported for it), another task's its unit (``share``, ``grains``)."""
+    return "depth_m" if known_task(name) == DEFAULT_TASK else get_task(name).unit
+
+
 def sim_version(name: str) -> str:
     """Task ``name``'s simulator version as its module says at call time (ids and keys name it; MuJoCo is
     imported only now)."""

@@ -1,4 +1,5 @@
-"""Evaluation: every labelled tool in a folder judged by the predictors, the simulator and two baselines.
+"""Evaluation: every labelled tool in a folder judged for a task by its predictors, the simulator and two
+baselines.
 
 One task per tool on a thread pool; the report (``report.json``, ``report.md``
 and two PNG charts) is written when all are in. Each predictor is taken from
@@ -20,10 +21,11 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core.assembly import NATURAL_PAIRS
 from affordance_core.errors import ToolInputError
-from affordance_core.evaluation import BASELINES, per_class, read_labels, summarise, write_report
+from affordance_core.evaluation import BASELINES, per_class, read_labels, report_outcome, summarise, write_report
 from affordance_core.scoring import pair_choice, primary_predictor
+from affordance_core.task import DEFAULT_TASK
 from flows.configure import configure
-from storage.registry import fold_groups, shipped_names
+from storage.registry import fold_groups, task_predictors
 from tasks.evaluate import judge_tool
 
 configure()  # the environment before a server starts (see flows.configure)
@@ -32,16 +34,18 @@ configure()  # the environment before a server starts (see flows.configure)
 @flow(name="evaluate-predictors", task_runner=ThreadPoolTaskRunner(max_workers=os.cpu_count() or 1))
 def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictors: list[str] | None = None,
                         store: str | None = None, n_trials: int = 10, limit: int | None = None,
-                        n_pairs: int = NATURAL_PAIRS) -> dict:
-    """Judge every tool of ``labels_csv`` in ``tools_dir``, held by its ``n_pairs`` most plausible pairs (each
-    judge keeps its deepest); write the report to ``out_dir``; return it."""
+                        n_pairs: int = NATURAL_PAIRS, task: str = DEFAULT_TASK) -> dict:
+    """Judge every tool of ``labels_csv`` in ``tools_dir`` for ``task`` (by its predictors: none named, its
+    default ones, ``registry.task_predictors``), held by its ``n_pairs`` most plausible pairs (each judge
+    keeps its best); write the report to ``out_dir``; return it."""
     logger = get_run_logger()
     tools, unmatched = read_labels(labels_csv, tools_dir)
     tools = tools[:limit]
-    names = list(predictors or shipped_names())
+    names = [p.name for p in task_predictors(predictors or [], task, store)]
     groups = fold_groups(names, store)
     primary = primary_predictor(names)
-    futures = [judge_tool.submit(tool, groups, primary, n_trials, n_pairs) for tool in tools]
+    outcome = report_outcome(task)
+    futures = [judge_tool.submit(tool, groups, primary, n_trials, n_pairs, task) for tool in tools]
     rows = []
     for future in as_completed(futures):
         rows.append(future.result())
@@ -56,15 +60,15 @@ def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictor
             logger.warning("%s judged %d of %d tools with nets that trained on ToolWeb tools of their own family "
                            "(train it with --folds for an honest figure)", name, count, len(judged))
     judges = names + ["simulator", *BASELINES]
-    report = {"tools_dir": str(tools_dir), "labels": str(labels_csv), "created_at":
+    report = {"task": task, "outcome": outcome, "tools_dir": str(tools_dir), "labels": str(labels_csv), "created_at":
               datetime.now(timezone.utc).isoformat(timespec="seconds"), "judges": judges, "primary": primary,
               "pairs": n_pairs, "pair_choice": pair_choice(n_pairs),
               "predictors": {n: {"models": [p.name for p in g], "dataset": g[0].meta.get("dataset"),
                                  "created_at": g[0].meta.get("created_at"),
                                  "tools_of_a_seen_family": seen[n]} for n, g in groups.items()},
-              "summary": summarise(judged, judges), "per_class": per_class(judged, judges),
+              "summary": summarise(judged, judges, outcome["key"]), "per_class": per_class(judged, judges),
               "tools": judged, "errors": errors, "unmatched_label_rows": unmatched}
     paths = write_report(report, Path(out_dir))
     create_markdown_artifact(paths["md"].read_text().split("\n## Per class")[0], key="evaluation",
-                             description=f"evaluation of {', '.join(names)} on {tools_dir}")
+                             description=f"{task}: evaluation of {', '.join(names)} on {tools_dir}")
     return report

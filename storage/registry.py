@@ -159,6 +159,37 @@ def task_model_name(name: str, task: str = DEFAULT_TASK) -> str:
     return name if task == DEFAULT_TASK else f"{name}@{task}"
 
 
+def task_predictors(names: Sequence[str], task: str = DEFAULT_TASK,
+                    store: str | os.PathLike[str] | None = None) -> list[Predictor]:
+    """Predictors ``names`` of ``task`` (:func:`load_predictor`); none named: hammering's shipped ones, another
+    task's ours (none ship). Another task's are named as trained (``MB+IM``) or registered (``MB+IM@TASK``);
+    one of another task, or one not yet trained, is bad input saying what to do."""
+    from affordance_core.learning import OURS, task_specs
+
+    if known_task(task) == DEFAULT_TASK:
+        predictors = [load_predictor(name, store) for name in (names or shipped_names())]
+    else:
+        predictors = [_of_task(name, task, task_specs(task), store) for name in (names or (OURS,))]
+    for predictor in predictors:
+        if predictor.task != task:
+            raise ToolInputError(predictor.name, f"predicts {predictor.task}, not {task}")
+    return predictors
+
+
+def _of_task(name: str, task: str, specs: Sequence[str], store) -> Predictor:
+    spec = name.removesuffix(f"@{task}")
+    if spec not in specs:
+        raise ToolInputError(name, f"is not a predictor of {task} (known: {', '.join(specs)})")
+    try:
+        return load_predictor(task_model_name(spec, task), store)
+    except ToolInputError as err:
+        if not err.problem.startswith("no such predictor"):
+            raise
+        raise ToolInputError(err.source, f"no such predictor of {task} in the store; train one: affordance "
+                                         f"generate --task {task} --base TOOL, then affordance train "
+                                         f"--dataset {task}") from None
+
+
 def fold_name(name: str, fold: int | None) -> str:
     """The registry name of predictor ``name``'s fold ensemble ``fold`` (``train --folds``); ``name`` for None."""
     return name if fold is None else f"{name}{_FOLD_MARK}{fold}"

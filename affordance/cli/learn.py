@@ -8,7 +8,8 @@ from pathlib import Path
 import click
 
 from affordance.cli.app import Failed, cli, run_flow
-from affordance.cli.options import emit, json_option, predictor_names_option, store_option, trials_option
+from affordance.cli.options import (emit, json_option, predictor_names_option, store_option, task_option,
+                                    trials_option)
 from affordance_core.errors import ToolInputError
 from affordance_core.task import DEFAULT_TASK
 
@@ -91,14 +92,17 @@ def _print_report(report: dict, out_dir: Path) -> None:
         s = report["summary"][name]
         vs = s.get("vs_simulator", {}).get("mean_abs_category_diff", float("nan"))
         click.echo(f"{name:<10} {s['mean_abs_category_diff']:>10.2f} {100 * s['exact']:>5.0f}% "
-                   f"{100 * s['within_one']:>7.0f}% {s['spearman_depth_rating']:>9.2f} {vs:>7.2f}")
+                   f"{100 * s['within_one']:>7.0f}% {s['spearman_outcome_rating']:>9.2f} {vs:>7.2f}")
 
 
-@cli.command(help="Judge every tool of a labels CSV (file,mass_kg,rating; ToolWeb's CSVs as they are) with each "
-                  "predictor, the simulator and two baselines; write report.json, report.md and PNG charts "
-                  "(Prefect flow evaluate_predictors).")
+@cli.command(help="Judge every tool of a labels CSV (file,mass_kg,rating; ToolWeb's CSVs as they are) for a task "
+                  "(hammering by default) with each of its predictors, the simulator and two baselines; write "
+                  "report.json, report.md and PNG charts (Prefect flow evaluate_predictors).")
+@task_option
 @click.option("--tools", "tools_dir", required=True, type=click.Path(path_type=Path), help="folder of tool files")
-@click.option("--labels", "labels_csv", required=True, type=click.Path(path_type=Path), help="file,mass_kg,rating CSV")
+@click.option("--labels", "labels_csv", type=click.Path(path_type=Path),
+              help="file,mass_kg,rating CSV (default: the task's ToolWeb ratings in the tools folder, "
+                   "e.g. groundtruth_lifting_pancake.csv)")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="folder for the report")
 @predictor_names_option
@@ -107,22 +111,21 @@ def _print_report(report: dict, out_dir: Path) -> None:
               help="1: each tool held by its most plausible pair; N: each judge's deepest of the N most plausible")
 @click.option("--limit", type=click.IntRange(1, 100_000), help="only the first N tools (a quick look)")
 @store_option
-def evaluate(tools_dir: Path, labels_csv: Path, out_dir: Path, names: tuple[str, ...], n_trials: int,
-             n_pairs: int, limit: int | None, store: Path | None) -> None:
+def evaluate(task_name: str, tools_dir: Path, labels_csv: Path | None, out_dir: Path, names: tuple[str, ...],
+             n_trials: int, n_pairs: int, limit: int | None, store: Path | None) -> None:
     from affordance_core.evaluation import read_labels
-    from storage.registry import load_predictor
+    from affordance_core.task import get_task
+    from storage.registry import task_predictors
 
+    labels_csv = labels_csv or tools_dir / get_task(task_name).ratings_csv
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the flow warns about left-out rows itself
-        read_labels(labels_csv, tools_dir)  # bad labels fail before Prefect starts
-    for name in names:
-        predictor = load_predictor(name, store)
-        if predictor.task != DEFAULT_TASK:
-            raise ToolInputError(name, f"predicts {predictor.task}: evaluate judges hammering's predictors only")
+        read_labels(labels_csv, tools_dir)  # bad labels and predictors fail before Prefect starts
+    task_predictors(names, task_name, store)
     from flows.evaluate import evaluate_predictors
 
     report = run_flow(evaluate_predictors, str(tools_dir), str(labels_csv), str(out_dir), list(names) or None,
-                      None if store is None else str(store), n_trials, limit, n_pairs)
+                      None if store is None else str(store), n_trials, limit, n_pairs, task_name)
     _print_report(report, out_dir)
     if report["errors"]:
         raise Failed(f"{len(report['errors'])} of {len(report['errors']) + len(report['tools'])} tools could not "

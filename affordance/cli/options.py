@@ -41,7 +41,8 @@ store_option = click.option("--store", type=click.Path(file_okay=False, path_typ
                             help="store root (default: $AFFORDANCE_HOME, else ~/.affordance)")
 resegment_option = click.option("--resegment", is_flag=True, help="ignore the file's part labels and segment it")
 predictor_names_option = click.option("--predictor", "names", multiple=True,
-                                      help="predictor name (repeatable; default: every shipped one)")
+                                      help="predictor name (repeatable; default: hammering's shipped ones, "
+                                           "another task's MB+IM)")
 trials_option = click.option("--trials", "n_trials", default=10, show_default=True, type=click.IntRange(1, 1000))
 units_options = stacked(
     click.option("--units", type=click.Choice(["m", "cm", "mm"]), default="m", show_default=True,

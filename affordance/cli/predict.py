@@ -11,7 +11,6 @@ from affordance.cli.app import cli
 from affordance.cli.options import (TOOL_HELP, both_labels_or_neither, emit, json_option, label_options, load_tool,
                                     mass_options, points_option, predictor_names_option, resegment_option,
                                     store_option, task_option, tool_mass, trials_option, units_options)
-from affordance_core.errors import ToolInputError
 from affordance_core.task import DEFAULT_TASK, get_task
 
 _PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's best "
@@ -161,19 +160,13 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
           grasp_label: int | None, action_label: int | None, n_pairs: int, resegment: bool, points: int,
           store: Path | None, units: str, scale: float | None, as_json: bool) -> None:
     from affordance_core.assembly import tool_pairs
-    from affordance_core.learning import OURS
-    from storage.registry import load_predictor, shipped_names
+    from storage.registry import task_predictors
 
     started = time.perf_counter()
     both_labels_or_neither(grasp_label, action_label)
-    if task_name == DEFAULT_TASK:  # hammering's world (MuJoCo) is not imported: scoring stays quick to start
-        task, predictors = None, [load_predictor(n, store) for n in (names or shipped_names())]
-    else:
-        task = get_task(task_name)
-        predictors = [_task_predictor(n, task.name, store) for n in (names or (OURS,))]
-    for p in predictors:
-        if p.task != task_name:
-            raise ToolInputError(p.name, f"predicts {p.task}, not {task_name}")
+    # hammering's world (MuJoCo) is not imported: scoring stays quick to start
+    task = None if task_name == DEFAULT_TASK else get_task(task_name)
+    predictors = task_predictors(names, task_name, store)
     loaded = load_tool(tool, points, units=units, scale=scale)
     mass = tool_mass(loaded, mass_kg, material)
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
@@ -183,21 +176,3 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
         result = {"tool": result["tool"], "task": task.name, **result}
     emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(task, r, primary))
 
-
-def _task_predictor(name: str, task_name: str, store: Path | None):
-    """Predictor ``name`` (``MB+IM``, or its registry name ``MB+IM@TASK``) of a task other than hammering, from
-    the store; one that is not there says how to train it."""
-    from affordance_core.learning import task_specs
-    from storage.registry import load_predictor, task_model_name
-
-    spec = name.removesuffix(f"@{task_name}")
-    if spec not in task_specs(task_name):
-        raise ToolInputError(name, f"is not a predictor of {task_name} (known: {', '.join(task_specs(task_name))})")
-    try:
-        return load_predictor(task_model_name(spec, task_name), store)
-    except ToolInputError as err:
-        if not err.problem.startswith("no such predictor"):
-            raise
-        raise ToolInputError(err.source, f"no such predictor of {task_name} in the store; train one: affordance "
-                                         f"generate --task {task_name} --base TOOL, then affordance train "
-                                         f"--dataset {task_name}") from None

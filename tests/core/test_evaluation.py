@@ -9,7 +9,7 @@ import pytest
 
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.evaluation import (agreement, class_folds, fit_mass_thresholds, mass_category, read_labels,
-                                        read_masses, spearman, summarise, tool_class, write_report)
+                                        read_masses, report_outcome, spearman, summarise, tool_class, write_report)
 
 
 def test_tool_class_from_toolweb_names():
@@ -71,28 +71,39 @@ def test_agreement_and_spearman():
     assert np.isnan(spearman([1, 1, 1], [1, 2, 3]))
 
 
-def _report(n=6):
+def _report(n=6, task="hammering", per_rating=0.003):
+    outcome = report_outcome(task)
     tools = []
     for i in range(n):
         rating = 1 + i % 4
         tools.append({"tool": f"tool_{i}_3dwh", "class": ["mug", "hammer"][i % 2], "rating": rating,
                       "grasp_part": 1, "action_part": 2,
-                      "judges": {"P": {"category": rating, "depth_m": 0.003 * rating},
-                                 "simulator": {"category": min(4, rating + 1), "depth_m": 0.004 * rating},
+                      "judges": {"P": {"category": rating, outcome["key"]: per_rating * rating},
+                                 "simulator": {"category": min(4, rating + 1),
+                                               outcome["key"]: 1.2 * per_rating * rating},
                                  "majority": {"category": 2}}})
     judges = ["P", "simulator", "majority"]
     from affordance_core.evaluation import per_class
 
-    return {"tools_dir": "d", "labels": "l.csv", "judges": judges, "tools": tools, "errors": [],
-            "summary": summarise(tools, judges), "per_class": per_class(tools, judges)}
+    return {"task": task, "outcome": outcome, "tools_dir": "d", "labels": "l.csv", "judges": judges, "tools": tools,
+            "errors": [], "summary": summarise(tools, judges, outcome["key"]), "per_class": per_class(tools, judges)}
 
 
 def test_summary_numbers():
     report = _report()
     assert report["summary"]["P"]["exact"] == 1.0
-    assert report["summary"]["P"]["spearman_depth_rating"] == pytest.approx(1.0)
+    assert report["summary"]["P"]["spearman_outcome_rating"] == pytest.approx(1.0)
     assert report["summary"]["P"]["vs_simulator"]["mean_abs_category_diff"] == pytest.approx(5 / 6)
-    assert np.isnan(report["summary"]["majority"]["spearman_depth_rating"])
+    assert np.isnan(report["summary"]["majority"]["spearman_outcome_rating"])
+
+
+def test_a_lifting_report_reads_its_outcome_as_a_share(tmp_path):
+    report = _report(task="lifting_pancake", per_rating=0.2)
+    assert report["outcome"]["key"] == "share" and report["summary"]["P"]["spearman_outcome_rating"] == pytest.approx(1.0)
+    text = write_report(report, tmp_path / "lifting")["md"].read_text()
+    assert text.startswith("# Evaluation, lifting_pancake:")
+    assert "Spearman pancake lifted~rating" in text and "## Per tool (category, pancake lifted in %)" in text
+    assert "| tool_3_3dwh | 4 | 4 (80) | 4 (96) | 2 |" in text  # the share read as a percentage
 
 
 def test_report_files_are_written(tmp_path):

@@ -25,7 +25,7 @@ def test_evaluate_a_few_toolweb_tools(prefect_server, tmp_path, toolweb):
     assert report["summary"]["simulator"]["tools"] == 3
     written = json.loads((out / "report.json").read_text())
     assert written["summary"]["MB+IM"] == report["summary"]["MB+IM"]
-    assert written["summary"]["majority"]["spearman_depth_rating"] is None  # NaN is written as null: strict JSON
+    assert written["summary"]["majority"]["spearman_outcome_rating"] is None  # NaN is written as null: strict JSON
     assert written["predictors"]["HO"]["tools_of_a_seen_family"] == 0  # the thesis' nets saw no ToolWeb tool
     assert "| MB+IM |" in (out / "report.md").read_text()
     for png in ("per_tool.png", "summary.png"):

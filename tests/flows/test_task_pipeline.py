@@ -98,7 +98,32 @@ def test_a_lifting_predictor_is_trained_registered_and_scores_with_its_task(affo
     assert wrong.returncode == 2 and "HO: is not a predictor of lifting_pancake (known: MB+IM)" in wrong.stderr
     crossed = affordance("score", "hammer", "--predictor", "MB+IM@lifting_pancake", "--store", str(tmp_path))
     assert crossed.returncode == 2 and "predicts lifting_pancake, not hammering" in crossed.stderr
-    judged = affordance("evaluate", "--tools", str(TOOLWEB), "--labels",
-                        str(TOOLWEB / "groundtruth_hammering_nail.csv"), "--out", str(tmp_path / "report"),
-                        "--predictor", "MB+IM@lifting_pancake", "--store", str(tmp_path))
-    assert judged.returncode == 2 and "evaluate judges hammering's predictors only" in judged.stderr
+    crossed = affordance("evaluate", "--tools", str(TOOLWEB), "--out", str(tmp_path / "report"),
+                         "--predictor", "MB+IM@lifting_pancake", "--store", str(tmp_path))
+    assert crossed.returncode == 2 and "predicts lifting_pancake, not hammering" in crossed.stderr
+
+
+def test_evaluate_judges_toolweb_tools_for_lifting(affordance, tmp_path):
+    write_batch(_lifting_rows(80), "lifting_rows", tmp_path)
+    assert affordance("train", "--dataset", "lifting_rows", "--members", "2", "--store", str(tmp_path)).returncode == 0
+    labels = tmp_path / "lifting.csv"  # two rows of ToolWeb's lifting ratings as they are: a spatula, a mug
+    rated = {line.split(",")[0]: line for line in (TOOLWEB / "groundtruth_lifting_pancake.csv").read_text().split()}
+    labels.write_text(rated["spatula_1_3dwh.ply"] + "\n" + rated["mug_1_3dwh.ply"] + "\n")
+    out = tmp_path / "report"
+    judged = affordance("evaluate", "--task", "lifting_pancake", "--tools", str(TOOLWEB), "--labels", str(labels),
+                        "--trials", "1", "--out", str(out), "--store", str(tmp_path))
+    assert judged.returncode == 0, judged.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["task"] == "lifting_pancake" and report["outcome"]["key"] == "share"
+    assert report["judges"] == ["MB+IM@lifting_pancake", "simulator", "majority", "mass-only"]
+    spatula, mug = sorted(report["tools"], key=lambda t: t["tool"], reverse=True)
+    assert (spatula["rating"], mug["rating"]) == (4, 1)
+    for tool in (spatula, mug):
+        assert 0.0 <= tool["judges"]["simulator"]["share"] <= 1.0 and "depth_m" not in tool["judges"]["simulator"]
+        assert "share" in tool["judges"]["MB+IM@lifting_pancake"]
+    assert spatula["judges"]["simulator"]["share"] > mug["judges"]["simulator"]["share"]
+    assert (out / "report.md").read_text().startswith("# Evaluation, lifting_pancake:")
+    assert "MB+IM@lifting_pancake" in judged.stdout
+    untrained = affordance("evaluate", "--task", "scooping_grains", "--tools", str(TOOLWEB), "--out",
+                           str(tmp_path / "none"), "--store", str(tmp_path))
+    assert untrained.returncode == 2 and "no such predictor of scooping_grains" in untrained.stderr
