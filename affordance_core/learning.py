@@ -418,13 +418,30 @@ def table_task(table, where: str) -> str:
     return tasks[0] if tasks else DEFAULT_TASK
 
 
+CANONICAL_TOOLS = {"lifting_pancake": ("spatula", "S")}
+"""A task's canonical built-in tool, the thesis' hammer for it, and the letter that names its thesis-style
+predictors (SO, SP+I, SP-I: spatula only, spatula and pencil); the pencil is every task's poor tool. Scooping
+has no built-in spoon yet, so it trains ours only."""
+
+
 def task_specs(task: str) -> dict[str, PredictorSpec]:
-    """The predictors a task trains: hammering's are the thesis' three and ours; another task's is ours,
-    learning its outcome as it is (a log of 1 + mm suits nail depths only)."""
+    """The predictors a task trains: hammering's are the thesis' three and ours; another task's are the
+    thesis' three on its canonical tool (``CANONICAL_TOOLS``; H for its letter, the hammer for its tool) and
+    ours, each learning its outcome as it is (a log of 1 + mm suits nail depths only)."""
     if task == DEFAULT_TASK:
         return PREDICTOR_SPECS
+    specs = {}
+    if task in CANONICAL_TOOLS:
+        tool, letter = CANONICAL_TOOLS[task]
+        for spec in PREDICTOR_SPECS.values():
+            if spec.bases:
+                name = letter + spec.name.removeprefix("H")
+                bases = tuple(tool if b == "hammer" else b for b in spec.bases)
+                specs[name] = replace(spec, name=name, bases=bases, description=spec.description.replace(
+                    "thesis:", f"thesis-style, {task}:").replace("hammer", tool))
     ours = PREDICTOR_SPECS[OURS]
-    return {OURS: replace(ours, log_depth=False, description=ours.description.replace("ours:", f"ours, {task}:"))}
+    specs[OURS] = replace(ours, log_depth=False, description=ours.description.replace("ours:", f"ours, {task}:"))
+    return specs
 
 
 def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: str, where: str, members: int = 0,

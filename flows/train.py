@@ -19,7 +19,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import class_folds
-from affordance_core.learning import task_specs
+from affordance_core.learning import OURS, task_specs
 from affordance_core.task import DEFAULT_TASK, get_task
 from flows.configure import configure
 from storage.dataset import DEFAULT_DATASET, dataset_path, dataset_task, read_dataset
@@ -38,7 +38,7 @@ def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | Non
     logger = get_run_logger()
     task_name = dataset_task(dataset, store) or DEFAULT_TASK
     specs = task_specs(task_name)
-    names = list(predictors or (THESIS_PREDICTORS if task_name == DEFAULT_TASK else tuple(specs)))
+    names = list(predictors or (THESIS_PREDICTORS if task_name == DEFAULT_TASK else (OURS,)))
     unknown = [n for n in names if n not in specs]
     if unknown:
         raise ToolInputError(None, f"unknown predictors of {task_name}: {', '.join(unknown)} "

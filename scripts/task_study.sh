@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # A task's ToolWeb study (reports/TASK): the task's dataset of every ToolWeb tool people rated for it, with its
-# measured mass (itself and 4 Sobol variants, 5 trials each), our MB+IM trained on it with 5 family folds, and
-# the evaluation of MB+IM, the simulator and the baselines against those ratings, each tool judged by the fold
-# that never saw its family.
+# measured mass (itself and $N Sobol variants, $TRIALS trials each: 4 and 5 unless set), our MB+IM trained on
+# it with 5 family folds, and the evaluation of MB+IM, the simulator and the baselines against those ratings,
+# each tool judged by the fold that never saw its family.
 #
 #   scripts/task_study.sh TASK [OUT_DIR]     (TASK: lifting_pancake or scooping_grains; default OUT_DIR:
 #                                             reports/TASK; store: $AFFORDANCE_HOME)
@@ -12,6 +12,8 @@ TASK="${1:?usage: scripts/task_study.sh TASK [OUT_DIR]}"
 bash scripts/setup.sh
 TOOLWEB="${TOOLWEB:-../shared/data/toolweb}"
 OUT="${2:-reports/$TASK}"
+N="${N:-4}"
+TRIALS="${TRIALS:-5}"
 A=.venv/bin/affordance
 CSV="$TOOLWEB/$(.venv/bin/python -c 'import sys; from affordance_core.task import get_task
 print(get_task(sys.argv[1]).ratings_csv)' "$TASK")"
@@ -20,7 +22,7 @@ mapfile -t rated < <(.venv/bin/python -W ignore -c 'import sys; from affordance_
 print("\n".join(str(t.path) for t in read_labels(sys.argv[1], sys.argv[2])[0]))' "$CSV" "$TOOLWEB")
 bases=()
 for f in "${rated[@]}"; do bases+=(--base "$f"); done
-$A generate --task "$TASK" --method sobol --n 4 --trials 5 --masses "$CSV" "${bases[@]}"
+$A generate --task "$TASK" --method sobol --n "$N" --trials "$TRIALS" --masses "$CSV" "${bases[@]}"
 $A dataset info "$TASK"
 $A train --dataset "$TASK" --predictor MB+IM --folds 5
 $A evaluate --task "$TASK" --tools "$TOOLWEB" --labels "$CSV" --out "$OUT"

@@ -36,13 +36,15 @@ def _print_trained(result: dict) -> None:
 
 @cli.command(help="Train predictors on a stored dataset (Prefect flow train_predictors) into the model registry. "
                   "Default: the thesis' HO, HP+I and HP-I on the default dataset (hammering); a dataset of another "
-                  "task trains MB+IM of that task (registered as MB+IM@TASK). MB+IM, ours, learns from every "
+                  "task trains MB+IM of that task (registered as MB+IM@TASK), and lifting's thesis-style SO, "
+                  "SP+I and SP-I (spatula for hammer) when named. MB+IM, ours, learns from every "
                   "base tool of its dataset; --folds K also trains K ensembles that each leave a K-th of the tool "
                   "families (ToolWeb classes and their near-synonyms) out, which `evaluate` uses to judge each tool "
                   "by nets that never saw a ToolWeb tool of its family (the built-in tools stay in every fold).")
 @click.option("--dataset", default="default", show_default=True, help="dataset to learn from")
 @click.option("--predictor", "predictors", multiple=True,
-              help="HO, HP+I, HP-I or MB+IM (repeatable; default: HO, HP+I, HP-I; another task: MB+IM)")
+              help="HO, HP+I, HP-I or MB+IM; lifting's SO, SP+I, SP-I or MB+IM (repeatable; default: HO, HP+I, "
+                   "HP-I; another task: MB+IM)")
 @click.option("--members", default=10, show_default=True, type=click.IntRange(1, 100), help="nets per ensemble")
 @click.option("--folds", default=0, show_default=True, type=click.IntRange(0, 50),
               help="class folds for MB+IM's honest evaluation (0: none)")
@@ -50,12 +52,14 @@ def _print_trained(result: dict) -> None:
 @json_option("print the summaries as one JSON object")
 def train(dataset: str, predictors: tuple[str, ...], members: int, folds: int, store: Path | None,
           as_json: bool) -> None:
-    from affordance_core.learning import PREDICTOR_SPECS, task_specs
+    from affordance_core.learning import task_specs
+    from affordance_core.task import TASK_MODULES
     from storage.dataset import dataset_path, dataset_task
 
-    unknown = [p for p in predictors if p not in PREDICTOR_SPECS]
+    known = list(dict.fromkeys(name for task in TASK_MODULES for name in task_specs(task)))
+    unknown = [p for p in predictors if p not in known]
     if unknown:
-        raise click.UsageError(f"unknown predictor {unknown[0]!r} (known: {', '.join(PREDICTOR_SPECS)})")
+        raise click.UsageError(f"unknown predictor {unknown[0]!r} (known: {', '.join(known)})")
     if not dataset_path(dataset, store).is_dir():
         raise ToolInputError(dataset_path(dataset, store), "no such dataset; build it with 'affordance generate'")
     task_name = dataset_task(dataset, store) or DEFAULT_TASK

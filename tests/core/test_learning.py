@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from affordance_core.learning import (HIDDEN, PREDICTOR_SPECS, Predictor, regression_metrics, split_indices,
-                                      train_predictor)
+                                      task_specs, train_predictor)
 
 
 def smooth_data(n=400, seed=0, noise=0.0):
@@ -79,6 +79,18 @@ def test_the_thesis_predictors_have_the_thesis_inputs():
     assert PREDICTOR_SPECS["HP-I"].inputs == PREDICTOR_SPECS["HO"].inputs
     assert PREDICTOR_SPECS["MB+IM"].inputs[:14] == PREDICTOR_SPECS["HP+I"].inputs + ("mass_kg",)
     assert PREDICTOR_SPECS["MB+IM"].bases is None
+
+
+def test_lifting_has_the_thesis_three_on_its_spatula_and_scooping_ours_only():
+    lifting = task_specs("lifting_pancake")
+    assert list(lifting) == ["SO", "SP+I", "SP-I", "MB+IM"]
+    for name, thesis in (("SO", "HO"), ("SP+I", "HP+I"), ("SP-I", "HP-I")):
+        assert lifting[name].inputs == PREDICTOR_SPECS[thesis].inputs and not lifting[name].log_depth
+        assert lifting[name].bases == tuple("spatula" if b == "hammer" else b for b in PREDICTOR_SPECS[thesis].bases)
+        assert "hammer" not in lifting[name].description
+    assert lifting["MB+IM"].bases is None and not lifting["MB+IM"].log_depth
+    assert list(task_specs("scooping_grains")) == ["MB+IM"]  # no built-in spoon to be its canonical tool yet
+    assert task_specs("hammering") is PREDICTOR_SPECS
 
 
 def test_log_inputs_and_log_depth_round_trip_and_stay_non_negative():

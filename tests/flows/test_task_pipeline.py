@@ -91,11 +91,18 @@ def test_a_lifting_predictor_is_trained_registered_and_scores_with_its_task(affo
         in missing.stderr
     hammer_only = affordance("train", "--dataset", "lifting_rows", "--predictor", "HO", "--store", str(tmp_path))
     assert hammer_only.returncode == 2 and "predictor 'HO' is not one of lifting_pancake's" in hammer_only.stderr
+    spatula_only = affordance("train", "--dataset", "lifting_rows", "--predictor", "SO", "--members", "2", "--store",
+                              str(tmp_path), "--json")  # the thesis' HO with the spatula for the hammer
+    assert spatula_only.returncode == 0, spatula_only.stderr
+    assert json.loads(spatula_only.stdout)["predictors"][0]["predictor"] == "SO@lifting_pancake"
+    by_spatula = affordance("score", "spatula", "--task", "lifting_pancake", "--predictor", "SO", "--store",
+                            str(tmp_path), "--json")
+    assert by_spatula.returncode == 0 and list(json.loads(by_spatula.stdout)["predictions"]) == ["SO@lifting_pancake"]
     by_name = affordance("score", "spatula", "--task", "lifting_pancake", "--predictor", "MB+IM@lifting_pancake",
                          "--store", str(tmp_path), "--json")
     assert by_name.returncode == 0 and json.loads(by_name.stdout)["predictions"] == out["predictions"]
     wrong = affordance("score", "spatula", "--task", "lifting_pancake", "--predictor", "HO", "--store", str(tmp_path))
-    assert wrong.returncode == 2 and "HO: is not a predictor of lifting_pancake (known: MB+IM)" in wrong.stderr
+    assert wrong.returncode == 2 and "HO: is not a predictor of lifting_pancake (known: SO, SP+I, SP-I, MB+IM)" in wrong.stderr
     crossed = affordance("score", "hammer", "--predictor", "MB+IM@lifting_pancake", "--store", str(tmp_path))
     assert crossed.returncode == 2 and "predicts lifting_pancake, not hammering" in crossed.stderr
     crossed = affordance("evaluate", "--tools", str(TOOLWEB), "--out", str(tmp_path / "report"),
