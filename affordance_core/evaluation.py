@@ -334,6 +334,12 @@ def report_markdown(report: Mapping) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _label(report: Mapping, judge: str) -> str:
+    """A judge as a chart names it: a predictor without its task (``SO@lifting_pancake`` is ``SO``), as the
+    chart's title says the task."""
+    return judge.removesuffix(f"@{report['outcome']['task']}")
+
+
 def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str], tools_per_row: int = 27) -> Path:
     """Grouped bars per tool: |category - rating| for each judge (thesis figures 7.5 and 7.11), in rows of
     ``tools_per_row`` tools."""
@@ -352,7 +358,7 @@ def plot_per_tool(report: Mapping, path: Path, judges: Sequence[str], tools_per_
             diff = [abs(t["judges"][name]["category"] - t["rating"]) for t in chunk]
             mae = report["summary"][name]["mean_abs_category_diff"]
             ax.bar(x + (k - (len(judges) - 1) / 2) * width, diff, width, color=colours[k % len(colours)],
-                   label=f"{name} (mean {mae:.2f})")
+                   label=f"{_label(report, name)} (mean {mae:.2f})")
         ax.set_xticks(x, [t["tool"].removesuffix("_3dwh") for t in chunk], rotation=60, ha="right", fontsize=7)
         ax.set_yticks([0, 1, 2, 3])
         ax.set_ylim(0, 3.2)
@@ -376,10 +382,11 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
     mae = [report["summary"][n]["mean_abs_category_diff"] for n in names]
     exact = [100 * report["summary"][n]["exact"] for n in names]
     colours = ["#4c72b0" if n not in ("simulator",) + BASELINES else "#999999" for n in names]
-    left.bar(names, mae, color=colours)
+    labels = [_label(report, n) for n in names]
+    left.bar(labels, mae, color=colours)
     left.set_ylabel("mean |category - rating|")
     left.set_title("Category difference (lower is better)")
-    right.bar(names, exact, color=colours)
+    right.bar(labels, exact, color=colours)
     right.set_ylabel("exact agreement, %")
     right.set_ylim(0, 100)
     right.set_title("Exact agreement with human ratings")

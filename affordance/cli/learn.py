@@ -91,11 +91,12 @@ def predictors(store: Path | None, as_json: bool) -> None:
 
 def _print_report(report: dict, out_dir: Path) -> None:
     click.echo(f"{len(report['tools'])} tools judged ({len(report['errors'])} could not be) -> {out_dir}/report.md")
-    click.echo(f"{'judge':<10} {'mean|diff|':>10} {'exact':>6} {'within1':>8} {'spearman':>9} {'vs sim':>7}")
+    width = max(10, *map(len, report["judges"]))
+    click.echo(f"{'judge':<{width}} {'mean|diff|':>10} {'exact':>6} {'within1':>8} {'spearman':>9} {'vs sim':>7}")
     for name in report["judges"]:
         s = report["summary"][name]
         vs = s.get("vs_simulator", {}).get("mean_abs_category_diff", float("nan"))
-        click.echo(f"{name:<10} {s['mean_abs_category_diff']:>10.2f} {100 * s['exact']:>5.0f}% "
+        click.echo(f"{name:<{width}} {s['mean_abs_category_diff']:>10.2f} {100 * s['exact']:>5.0f}% "
                    f"{100 * s['within_one']:>7.0f}% {s['spearman_outcome_rating']:>9.2f} {vs:>7.2f}")
 
 
