@@ -1,9 +1,20 @@
-"""Nail-depth categories (DESIGN.md): the four grades the human ratings use, and the depth edges between them."""
+"""Each task's categories: the four grades the human ratings use, and the edges of each task's outcome between
+them (hammering's from DESIGN.md; lifting's and scooping's calibrated on ToolWeb's ratings)."""
 
 from __future__ import annotations
 
 CATEGORY_NAMES = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
-"""Names of the depth categories (DESIGN.md), as the human ratings use them."""
+"""Names of the categories (DESIGN.md), as the human ratings use them."""
+
+SHARE_EDGES = (0.025, 0.575, 0.675)
+"""Lifting's category edges of the mode, share of the pancake's mass lifted clear: more than the first is 2, the
+second 3, the third 4. Chosen with ``lifting.SceneParams.clear_m`` on ToolWeb's ratings by best exact agreement
+(benchmarks/task_calibration.py; held out by family in benchmarks/lifting_calibration.md)."""
+GRAINS_EDGES = (20.5, 25.5, 30.5)
+"""Scooping's category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
+Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration.py; held out by family in
+benchmarks/scooping_calibration.md). Simulator version 2 orders tools poorly (frying pans hold more than
+bowls), so the choice falls back to calling almost every tool 1, people's most common rating."""
 
 
 def depth_category(depth_m: float) -> int:
@@ -16,3 +27,13 @@ def depth_category(depth_m: float) -> int:
     if mm > 1.0:
         return 2
     return 1
+
+
+def share_category(share: float) -> int:
+    """Lifting's category of a mode of the share lifted (``SHARE_EDGES``)."""
+    return 1 + int(sum(share > edge for edge in SHARE_EDGES))
+
+
+def grains_category(grains: float) -> int:
+    """Scooping's category of a mode of grains held (``GRAINS_EDGES``)."""
+    return 1 + int(sum(grains > edge for edge in GRAINS_EDGES))

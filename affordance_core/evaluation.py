@@ -216,7 +216,7 @@ def summarise(tools: Sequence[Mapping], judges: Sequence[str], key: str = "depth
     """Per judge (predictor, ``simulator``, baseline): agreement with ratings and with the simulator.
 
     ``tools``: rows with ``rating`` and, per judge, ``judges[name]`` {category,
-    the outcome under ``key`` (``task.outcome_key``; a baseline has none)}.
+    the outcome under ``key`` (``task.TaskSpec.key``; a baseline has none)}.
     """
     ratings = [t["rating"] for t in tools]
     sim_cats = [t["judges"]["simulator"]["category"] for t in tools]
@@ -279,10 +279,10 @@ def _fmt(v) -> str:
 
 def report_outcome(task_name: str) -> dict:
     """What a report's outcomes are: the task, its key in each judge's entry, and how people read them."""
-    from affordance_core.task import get_task, outcome_key
+    from affordance_core.task import task_spec
 
-    task = get_task(task_name)
-    return {"task": task.name, "name": task.outcome, "key": outcome_key(task.name), "factor": task.display[0],
+    task = task_spec(task_name)
+    return {"task": task.name, "name": task.outcome, "key": task.key, "factor": task.display[0],
             "unit": task.display[1], "decimals": task.trial_decimals}
 
 

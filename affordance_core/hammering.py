@@ -36,26 +36,14 @@ import mujoco
 import numpy as np
 
 from affordance_core.arm import Arm, elbow_m, hill_torque_n_m
-from affordance_core.categories import depth_category
 from affordance_core.materials import density_kg_m3
 from affordance_core.mjcf import axis_rotation, diverged, set_inertial, tool_part_bodies
 from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
 from affordance_core.trials import stable_seed
 
-NAME = "hammering"
-SUMMARY = "a person's arm swings the tool at a nail in wood; the nail's depth"
-OUTCOME = "nail depth"
-UNIT = "m"
-BIN_WIDTH = 1e-3
-"""The mode's epsilon: 1 mm (thesis 4.7.1)."""
-DISPLAY = (1000.0, "mm")
-TRIAL_DECIMALS = 1
-EDGES = "depth >= 10 mm: 4, > 5 mm: 3, > 1 mm: 2, else 1 (DESIGN.md, the Gazebo plugin)"
 FRAME_INTERVAL_S = 0.01
-RATINGS_CSV = "groundtruth_hammering_nail.csv"
 SIM_VERSION = "3"
 """Bumped whenever a change here can change a trial's depth (it is part of variant ids)."""
-category = depth_category
 
 
 @dataclass(frozen=True)

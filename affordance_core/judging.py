@@ -12,7 +12,7 @@ from affordance_core.io import load_tool
 from affordance_core.learning import Predictor
 from affordance_core.mass import tool_mass
 from affordance_core.scoring import best_pair, deepest, predict_pairs, simulate_pairs
-from affordance_core.task import DEFAULT_TASK, get_task, outcome_key
+from affordance_core.task import DEFAULT_TASK, get_task
 from affordance_core.tools import BUILTIN_TOOLS
 
 
@@ -53,7 +53,7 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
         held_out[name] = unseen
     results = simulate_pairs(pairs, n_trials, get_task(task))
     sim_pair = deepest(results)
-    judges["simulator"] = {outcome_key(task): results[sim_pair].mode, "category": results[sim_pair].category,
+    judges["simulator"] = {get_task(task).key: results[sim_pair].mode, "category": results[sim_pair].category,
                            "grasp_part": sim_pair[0], "action_part": sim_pair[1]}
     base = chosen[primary][0].meta.get("baselines", {})
     judges["majority"] = {"category": int(base.get("majority_category", 1))}

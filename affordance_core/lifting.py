@@ -44,19 +44,7 @@ from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion,
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
-NAME = "lifting_pancake"
-SUMMARY = "the held tool slides under a pancake on a pan and lifts it; the share of the pancake lifted clear"
-OUTCOME = "pancake lifted"
-UNIT = "share"
-BIN_WIDTH = 0.05
-DISPLAY = (100.0, "%")
-EDGES_SHARE = (0.025, 0.575, 0.675)
-"""Category edges of the mode, share of the pancake's mass lifted clear: more than the first is 2, the second
-3, the third 4. Chosen with ``SceneParams.clear_m`` on ToolWeb's ratings by best exact agreement
-(benchmarks/task_calibration.py; held out by family in benchmarks/lifting_calibration.md)."""
-EDGES = f"share lifted > {EDGES_SHARE[2]:g}: 4, > {EDGES_SHARE[1]:g}: 3, > {EDGES_SHARE[0]:g}: 2, else 1"
 FRAME_INTERVAL_S = 0.05
-RATINGS_CSV = "groundtruth_lifting_pancake.csv"
 SIM_VERSION = "2"
 """Bumped whenever a change here can change a trial's share (the calibration's trials were read at every
 candidate clear height, so choosing one did not)."""
@@ -76,11 +64,6 @@ def share_above(heights_m, clear_m: float) -> float:
 OUTCOME_CHOICES: dict[str, Callable[["Trial"], float]] = {
     f"clear {1000 * h:g} mm": (lambda trial, h=h: share_above(trial.heights_m, h)) for h in CLEAR_GRID_M}
 """A trial's outcome at each candidate clear height, for the calibration to choose among."""
-
-
-def category(share: float) -> int:
-    """The category of a mode of the share lifted (``EDGES_SHARE``)."""
-    return 1 + int(sum(share > edge for edge in EDGES_SHARE))
 
 
 @dataclass(frozen=True)

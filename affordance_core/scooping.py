@@ -41,28 +41,10 @@ from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion,
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
-NAME = "scooping_grains"
-SUMMARY = "the held tool dips into a box of grains and lifts; the grains it holds"
-OUTCOME = "grains held"
-UNIT = "grains"
-BIN_WIDTH = 1.0
-DISPLAY = (1.0, "grains")
-EDGES_GRAINS = (20.5, 25.5, 30.5)
-"""Category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
-Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration.py; held out by family in
-benchmarks/scooping_calibration.md). Simulator version 2 orders tools poorly (frying pans hold more than
-bowls), so the choice falls back to calling almost every tool 1, people's most common rating."""
-EDGES = f"grains held > {EDGES_GRAINS[2]:g}: 4, > {EDGES_GRAINS[1]:g}: 3, > {EDGES_GRAINS[0]:g}: 2, else 1"
 FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
-RATINGS_CSV = "groundtruth_scooping_grains.csv"
 SIM_VERSION = "2"
 """Bumped whenever a change here can change a trial's count."""
-
-
-def category(grains: float) -> int:
-    """The category of a mode of grains held (``EDGES_GRAINS``)."""
-    return 1 + int(sum(grains > edge for edge in EDGES_GRAINS))
 
 
 @dataclass(frozen=True)

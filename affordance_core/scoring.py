@@ -13,11 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from affordance_core.assembly import ToolPairs
-from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS, Predictor
 from affordance_core.model import feature_row
-from affordance_core.task import DEFAULT_TASK, Task, get_task, outcome_key
+from affordance_core.task import DEFAULT_TASK, Task, get_task, task_spec
 from affordance_core.trials import TrialsResult
 
 
@@ -32,10 +31,10 @@ class Prediction:
     task: str = DEFAULT_TASK
 
     def to_dict(self) -> dict:
-        """Keyed by ``task.outcome_key``: hammering's ``depth_m`` and ``std_m``, another task's by its unit
-        (``share``, ``std_share``)."""
-        key = outcome_key(self.task)
-        return {key: self.outcome, "category": self.category, "std_m" if key == "depth_m" else f"std_{key}": self.std}
+        """Keyed by the task's ``key`` and unit: hammering's ``depth_m`` and ``std_m``, lifting's ``share`` and
+        ``std_share``."""
+        spec = task_spec(self.task)
+        return {spec.key: self.outcome, "category": self.category, f"std_{spec.unit}": self.std}
 
 
 def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tuple[int, int], dict[str, Prediction]]:
@@ -47,8 +46,7 @@ def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tup
         unknown = sorted(set(predictor.inputs) - set(rows[0]))
         if unknown:
             raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
-        # hammering's categories without importing its world (MuJoCo): scoring stays quick to start
-        category = depth_category if predictor.task == DEFAULT_TASK else get_task(predictor.task).category
+        category = task_spec(predictor.task).category  # no world (MuJoCo) imported: scoring starts quickly
         outcome, std = predictor.predict_named(rows)
         for key, d, s in zip(keys, outcome, std):
             out[key][predictor.name] = Prediction(float(d), category(float(d)), float(s), predictor.task)

@@ -1,9 +1,12 @@
-"""Tasks: what a tool is asked to do, each with its own world, seeded trial, outcome and categories.
+"""Tasks: what a tool is asked to do, each with its own outcome and categories, world and seeded trial.
 
-A task module (``hammering``, ``lifting``, ``scooping``) owns its scene builder, its
-trial (seeded, randomised like a person's repetitions), its outcome with units, the
-category edges of that outcome and how the tool is held for it. Everything
-downstream (the simulate and score commands, reports) names its task.
+``TASK_SPECS`` says what each task's outcome is (its unit, its key in JSON and
+reports, how people read it) and how it is graded (``categories``); reading it
+imports nothing heavy, so scoring, training and reports need no MuJoCo. A task
+module (``hammering``, ``lifting``, ``scooping``) owns its world: the scene
+builder, the trial (seeded, randomised like a person's repetitions) and how
+the tool is held for it; ``get_task`` joins the two. Everything downstream (the
+simulate and score commands, datasets, predictors, reports) names its task.
 """
 
 from __future__ import annotations
@@ -11,9 +14,11 @@ from __future__ import annotations
 import functools
 import importlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from types import ModuleType
 from typing import TYPE_CHECKING
+
+from affordance_core.categories import GRAINS_EDGES, SHARE_EDGES, depth_category, grains_category, share_category
 
 if TYPE_CHECKING:  # this module stays light: the CLI reads the task names before it imports numpy
     from affordance_core.model import ToolModel
@@ -22,43 +27,79 @@ if TYPE_CHECKING:  # this module stays light: the CLI reads the task names befor
 DEFAULT_TASK = "hammering"
 
 
-@dataclass(frozen=True)
-class Task:
-    """A task: its name, outcome (``unit``; the mode's ``bin_width`` in that unit; ``display``: a factor and
-    unit for people, ``trial_decimals`` for one trial), category edges in words, simulator version, ToolWeb's
-    ratings file, and its world's functions (``build_scene(model)``, ``trial_setup(seed, i, params)``,
-    ``run_trial(scene, setup, observer)``, ``camera(scene)``, ``category(outcome)``)."""
+@dataclass(frozen=True, kw_only=True)
+class TaskSpec:
+    """What a task is without its world (nothing heavy is imported: reading, grading and showing outcomes
+    needs no MuJoCo): its name, outcome (``unit``; ``key``, its name in JSON and reports; the mode's
+    ``bin_width`` in that unit; ``display``: a factor and unit for people, ``trial_decimals`` for one trial),
+    its ``category(outcome)`` and edges in words, and ToolWeb's ratings file."""
 
     name: str
     summary: str
     outcome: str
     unit: str
+    key: str
     bin_width: float
     display: tuple[float, str]
     edges: str
-    sim_version: str
     ratings_csv: str
     category: Callable[[float], int]
+    trial_decimals: int = 0
+    """Decimals of one trial's outcome as people read it (a nail's depth to 0.1 mm)."""
+
+    def shown(self, value: float, decimals: int = 0) -> str:
+        """An outcome as people read it: ``12 mm``, ``7 grains``, ``75 %``."""
+        return f"{self.number(value, decimals)} {self.display[1]}"
+
+    def number(self, value: float, decimals: int = 0) -> str:
+        """An outcome's number in the unit people read: ``12``, ``12.3`` with one decimal."""
+        return f"{value * self.display[0]:.{decimals}f}"
+
+
+def _edges_text(what: str, edges: tuple[float, float, float]) -> str:
+    return f"{what} > {edges[2]:g}: 4, > {edges[1]:g}: 3, > {edges[0]:g}: 2, else 1"
+
+
+TASK_SPECS = {spec.name: spec for spec in (
+    TaskSpec(name="hammering", summary="a person's arm swings the tool at a nail in wood; the nail's depth",
+             outcome="nail depth", unit="m", key="depth_m", bin_width=1e-3, display=(1000.0, "mm"),
+             trial_decimals=1, edges="depth >= 10 mm: 4, > 5 mm: 3, > 1 mm: 2, else 1 (DESIGN.md, the Gazebo plugin)",
+             ratings_csv="groundtruth_hammering_nail.csv", category=depth_category),
+    TaskSpec(name="lifting_pancake", summary="the held tool slides under a pancake on a pan and lifts it; the share "
+                                             "of the pancake lifted clear",
+             outcome="pancake lifted", unit="share", key="share", bin_width=0.05, display=(100.0, "%"),
+             edges=_edges_text("share lifted", SHARE_EDGES), ratings_csv="groundtruth_lifting_pancake.csv",
+             category=share_category),
+    TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
+             outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
+             edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",
+             category=grains_category),
+)}
+"""Every task's outcome and categories, by name. Hammering's ``key`` is ``depth_m``, as it was named before
+there were other tasks; the mode's bins: 1 mm (thesis 4.7.1), 5% of a pancake, one grain."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Task(TaskSpec):
+    """A task with its world: its simulator version and the functions of its module (``build_scene(model)``,
+    ``trial_setup(seed, i, params)``, ``run_trial(scene, setup, observer)``, ``camera(scene)``)."""
+
+    sim_version: str
     build_scene: Callable
     trial_setup: Callable
     run_trial: Callable
     camera: Callable
     frame_interval_s: float
-    trial_decimals: int = 0
-    """Decimals of one trial's outcome as people read it (a nail's depth to 0.1 mm)."""
     outcome_choices: dict[str, Callable] | None = field(default=None, compare=False)
     """For a task whose outcome has a calibrated constant of its own (how high counts as lifted): a trial's
     outcome under each candidate (name -> function of the trial), for ``benchmarks/task_calibration.py`` to
     choose among."""
 
     @classmethod
-    def from_module(cls, module: ModuleType) -> "Task":
-        return cls(name=module.NAME, summary=module.SUMMARY, outcome=module.OUTCOME, unit=module.UNIT,
-                   bin_width=module.BIN_WIDTH, display=module.DISPLAY, edges=module.EDGES,
-                   sim_version=module.SIM_VERSION, ratings_csv=module.RATINGS_CSV, category=module.category,
+    def from_module(cls, spec: TaskSpec, module: ModuleType) -> "Task":
+        return cls(**{f.name: getattr(spec, f.name) for f in fields(TaskSpec)}, sim_version=module.SIM_VERSION,
                    build_scene=module.build_scene, trial_setup=module.trial_setup, run_trial=module.run_trial,
                    camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S,
-                   trial_decimals=getattr(module, "TRIAL_DECIMALS", 0),
                    outcome_choices=getattr(module, "OUTCOME_CHOICES", None))
 
     def simulate(self, model: ToolModel, n_trials: int = 10, seed: str | int = 0, *, scene=None,
@@ -75,14 +116,6 @@ class Task:
         mode = binned_mode(outcomes, self.bin_width, n_trials)
         return TrialsResult(outcomes=outcomes, statuses=tuple(t.status for t in trials), mode=mode,
                             category=self.category(mode), unit=self.unit, trials=trials)
-
-    def shown(self, value: float, decimals: int = 0) -> str:
-        """An outcome as people read it: ``12 mm``, ``7 grains``, ``75 %``."""
-        return f"{self.number(value, decimals)} {self.display[1]}"
-
-    def number(self, value: float, decimals: int = 0) -> str:
-        """An outcome's number in the unit people read: ``12``, ``12.3`` with one decimal."""
-        return f"{value * self.display[0]:.{decimals}f}"
 
     def to_dict(self) -> dict:
         return {"name": self.name, "summary": self.summary, "outcome": self.outcome, "unit": self.unit,
@@ -102,16 +135,17 @@ def known_task(name: str) -> str:
     return name
 
 
+def task_spec(name: str) -> TaskSpec:
+    """Task ``name``'s outcome and categories (nothing is imported); a ValueError naming the known ones
+    otherwise."""
+    return TASK_SPECS[known_task(name)]
+
+
 @functools.cache
 def get_task(name: str) -> Task:
-    """The task called ``name``; a ValueError naming the known ones otherwise."""
-    return Task.from_module(importlib.import_module(TASK_MODULES[known_task(name)]))
-
-
-def outcome_key(name: str) -> str:
-    """The key task ``name``'s outcome goes by in JSON and reports: hammering's ``depth_m`` (so named before
-    there were other tasks; nothing is imported for it), another task's its unit (``share``, ``grains``)."""
-    return "depth_m" if known_task(name) == DEFAULT_TASK else get_task(name).unit
+    """The task called ``name``, with its world (its module imported: MuJoCo); a ValueError naming the known
+    ones otherwise."""
+    return Task.from_module(task_spec(name), importlib.import_module(TASK_MODULES[known_task(name)]))
 
 
 def sim_version(name: str) -> str:

@@ -43,6 +43,7 @@ import numpy as np  # noqa: E402
 from scipy.stats import spearmanr  # noqa: E402
 
 from affordance_core import hammering  # noqa: E402
+from affordance_core.task import task_spec  # noqa: E402
 from affordance_core.trials import binned_mode  # noqa: E402
 from affordance_core.categories import depth_category  # noqa: E402
 from affordance_core.evaluation import read_labels, tool_class, tool_family  # noqa: E402
@@ -87,7 +88,7 @@ def simulate_tool(job: tuple) -> dict:
         for i, constants in enumerate(grid):
             s = with_constants(scene, *constants)
             trials = [hammering.run_trial(s, hammering.trial_setup(seed, k, s.params)) for k in range(n_trials)]
-            depths[i, j] = binned_mode([t.depth_m for t in trials], hammering.BIN_WIDTH, n_trials)
+            depths[i, j] = binned_mode([t.depth_m for t in trials], task_spec("hammering").bin_width, n_trials)
     best = depths.argmax(axis=1)  # the first proposed among equals
     return {"tool": pairs.cloud.name, "class": tool_class(path.name), "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented,

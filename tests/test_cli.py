@@ -173,9 +173,9 @@ def test_simulate_a_toolweb_mug_scooping_grains_with_frames(tmp_path, toolweb):
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
     assert out["task"] == "scooping_grains" and out["mode_grains"] >= 5
-    from affordance_core import scooping
+    from affordance_core.categories import grains_category
 
-    assert out["category"] == scooping.category(out["mode_grains"])
+    assert out["category"] == grains_category(out["mode_grains"])
     assert {"trials_grains", "trial_status", "pairs", "sim_version"} <= set(out) and "mode_m" not in out
     pngs = sorted(frames.glob("frame_*.png"))
     assert len(pngs) > 10 and pngs[0].read_bytes()[:4] == b"\x89PNG"
@@ -193,9 +193,9 @@ def test_simulate_lifting_a_pancake_with_a_built_in_tool():
     out = json.loads(result.stdout)
     assert out["task"] == "lifting_pancake" and out["trial_status"] == ["ok"]
     assert 0.0 <= out["mode_share"] <= 1.0 and "mode_m" not in out
-    from affordance_core import lifting
+    from affordance_core.categories import share_category
 
-    assert out["category"] == lifting.category(out["mode_share"])
+    assert out["category"] == share_category(out["mode_share"])
 
 
 @pytest.mark.parametrize("args, message", [

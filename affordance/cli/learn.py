@@ -11,20 +11,14 @@ from affordance.cli.app import Failed, cli, run_flow
 from affordance.cli.options import (emit, json_option, predictor_names_option, store_option, task_option,
                                     trials_option)
 from affordance_core.errors import ToolInputError
-from affordance_core.task import DEFAULT_TASK
+from affordance_core.task import DEFAULT_TASK, task_spec
 
 
 def _rmse_shown(metrics: dict, task_name: str) -> str:
-    """A predictor's test RMSE in its task's display unit (``-`` when it has none); hammering's without
-    importing its world (MuJoCo), so listing the registry stays quick."""
-    from affordance_core.task import get_task
-
-    if task_name == DEFAULT_TASK:
-        rmse = metrics.get("rmse_m")
-        return "-" if rmse is None else f"{1e3 * rmse:.2f} mm"
-    task = get_task(task_name)
-    rmse = metrics.get(f"rmse_{task.unit}")
-    return "-" if rmse is None else task.shown(rmse, 2)
+    """A predictor's test RMSE in its task's display unit (``-`` when it has none)."""
+    spec = task_spec(task_name)
+    rmse = metrics.get(f"rmse_{spec.unit}")
+    return "-" if rmse is None else spec.shown(rmse, 2)
 
 
 def _print_trained(result: dict) -> None:

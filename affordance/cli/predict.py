@@ -11,7 +11,7 @@ from affordance.cli.app import cli
 from affordance.cli.options import (TOOL_HELP, both_labels_or_neither, emit, json_option, label_options, load_tool,
                                     mass_options, points_option, predictor_names_option, resegment_option,
                                     store_option, task_option, tool_mass, trials_option, units_options)
-from affordance_core.task import DEFAULT_TASK, get_task
+from affordance_core.task import DEFAULT_TASK, get_task, task_spec
 
 _PAIRS_HELP = ("without labels: 1 holds the tool by its most plausible pair; N keeps each predictor's best "
                "(deepest) of the N most plausible (0: every ordered pair of the 4 largest parts)")
@@ -123,8 +123,8 @@ def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> tuple[dict, s
     return result, primary
 
 
-def _print_scored(task, result: dict, primary: str) -> None:
-    """The score command's lines; ``task`` None for hammering (its world is not imported to print a depth)."""
+def _print_scored(spec, result: dict, primary: str) -> None:
+    """The score command's lines, outcomes as people read them (``spec``: the task's ``TaskSpec``)."""
     from affordance_core.categories import CATEGORY_NAMES
 
     best_for = f", best for {primary}" if result["pairs_tried"] > 1 else ""
@@ -132,10 +132,7 @@ def _print_scored(task, result: dict, primary: str) -> None:
                f"({result['pair_choice']}{best_for}; mass {result['mass_kg']:.3f} kg, {result['mass_source']}"
                f"{'; segmented automatically' if result['segmented'] else ''})")
     for name, p in result["predictions"].items():
-        if task is None:  # hammering
-            shown = f"{1e3 * p['depth_m']:6.1f} mm +- {1e3 * p['std_m']:.1f}"
-        else:
-            shown = f"{task.shown(p[task.unit], 1):>8} +- {task.number(p[f'std_{task.unit}'], 1)}"
+        shown = f"{spec.shown(p[spec.key], 1):>9} +- {spec.number(p[f'std_{spec.unit}'], 1)}"
         click.echo(f"  {name:<6} {shown}  category {p['category']} ({CATEGORY_NAMES[p['category']]}), "
                    f"pair {p['grasp_part']}->{p['action_part']}")
     click.echo(f"  {result['seconds']:.2f} s")
@@ -164,15 +161,14 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
 
     started = time.perf_counter()
     both_labels_or_neither(grasp_label, action_label)
-    # hammering's world (MuJoCo) is not imported: scoring stays quick to start
-    task = None if task_name == DEFAULT_TASK else get_task(task_name)
+    spec = task_spec(task_name)  # the task's world (MuJoCo) is not imported: scoring starts quickly
     predictors = task_predictors(names, task_name, store)
     loaded = load_tool(tool, points, units=units, scale=scale)
     mass = tool_mass(loaded, mass_kg, material)
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
                        max_pairs=n_pairs or None)
     result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
-    if task is not None:
-        result = {"tool": result["tool"], "task": task.name, **result}
-    emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(task, r, primary))
+    if task_name != DEFAULT_TASK:  # hammering's output is as it was before there were other tasks
+        result = {"tool": result["tool"], "task": task_name, **result}
+    emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(spec, r, primary))
 

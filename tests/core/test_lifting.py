@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from affordance_core import assembly, lifting
+from affordance_core.categories import SHARE_EDGES, share_category
 from affordance_core.mjcf import axis_rotation
 from affordance_core.task import get_task
 
@@ -79,7 +80,7 @@ def test_the_world_compiles_and_steps_without_warnings(spatula):
 
 def test_a_spatula_lifts_the_pancake_a_bottle_does_not_and_trials_repeat(spatula, bottle):
     lifted = LIFTING.simulate(spatula, 2, seed="test")
-    assert lifted.statuses == ("ok", "ok") and lifted.mode >= 0.5 and lifted.category == lifting.category(lifted.mode)
+    assert lifted.statuses == ("ok", "ok") and lifted.mode >= 0.5 and lifted.category == share_category(lifted.mode)
     pushed = LIFTING.simulate(bottle, 1, seed="test")
     assert pushed.statuses == ("ok",) and pushed.mode == 0.0 and pushed.category == 1
     again = LIFTING.simulate(bottle, 1, seed="test")
@@ -88,6 +89,6 @@ def test_a_spatula_lifts_the_pancake_a_bottle_does_not_and_trials_repeat(spatula
 
 
 def test_categories_follow_the_stated_edges():
-    low, mid, high = lifting.EDGES_SHARE
-    assert [lifting.category(s) for s in (0.0, low + 0.01, mid + 0.01, high + 0.01)] == [1, 2, 3, 4]
+    low, mid, high = SHARE_EDGES
+    assert [share_category(s) for s in (0.0, low + 0.01, mid + 0.01, high + 0.01)] == [1, 2, 3, 4]
     assert f"> {high:g}: 4" in LIFTING.edges and LIFTING.shown(0.75) == "75 %"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from affordance_core import assembly, scooping, shells
+from affordance_core.categories import GRAINS_EDGES, grains_category
 from affordance_core.superquadric import Superquadric
 from affordance_core.task import TASK_MODULES, get_task
 
@@ -110,8 +111,8 @@ def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
 
 
 def test_categories_follow_the_stated_edges():
-    low, mid, high = scooping.EDGES_GRAINS
-    assert [scooping.category(g) for g in (0, low + 0.5, mid + 0.5, high + 0.5)] == [1, 2, 3, 4]
+    low, mid, high = GRAINS_EDGES
+    assert [grains_category(g) for g in (0, low + 0.5, mid + 0.5, high + 0.5)] == [1, 2, 3, 4]
 
 
 def test_every_task_is_named_and_an_unknown_one_is_refused():

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from affordance_core import lifting
+from affordance_core.categories import share_category
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
 from storage.dataset import read_dataset, write_batch
 from tests.conftest import REPO_ROOT, TOOLWEB
@@ -61,7 +61,7 @@ def _lifting_rows(n: int) -> list[dict]:
                     **{name: float(rng.uniform(1e-5, 1e-3)) for name in INERTIA_NAMES},
                     **{name: float(rng.uniform(-0.01, 0.2)) for name in COM_NAMES}, "mass_kg": 0.05 + a1}
         rows.append({**row(f"l{i}", "spatula", depth_m=share, task="lifting_pancake"), **features,
-                     "category": lifting.category(share)})
+                     "category": share_category(share)})
     return rows
 
 

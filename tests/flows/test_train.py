@@ -14,17 +14,18 @@ import pytest
 import flows.generate as generate
 import tasks.simulate as simulate
 from affordance_core.assembly import base_model
-from affordance_core.hammering import BIN_WIDTH as BIN_M
 from affordance_core.learning import PREDICTOR_SPECS
 from affordance_core.variants import design_variants
 from flows.generate import generate_dataset
 from flows.train import train_predictors
 from storage.dataset import read_dataset, shipped_dataset, write_batch
+from affordance_core.task import task_spec
 from storage.registry import SHIPPED_DIR, list_predictors, load_predictor, read_predictor
 from tests.conftest import REPO_ROOT
 
 TOLERANCE_M = 0.5e-3
 """Retrained and shipped predictions may differ by this much (mm-level: a category is 4-5 mm wide)."""
+BIN_M = task_spec("hammering").bin_width
 SAMPLE_EVERY = 12
 """Every 12th variant of the default design is simulated again: about 50 of its 601."""
 
