@@ -67,3 +67,20 @@ def test_an_unlabelled_scan_is_segmented_and_paired(toolweb):
     assert cloud.labels is None and pairs.segmented
     assert len(pairs.cloud.part_labels) >= 2 and len(pairs.models) == 1
     assert np.isclose(pairs.first_model.mass_kg, 0.1)
+
+
+def test_every_task_has_a_light_spec_its_world_agrees_with():
+    import subprocess
+    import sys
+
+    from affordance_core.task import TASK_MODULES, TASK_SPECS, get_task
+
+    assert list(TASK_SPECS) == list(TASK_MODULES)
+    for name, spec in TASK_SPECS.items():
+        task = get_task(name)
+        assert (task.name, task.unit, task.key, task.category) == (name, spec.unit, spec.key, spec.category)
+    # a spec is read, graded and shown with no world imported
+    code = ("import sys; from affordance_core.task import task_spec; s = task_spec('lifting_pancake'); "
+            "print(s.category(0.7), s.shown(0.7), 'mujoco' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["4", "70", "%", "False"]
