@@ -51,9 +51,10 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
         p = predictions[pair][predictor.name]
         judges[name] = {**p.to_dict(), "grasp_part": pair[0], "action_part": pair[1], "model": predictor.name}
         held_out[name] = unseen
-    results = simulate_pairs(pairs, n_trials, get_task(task))
+    world = get_task(task)
+    results = simulate_pairs(pairs, n_trials, world)
     sim_pair = deepest(results)
-    judges["simulator"] = {get_task(task).key: results[sim_pair].mode, "category": results[sim_pair].category,
+    judges["simulator"] = {world.key: results[sim_pair].mode, "category": results[sim_pair].category,
                            "grasp_part": sim_pair[0], "action_part": sim_pair[1]}
     base = chosen[primary][0].meta.get("baselines", {})
     judges["majority"] = {"category": int(base.get("majority_category", 1))}
