@@ -20,8 +20,8 @@ TRIALS="${TRIALS:-5}"
 EVAL_TRIALS="${EVAL_TRIALS:-10}"
 A=.venv/bin/affordance
 PY=".venv/bin/python -W ignore -c"
-CSV="$TOOLWEB/$($PY 'import sys; from affordance_core.task import get_task
-print(get_task(sys.argv[1]).ratings_csv)' "$TASK")"
+CSV="$TOOLWEB/$($PY 'import sys; from affordance_core.task import task_spec
+print(task_spec(sys.argv[1]).ratings_csv)' "$TASK")"
 # the rated tools as evaluate matches them (ToolWeb's CSVs differ in case and list a few files twice)
 mapfile -t rated < <($PY 'import sys; from affordance_core.evaluation import read_labels
 print("\n".join(str(t.path) for t in read_labels(sys.argv[1], sys.argv[2])[0]))' "$CSV" "$TOOLWEB")
