@@ -113,10 +113,9 @@ def _print_report(report: dict, out_dir: Path) -> None:
 def evaluate(task_name: str, tools_dir: Path, labels_csv: Path | None, out_dir: Path, names: tuple[str, ...],
              n_trials: int, n_pairs: int, limit: int | None, store: Path | None) -> None:
     from affordance_core.evaluation import read_labels
-    from affordance_core.task import get_task
     from storage.registry import task_predictors
 
-    labels_csv = labels_csv or tools_dir / get_task(task_name).ratings_csv
+    labels_csv = labels_csv or tools_dir / task_spec(task_name).ratings_csv
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the flow warns about left-out rows itself
         read_labels(labels_csv, tools_dir)  # bad labels and predictors fail before Prefect starts
