@@ -212,7 +212,7 @@ def spearman(x: Sequence[float], y: Sequence[float]) -> float:
     return float(spearmanr(x, y).statistic)
 
 
-def summarise(tools: Sequence[Mapping], judges: Sequence[str], key: str = "depth_m") -> dict[str, dict]:
+def summarise(tools: Sequence[Mapping], judges: Sequence[str], key: str) -> dict[str, dict]:
     """Per judge (predictor, ``simulator``, baseline): agreement with ratings and with the simulator.
 
     ``tools``: rows with ``rating`` and, per judge, ``judges[name]`` {category,
