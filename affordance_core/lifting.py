@@ -125,8 +125,9 @@ class SceneParams:
     grip_timeconst_s: float = 0.005
     """Time constant of the hand's weld to the tool, 2.5 steps (MuJoCo's least stable value is 2). At
     scooping's 20 ms a 49 g spatula held at its end sagged 8 degrees and tipped its blade into the pan."""
-    n_eta: int = 16
-    n_omega: int = 32
+    n_eta: int = shells.N_ETA
+    n_omega: int = shells.N_OMEGA
+    """Surface grid of every part: an open part's cells, a closed part's mesh."""
     timestep_s: float = 0.002
     solver_iterations: int = 100
     """Newton's iterations at most (MuJoCo's default; it stops at its tolerance, after 1-8 a step here,

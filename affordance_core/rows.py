@@ -16,7 +16,7 @@ from datetime import datetime, timezone
 
 from affordance_core.model import ToolModel, feature_row
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
-from affordance_core.variants import Variant, apply_vector
+from affordance_core.variants import OPEN_REALISATION, Variant, action_openings, apply_vector
 
 N_TRIALS = 10
 """Trials per variant; the row's outcome is their mode (thesis 4.6)."""
@@ -24,7 +24,8 @@ N_TRIALS = 10
 
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
-    as before there were others) and its simulator version."""
+    as before there were others), its simulator version and, for an open action part, how its variants are
+    realised (``variants.OPEN_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
                        f"{named}sim={sim_version(task)}".encode())
@@ -35,6 +36,8 @@ def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
     h.update(model.cloud.points.tobytes())
     if model.cloud.labels is not None:
         h.update(model.cloud.labels.tobytes())
+        if action_openings(model) is not None:
+            h.update(f"open_realisation={OPEN_REALISATION}".encode())
     return h.hexdigest()[:16]
 
 

@@ -86,10 +86,9 @@ class SceneParams:
     """Half-range of the uniform trial-to-trial shift of the elbow, along X and Y."""
     roll_jitter_rad: float = 0.15
     """Half-range of the uniform error of the hold's turn about the grasp axis (about 9 degrees)."""
-    n_eta: int = 16
-    n_omega: int = 32
-    """Surface grid of every part: an open part's cells, a closed part's mesh. At 8 x 16 a mug's rim cells closed
-    its mouth to 4 cm, barely a grain."""
+    n_eta: int = shells.N_ETA
+    n_omega: int = shells.N_OMEGA
+    """Surface grid of every part: an open part's cells, a closed part's mesh."""
 
 
 @dataclass(frozen=True, eq=False)

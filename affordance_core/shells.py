@@ -23,8 +23,10 @@ from affordance_core.superquadric import Superquadric
 if TYPE_CHECKING:
     from affordance_core.model import ToolModel
 
-N_ETA, N_OMEGA = 12, 24
-"""Cells of the surface grid, pole to pole and around."""
+N_ETA, N_OMEGA = 16, 32
+"""Cells of the surface grid, pole to pole and around: the grid the scenes build open parts on, and on which a
+variant keeps its base's openings (``variants.apply_vector``). At 8 x 16 a mug's rim cells closed its mouth to
+4 cm, barely a grain."""
 OPEN_SHARE = 0.1
 """A part counts as open when at least this share of its surface cells has no points near it."""
 
@@ -37,35 +39,50 @@ def reach_m(points: np.ndarray) -> float:
     return max(0.004, 3.0 * float(np.median(spacing)))
 
 
+def probes(sq: Superquadric, n_eta: int = N_ETA, n_omega: int = N_OMEGA) -> np.ndarray:
+    """(3, n_eta, n_omega, 3): the surface points ``coverage`` tests for each cell, world m: its centre and two
+    opposite corners."""
+    eta, omega = sq.grid_angles(n_eta, n_omega)
+    centre_eta, centre_omega = 0.5 * (eta[:-1] + eta[1:]), 0.5 * (omega[:-1] + omega[1:])
+    tests = []
+    for sample_eta, sample_omega in ((centre_eta, centre_omega), (eta[:-1], omega[:-1]), (eta[1:], omega[1:])):
+        grid_e, grid_w = np.meshgrid(sample_eta, sample_omega, indexing="ij")
+        tests.append(sq.surface_points(grid_e.ravel(), grid_w.ravel()).reshape(n_eta, n_omega, 3))
+    return np.stack(tests)
+
+
 def coverage(sq: Superquadric, points: np.ndarray, n_eta: int = N_ETA, n_omega: int = N_OMEGA,
              reach: float | None = None, others: Sequence[Superquadric] = ()) -> np.ndarray:
-    """(n_eta, n_omega) bool: the cell's centre or one of two opposite corners has one of ``points`` (n, 3; m)
-    within ``reach`` m (``reach_m`` when None), or its centre lies inside one of ``others`` (a handle's end
-    hidden in a head is not an opening). Corners are tried too, so a cell the points cross only near its edge
-    still counts."""
+    """(n_eta, n_omega) bool: the cell's centre or one of two opposite corners (``probes``) has one of
+    ``points`` (n, 3; m) within ``reach`` m (``reach_m`` when None), or its centre lies inside one of
+    ``others`` (a handle's end hidden in a head is not an opening). Corners are tried too, so a cell the points
+    cross only near its edge still counts."""
     points = np.asarray(points, float).reshape(-1, 3)
     if len(points) == 0:
         return np.zeros((n_eta, n_omega), bool)
     reach = reach_m(points) if reach is None else reach
-    eta, omega = sq.grid_angles(n_eta, n_omega)
-    centre_eta, centre_omega = 0.5 * (eta[:-1] + eta[1:]), 0.5 * (omega[:-1] + omega[1:])
-    tree = cKDTree(points)
-    grid_e, grid_w = np.meshgrid(centre_eta, centre_omega, indexing="ij")
-    centres = sq.surface_points(grid_e.ravel(), grid_w.ravel())
-    covered = np.zeros(n_eta * n_omega, bool)
+    tests = probes(sq, n_eta, n_omega)
+    covered = np.zeros((n_eta, n_omega), bool)
     for other in others:
-        covered |= other.inside_outside(centres) < 1.0
-    covered = covered.reshape(n_eta, n_omega)
-    for sample_eta, sample_omega in ((centre_eta, centre_omega), (eta[:-1], omega[:-1]), (eta[1:], omega[1:])):
-        grid_e, grid_w = np.meshgrid(sample_eta, sample_omega, indexing="ij")
-        near = tree.query(sq.surface_points(grid_e.ravel(), grid_w.ravel()), distance_upper_bound=reach)[0]
-        covered |= np.isfinite(near).reshape(n_eta, n_omega)
-    return covered
+        covered |= other.inside_outside(tests[0].reshape(-1, 3)).reshape(n_eta, n_omega) < 1.0
+    near = cKDTree(points).query(tests.reshape(-1, 3), distance_upper_bound=reach)[0]
+    return covered | np.isfinite(near).reshape(3, n_eta, n_omega).any(axis=0)
 
 
 def is_open(covered: np.ndarray) -> bool:
     """Whether a part with this coverage is open (``OPEN_SHARE`` of its cells bare)."""
     return bool(np.mean(~covered) >= OPEN_SHARE)
+
+
+def cell_of(sq: Superquadric, eta: np.ndarray, omega: np.ndarray, n_eta: int = N_ETA,
+            n_omega: int = N_OMEGA) -> tuple[np.ndarray, np.ndarray]:
+    """(row, column) of the (n_eta, n_omega) grid cell that holds each surface parameter pair (eta, omega; rad).
+    Cells are sectors of equal polar angle in the part's own frame, so a cell of one superquadric and the same
+    cell of a reshaped copy are the same side of the part."""
+    eta_edges, omega_edges = sq.grid_angles(n_eta, n_omega)
+    row = np.clip(np.searchsorted(eta_edges, eta, side="right") - 1, 0, n_eta - 1)
+    col = np.clip(np.searchsorted(omega_edges, omega, side="right") - 1, 0, n_omega - 1)
+    return row, col
 
 
 def _cell_corners(sq: Superquadric, n_eta: int, n_omega: int) -> np.ndarray:

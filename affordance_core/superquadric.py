@@ -282,16 +282,21 @@ class Superquadric:
         return vertices, faces
 
     def sample_surface(self, n: int, seed: int | np.random.Generator = 0) -> np.ndarray:
-        """``n`` world points (n, 3) on the surface, near-uniform in area.
+        """``n`` world points (n, 3) on the surface, near-uniform in area: ``surface_points`` of
+        ``sample_surface_angles``."""
+        return self.surface_points(*self.sample_surface_angles(n, seed))
+
+    def sample_surface_angles(self, n: int, seed: int | np.random.Generator = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(eta, omega) of ``n`` surface points near-uniform in area, each (n,) rad.
 
         Triangles of a fine parameter grid are chosen by systematic sampling of
         their cumulative 3D area (one point per 1/n of the area, in grid order,
         which spreads points far more evenly than independent draws), then a
-        random point of each chosen triangle in parameter space is mapped onto
-        the exact surface, so every sample has F = 1.
+        random point of each chosen triangle in parameter space is taken, so
+        every sample lies on the exact surface (F = 1).
         """
         if n <= 0:
-            return np.zeros((0, 3))
+            return np.zeros(0), np.zeros(0)
         rng = np.random.default_rng(seed)
         n_eta = int(np.clip(np.sqrt(n) * 2, 32, 256))
         n_omega = 2 * n_eta
@@ -313,7 +318,7 @@ class Superquadric:
         offsets = _CELL_TRIANGLES[triangle]  # (n, 3 corners, 2)
         i, j = row[:, None] + offsets[..., 0], col[:, None] + offsets[..., 1]
         sample = uniform_in_triangles(np.stack([grid_eta[i, j], grid_omega[i, j]], axis=-1), rng)
-        return self.surface_points(sample[:, 0], sample[:, 1])
+        return sample[:, 0], sample[:, 1]
 
     # ---------------------------------------------------- mass properties
     @cached_property

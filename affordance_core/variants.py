@@ -20,11 +20,13 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES, ToolModel, build_tool_model, principal_axis
 from affordance_core.superquadric import E_MAX, E_MIN, K_MAX, Superquadric
+from affordance_core import shells
 from affordance_core import task as tasks
 from affordance_core.task import DEFAULT_TASK, known_task
 
@@ -184,8 +186,11 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
     A bent action part's curvature is reduced where needed to stay valid.
 
     The action part's points are removed and replaced by area-uniform samples
-    of the new superquadric at the old point density (seeded by ``seed``);
-    surface of other parts that the old action part hid is sampled in, and
+    of the new superquadric at the old point density (seeded by ``seed``),
+    except where an open part (``action_openings``: a mug's mouth, a spoon's
+    hollow) had none: the same cells of the new part stay bare, so it holds
+    what its shape lets it hold. Surface of other parts that the old action
+    part hid is sampled in, and
     other points now inside the new part are dropped. Other parts are
     unchanged. Density is kept, so mass follows the new volume. The result is
     rebuilt by ``build_tool_model``; its vector equals the clamped request
@@ -201,7 +206,7 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
 
     new = _new_action(model, target)
     others = {label: sq for label, sq in model.parts.items() if label != model.action_label}
-    cloud = _resampled_cloud(model.cloud, model.action_label, old, new, others, rng)
+    cloud = _resampled_cloud(model.cloud, model.action_label, old, new, others, rng, action_openings(model))
     parts = {**others, model.action_label: new}
     result = build_tool_model(cloud, parts, model.grasp_label, model.action_label,
                               density_kg_m3=model.density_kg_m3)
@@ -274,8 +279,23 @@ def _exposed(points: np.ndarray, hiders: Iterable[Superquadric]) -> np.ndarray:
     return keep
 
 
+OPEN_REALISATION = "2"
+"""How a variant of a base with an open action part is realised: since 2 it keeps the base's openings (before,
+the new part was sampled all over and so closed). The base's key names it (``rows.base_key``), so such rows
+realised before are recomputed; a closed part is realised as it always was."""
+
+
+def action_openings(model: ToolModel) -> np.ndarray | None:
+    """The action part's covered cells (``shells.coverage`` on the ``shells.N_ETA`` x ``N_OMEGA`` grid, by all
+    the tool's points, other parts counting as cover) when it is open, as the scenes see it; None when closed."""
+    others = [sq for label, sq in model.parts.items() if label != model.action_label]
+    covered = shells.coverage(model.parts[model.action_label], model.cloud.points, others=others)
+    return covered if shells.is_open(covered) else None
+
+
 def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new: Superquadric,
-                     others: Mapping[int, Superquadric], rng: np.random.Generator) -> ToolCloud:
+                     others: Mapping[int, Superquadric], rng: np.random.Generator,
+                     covered: np.ndarray | None) -> ToolCloud:
     is_action = cloud.labels == action_label
     n_old = int(is_action.sum())
     # points per m^2 of exposed surface: from the old action part, else the whole tool
@@ -302,8 +322,16 @@ def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new
         sample = sample[old.contains(sample) & ~new.contains(sample)
                         & _exposed(sample, [o for k, o in others.items() if k != label])]
         add(sample, sq, label)
-    sample = new.sample_surface(max(1, round(density * new.surface_area_m2)), seed=rng)
-    add(sample[_exposed(sample, others.values())], new, action_label)
+    eta, omega = new.sample_surface_angles(max(1, round(density * new.surface_area_m2)), seed=rng)
+    sample = new.surface_points(eta, omega)
+    keep = _exposed(sample, others.values())
+    if covered is not None:  # an open part stays open: the new one has no points where the old one had none
+        keep &= covered[shells.cell_of(new, eta, omega, *covered.shape)]
+        # nor near the points by which the scenes find a cell bare, so its new cells are found bare too
+        bare_probes = shells.probes(new, *covered.shape)[:, ~covered].reshape(-1, 3)
+        reach = shells.reach_m(cloud.points)
+        keep &= ~np.isfinite(cKDTree(bare_probes).query(sample, distance_upper_bound=reach)[0])
+    add(sample[keep], new, action_label)
     return cloud.replace(points=np.vstack(points), labels=np.concatenate(labels),
                          normals=None if cloud.normals is None else np.vstack(normals))
 

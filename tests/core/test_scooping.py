@@ -1,5 +1,5 @@
 """The scooping task: open parts from their points, the hold, a compiled world that steps without
-warnings, grains held by a mug and not by a pencil, seeded trials."""
+warnings, grains held by a mug and not by a pencil, seeded trials, a variant that keeps its mouth."""
 
 import math
 
@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from affordance_core import assembly, scooping, shells
+from affordance_core import assembly, rows, scooping, shells, variants
 from affordance_core.categories import GRAINS_EDGES, grains_category
 from affordance_core.superquadric import Superquadric
 from affordance_core.task import TASK_MODULES, get_task
@@ -108,6 +108,26 @@ def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
     again = SCOOPING.simulate(pencil, 1, seed="test")
     assert again.outcomes == nothing.outcomes
     assert held.to_dict().keys() == {"mode_grains", "category", "trials_grains", "trial_status"}
+
+
+def test_a_variant_keeps_its_bases_mouth_and_still_scoops(mug, pencil):
+    # A variant's action part is resampled from its new superquadric; sampled all over, the mug's own vector
+    # realised had no mouth and held no grain.
+    openings = variants.action_openings(mug)
+    assert openings is not None and variants.action_openings(pencil) is None
+    for factor in (1.0, 0.7, 1.3):
+        vector = np.array(mug.vector)
+        vector[:3] *= factor
+        np.testing.assert_array_equal(variants.action_openings(variants.apply_vector(mug, vector)), openings)
+    held = SCOOPING.simulate(variants.apply_vector(mug, mug.vector), 1, seed="test")
+    assert held.statuses == ("ok",) and held.mode >= 5
+
+
+def test_an_open_bases_key_names_how_its_variants_are_realised(mug, pencil, monkeypatch):
+    keys = rows.base_key(mug), rows.base_key(pencil)
+    monkeypatch.setattr(rows, "OPEN_REALISATION", "1")
+    assert rows.base_key(mug) != keys[0]  # rows of the mug realised the old way are recomputed
+    assert rows.base_key(pencil) == keys[1]  # a closed part's rows stand
 
 
 def test_categories_follow_the_stated_edges():
