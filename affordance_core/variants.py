@@ -48,6 +48,14 @@ VALID_HIGH = np.array([A_MAX_M] * 3 + [E_MAX] * 2 + [K_MAX] * 2 + [np.pi / 2, np
 LOG_SCALED = np.array([True] * 3 + [False] * 6 + [True])
 """Entries that are positive lengths: stepped multiplicatively, sampled and padded in log space."""
 
+METHODS = ("sweep", "sobol", "local")
+"""How variants are designed: one entry at a time (``sweep``), space-filling over every tool's bounds (``sobol``)
+or space-filling around the base's own vector (``local``)."""
+LOCAL_SPREAD = np.array([1.5] * 3 + [0.3] * 2 + [0.3] * 2 + [math.radians(15.0)] * 2 + [1.25])
+"""How far ``local`` goes each way from the base: a factor for the lengths (a1..a3 1.5, dist_centers 1.25), an
+offset for the rest (e and K 0.3, angles 15 degrees). Chosen, not fitted: a change a person would call "the same
+kind of tool, made otherwise" (a spoon half as broad again, a blade tilted a little)."""
+
 _IDX = {name: i for i, name in enumerate(VECTOR_NAMES)}
 _Z = np.array([0.0, 0.0, 1.0])
 _X = np.array([1.0, 0.0, 0.0])
@@ -121,8 +129,8 @@ class Variant:
         vector = tuple(float(v) for v in self.vector)
         if len(vector) != len(VECTOR_NAMES) or not all(math.isfinite(v) for v in vector):
             raise ValueError(f"a variant vector has {len(VECTOR_NAMES)} finite numbers, got {self.vector}")
-        if self.method not in ("sweep", "sobol"):
-            raise ValueError(f"variant method is 'sweep' or 'sobol', got {self.method!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"variant method is one of {', '.join(METHODS)}, got {self.method!r}")
         if self.parameter is not None and self.parameter not in VECTOR_NAMES:
             raise ValueError(f"unknown vector entry {self.parameter!r}")
         known_task(self.task)
@@ -494,15 +502,26 @@ def sobol(bounds: VectorBounds, n: int, seed: int, base_name: str, *,
             for v in vectors]
 
 
+def local_bounds(model: ToolModel, spread: Sequence[float] = LOCAL_SPREAD) -> VectorBounds:
+    """Bounds around the base's own vector: lengths times and over ``spread``, the rest plus and minus it,
+    clamped valid."""
+    v, spread = np.asarray(model.vector, float), np.asarray(spread, float)
+    low = np.where(LOG_SCALED, v / spread, v - spread)
+    high = np.where(LOG_SCALED, v * spread, v + spread)
+    return VectorBounds(tuple(np.clip(low, VALID_LOW, VALID_HIGH)), tuple(np.clip(high, VALID_LOW, VALID_HIGH)))
+
+
 def design_variants(model: ToolModel, name: str, method: str, *, n: int = 256, steps: int = 18, seed: int = 0,
                     task: str = DEFAULT_TASK) -> list[Variant]:
-    """The variants of base tool ``model`` (called ``name``) for ``task``: a one-at-a-time :func:`sweep`,
-    or the base itself and a :func:`sobol` design of ``n`` over the shipped bounds."""
+    """The variants of base tool ``model`` (called ``name``) for ``task``: a one-at-a-time :func:`sweep`, or the
+    base itself and a :func:`sobol` design of ``n`` over the shipped bounds (``sobol``) or over
+    :func:`local_bounds` (``local``)."""
     if method == "sweep":
         designed = sweep(model, name, steps=steps)
-    elif method == "sobol":
-        itself = Variant(name, "sobol", None, tuple(clamp_vector(model.vector, model)))
-        designed = [itself] + sobol(shipped_bounds(), n, seed, name, base=model)
+    elif method in ("sobol", "local"):
+        bounds = shipped_bounds() if method == "sobol" else local_bounds(model)
+        itself = Variant(name, method, None, tuple(clamp_vector(model.vector, model)))
+        designed = [itself] + [replace(v, method=method) for v in sobol(bounds, n, seed, name, base=model)]
     else:
-        raise ValueError(f"method is 'sweep' or 'sobol', got {method!r}")
+        raise ValueError(f"method is one of {', '.join(METHODS)}, got {method!r}")
     return [replace(v, task=task) for v in designed]

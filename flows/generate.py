@@ -214,7 +214,7 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
 
 
 @flow(name="generate-dataset", log_prints=False)
-def generate_dataset(base_tools: list[str], method: Literal["sweep", "sobol"] = "sweep", n: int = 256,
+def generate_dataset(base_tools: list[str], method: Literal["sweep", "sobol", "local"] = "sweep", n: int = 256,
                      dataset: str | None = None, store: str | None = None,
                      runner: Literal["threads", "dask"] = "threads", dask_address: str | None = None,
                      steps: int = 18, seed: int = 0, grasp_label: int | None = None,

@@ -18,7 +18,7 @@ from storage.dataset import DEFAULT_DATASET
 
 
 @flow(name="regenerate-train-evaluate")
-def regenerate_train_evaluate(base_tools: list[str], method: Literal["sweep", "sobol"] = "sweep", n: int = 256,
+def regenerate_train_evaluate(base_tools: list[str], method: Literal["sweep", "sobol", "local"] = "sweep", n: int = 256,
                               dataset: str = DEFAULT_DATASET, predictors: list[str] | None = None,
                               store: str | None = None, folds: int = 0, tools_dir: str | None = None,
                               labels_csv: str | None = None, out_dir: str | None = None,

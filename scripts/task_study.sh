@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # A task's ToolWeb study (reports/TASK), as scripts/toolweb_study.sh is hammering's:
 # - the task's dataset of every ToolWeb tool people rated for it, with its measured mass (itself and $N Sobol
-#   variants, $TRIALS trials each: 4 and 5 unless set), and our MB+IM trained on it with 5 family folds;
+#   variants, $TRIALS trials each: 4 and 5 unless set; $METHOD: sobol over every tool's bounds unless set, or
+#   local, around each tool), and our MB+IM trained on it with 5 family folds;
 # - where the task has a canonical built-in (lifting: the spatula), the thesis' three trained on sweeps of it and
 #   of the pencil (dataset TASK_thesis, $TRIALS trials each): SO, SP+I and SP-I;
 # - the evaluation of them, the simulator ($EVAL_TRIALS trials, 10 unless set) and the baselines against those
@@ -18,6 +19,7 @@ OUT="${2:-reports/$TASK}"
 N="${N:-4}"
 TRIALS="${TRIALS:-5}"
 EVAL_TRIALS="${EVAL_TRIALS:-10}"
+METHOD="${METHOD:-sobol}"
 A=.venv/bin/affordance
 PY=".venv/bin/python -W ignore -c"
 CSV="$TOOLWEB/$($PY 'import sys; from affordance_core.task import task_spec
@@ -27,7 +29,7 @@ mapfile -t rated < <($PY 'import sys; from affordance_core.evaluation import rea
 print("\n".join(str(t.path) for t in read_labels(sys.argv[1], sys.argv[2])[0]))' "$CSV" "$TOOLWEB")
 bases=()
 for f in "${rated[@]}"; do bases+=(--base "$f"); done
-$A generate --task "$TASK" --method sobol --n "$N" --trials "$TRIALS" --masses "$CSV" "${bases[@]}"
+$A generate --task "$TASK" --method "$METHOD" --n "$N" --trials "$TRIALS" --masses "$CSV" "${bases[@]}"
 $A dataset info "$TASK"
 $A train --dataset "$TASK" --predictor MB+IM --folds 5
 # the thesis-style three, where the task has a canonical tool: their names (SO SP+I SP-I) and that tool

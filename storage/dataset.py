@@ -72,7 +72,7 @@ DATASET_SCHEMA = pa.schema(
      pa.field("base", pa.string(), nullable=False),
      pa.field("base_key", pa.string(), nullable=False),         # the base's geometry, density, task, sim version
      pa.field("task", pa.string(), nullable=False),             # affordance_core.task: one task per dataset
-     pa.field("method", pa.string(), nullable=False),           # sweep | sobol
+     pa.field("method", pa.string(), nullable=False),           # sweep | sobol | local
      pa.field("parameter", pa.string()),                         # the entry a sweep changed; null: base, Sobol
      pa.field("method_params", pa.string(), nullable=False),    # JSON: {"steps": 18} or {"n": 256, "seed": 0}
      pa.field("requested_vector", pa.list_(pa.float64(), len(VECTOR_NAMES)), nullable=False)]  # m, rad

@@ -1,7 +1,7 @@
 """Variant tables: the model vectors a sweep or a Sobol design asks for, as Parquet.
 
 Schema (one row per variant, keyed by ``variant_id``): ``variant_id``,
-``base``, ``method`` (sweep | sobol), ``parameter`` (the entry a sweep
+``base``, ``method`` (sweep | sobol | local), ``parameter`` (the entry a sweep
 changed; null for the base and for Sobol), ``task`` (what the variant is
 simulated for; a table written before tasks reads as hammering's), and the
 ten vector entries by name (float64, m and rad). Writes are atomic; reads

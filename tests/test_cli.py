@@ -8,6 +8,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from affordance.cli.options import TOOL_HELP
+from affordance_core.tools import BUILTIN_TOOLS
+
 
 def affordance(*args: str, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "affordance", *args], capture_output=True, text=True, cwd=cwd,
@@ -72,7 +75,8 @@ def test_export_then_show_the_export(tmp_path):
 def test_tools_lists_built_ins():
     result = affordance("tools")
     assert result.returncode == 0
-    assert all(name in result.stdout for name in ("hammer", "pencil", "fryingpan"))
+    assert all(name in result.stdout for name in BUILTIN_TOOLS)
+    assert all(name in TOOL_HELP for name in BUILTIN_TOOLS)  # every command's help names them all
 
 
 def test_warnings_print_on_one_line(toolweb, tmp_path):

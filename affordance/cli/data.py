@@ -14,7 +14,7 @@ from affordance_core.errors import ToolInputError
 from affordance_core.materials import DEFAULT_MATERIAL
 
 design_options = stacked(
-    click.option("--method", type=click.Choice(["sweep", "sobol"]), default="sweep", show_default=True),
+    click.option("--method", type=click.Choice(["sweep", "sobol", "local"]), default="sweep", show_default=True),
     click.option("--n", "n", default=256, show_default=True, type=click.IntRange(1, 1 << 20),
                  help="Sobol designs: variants per base (rounded up to a power of two)"),
     click.option("--steps", default=18, show_default=True, type=click.IntRange(1, 100),
@@ -46,7 +46,7 @@ def _check_base(base: str, grasp_label: int | None, action_label: int | None, po
 
 @cli.command(help="Write tool variants' model vectors to a Parquet table: a one-at-a-time sweep of BASE's "
                   "vector (thesis 4.4) or BASE itself and a Sobol design over the bounds learnt from the ToolWeb "
-                  "tools, as generate designs them for --task. "
+                  "tools (sobol) or around BASE's own vector (local), as generate designs them for --task. "
                   f"BASE is {TOOL_HELP}; a file must carry part labels.")
 @click.argument("base")
 @design_options
@@ -87,8 +87,8 @@ def _check_generated(summary) -> None:
         raise Failed(f"dataset {summary.dataset}: nothing was produced ({summary.designed} variants designed)")
 
 
-@cli.command(help="Simulate every variant of each --base tool (a sweep or a Sobol design, ten trials each) for "
-                  "a task (hammering by default) "
+@cli.command(help="Simulate every variant of each --base tool (a sweep, or a Sobol design over every tool's "
+                  "bounds or around the base; ten trials each) for a task (hammering by default) "
                   "through the Prefect flow generate_dataset and store the results in a Parquet dataset. "
                   "With no Prefect server configured it runs in Prefect's ephemeral mode. "
                   f"A base is {TOOL_HELP}; a file without --grasp-label and --action-label is segmented if "

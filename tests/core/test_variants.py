@@ -268,6 +268,23 @@ def test_sobol_in_bounds_and_reproducible(hammer):
     assert set(result.parts) == set(hammer.parts)
 
 
+def test_a_local_design_stays_near_its_base_and_is_offered_by_the_cli(hammer):
+    designed = V.design_variants(hammer, "hammer", "local", n=16, seed=3)
+    assert len(designed) == 17 and {v.method for v in designed} == {"local"}
+    assert np.allclose(designed[0].vector, V.clamp_vector(hammer.vector, hammer))  # the base itself first
+    bounds = V.local_bounds(hammer)
+    own = hammer.vector
+    assert np.allclose(np.array(bounds.high)[:3], own[:3] * 1.5)
+    assert np.allclose(np.array(bounds.low)[3:5], np.maximum(own[3:5] - 0.3, V.VALID_LOW[3:5]))
+    vectors = np.array([v.vector for v in designed])
+    assert all(bounds.contains(v) for v in vectors) and len(np.unique(vectors, axis=0)) == 17
+    # space-filling around the base: each length both shorter and longer than the base's
+    assert np.all((vectors[1:, :3] < own[:3]).any(axis=0) & (vectors[1:, :3] > own[:3]).any(axis=0))
+    from affordance.cli.data import generate
+    method = next(p for p in generate.params if p.name == "method")
+    assert tuple(method.type.choices) == V.METHODS
+
+
 def test_sweep_keeps_the_action_part_above_the_base():
     pan = _base("fryingpan")
     variants = V.sweep(pan, "fryingpan")
