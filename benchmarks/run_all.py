@@ -70,6 +70,9 @@ BENCHMARKS = (
     Benchmark("mbim_lifting", "Lifting: MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/task_predictor.py --task lifting_pancake --store {{out}}/lifting_store --generate "
               "--out {out}/lifting_mbim_folds.json", 35),
+    Benchmark("mbim_lifting_local", "Lifting: MB+IM against its simulator, held out by family (variants around "
+              "each tool)", f"{PY} benchmarks/task_predictor.py --task lifting_pancake --store "
+              "{out}/lifting_local_store --generate --method local --out {out}/lifting_mbim_folds_local.json", 35),
     Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
               f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
               "--out {out}/segmentation_clean.json", 6),

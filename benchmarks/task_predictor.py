@@ -5,8 +5,9 @@ tool's family gives the category the simulator gave that tool's variants.
         --generate --out benchmarks/lifting_mbim_folds.json
 
 With ``--generate`` it first builds the task's dataset in the store, as these commands would (the flows
-in-process: every rated ToolWeb tool of the task, its measured mass, ``--n`` Sobol variants and itself,
-``--trials`` each), and trains MB+IM with ``--folds`` family folds on it::
+in-process: every rated ToolWeb tool of the task, its measured mass, ``--n`` Sobol variants (``--method``:
+over every tool's bounds, ``sobol``, or around each tool, ``local``) and itself, ``--trials`` each), and trains
+MB+IM with ``--folds`` family folds on it::
 
     AFFORDANCE_HOME=/tmp/lift affordance generate --task lifting_pancake --method sobol --n 4 --trials 5 \\
         --masses ../shared/data/toolweb/groundtruth_lifting_pancake.csv --base ... (every rated ToolWeb tool)
@@ -52,9 +53,9 @@ def generate_and_train(task, dataset: str, args) -> None:
         warnings.simplefilter("ignore")  # rows listed twice, files with re-estimated normals: the data's own
         labelled, _ = read_labels(args.toolweb / task.ratings_csv, args.toolweb)
     labelled = labelled[::max(1, len(labelled) // args.limit)][: args.limit] if args.limit else labelled
-    summary = generate_dataset([str(t.path) for t in labelled], "sobol", n=args.n, dataset=dataset, store=args.store,
-                               n_trials=args.trials, masses={t.path.stem.lower(): t.mass_kg for t in labelled},
-                               task=task.name)
+    summary = generate_dataset([str(t.path) for t in labelled], args.method, n=args.n, dataset=dataset,
+                               store=args.store, n_trials=args.trials, task=task.name,
+                               masses={t.path.stem.lower(): t.mass_kg for t in labelled})
     print(f"generated {summary.done} variants of {len(labelled)} tools ({summary.failed} failed), "
           f"{summary.trials_per_s:.2f} trials/s, {summary.seconds / 60:.1f} min", flush=True)
     if summary.failed:
@@ -118,6 +119,8 @@ def main() -> None:
     parser.add_argument("--generate", action="store_true", help="first generate the dataset and train the folds")
     parser.add_argument("--toolweb", type=Path, default=TOOLWEB)
     parser.add_argument("--n", type=int, default=4, help="Sobol variants of each tool (with --generate)")
+    parser.add_argument("--method", choices=["sobol", "local"], default="sobol",
+                        help="the Sobol design: over every tool's bounds or around each tool (with --generate)")
     parser.add_argument("--trials", type=int, default=5, help="trials of each variant (with --generate)")
     parser.add_argument("--folds", type=int, default=5, help="family folds of MB+IM (with --generate)")
     parser.add_argument("--limit", type=int, help="only N of the rated tools, spread over the families (with "
