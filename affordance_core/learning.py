@@ -29,7 +29,7 @@ from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
-from affordance_core.task import DEFAULT_TASK
+from affordance_core.task import DEFAULT_TASK, task_spec
 from affordance_core.tools import BUILTIN_TOOLS
 
 if TYPE_CHECKING:
@@ -61,6 +61,7 @@ class PredictorSpec:
     log_inputs: tuple[str, ...] = ()  # taken as log before standardising: sizes, moments, mass span decades
     hidden: int = HIDDEN
     log_depth: bool = False  # learn log(1 + depth in mm): the category edges 1, 5, 10 mm are near log-spaced
+    category_knots: tuple[float, ...] | None = None  # learn the outcome on the category scale through these
 
 
 OURS = "MB+IM"
@@ -114,6 +115,7 @@ class Predictor:
     meta: Mapping[str, object] = field(default_factory=dict)
     log_inputs: tuple[str, ...] = ()
     log_depth: bool = False
+    category_knots: tuple[float, ...] | None = None
 
     @property
     def task(self) -> str:
@@ -128,6 +130,8 @@ class Predictor:
                              f"got {x.shape[1]}")
         z = (_logged(x, self.inputs, self.log_inputs) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
+        if self.category_knots is not None:
+            return from_category_scale(out, self.category_knots)
         return _depth_from_target(out) if self.log_depth else out
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -140,8 +144,9 @@ class Predictor:
         return self.predict(np.array([[float(row[name]) for name in self.inputs] for row in rows]))
 
     def to_dict(self) -> dict:
+        knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
-                "log_depth": self.log_depth,
+                "log_depth": self.log_depth, **knots,
                 "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
                            "y_mean": self.y_mean, "y_scale": self.y_scale},
                 "nets": [{"w1": n.w1.tolist(), "b1": n.b1.tolist(), "w2": n.w2.tolist(), "b2": n.b2}
@@ -165,6 +170,13 @@ class Predictor:
             raise ValueError("inputs must be distinct names")
         if not isinstance(data.get("log_depth", False), bool):
             raise ValueError("log_depth must be true or false")
+        knots = data.get("category_knots")
+        if knots is not None:
+            knots = tuple(float(k) for k in knots)
+            if len(knots) != len(CATEGORY_SCALE) or not np.all(np.isfinite(knots)) or np.any(np.diff(knots) <= 0):
+                raise ValueError(f"category_knots must be {len(CATEGORY_SCALE)} increasing finite numbers")
+            if data.get("log_depth", False):
+                raise ValueError("a predictor learns on the category scale or log depths, not both")
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
                    np.asarray([scaler["y_mean"], scaler["y_scale"]], float)]
         numbers += [a for n in nets for a in (n.w1, n.b1, n.w2, np.asarray([n.b2]))]
@@ -178,7 +190,7 @@ class Predictor:
                    x_scale=np.array(scaler["x_scale"], dtype=float).reshape(len(inputs)),
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
-                   log_depth=bool(data.get("log_depth", False)))
+                   log_depth=bool(data.get("log_depth", False)), category_knots=knots)
 
 
 def _sigmoid(a):
@@ -195,6 +207,28 @@ def _target_from_depth(depth_m: np.ndarray) -> np.ndarray:
 
 def _depth_from_target(target: np.ndarray) -> np.ndarray:
     return np.expm1(target) / 1e3
+
+
+CATEGORY_SCALE = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
+"""Where a task's ``category_knots`` land on the category scale: category k spans k - 0.5 to k + 0.5."""
+
+
+def to_category_scale(outcome: np.ndarray, knots: Sequence[float]) -> np.ndarray:
+    """An outcome on the category scale: piecewise linear through ``knots`` (the foot of category 1, the three
+    edges, the top of category 4) onto ``CATEGORY_SCALE``, and on with the end segments' slopes beyond."""
+    return _piecewise(np.asarray(outcome, float), np.asarray(knots, float), CATEGORY_SCALE)
+
+
+def from_category_scale(value: np.ndarray, knots: Sequence[float]) -> np.ndarray:
+    """The inverse of :func:`to_category_scale`."""
+    return _piecewise(np.asarray(value, float), CATEGORY_SCALE, np.asarray(knots, float))
+
+
+def _piecewise(x: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    inside = np.interp(x, xs, ys)
+    below = ys[0] + (x - xs[0]) * (ys[1] - ys[0]) / (xs[1] - xs[0])
+    above = ys[-1] + (x - xs[-1]) * (ys[-1] - ys[-2]) / (xs[-1] - xs[-2])
+    return np.where(x < xs[0], below, np.where(x > xs[-1], above, inside))
 
 
 def _logged(x: np.ndarray, inputs: Sequence[str], log_inputs: Sequence[str]) -> np.ndarray:
@@ -318,13 +352,15 @@ def regression_metrics(y_true: np.ndarray, y_pred: np.ndarray, category: Callabl
 def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarray, *, members: int = 10,
                     split_seed: int = 0, meta: Mapping[str, object] | None = None,
                     log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False,
-                    category: Callable[[float], int] = depth_category, unit: str = "m") -> Predictor:
+                    category: Callable[[float], int] = depth_category, unit: str = "m",
+                    category_knots: Sequence[float] | None = None) -> Predictor:
     """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, outcome): a
     nail's depth in m by default, else a task's outcome in ``unit``, graded by ``category``.
 
     Inputs (the ``log_inputs`` as logs) are standardised on the training rows
     (constant columns get scale 1); so is the target, the outcome or, with
-    ``log_depth``, log(1 + depth in mm). Metrics: the ensemble's and each member's RMSE, R^2 and category
+    ``log_depth``, log(1 + depth in mm), or with ``category_knots`` the outcome on the category scale
+    (:func:`to_category_scale`). Metrics: the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
     """
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
@@ -341,7 +377,10 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     xl = _logged(x, inputs, log_inputs)
     x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
-    target = _target_from_depth(y) if log_depth else y
+    knots = None if category_knots is None else tuple(float(k) for k in category_knots)
+    if knots is not None and log_depth:
+        raise ValueError(f"{name}: learn on the category scale or log depths, not both")
+    target = to_category_scale(y, knots) if knots is not None else _target_from_depth(y) if log_depth else y
     y_mean, y_scale = float(target[train].mean()), float(target[train].std()) or 1.0
     z, t = (xl - x_mean) / x_scale, (target - y_mean) / y_scale
     import torch
@@ -353,7 +392,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
         nets.append(net)
         runs.append(run)
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
-                          log_depth=log_depth)
+                          log_depth=log_depth, category_knots=knots)
     members_pred = predictor.predict_members(x[test])
     member_metrics = [regression_metrics(y[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
@@ -362,7 +401,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
     return Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}),
-                     log_inputs, log_depth)
+                     log_inputs, log_depth, knots)
 
 
 def table_hash(columns: Mapping[str, Sequence]) -> str:
@@ -427,7 +466,8 @@ has no built-in spoon yet, so it trains ours only."""
 def task_specs(task: str) -> dict[str, PredictorSpec]:
     """The predictors a task trains: hammering's are the thesis' three and ours; another task's are the
     thesis' three on its canonical tool (``CANONICAL_TOOLS``; H for its letter, the hammer for its tool) and
-    ours, each learning its outcome as it is (a log of 1 + mm suits nail depths only)."""
+    ours; the thesis-style three learn the outcome as it is, ours on the category scale of the task's
+    ``category_knots`` (a log of 1 + mm suits nail depths only)."""
     if task == DEFAULT_TASK:
         return PREDICTOR_SPECS
     specs = {}
@@ -440,7 +480,8 @@ def task_specs(task: str) -> dict[str, PredictorSpec]:
                 specs[name] = replace(spec, name=name, bases=bases, description=spec.description.replace(
                     "thesis:", f"thesis-style, {task}:").replace("hammer", tool))
     ours = PREDICTOR_SPECS[OURS]
-    specs[OURS] = replace(ours, log_depth=False, description=ours.description.replace("ours:", f"ours, {task}:"))
+    specs[OURS] = replace(ours, log_depth=False, category_knots=task_spec(task).category_knots,
+                          description=ours.description.replace("ours:", f"ours, {task}:"))
     return specs
 
 
@@ -463,4 +504,4 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
             "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     return train_predictor(registered, spec.inputs, x, y, members=members or spec.members, meta=meta,
                            log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth,
-                           category=task.category, unit=task.unit)
+                           category=task.category, unit=task.unit, category_knots=spec.category_knots)

@@ -46,6 +46,11 @@ class TaskSpec:
     category: Callable[[float], int]
     trial_decimals: int = 0
     """Decimals of one trial's outcome as people read it (a nail's depth to 0.1 mm)."""
+    category_knots: tuple[float, ...] | None = None
+    """The outcome at the foot of category 1, at the three edges and at the top of category 4 (the most a trial
+    can give): ours learns the outcome mapped piecewise linearly through them onto one unit per category, so
+    that each category weighs alike however its edges lie (``learning.to_category_scale``); None: the outcome
+    as it is."""
 
     def shown(self, value: float, decimals: int = 0) -> str:
         """An outcome as people read it: ``12 mm``, ``7 grains``, ``75 %``."""
@@ -69,11 +74,11 @@ TASK_SPECS = {spec.name: spec for spec in (
                                              "of the pancake lifted clear",
              outcome="pancake lifted", unit="share", key="share", bin_width=0.05, display=(100.0, "%"),
              edges=_edges_text("share lifted", SHARE_EDGES), ratings_csv="groundtruth_lifting_pancake.csv",
-             category=share_category),
+             category=share_category, category_knots=(0.0, *SHARE_EDGES, 1.0)),
     TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
              outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
              edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",
-             category=grains_category),
+             category=grains_category, category_knots=(0.0, *GRAINS_EDGES, 300.0)),  # a box's most grains
 )}
 """Every task's outcome and categories, by name. Hammering's ``key`` is ``depth_m``, as it was named before
 there were other tasks; the mode's bins: 1 mm (thesis 4.7.1), 5% of a pancake, one grain."""
