@@ -5,8 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from affordance_core.learning import (HIDDEN, PREDICTOR_SPECS, Predictor, regression_metrics, split_indices,
-                                      task_specs, train_predictor)
+from affordance_core import scooping
+from affordance_core.categories import GRAINS_EDGES, SHARE_EDGES, share_category
+from affordance_core.learning import (HIDDEN, PREDICTOR_SPECS, Predictor, from_category_scale, regression_metrics,
+                                      split_indices, task_specs, to_category_scale, train_predictor)
+from affordance_core.task import task_spec
 
 
 def smooth_data(n=400, seed=0, noise=0.0):
@@ -104,3 +107,37 @@ def test_log_inputs_and_log_depth_round_trip_and_stay_non_negative():
     assert np.array_equal(again.predict(x)[0], predictor.predict(x)[0])
     with pytest.raises(ValueError, match="not inputs"):
         train_predictor("t", ("a", "b", "c"), x, y, log_inputs=("d",))
+
+
+def test_the_category_scale_gives_each_category_one_unit_and_inverts():
+    knots = (0.0, *SHARE_EDGES, 1.0)
+    assert np.allclose(to_category_scale(np.array(knots), knots), [0.5, 1.5, 2.5, 3.5, 4.5])
+    share = np.array([-0.01, 0.0, 0.01, 0.3, 0.62, 0.9, 1.0, 1.2])
+    scale = to_category_scale(share, knots)
+    assert np.allclose(from_category_scale(scale, knots), share)
+    # a category is the unit its outcome lands in on the scale
+    assert [share_category(s) for s in share] == [int(np.clip(np.floor(c + 0.5), 1, 4)) for c in scale]
+    assert np.all(np.diff(scale) > 0)  # monotone, and linear beyond the end knots
+    assert scale[0] == pytest.approx(0.5 - 0.01 / 0.025) and scale[-1] == pytest.approx(4.5 + 0.2 / 0.325)
+
+
+def test_ours_learns_another_tasks_outcome_on_its_category_scale():
+    assert task_specs("lifting_pancake")["MB+IM"].category_knots == (0.0, *SHARE_EDGES, 1.0)
+    assert task_specs("scooping_grains")["MB+IM"].category_knots == (0.0, *GRAINS_EDGES, 300.0)
+    assert task_spec("scooping_grains").category_knots[-1] == scooping.SceneParams().max_grains  # a box's most
+    assert PREDICTOR_SPECS["MB+IM"].category_knots is None  # hammering's learns log depths
+    assert task_specs("lifting_pancake")["SO"].category_knots is None  # the thesis' learn the outcome as it is
+    # a bimodal share, as lifting's rows are: mostly none, some most of the pancake
+    x, _ = smooth_data(n=300)
+    share = np.where(x[:, 0] > 0.02, 0.8, 0.0) + np.where(np.abs(x[:, 1]) < 0.2, 0.1, 0.0) * (x[:, 0] > 0.02)
+    knots = (0.0, *SHARE_EDGES, 1.0)
+    predictor = train_predictor("t", ("a", "b", "c"), x, share, members=2, category=share_category, unit="share",
+                                category_knots=knots)
+    again = Predictor.from_dict(predictor.to_dict())
+    assert again.category_knots == knots and np.array_equal(again.predict(x)[0], predictor.predict(x)[0])
+    assert predictor.metrics["test"]["category_exact"] >= 0.9
+    bad = predictor.to_dict() | {"category_knots": [0.0, 0.5, 0.4, 0.7, 1.0]}
+    with pytest.raises(ValueError, match="increasing"):
+        Predictor.from_dict(bad)
+    with pytest.raises(ValueError, match="not both"):
+        train_predictor("t", ("a", "b", "c"), x, share, log_depth=True, category_knots=knots)
