@@ -5,11 +5,12 @@ model vector". A variant changes a base tool's action part only: scale,
 shape and taper replace the action superquadric's own parameters, angle_z
 tilts it about its centre, angle_centers and dist_centers move its centre
 about the tool's base. The old action part and its points are removed and
-the new superquadric is sampled in their place (the thesis kept the old
-points, so shrinking a part had no effect). Two generators: the thesis'
-one-parameter-at-a-time ``sweep`` and a space-filling ``sobol`` design over
-bounds learnt from fitted tools (the thesis' proposed fix for its coverage).
-SI units: metres, radians, kg.
+the new superquadric is sampled in their place, bare where an open part
+was (the thesis kept the old points, so shrinking a part had no effect).
+Designs: the thesis' one-parameter-at-a-time ``sweep``, and space-filling
+Sobol designs over bounds learnt from fitted tools (``sobol``, the thesis'
+proposed fix for its coverage) or around the base's own vector
+(``local``). SI units: metres, radians, kg.
 """
 
 from __future__ import annotations
