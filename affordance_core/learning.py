@@ -123,7 +123,7 @@ class Predictor:
         return str(self.meta.get("task", DEFAULT_TASK))
 
     def predict_members(self, x: np.ndarray) -> np.ndarray:
-        """The outcome (a depth in m) per member and row: (members, n)."""
+        """The outcome (its task's unit: a nail's depth in m) per member and row: (members, n)."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if x.shape[1] != len(self.inputs):
             raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
@@ -135,7 +135,7 @@ class Predictor:
         return _depth_from_target(out) if self.log_depth else out
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean outcome (a depth in m) and the ensemble's standard deviation per row."""
+        """Mean outcome (its task's unit) and the ensemble's standard deviation per row."""
         members = self.predict_members(x)
         return members.mean(axis=0), members.std(axis=0)
 
@@ -172,9 +172,7 @@ class Predictor:
             raise ValueError("log_depth must be true or false")
         knots = data.get("category_knots")
         if knots is not None:
-            knots = tuple(float(k) for k in knots)
-            if len(knots) != len(CATEGORY_SCALE) or not np.all(np.isfinite(knots)) or np.any(np.diff(knots) <= 0):
-                raise ValueError(f"category_knots must be {len(CATEGORY_SCALE)} increasing finite numbers")
+            knots = _checked_knots(knots)
             if data.get("log_depth", False):
                 raise ValueError("a predictor learns on the category scale or log depths, not both")
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
@@ -211,6 +209,15 @@ def _depth_from_target(target: np.ndarray) -> np.ndarray:
 
 CATEGORY_SCALE = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
 """Where a task's ``category_knots`` land on the category scale: category k spans k - 0.5 to k + 0.5."""
+
+
+def _checked_knots(knots) -> tuple[float, ...]:
+    if not isinstance(knots, (list, tuple)) or len(knots) != len(CATEGORY_SCALE):
+        raise ValueError(f"category_knots must be a list of {len(CATEGORY_SCALE)} increasing finite numbers")
+    values = tuple(float(k) for k in knots)
+    if not np.all(np.isfinite(values)) or np.any(np.diff(values) <= 0):
+        raise ValueError(f"category_knots must be {len(CATEGORY_SCALE)} increasing finite numbers")
+    return values
 
 
 def to_category_scale(outcome: np.ndarray, knots: Sequence[float]) -> np.ndarray:
@@ -377,7 +384,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     xl = _logged(x, inputs, log_inputs)
     x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
-    knots = None if category_knots is None else tuple(float(k) for k in category_knots)
+    knots = None if category_knots is None else _checked_knots(tuple(category_knots))
     if knots is not None and log_depth:
         raise ValueError(f"{name}: learn on the category scale or log depths, not both")
     target = to_category_scale(y, knots) if knots is not None else _target_from_depth(y) if log_depth else y

@@ -197,8 +197,10 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
     The action part's points are removed and replaced by area-uniform samples
     of the new superquadric at the old point density (seeded by ``seed``),
     except where an open part (``action_openings``: a mug's mouth, a spoon's
-    hollow) had none: the same cells of the new part stay bare, so it holds
-    what its shape lets it hold. Surface of other parts that the old action
+    hollow) had none: the same cells of the new part get no points, so it
+    holds what its shape lets it hold (the scenes judge the cells again by
+    every part's points, so a handle tilted over the mouth covers some, and
+    cells smaller than the reach open wider). Surface of other parts that the old action
     part hid is sampled in, and
     other points now inside the new part are dropped. Other parts are
     unchanged. Density is kept, so mass follows the new volume. The result is

@@ -58,6 +58,8 @@ BENCHMARKS = (
     Benchmark("fitting", "Superquadric recovery", f"OMP_NUM_THREADS=1 {PY} benchmarks/fit_superquadrics.py --n-shapes 60 --seed 0",
               5),
     Benchmark("mass", "A mass to trust", f"{PY} benchmarks/mass.py --old --out {{out}}/mass.json", 5),
+    Benchmark("openings", "Variants that keep their openings",
+              f"{PY} benchmarks/openings.py --out {{out}}/openings.json", 1),
     Benchmark("calibration", "Calibration of the simulator (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/calibration.py --frictions 300,450,650,900 --torques 49 --speeds 15,20,27,36 "
               "--out {out}/calibration.md", 15),
