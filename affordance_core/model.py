@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from affordance_core import shells
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
 from affordance_core.fitting import fit_superquadric_report
@@ -98,6 +100,16 @@ class ToolModel:
     @property
     def named_vector(self) -> dict[str, float]:
         return {name: float(value) for name, value in zip(VECTOR_NAMES, self.vector)}
+
+    @cached_property
+    def action_openings(self) -> np.ndarray | None:
+        """The action part's covered cells (read-only; ``shells.coverage`` on the ``shells.N_ETA`` x
+        ``N_OMEGA`` grid, by all the tool's points, other parts counting as cover) when it is open, as the
+        scenes see it; None when closed. Computed once: every variant of a base reads it."""
+        others = [sq for label, sq in self.parts.items() if label != self.action_label]
+        covered = shells.coverage(self.parts[self.action_label], self.cloud.points, others=others)
+        covered.flags.writeable = False
+        return covered if shells.is_open(covered) else None
 
 
 def long_axis(sq: Superquadric) -> np.ndarray:

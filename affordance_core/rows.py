@@ -16,7 +16,7 @@ from datetime import datetime, timezone
 
 from affordance_core.model import ToolModel, feature_row
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
-from affordance_core.variants import OPEN_REALISATION, Variant, action_openings, apply_vector
+from affordance_core.variants import OPEN_REALISATION, Variant, apply_vector
 
 N_TRIALS = 10
 """Trials per variant; the row's outcome is their mode (thesis 4.6)."""
@@ -36,7 +36,7 @@ def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
     h.update(model.cloud.points.tobytes())
     if model.cloud.labels is not None:
         h.update(model.cloud.labels.tobytes())
-        if action_openings(model) is not None:
+        if model.action_openings is not None:
             h.update(f"open_realisation={OPEN_REALISATION}".encode())
     return h.hexdigest()[:16]
 

@@ -196,7 +196,7 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
 
     The action part's points are removed and replaced by area-uniform samples
     of the new superquadric at the old point density (seeded by ``seed``),
-    except where an open part (``action_openings``: a mug's mouth, a spoon's
+    except where an open part (``ToolModel.action_openings``: a mug's mouth, a spoon's
     hollow) had none: the same cells of the new part get no points, so it
     holds what its shape lets it hold (the scenes judge the cells again by
     every part's points, so a handle tilted over the mouth covers some, and
@@ -217,7 +217,7 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
 
     new = _new_action(model, target)
     others = {label: sq for label, sq in model.parts.items() if label != model.action_label}
-    cloud = _resampled_cloud(model.cloud, model.action_label, old, new, others, rng, action_openings(model))
+    cloud = _resampled_cloud(model.cloud, model.action_label, old, new, others, rng, model.action_openings)
     parts = {**others, model.action_label: new}
     result = build_tool_model(cloud, parts, model.grasp_label, model.action_label,
                               density_kg_m3=model.density_kg_m3)
@@ -294,14 +294,6 @@ OPEN_REALISATION = "2"
 """How a variant of a base with an open action part is realised: since 2 it keeps the base's openings (before,
 the new part was sampled all over and so closed). The base's key names it (``rows.base_key``), so such rows
 realised before are recomputed; a closed part is realised as it always was."""
-
-
-def action_openings(model: ToolModel) -> np.ndarray | None:
-    """The action part's covered cells (``shells.coverage`` on the ``shells.N_ETA`` x ``N_OMEGA`` grid, by all
-    the tool's points, other parts counting as cover) when it is open, as the scenes see it; None when closed."""
-    others = [sq for label, sq in model.parts.items() if label != model.action_label]
-    covered = shells.coverage(model.parts[model.action_label], model.cloud.points, others=others)
-    return covered if shells.is_open(covered) else None
 
 
 def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new: Superquadric,

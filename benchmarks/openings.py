@@ -2,7 +2,7 @@
 (``shells.N_ETA`` x ``N_OMEGA``) grid that a variant's scene would judge otherwise than its base's.
 
 Each base is held by its most plausible pair; its variants are ``design_variants`` (``--method``, ``--n``,
-seed 0). A variant counts as closed when the scene finds its action part closed (``variants.action_openings``
+seed 0). A variant counts as closed when the scene finds its action part closed (``ToolModel.action_openings``
 is None), else by the number of cells that differ from the base's mask. Writes OUT (JSON) and prints a table.
 
     PYTHONPATH=. .venv/bin/python benchmarks/openings.py --out benchmarks/openings.json
@@ -22,7 +22,7 @@ TOOLWEB = Path(__file__).resolve().parents[2] / "shared" / "data" / "toolweb"
 
 from affordance_core import assembly, shells  # noqa: E402
 from affordance_core.io import atomic_path  # noqa: E402
-from affordance_core.variants import action_openings, apply_vector, design_variants  # noqa: E402
+from affordance_core.variants import apply_vector, design_variants  # noqa: E402
 
 TOOLS = ("mug_1", "mug_2", "spoon_2", "tablespoon_1", "bowl_2", "ladle_1")
 """Open tools of four families: mugs, spoons, a bowl, the ladle."""
@@ -40,13 +40,13 @@ def main() -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # re-estimated normals: the data's own
             base = assembly.base_model(str(args.toolweb / f"{name}_3dwh.ply"))
-        own = action_openings(base)
+        own = base.action_openings
         if own is None:
             rows.append({"tool": name, "open": False})
             continue
         changed = []
         for variant in design_variants(base, name, args.method, n=args.n, seed=0)[1:]:
-            mask = action_openings(apply_vector(base, variant.vector))
+            mask = apply_vector(base, variant.vector).action_openings
             changed.append(None if mask is None else int((mask != own).sum()))
         rows.append({"tool": name, "open": True, "bare_cells": int((~own).sum()), "changed_cells": changed})
         shown = " ".join("closed" if c is None else str(c) for c in changed)

@@ -113,12 +113,12 @@ def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
 def test_a_variant_keeps_its_bases_mouth_and_still_scoops(mug, pencil):
     # A variant's action part is resampled from its new superquadric; sampled all over, the mug's own vector
     # realised had no mouth and held no grain.
-    openings = variants.action_openings(mug)
-    assert openings is not None and variants.action_openings(pencil) is None
+    openings = mug.action_openings
+    assert openings is not None and pencil.action_openings is None
     for factor in (1.0, 0.7, 1.3):
         vector = np.array(mug.vector)
         vector[:3] *= factor
-        np.testing.assert_array_equal(variants.action_openings(variants.apply_vector(mug, vector)), openings)
+        np.testing.assert_array_equal(variants.apply_vector(mug, vector).action_openings, openings)
     held = SCOOPING.simulate(variants.apply_vector(mug, mug.vector), 1, seed="test")
     assert held.statuses == ("ok",) and held.mode >= 5
 
