@@ -129,3 +129,9 @@ def elbow_m(model: "ToolModel", arm: Arm) -> np.ndarray:
     grasp = model.parts[model.grasp_label].mesh(8, 16)[0][:, 2]
     grip_z = grasp.min() + min(arm.grip_from_end_m, 0.5 * float(np.ptp(grasp)))
     return np.array([0.0, 0.0, grip_z - arm.elbow_to_grip_m])
+
+
+def grip_m(model: "ToolModel", arm: Arm) -> np.ndarray:
+    """The grip (the hand's centre of mass) in the positioned tool's frame (3,), m: on the grasp axis,
+    ``grip_from_end_m`` above the grasp part's end (or halfway up a short grasp part)."""
+    return elbow_m(model, arm) + np.array([0.0, 0.0, arm.elbow_to_grip_m])

@@ -6,10 +6,10 @@ from __future__ import annotations
 CATEGORY_NAMES = {1: "no good", 2: "slightly effective", 3: "good with effort", 4: "very good"}
 """Names of the categories (DESIGN.md), as the human ratings use them."""
 
-SHARE_EDGES = (0.025, 0.575, 0.675)
-"""Lifting's category edges of the mode, share of the pancake's mass lifted clear: more than the first is 2, the
-second 3, the third 4. Chosen with ``lifting.SceneParams.clear_m`` on ToolWeb's ratings by best exact agreement
-(benchmarks/task_calibration.py; held out by family in benchmarks/lifting_calibration.md)."""
+SHARE_EDGES = (0.025, 0.775, 0.875)
+"""Lifting's category edges of the mean share of the pancake's mass lifted clear over the trials: more than the
+first is 2, the second 3, the third 4. Chosen with ``lifting.SceneParams.clear_m`` on ToolWeb's ratings by best
+exact agreement (benchmarks/task_calibration.py; held out by family in benchmarks/lifting_calibration.md)."""
 GRAINS_EDGES = (20.5, 25.5, 30.5)
 """Scooping's category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
 Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration.py; held out by family in
@@ -30,7 +30,7 @@ def depth_category(depth_m: float) -> int:
 
 
 def share_category(share: float) -> int:
-    """Lifting's category of a mode of the share lifted (``SHARE_EDGES``)."""
+    """Lifting's category of a (mean) share lifted (``SHARE_EDGES``)."""
     return 1 + int(sum(share > edge for edge in SHARE_EDGES))
 
 

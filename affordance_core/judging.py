@@ -54,7 +54,7 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
     world = get_task(task)
     results = simulate_pairs(pairs, n_trials, world)
     sim_pair = deepest(results)
-    judges["simulator"] = {world.key: results[sim_pair].mode, "category": results[sim_pair].category,
+    judges["simulator"] = {world.key: results[sim_pair].score, "category": results[sim_pair].category,
                            "grasp_part": sim_pair[0], "action_part": sim_pair[1]}
     base = chosen[primary][0].meta.get("baselines", {})
     judges["majority"] = {"category": int(base.get("majority_category", 1))}

@@ -426,7 +426,7 @@ MIN_TRAINING_ROWS = 20
 
 
 def training_rows(table, spec: PredictorSpec, held_out_classes: tuple[str, ...] = ()):
-    """The spec's inputs, mode outcomes (the task's unit), masses (kg) and bases from a dataset table
+    """The spec's inputs, outcomes (the variants' scores, the task's unit), masses (kg) and bases from a dataset table
     (``pyarrow.Table``).
 
     Only the spec's bases are kept, less the held-out ones: a base is held out
@@ -441,7 +441,7 @@ def training_rows(table, spec: PredictorSpec, held_out_classes: tuple[str, ...] 
     table = table.filter(keep) if len(bases) else table
     x = np.column_stack([table.column(name).to_numpy(zero_copy_only=False) for name in spec.inputs]) \
         if table.num_rows else np.zeros((0, len(spec.inputs)))
-    y = table.column("mode_outcome").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
+    y = table.column("outcome").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
     mass = table.column("mass_kg").to_numpy(zero_copy_only=False) if table.num_rows else np.zeros(0)
     finite = np.isfinite(x).all(axis=1) & np.isfinite(y) & np.isfinite(mass)
     bases = np.array(table.column("base").to_pylist(), dtype=object)
@@ -504,7 +504,7 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
     if len(x) < MIN_TRAINING_ROWS:
         raise ToolInputError(where, f"{len(x)} usable rows for {spec.name} (bases "
                              f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
-    columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"mode_outcome": y}
+    columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"outcome": y}
     meta = {"task": task.name, "unit": task.unit, "dataset": dataset, "dataset_hash": table_hash(columns),
             "rows": int(len(x)), "bases": bases, "held_out_classes": list(held_out_classes), **(meta or {}),
             "description": spec.description, "baselines": baselines(y, mass, task.category),

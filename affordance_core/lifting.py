@@ -40,12 +40,13 @@ import mujoco
 import numpy as np
 
 from affordance_core import shells
+from affordance_core.arm import Arm, grip_m
 from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.05
-SIM_VERSION = "2"
+SIM_VERSION = "3"
 """Bumped whenever a change here can change a trial's share (the calibration's trials were read at every
 candidate clear height, so choosing one did not)."""
 
@@ -117,7 +118,11 @@ class SceneParams:
     min_tilt_rad: float = math.radians(5.0)
     max_tilt_rad: float = math.radians(30.0)
     """The tool tips its front down towards the pan by at least 5 degrees, so the front edge meets the pan
-    first; more if another part would lie lower than the action part, at most 30."""
+    first; more if another part would lie lower than the action part or its leading edge is not yet on the
+    pan, at most 30."""
+    edge_height_m: float = 0.002
+    """The leading edge is on the pan when it lies at most this far above the tool's lowest point: half the
+    spheres' radius, so a sphere it meets rides up onto it."""
     wall_m: float = 0.003
     """Wall of an open action part (a spoon's bowl) built from its covered cells."""
     clearance_m: float = 0.0005
@@ -125,6 +130,9 @@ class SceneParams:
     grip_timeconst_s: float = 0.005
     """Time constant of the hand's weld to the tool, 2.5 steps (MuJoCo's least stable value is 2). At
     scooping's 20 ms a 49 g spatula held at its end sagged 8 degrees and tipped its blade into the pan."""
+    hand: Arm | None = Arm()
+    """Whose hand holds the tool: its mass and inertia ride with the tool (``mjcf.held_tool``), so a light tool
+    does not give under the pancake. None: the tool welded alone (version 2)."""
     n_eta: int = shells.N_ETA
     n_omega: int = shells.N_OMEGA
     """Surface grid of every part: an open part's cells, a closed part's mesh."""
@@ -213,12 +221,24 @@ def level_rotation(model: ToolModel, action_m: np.ndarray, mouth: np.ndarray | N
 
 def tilt_rad(vertices_m: np.ndarray, action_m: np.ndarray, level: np.ndarray, params: SceneParams) -> float:
     """The least tip towards the pan (about +Y, the front down) from ``min_tilt_rad`` that leaves the action
-    part lowest (within a millimetre); ``max_tilt_rad`` when none does."""
+    part lowest (within a millimetre) with its leading edge on the pan: the lowest of its vertices within a
+    sphere's radius of its front no higher than ``edge_height_m`` above its lowest point. A spoon's curved
+    bowl tips further than a flat blade, as a person tips it, so its rim meets the pancake's edge below the
+    spheres' centres. Where no tip gives such an edge (a mug's), the least that leaves the action part
+    lowest; ``max_tilt_rad`` when none does."""
+    lowest_only = None
     for tilt in np.linspace(params.min_tilt_rad, params.max_tilt_rad, 9):
         rotation = axis_rotation(1, tilt) @ level
-        if (action_m @ rotation.T)[:, 2].min() <= (vertices_m @ rotation.T)[:, 2].min() + 0.001:
+        action = action_m @ rotation.T
+        floor = action[:, 2].min()
+        if floor > (vertices_m @ rotation.T)[:, 2].min() + 0.001:
+            continue
+        front = action[action[:, 0] >= action[:, 0].max() - params.sphere_radius_m]
+        if front[:, 2].min() - floor <= params.edge_height_m:
             return float(tilt)
-    return params.max_tilt_rad
+        if lowest_only is None:
+            lowest_only = float(tilt)
+    return params.max_tilt_rad if lowest_only is None else lowest_only
 
 
 def tool_pieces(model: ToolModel,
@@ -274,7 +294,8 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # pancake's spheres carry none of their own.
     world.add_geom(name="pan", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.01], contype=1, conaffinity=3,
                    condim=3, friction=[p.pan_friction, 0.005, 0.0001], rgba=[0.35, 0.35, 0.38, 1.0])
-    held_tool(spec, model, pieces, p.grip_timeconst_s, contype=1, conaffinity=2, condim=3,
+    held_tool(spec, model, pieces, p.grip_timeconst_s, p.hand, None if p.hand is None else grip_m(model, p.hand),
+              contype=1, conaffinity=2, condim=3,
               friction=[p.tool_friction, 0.005, 0.0001])
     cells = _pancake_lattice(p)
     sphere_mass = p.pancake_mass_kg / len(cells)

@@ -8,6 +8,7 @@ import math
 import mujoco
 import numpy as np
 
+from affordance_core.arm import Arm
 from affordance_core.model import ToolModel
 
 
@@ -56,13 +57,18 @@ def world_spec(name: str, timestep_s: float, solver_iterations: int, newton: boo
 
 
 def held_tool(spec: mujoco.MjSpec, model: ToolModel, pieces: dict[int, list[np.ndarray]], grip_timeconst_s: float,
-              **collision) -> None:
+              hand: Arm | None = None, grip_m=None, **collision) -> None:
     """A kinematic hand (the mocap body ``hand``) and the tool, a free body ``tool`` of its own mass welded to it
     (time constant ``grip_timeconst_s``; the frames coincide), its parts' collision ``pieces`` (label -> convex
     vertex sets in the positioned frame, m) as meshes ``part_<label>_<i>`` with the ``collision`` attributes.
+    With an ``hand`` (an :class:`Arm`), the tool carries that arm's hand (de Leva's mass and inertia, no
+    geometry), its centre at ``grip_m`` (positioned frame, m): the weld is the wrist, and the hand's fingers
+    hold the tool rigidly.
 
     The tool is not itself the mocap body: a mocap body has no velocity in its contacts, so friction would act
-    on what it touches as if it stood still."""
+    on what it touches as if it stood still. The hand rides with the tool because MuJoCo's soft weld pulls
+    with an acceleration, not a force: its give under a load goes as the load over the welded body's mass, so
+    a 4 g chopstick welded alone gave under a 40 g pancake as a 0.45 kg hand holding it does not."""
     world = spec.worldbody
     world.add_body(name="hand", mocap=True)
     tool = world.add_body(name="tool")
@@ -73,6 +79,11 @@ def held_tool(spec: mujoco.MjSpec, model: ToolModel, pieces: dict[int, list[np.n
             spec.add_mesh(name=name, uservert=np.asarray(vertices).ravel().tolist())
             body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **collision,
                           rgba=[0.8, 0.3, 0.2, 1.0] if label == model.action_label else [0.6, 0.5, 0.3, 1.0])
+    if hand is not None:
+        # The hand's long axis across the grasp axis (+Z), its flexion axis the third.
+        palm = tool.add_body(name="held_hand")
+        set_inertial(palm, hand.hand.mass_kg(hand.body_mass_kg), grip_m,
+                     hand.hand.inertia_kg_m2(hand.body_mass_kg, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])))
     # data: anchor, relative position and quaternion (the frames coincide), torque scale.
     spec.add_equality(name="grip", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand",
                       name2="tool", solref=[grip_timeconst_s, 1.0],

@@ -2,7 +2,7 @@
 
 A row holds the variant's design (base, method, requested vector, task),
 the realised tool's predictor inputs (``model.feature_row``), its trials'
-outcomes and their mode, in the task's unit (hammering: nail depth in m);
+outcomes and their score (the task's aggregate of them: mode or mean), in the task's unit (hammering: nail depth in m);
 columns as ``storage.dataset.DATASET_SCHEMA``. ``base_key`` names the base's
 geometry and the task's simulator, so rows of an older base are told apart.
 """
@@ -19,7 +19,7 @@ from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.variants import OPEN_REALISATION, Variant, apply_vector
 
 N_TRIALS = 10
-"""Trials per variant; the row's outcome is their mode (thesis 4.6)."""
+"""Trials per variant; the row's outcome is their score (``TaskSpec.aggregate``: the mode, thesis 4.6)."""
 
 
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
@@ -65,7 +65,7 @@ def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params:
     return {**_design(variant, base_key, method_params), **feature_row(model),
             "density_kg_m3": float(model.density_kg_m3),
             "trial_outcomes": [float(d) for d in result.outcomes], "trial_statuses": list(result.statuses),
-            "mode_outcome": float(result.mode), "category": int(result.category),
+            "outcome": float(result.score), "category": int(result.category),
             "mjcf_sha256": hashlib.sha256(scene.xml().encode()).hexdigest(),
             "wall_time_s": time.perf_counter() - started, "created_at": _now(), "error": None}
 

@@ -36,7 +36,7 @@ import mujoco
 import numpy as np
 
 from affordance_core import shells
-from affordance_core.arm import Arm, elbow_m
+from affordance_core.arm import Arm, grip_m
 from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
@@ -159,11 +159,6 @@ def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.n
     return forearm_rotation(phi) @ axis_rotation(2, roll + roll_error_rad)
 
 
-def _grip_m(model: ToolModel, arm: Arm) -> np.ndarray:
-    """The grip (the hand's centre) in the positioned tool's frame, m: on the grasp axis above the elbow."""
-    return elbow_m(model, arm) + np.array([0.0, 0.0, arm.elbow_to_grip_m])
-
-
 def _held(points_m: np.ndarray, grip_m: np.ndarray, hold: np.ndarray, arm: Arm) -> np.ndarray:
     """Positioned-frame points (n, 3) relative to the elbow with the forearm level along +X."""
     return np.array([arm.elbow_to_grip_m, 0.0, 0.0]) + (points_m - grip_m) @ hold.T
@@ -175,7 +170,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m)
     pieces = shapes.pieces
     hold = hold_rotation(shapes.mouth)
-    grip = _grip_m(model, p.arm)
+    grip = grip_m(model, p.arm)
     every = np.vstack([v for vs in pieces.values() for v in vs])
     action = np.vstack(pieces[model.action_label])
     held_every = _held(every, grip, hold, p.arm)

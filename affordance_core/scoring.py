@@ -82,7 +82,7 @@ def primary_predictor(names: Sequence[str]) -> str:
 def deepest(results: Mapping[tuple[int, int], TrialsResult]) -> tuple[int, int]:
     """The simulated pair with the best mode (the deepest nail, the most grains); ties go to the better mean,
     then the first pair."""
-    return max(results, key=lambda k: (results[k].mode, float(np.mean(results[k].outcomes))))
+    return max(results, key=lambda k: (results[k].score, float(np.mean(results[k].outcomes))))
 
 
 def pair_choice(n_pairs: int, labels_given: bool = False) -> str:

@@ -30,9 +30,10 @@ DEFAULT_TASK = "hammering"
 @dataclass(frozen=True, kw_only=True)
 class TaskSpec:
     """What a task is without its world (nothing heavy is imported: reading, grading and showing outcomes
-    needs no MuJoCo): its name, outcome (``unit``; ``key``, its name in JSON and reports; the mode's
-    ``bin_width`` in that unit; ``display``: a factor and unit for people, ``trial_decimals`` for one trial),
-    its ``category(outcome)`` and edges in words, and ToolWeb's ratings file."""
+    needs no MuJoCo): its name, outcome (``unit``; ``key``, its name in JSON and reports; the score's
+    ``bin_width`` in that unit and its ``aggregate`` of the trials, ``trials.AGGREGATES``; ``display``: a factor
+    and unit for people, ``trial_decimals`` for one trial), its ``category(outcome)`` and edges in words, and
+    ToolWeb's ratings file."""
 
     name: str
     summary: str
@@ -46,6 +47,8 @@ class TaskSpec:
     category: Callable[[float], int]
     trial_decimals: int = 0
     """Decimals of one trial's outcome as people read it (a nail's depth to 0.1 mm)."""
+    aggregate: str = "mode"
+    """How a variant's trials make its score: a key of ``trials.AGGREGATES`` (their mode, or their mean)."""
     category_knots: tuple[float, ...] | None = None
     """The outcome at the foot of category 1, at the three edges and at the top of category 4 (the most a trial
     can give): ours learns the outcome mapped piecewise linearly through them onto one unit per category, so
@@ -74,14 +77,15 @@ TASK_SPECS = {spec.name: spec for spec in (
                                              "of the pancake lifted clear",
              outcome="pancake lifted", unit="share", key="share", bin_width=0.05, display=(100.0, "%"),
              edges=_edges_text("share lifted", SHARE_EDGES), ratings_csv="groundtruth_lifting_pancake.csv",
-             category=share_category, category_knots=(0.0, *SHARE_EDGES, 1.0)),
+             category=share_category, category_knots=(0.0, *SHARE_EDGES, 1.0), aggregate="mean"),
     TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
              outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
              edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",
              category=grains_category, category_knots=(0.0, *GRAINS_EDGES, 300.0)),  # a box's most grains
 )}
 """Every task's outcome and categories, by name. Hammering's ``key`` is ``depth_m``, as it was named before
-there were other tasks; the mode's bins: 1 mm (thesis 4.7.1), 5% of a pancake, one grain."""
+there were other tasks; the score's bins: 1 mm (thesis 4.7.1), 5% of a pancake, one grain. Lifting scores the mean
+of its trials, the others their mode (``trials.AGGREGATES``)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -109,21 +113,22 @@ class Task(TaskSpec):
 
     def simulate(self, model: ToolModel, n_trials: int = 10, seed: str | int = 0, *, scene=None,
                  params=None) -> TrialsResult:
-        """Run ``n_trials`` seeded trials of a positioned tool and score them: the mode of their outcomes
-        (epsilon ``bin_width``) and its category. ``seed`` is the variant's stable id; a prebuilt
+        """Run ``n_trials`` seeded trials of a positioned tool and score them: the task's ``aggregate`` of their
+        outcomes (binned at ``bin_width``) and its category. ``seed`` is the variant's stable id; a prebuilt
         ``scene`` (of this model) replaces ``params`` (the world's constants; the task's defaults if None)."""
-        from affordance_core.trials import TrialsResult, binned_mode
+        from affordance_core.trials import AGGREGATES, TrialsResult
 
         if scene is None:
             scene = self.build_scene(model) if params is None else self.build_scene(model, params)
         trials = tuple(self.run_trial(scene, self.trial_setup(seed, i, scene.params)) for i in range(n_trials))
         outcomes = tuple(float(t.outcome) for t in trials)
-        mode = binned_mode(outcomes, self.bin_width, n_trials)
-        return TrialsResult(outcomes=outcomes, statuses=tuple(t.status for t in trials), mode=mode,
-                            category=self.category(mode), unit=self.unit, trials=trials)
+        score = AGGREGATES[self.aggregate](outcomes, self.bin_width, n_trials)
+        return TrialsResult(outcomes=outcomes, statuses=tuple(t.status for t in trials), score=score,
+                            category=self.category(score), unit=self.unit, aggregate=self.aggregate, trials=trials)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "summary": self.summary, "outcome": self.outcome, "unit": self.unit,
+                "aggregate": self.aggregate,
                 "categories": self.edges, "sim_version": self.sim_version, "ratings": self.ratings_csv}
 
 

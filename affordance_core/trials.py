@@ -1,8 +1,9 @@
-"""What every task's trials share: seeds from a stable id, the mode of a variant's trials and their result.
+"""What every task's trials share: seeds from a stable id, the score of a variant's trials and their result.
 
 A trial is one seeded, randomised attempt of a task with one tool (a blow at a
-nail, a scoop of grains); a variant's score is the mode of its ten trials
-(thesis 4.7.1) binned at the task's resolution, and the category of that mode.
+nail, a scoop of grains); a variant's score is the task's aggregate of its ten
+trials binned at the task's resolution (``AGGREGATES``: their mode, thesis
+4.7.1, or their mean), and the category of that score.
 """
 
 from __future__ import annotations
@@ -21,20 +22,22 @@ zero (a nail pulled out); unstable: NaN state or a MuJoCo warning."""
 
 @dataclass(frozen=True)
 class TrialsResult:
-    """A variant's trials and their score: each trial's outcome (in ``unit``) and status, their mode, its
-    category. ``unit`` names the outcome's keys in ``to_dict`` (``mode_m`` for a nail depth in m)."""
+    """A variant's trials and their score: each trial's outcome (in ``unit``) and status, their ``aggregate``
+    (``score``: their mode or mean, binned), its category. ``aggregate`` and ``unit`` name the keys in
+    ``to_dict`` (``mode_m`` for the mode of nail depths in m, ``mean_share`` for the mean share lifted)."""
 
     outcomes: tuple[float, ...]
     statuses: tuple[str, ...]
-    mode: float
+    score: float
     category: int
     unit: str = "m"
+    aggregate: str = "mode"
     trials: tuple = field(default=(), repr=False)
 
     def to_dict(self) -> dict:
-        """The mode, its category and each trial's outcome and status."""
-        return {f"mode_{self.unit}": self.mode, "category": self.category, f"trials_{self.unit}": list(self.outcomes),
-                "trial_status": list(self.statuses)}
+        """The score, its category and each trial's outcome and status."""
+        return {f"{self.aggregate}_{self.unit}": self.score, "category": self.category,
+                f"trials_{self.unit}": list(self.outcomes), "trial_status": list(self.statuses)}
 
 
 def stable_seed(seed: str | int, trial: int) -> np.random.Generator:
@@ -57,3 +60,22 @@ def binned_mode(values: Sequence[float], bin_width: float, n_trials: int | None 
         return 0.0
     found, counts = np.unique(np.array(bins), return_counts=True)
     return float(found[np.argmax(counts)]) / per_unit  # np.unique sorts, argmax takes the first (smallest) tie
+
+
+def binned_mean(values: Sequence[float], bin_width: float, n_trials: int | None = None) -> float:
+    """The mean rounded to a whole bin of ``bin_width``, in the values' unit: non-finite and negative values
+    count 0, and so does every missing trial up to ``n_trials``. With edges halfway between bins it grades
+    as the mean itself does."""
+    kept = [v if math.isfinite(v) and v > 0 else 0.0 for v in values]
+    kept += [0.0] * max(0, (n_trials or 0) - len(kept))
+    if not kept:
+        return 0.0
+    per_unit = 1.0 / bin_width
+    return float(round(float(np.mean(kept)) * per_unit)) / per_unit
+
+
+AGGREGATES = {"mode": binned_mode, "mean": binned_mean}
+"""How a task's trials make a variant's score (``TaskSpec.aggregate``): the mode, where the trials of one tool
+scatter about one outcome (a nail's depth, thesis 4.7.1); the mean, where each trial succeeds or fails (a
+pancake rides on the blade or slides off), so that a tool that lifts it in four tries of ten scores four
+tenths of a lift, not the nothing of its six failures."""

@@ -101,7 +101,7 @@ def main() -> None:
     for name in tools:
         result = task.simulate(models[name], 10, seed=f"builtin-{name}", scene=scenes[name])
         statuses = ", ".join(f"{s} {result.statuses.count(s)}" for s in TRIAL_STATUSES if s in result.statuses)
-        print(f"| {name} | {task.number(result.mode)} | {result.category} | {statuses} |")
+        print(f"| {name} | {task.number(result.score)} | {result.category} | {statuses} |")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Every ToolWeb tool rated for the task (labelled clouds as they are, unlabelled
 ones segmented with ``auto``) is fitted, given its measured mass, held by its
 most plausible (grasp, action) pair and simulated with ten trials; the trials'
-mode is its outcome (``affordance simulate TOOL --task NAME`` gives the same).
+score (the task's aggregate: their mode, lifting's mean) is its outcome
+(``affordance simulate TOOL --task NAME`` gives the same).
 The physics comes from the task's world (``affordance_core/<task>.py``); the
 calibrated constants are the three category edges of the outcome, chosen
 from a grid, and, for a task whose outcome has a constant of its own
@@ -45,17 +46,17 @@ from affordance_core.io import atomic_path, load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.scoring import trial_seed  # noqa: E402
 from affordance_core.task import get_task  # noqa: E402
-from affordance_core.trials import binned_mode  # noqa: E402
+from affordance_core.trials import AGGREGATES  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 EDGE_GRID = {"scooping_grains": (0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 16.5, 20.5, 25.5, 30.5),
              "lifting_pancake": (0.025, 0.075, 0.125, 0.175, 0.275, 0.375, 0.475, 0.575, 0.675, 0.775, 0.875)}
-"""Candidate edges per task, in its unit, halfway between the mode's bins (a whole number of grains; a share in
+"""Candidate edges per task, in its unit, halfway between the score's bins (a whole number of grains; a share in
 steps of 5%)."""
 
 
 def simulate_tool(job: tuple) -> dict:
-    """One tool's trials held by its most plausible pair: outcomes, statuses, mode."""
+    """One tool's trials held by its most plausible pair: outcomes, statuses, score."""
     task_name, path, mass_kg, rating, n_trials = job
     task = get_task(task_name)
     started = time.perf_counter()
@@ -72,7 +73,8 @@ def simulate_tool(job: tuple) -> dict:
                if task.outcome_choices else None)
     return {"file": path.stem, "tool": pairs.cloud.name, "class": tool_class(path.name), "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented, "pair": list(pair),
-            "outcomes": list(result.outcomes), "statuses": list(result.statuses), "mode": result.mode,
+            "outcomes": list(result.outcomes), "statuses": list(result.statuses), "score": result.score,
+            "aggregate": result.aggregate,
             "sim_version": task.sim_version, "seconds": time.perf_counter() - started,
             **({"choices": choices} if choices else {})}
 
@@ -108,10 +110,11 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
     outcome choices (``Task.outcome_choices``) has the choice made with the edges, on the same folds."""
     if task.outcome_choices:
         names = list(task.outcome_choices)
-        modes_by = {name: np.array([binned_mode(r["choices"][name], task.bin_width, trials) for r in ok])
+        aggregate = AGGREGATES[task.aggregate]
+        modes_by = {name: np.array([aggregate(r["choices"][name], task.bin_width, trials) for r in ok])
                     for name in names}
     else:
-        modes_by = {"": np.array([r["mode"] for r in ok], float)}
+        modes_by = {"": np.array([r.get("score", r.get("mode")) for r in ok], float)}  # "mode": before 2026-12-22
     ratings = np.array([r["rating"] for r in ok])
     families = np.array([r["family"] for r in ok])
     held_out, held_out_modes = np.zeros(len(ok), int), np.zeros(len(ok))
@@ -125,7 +128,8 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
     on_all_name, on_all = choose(modes_by, ratings, grid, np.ones(len(ok), bool))
     modes = modes_by[on_all_name]
     majority = int(np.bincount(ratings).argmax())
-    summary = {"task": task.name, "unit": task.unit, "sim_version": task.sim_version, "tools": len(ok),
+    summary = {"task": task.name, "unit": task.unit, "aggregate": task.aggregate, "sim_version": task.sim_version,
+               "tools": len(ok),
                "trials": trials, "edge_grid": list(grid), "outcome_grid": [n for n in modes_by if n],
                "held_out_family": {**scores(held_out, ratings), "spearman": _spearman(held_out_modes, ratings)},
                "in_sample": {**scores(categories(modes, on_all), ratings), "spearman": _spearman(modes, ratings)},
@@ -133,8 +137,8 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
                "chosen_outcome_on_all": on_all_name, "chosen_on_all": list(on_all),
                "chosen_per_family": {f: list(e) for f, (_, e) in chosen_for.items()},
                "chosen_outcome_per_family": {f: n for f, (n, _) in chosen_for.items()},
-               "per_tool": [{"tool": r["tool"], "family": r["family"], "rating": r["rating"], "mode": float(m),
-                             "held_out_mode": float(h), "held_out_category": int(c)}
+               "per_tool": [{"tool": r["tool"], "family": r["family"], "rating": r["rating"], "score": float(m),
+                             "held_out_score": float(h), "held_out_category": int(c)}
                             for r, m, h, c in zip(ok, modes, held_out_modes, held_out)],
                "date": time.strftime("%Y-%m-%d")}
     return summary
@@ -143,25 +147,26 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
 def markdown(summary: dict) -> str:
     """The calibration as a page: overall held out and in sample, then per family and per tool."""
     cv, ins, unit = summary["held_out_family"], summary["in_sample"], summary["unit"]
+    score = summary["aggregate"]
     lines = [f"# {summary['task']} calibration on ToolWeb: leave-one-family-out", "",
              f"Command: `{summary['command']}` ({summary['date']}, simulator version {summary['sim_version']})", "",
              f"{summary['tools']} rated ToolWeb tools, each held by its most plausible (grasp, action) pair, "
-             f"{summary['trials']} trials each. Calibrated: the three category edges of the mode ({unit}), from "
+             f"{summary['trials']} trials each. Calibrated: the three category edges of the {score} ({unit}), from "
              f"{', '.join(f'{e:g}' for e in summary['edge_grid'])}; for each family they are chosen on the "
              f"others. Chosen on all families: **{', '.join(f'{e:g}' for e in summary['chosen_on_all'])} {unit}**."
              + (f" The outcome is chosen with them, from {', '.join(summary['outcome_grid'])}: on all families "
-                f"**{summary['chosen_outcome_on_all']}**; the mode below is under it, each family's held-out "
+                f"**{summary['chosen_outcome_on_all']}**; the {score} below is under it, each family's held-out "
                 "categories under the one chosen on the others." if summary["outcome_grid"] else ""),
              "", "| measure | held-out family | in sample |", "| --- | --- | --- |",
              f"| exact agreement with human ratings | **{cv['exact']:.0%}** | {ins['exact']:.0%} |",
              f"| within one category | {cv['within_one']:.0%} | {ins['within_one']:.0%} |",
              f"| mean absolute category difference | {cv['mean_abs_diff']:.2f} | {ins['mean_abs_diff']:.2f} |",
              f"| bias (category - rating) | {cv['bias']:+.2f} | {ins['bias']:+.2f} |",
-             f"| Spearman, mode vs rating | **{cv['spearman']:.2f}** | {ins['spearman']:.2f} |",
+             f"| Spearman, {score} vs rating | **{cv['spearman']:.2f}** | {ins['spearman']:.2f} |",
              f"| majority class (category {summary['majority_class']['category']}) | "
              f"{summary['majority_class']['exact']:.0%} | |", "", "## Per family", "",
              f"| family | tools | edges chosen on the others ({unit}) | held-out exact | in-sample exact | "
-             f"categories held out | human ratings | mode {unit} (min-max) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             f"categories held out | human ratings | {score} {unit} (min-max) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     on_all = summary["chosen_on_all"]
     for family, edges in summary["chosen_per_family"].items():
         rows = [r for r in summary["per_tool"] if r["family"] == family]
@@ -169,12 +174,12 @@ def markdown(summary: dict) -> str:
             edges = [*edges, summary["chosen_outcome_per_family"][family]]
         ratings = np.array([r["rating"] for r in rows])
         held = np.array([r["held_out_category"] for r in rows])
-        modes = np.array([r["mode"] for r in rows], float)
+        modes = np.array([r["score"] for r in rows], float)
         lines.append(f"| {family} | {len(rows)} | {', '.join(e if isinstance(e, str) else f'{e:g}' for e in edges)} | "
                      f"{np.mean(held == ratings):.0%} | {np.mean(categories(modes, on_all) == ratings):.0%} | "
                      f"{''.join(map(str, held))} | {''.join(map(str, ratings))} | {modes.min():g}-{modes.max():g} |")
-    lines += ["", "## Per tool (held out)", "", f"| tool | mode {unit} | category | rating |", "| --- | --- | --- | --- |"]
-    lines += [f"| {r['tool']} | {r['mode']:g} | {r['held_out_category']} | {r['rating']} |" for r in summary["per_tool"]]
+    lines += ["", "## Per tool (held out)", "", f"| tool | {score} {unit} | category | rating |", "| --- | --- | --- | --- |"]
+    lines += [f"| {r['tool']} | {r['score']:g} | {r['held_out_category']} | {r['rating']} |" for r in summary["per_tool"]]
     if summary["failed"]:
         lines += ["", "Not simulated: " + "; ".join(f"{r['file']} ({r['error']})" for r in summary["failed"])]
     return "\n".join(lines) + "\n"
@@ -216,7 +221,7 @@ def main() -> None:
             done[row["file"]] = row
             out.write(json.dumps(row) + "\n")
             out.flush()
-            print(f"{row['tool']}: mode {row['mode']:g} {task.unit}, rating {row['rating']} ({row['seconds']:.0f} s)",
+            print(f"{row['tool']}: {task.aggregate} {row['score']:g} {task.unit}, rating {row['rating']} ({row['seconds']:.0f} s)",
                   flush=True)
     wall = time.perf_counter() - started
     wanted = {t.path.stem for t in labelled}

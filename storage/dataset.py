@@ -83,7 +83,7 @@ DATASET_SCHEMA = pa.schema(
     + [pa.field("x_offset_m", pa.float64()),
        pa.field("trial_outcomes", pa.list_(pa.float64())),     # in the task's unit (hammering: depth, m)
        pa.field("trial_statuses", pa.list_(pa.string())),      # affordance_core.trials.TRIAL_STATUSES
-       pa.field("mode_outcome", pa.float64()),
+       pa.field("outcome", pa.float64()),                        # the trials' score: Task.aggregate
        pa.field("category", pa.int8()),                          # 1..4
        pa.field("sim_version", pa.string(), nullable=False),
        pa.field("mjcf_sha256", pa.string()),
@@ -93,8 +93,9 @@ DATASET_SCHEMA = pa.schema(
 )
 """One row per variant. A failed variant keeps its id, design and error; its results are null. Outcomes are in
 the task's unit (``Task.unit``): a nail's depth in m, the share of a pancake lifted, grains held."""
-LEGACY_COLUMNS = {"trial_depths_m": "trial_outcomes", "mode_depth_m": "mode_outcome"}
-"""Columns of files written before datasets had a task (all hammering's), by their names now."""
+LEGACY_COLUMNS = {"trial_depths_m": "trial_outcomes", "mode_depth_m": "outcome", "mode_outcome": "outcome"}
+"""Columns of files written before datasets had a task (all hammering's), or before a task's score could be
+the trials' mean (``mode_outcome``), by their names now."""
 
 
 @dataclass(frozen=True)
@@ -277,8 +278,10 @@ def _legacy_upgraded(table: pa.Table) -> pa.Table:
         column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
         table = table.add_column(names.index("base") + 1, DATASET_SCHEMA.field("base_key"), column)
     names = table.schema.names
-    if "task" not in names and "base_key" in names:
+    if "task" not in names and "base_key" in names or "mode_outcome" in names:
         table = table.rename_columns([LEGACY_COLUMNS.get(n, n) for n in names])
+    names = table.schema.names
+    if "task" not in names and "base_key" in names:
         column = pa.array([DEFAULT_TASK] * table.num_rows, pa.string())
         table = table.add_column(names.index("base_key") + 1, DATASET_SCHEMA.field("task"), column)
     return table

@@ -196,10 +196,10 @@ def test_simulate_lifting_a_pancake_with_a_built_in_tool():
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
     assert out["task"] == "lifting_pancake" and out["trial_status"] == ["ok"]
-    assert 0.0 <= out["mode_share"] <= 1.0 and "mode_m" not in out
+    assert 0.0 <= out["mean_share"] <= 1.0 and "mode_m" not in out
     from affordance_core.categories import share_category
 
-    assert out["category"] == share_category(out["mode_share"])
+    assert out["category"] == share_category(out["mean_share"])
 
 
 @pytest.mark.parametrize("args, message", [

@@ -23,14 +23,14 @@ def rows(high_for_good: dict[str, float]) -> list[dict]:
     for family in ("a", "b", "c", "d"):
         for rating in (1, 4):
             share = {name: (value if rating == 4 else 0.0) for name, value in high_for_good.items()}
-            out.append({"tool": f"{family}_{rating}", "family": family, "rating": rating, "mode": share["low"],
+            out.append({"tool": f"{family}_{rating}", "family": family, "rating": rating, "score": share["low"],
                         "choices": {name: [v] * 3 for name, v in share.items()}})
     return out
 
 
 def test_the_outcome_that_tells_tools_apart_is_chosen_on_the_other_families(calibration):
     # Under "low" every tool lifts nothing; under "high" the good ones lift everything.
-    task = SimpleNamespace(name="lifting_pancake", unit="share", sim_version="1", bin_width=0.05,
+    task = SimpleNamespace(name="lifting_pancake", unit="share", aggregate="mean", sim_version="1", bin_width=0.05,
                            outcome_choices={"low": None, "high": None})
     summary = calibration.judge(task, rows({"low": 0.0, "high": 1.0}), 3, (0.025, 0.475, 0.875))
     assert summary["chosen_outcome_on_all"] == "high"
@@ -39,10 +39,22 @@ def test_the_outcome_that_tells_tools_apart_is_chosen_on_the_other_families(cali
     assert [r["held_out_category"] for r in summary["per_tool"]] == [1, 4] * 4
 
 
-def test_a_task_without_choices_is_judged_by_its_modes(calibration):
-    task = SimpleNamespace(name="scooping_grains", unit="grains", sim_version="2", bin_width=1.0,
+def test_choices_are_scored_by_the_task_s_aggregate(calibration):
+    # The good tools lift everything in one trial of three: their mean is a third, their mode nothing.
+    table = rows({"low": 0.0})
+    for r in table:
+        r["choices"]["low"] = [0.0, 0.0, 1.0 * (r["rating"] == 4)]
+    for aggregate, exact in (("mean", 1.0), ("mode", 0.5)):
+        task = SimpleNamespace(name="lifting_pancake", unit="share", aggregate=aggregate, sim_version="3",
+                               bin_width=0.05, outcome_choices={"low": None})
+        summary = calibration.judge(task, table, 3, (0.025, 0.075, 0.125, 0.175))
+        assert summary["aggregate"] == aggregate and summary["held_out_family"]["exact"] == exact
+
+
+def test_a_task_without_choices_is_judged_by_its_scores(calibration):
+    task = SimpleNamespace(name="scooping_grains", unit="grains", aggregate="mode", sim_version="2", bin_width=1.0,
                            outcome_choices=None)
-    table = [{**r, "mode": 30.0 * (r["rating"] == 4)} for r in rows({"low": 0.0})]
+    table = [{**r, "score": 30.0 * (r["rating"] == 4)} for r in rows({"low": 0.0})]
     summary = calibration.judge(task, table, 3, (0.5, 12.5, 25.5))
     assert summary["outcome_grid"] == [] and summary["chosen_on_all"] == [0.5, 12.5, 25.5]
     assert summary["held_out_family"]["exact"] == 1.0

@@ -30,11 +30,11 @@ def _simulated(task, pairs, mass, n_trials: int, labels_given: bool, frames_dir:
     if mjcf_path is not None:
         with atomic_path(mjcf_path) as tmp:
             tmp.write_text(scene.xml(), encoding="utf-8")
-    mode_key = f"mode_{task.unit}"
+    score_key = f"{task.aggregate}_{task.unit}"
     summary = {"tool": pairs.cloud.name, **({} if task.name == DEFAULT_TASK else {"task": task.name}),
                **result.to_dict(), "grasp_part": best[0], "action_part": best[1],
                "pair_choice": pair_choice(len(results), labels_given=labels_given),
-               "pairs": [{"grasp_part": g, "action_part": a, mode_key: r.mode, "category": r.category}
+               "pairs": [{"grasp_part": g, "action_part": a, score_key: r.score, "category": r.category}
                          for (g, a), r in results.items()],
                **mass.to_dict(), "mass_kg": model.mass_kg, "sim_version": task.sim_version}
     if frames_dir is not None:
@@ -49,16 +49,17 @@ def _simulated(task, pairs, mass, n_trials: int, labels_given: bool, frames_dir:
 
 def _print_simulated(task, summary: dict, frames_dir: Path | None, mjcf_path: Path | None) -> None:
     unit = task.display[1]
-    outcomes, mode = summary[f"trials_{task.unit}"], summary[f"mode_{task.unit}"]
-    click.echo(f"{summary['tool']}: {task.outcome} (mode of {len(outcomes)} trials) {task.shown(mode)}, "
+    outcomes, score = summary[f"trials_{task.unit}"], summary[f"{task.aggregate}_{task.unit}"]
+    click.echo(f"{summary['tool']}: {task.outcome} ({task.aggregate} of {len(outcomes)} trials) {task.shown(score)}, "
                f"category {summary['category']}; grasp part {summary['grasp_part']}, action part "
                f"{summary['action_part']}, {summary['pair_choice']} (mass {summary['mass_kg']:.3f} kg, "
                f"{summary['mass_source']})")
     shown = (task.number(v, task.trial_decimals) for v in outcomes)
     click.echo(f"  trials ({unit}): " + " ".join(v if s == "ok" else s for v, s in zip(shown, summary["trial_status"])))
     if len(summary["pairs"]) > 1:
-        click.echo(f"  pairs (grasp->action: mode {unit}): " + ", ".join(
-            f"{p['grasp_part']}->{p['action_part']}: {task.number(p[f'mode_{task.unit}'])}" for p in summary["pairs"]))
+        key = f"{task.aggregate}_{task.unit}"
+        click.echo(f"  pairs (grasp->action: {task.aggregate} {unit}): " + ", ".join(
+            f"{p['grasp_part']}->{p['action_part']}: {task.number(p[key])}" for p in summary["pairs"]))
     if "frames" in summary:
         click.echo(f"  wrote {len(summary['frames'])} frames to {frames_dir}")
     if mjcf_path is not None:
@@ -66,9 +67,9 @@ def _print_simulated(task, summary: dict, frames_dir: Path | None, mjcf_path: Pa
 
 
 @cli.command(help=f"Simulate a person using TOOL for a task in MuJoCo (hammering a nail by default): ten "
-                  f"randomised trials and their mode. Without --grasp-label and --action-label the tool is held "
-                  f"by its most plausible (grasp, action) pair (--pairs N: the best of the N most plausible); an "
-                  f"unlabelled file is segmented first. TOOL is {TOOL_HELP}.")
+                  f"randomised trials and their mode (lifting: their mean). Without --grasp-label and "
+                  f"--action-label the tool is held by its most plausible (grasp, action) pair (--pairs N: the "
+                  f"best of the N most plausible); an unlabelled file is segmented first. TOOL is {TOOL_HELP}.")
 @click.argument("tool")
 @task_option
 @label_options()

@@ -67,8 +67,8 @@ def test_built_ins_strike_the_nail_with_no_mujoco_warning(results, name):
 
 def test_the_hammer_beats_the_pencil_by_a_wide_margin(results):
     hammer, pencil = results["hammer"], results["pencil"]
-    assert hammer.mode >= 0.002
-    assert pencil.mode == 0.0 and pencil.category == 1
+    assert hammer.score >= 0.002
+    assert pencil.score == 0.0 and pencil.category == 1
     assert np.mean(hammer.outcomes) > 20 * np.mean(pencil.outcomes)
     assert max(pencil.outcomes) < 0.001
 
@@ -233,8 +233,8 @@ def test_depth_categories(depth_mm, category):
 
 def test_results_score_their_trials(results):
     for result in results.values():
-        assert result.mode == binned_mode(result.outcomes, 1e-3, N_TRIALS)
-        assert result.category == depth_category(result.mode)
+        assert result.score == binned_mode(result.outcomes, 1e-3, N_TRIALS)
+        assert result.category == depth_category(result.score)
         assert len(result.outcomes) == len(result.statuses) == N_TRIALS
 
 

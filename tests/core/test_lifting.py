@@ -68,6 +68,47 @@ def test_the_action_part_lies_flat_leads_and_is_lowest(spatula):
     assert scene.travel_m > p.approach_gap_m + 2.0 * p.pancake_radius_m
 
 
+def test_a_spoon_tips_until_the_rim_of_its_bowl_is_on_the_pan(toolweb, spatula):
+    """A bowl's front curves up from its belly: at the blade's 5 degrees its rim stands 7 mm off the pan, above
+    the pancake's spheres' centres, and rides over the pancake. Tipped as a person tips it, the rim is the
+    leading edge."""
+    tool = assembly.load(str(toolweb / "tablespoon_1_3dwh.ply"))
+    spoon = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0925)).first_model
+    scene, blade = LIFTING.build_scene(spoon), LIFTING.build_scene(spatula)
+    p = scene.params
+
+    def edge_height_m(scene, tilt_rad: float) -> float:
+        action = scene.action_vertices_m @ (axis_rotation(1, tilt_rad) @ scene.level).T
+        front = action[action[:, 0] >= action[:, 0].max() - p.sphere_radius_m]
+        return float(front[:, 2].min() - action[:, 2].min())
+
+    assert blade.tilt_rad == pytest.approx(p.min_tilt_rad)
+    assert edge_height_m(scene, p.min_tilt_rad) > p.sphere_radius_m
+    assert p.min_tilt_rad < scene.tilt_rad < p.max_tilt_rad
+    assert edge_height_m(scene, scene.tilt_rad) <= p.edge_height_m
+
+
+def test_a_light_tool_held_in_the_hand_does_not_give_under_the_pancake(toolweb):
+    """MuJoCo's weld pulls with an acceleration: a 4 g chopstick welded alone turned 30 degrees in the grip
+    under the 40 g pancake. Carried by the hand, it turns by less than a degree."""
+    tool = assembly.load(str(toolweb / "chopstick_1_3dwh.ply"))
+    stick = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0038)).first_model
+
+    def worst_turn_deg(params: lifting.SceneParams) -> float:
+        scene, worst = lifting.build_scene(stick, params), [0.0]
+
+        def watch(model, data):
+            dot = min(1.0, abs(float(data.mocap_quat[0] @ data.xquat[scene.tool_body])))
+            worst[0] = max(worst[0], 2.0 * np.degrees(np.arccos(dot)))
+
+        lifting.run_trial(scene, lifting.trial_setup("stick", 0, params), watch)
+        return worst[0]
+
+    held = lifting.SceneParams()
+    assert held.hand is not None and worst_turn_deg(held) < 1.0
+    assert worst_turn_deg(lifting.SceneParams(hand=None)) > 10.0
+
+
 def test_the_world_compiles_and_steps_without_warnings(spatula):
     scene = LIFTING.build_scene(spatula)
     assert len(scene.pancake_geoms) == len(lifting._pancake_lattice(scene.params)) == 97
@@ -80,12 +121,12 @@ def test_the_world_compiles_and_steps_without_warnings(spatula):
 
 def test_a_spatula_lifts_the_pancake_a_bottle_does_not_and_trials_repeat(spatula, bottle):
     lifted = LIFTING.simulate(spatula, 2, seed="test")
-    assert lifted.statuses == ("ok", "ok") and lifted.mode >= 0.5 and lifted.category == share_category(lifted.mode)
+    assert lifted.statuses == ("ok", "ok") and lifted.score >= 0.5 and lifted.category == share_category(lifted.score)
     pushed = LIFTING.simulate(bottle, 1, seed="test")
-    assert pushed.statuses == ("ok",) and pushed.mode == 0.0 and pushed.category == 1
+    assert pushed.statuses == ("ok",) and pushed.score == 0.0 and pushed.category == 1
     again = LIFTING.simulate(bottle, 1, seed="test")
     assert again.outcomes == pushed.outcomes
-    assert lifted.to_dict().keys() == {"mode_share", "category", "trials_share", "trial_status"}
+    assert lifted.to_dict().keys() == {"mean_share", "category", "trials_share", "trial_status"}
 
 
 def test_categories_follow_the_stated_edges():

@@ -102,9 +102,9 @@ def test_the_box_lies_under_the_bottom_of_the_swing_even_when_cut(mug):
 
 def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
     held = SCOOPING.simulate(mug, 1, seed="test")
-    assert held.statuses == ("ok",) and held.mode >= 5
+    assert held.statuses == ("ok",) and held.score >= 5
     nothing = SCOOPING.simulate(pencil, 1, seed="test")
-    assert nothing.statuses == ("ok",) and nothing.mode == 0.0 and nothing.category == 1
+    assert nothing.statuses == ("ok",) and nothing.score == 0.0 and nothing.category == 1
     again = SCOOPING.simulate(pencil, 1, seed="test")
     assert again.outcomes == nothing.outcomes
     assert held.to_dict().keys() == {"mode_grains", "category", "trials_grains", "trial_status"}
@@ -120,7 +120,7 @@ def test_a_variant_keeps_its_bases_mouth_and_still_scoops(mug, pencil):
         vector[:3] *= factor
         np.testing.assert_array_equal(variants.apply_vector(mug, vector).action_openings, openings)
     held = SCOOPING.simulate(variants.apply_vector(mug, mug.vector), 1, seed="test")
-    assert held.statuses == ("ok",) and held.mode >= 5
+    assert held.statuses == ("ok",) and held.score >= 5
 
 
 def test_an_open_bases_key_names_how_its_variants_are_realised(mug, pencil, monkeypatch):

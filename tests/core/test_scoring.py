@@ -51,7 +51,7 @@ def test_predictions_and_simulations_pick_their_deepest_pair(hammer_pairs):
         pair = best_pair(predictions, name)
         assert predictions[pair][name].outcome == max(p[name].outcome for p in predictions.values())
     results = simulate_pairs(hammer_pairs, n_trials=3)
-    assert results[deepest(results)].mode == max(r.mode for r in results.values())
+    assert results[deepest(results)].score == max(r.score for r in results.values())
     assert results[(1, 2)].category >= 3
 
 

@@ -65,7 +65,7 @@ def test_tiny_dataset_then_rerun_served_from_store(prefect_server, tmp_path):
     assert info.returncode == 0, info.stderr
     payload = json.loads(info.stdout)
     assert payload["rows_by_base"] == {"pencil": 19} and payload["categories"] == {"1": 19}
-    assert payload["schema"]["mode_outcome"] == "double"
+    assert payload["schema"]["outcome"] == "double"
 
 
 def test_a_task_that_raises_once_is_retried(prefect_server, tmp_path, first_variants, uncached):
@@ -106,7 +106,7 @@ def test_a_task_that_always_fails_is_recorded_and_the_rest_complete(prefect_serv
     failed = {r["parameter"]: r for r in table if r["error"] is not None}
     assert failed[None]["error"] == "RuntimeError: the simulator crashed"
     assert failed["a2"]["error"] == "ValueError: this shape can't be realised"
-    assert failed["a2"]["mode_outcome"] is None
+    assert failed["a2"]["outcome"] is None
     assert not {r["variant_id"] for r in failed.values()} & set(stored_variants("broken", tmp_path))  # a rerun tries again
 
 

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from affordance_core.categories import share_category
+from affordance_core.learning import CATEGORY_SCALE, from_category_scale
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.task import task_spec
 from storage.dataset import read_dataset, write_batch
 from tests.conftest import REPO_ROOT, TOOLWEB
 from tests.storage.test_dataset import row
@@ -51,12 +53,15 @@ def test_lifting_rows_are_generated_into_their_own_dataset(affordance, tmp_path)
 
 def _lifting_rows(n: int) -> list[dict]:
     """Rows of spatula variants whose lifted share follows the blade's width (a1), as a lifting dataset's
-    would: enough of them to train on without simulating hundreds of lifts."""
+    would, across the four categories (linear in a1 on the category scale ours learns): enough of them to train
+    on without simulating hundreds of lifts."""
     rng = np.random.default_rng(0)
+    knots = task_spec("lifting_pancake").category_knots
     rows = []
     for i in range(n):
         a1 = rng.uniform(0.01, 0.05)
-        share = float(np.clip((a1 - 0.01) / 0.03, 0.0, 1.0))
+        along = np.clip((a1 - 0.01) / 0.03, 0.0, 1.0)
+        share = float(from_category_scale(CATEGORY_SCALE[0] + along * np.ptp(CATEGORY_SCALE), knots))
         features = {**{name: float(rng.uniform(0.05, 0.5)) for name in VECTOR_NAMES}, "a1": a1,
                     **{name: float(rng.uniform(1e-5, 1e-3)) for name in INERTIA_NAMES},
                     **{name: float(rng.uniform(-0.01, 0.2)) for name in COM_NAMES}, "mass_kg": 0.05 + a1}

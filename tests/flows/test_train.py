@@ -56,7 +56,7 @@ def test_the_shipped_default_dataset_is_what_the_quickstart_simulates(prefect_se
 VOLATILE = {"created_at", "wall_time_s"}
 MACHINE_HASHES = {"base_key", "mjcf_sha256"}
 """Hashes of full-precision floats: another CPU's last-bit rounding (its SIMD paths) changes them."""
-SIM_OUTCOMES = {"trial_outcomes", "mode_outcome", "category"}
+SIM_OUTCOMES = {"trial_outcomes", "outcome", "category"}
 
 
 def assert_same_row(fresh: dict, kept: dict) -> None:
@@ -71,8 +71,8 @@ def assert_same_row(fresh: dict, kept: dict) -> None:
     for k in floats:
         assert fresh[k] == pytest.approx(kept[k], rel=1e-9, abs=1e-12), (vid, k)
     assert fresh["trial_outcomes"] == pytest.approx(kept["trial_outcomes"], abs=BIN_M), vid
-    assert fresh["mode_outcome"] == pytest.approx(kept["mode_outcome"], abs=BIN_M + 1e-12), vid
-    if fresh["mode_outcome"] == pytest.approx(kept["mode_outcome"], abs=1e-12):
+    assert fresh["outcome"] == pytest.approx(kept["outcome"], abs=BIN_M + 1e-12), vid
+    if fresh["outcome"] == pytest.approx(kept["outcome"], abs=1e-12):
         assert fresh["category"] == kept["category"], vid
 
 

@@ -31,7 +31,7 @@ def row(vid: str, base: str = "hammer", *, error: str | None = None, depth_m: fl
     return {**design, **{n: 0.1 for n in VECTOR_NAMES}, "inertia_1_kg_m2": 1e-4, "inertia_2_kg_m2": 2e-3,
             "inertia_3_kg_m2": 2e-3, "mass_kg": 0.7, "density_kg_m3": 2000.0, "com_x_m": 0.01, "com_y_m": 0.0,
             "com_z_m": 0.2, "x_offset_m": 0.05, "trial_outcomes": [depth_m] * 10, "trial_statuses": ["ok"] * 10,
-            "mode_outcome": depth_m, "category": 4, "mjcf_sha256": "ab" * 32}
+            "outcome": depth_m, "category": 4, "mjcf_sha256": "ab" * 32}
 
 
 def test_store_root_precedence(tmp_path, monkeypatch):
@@ -82,7 +82,7 @@ def test_failures_kept_beside_the_dataset_and_replaced_by_a_later_success(tmp_pa
     assert plain_ids(dataset_path("demo", tmp_path)) == ["a1"]  # a plain reader sees no failed row
     assert plain_ids(failed_path("demo", tmp_path)) == ["a2"]
     failed = read_dataset("demo", tmp_path, include_failed=True).to_pylist()
-    assert failed[1]["error"] == "RuntimeError: boom" and failed[1]["mode_outcome"] is None
+    assert failed[1]["error"] == "RuntimeError: boom" and failed[1]["outcome"] is None
     assert dataset_info("demo", tmp_path).failed_by_base == {"hammer": 1}
     write_batch([row("a2", at=T0 - timedelta(1))], "demo", tmp_path)  # an older success still beats the failure
     assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [None, None]
@@ -98,7 +98,7 @@ def test_rows_of_a_changed_base_are_set_aside_and_come_back_with_their_version(t
                  row("a2", at=T0 + timedelta(1), key="k2", error="ValueError: no")], "demo", tmp_path)
     assert base_keys("demo", tmp_path) == {"hammer": "k2", "pencil": "k1"}
     assert stored_variants("demo", tmp_path) == {"a1": "k2", "p1": "k1"}  # no row of the old hammer counts
-    assert read_dataset("demo", tmp_path).column("mode_outcome").to_pylist() == [0.002, 0.012]
+    assert read_dataset("demo", tmp_path).column("outcome").to_pylist() == [0.002, 0.012]
     assert plain_ids(dataset_path("demo", tmp_path)) == ["a1", "p1"]
     assert read_dataset("demo", tmp_path, include_failed=True).column("error").to_pylist() == [
         None, "ValueError: no", None]
@@ -115,7 +115,9 @@ def test_rows_of_a_changed_base_are_set_aside_and_come_back_with_their_version(t
 def _old_schema(rows, drop_key=False) -> pa.Table:
     """Rows as files written before datasets had a task held them: hammering's depth columns, no task."""
     table = pa.Table.from_pylist(rows, schema=DATASET_SCHEMA).drop_columns(["task"])
-    table = table.rename_columns([{v: k for k, v in LEGACY_COLUMNS.items()}.get(n, n) for n in table.schema.names])
+    old_names = {"trial_outcomes": "trial_depths_m", "outcome": "mode_depth_m"}
+    assert all(LEGACY_COLUMNS[old] == new for new, old in old_names.items())
+    table = table.rename_columns([old_names.get(n, n) for n in table.schema.names])
     return table.drop_columns(["base_key"]) if drop_key else table
 
 
@@ -125,6 +127,16 @@ def _old_layout(store, rows, drop_key=False):
     path.parent.mkdir(parents=True)
     pq.write_table(table, path)
     return path
+
+
+def test_files_whose_score_was_the_mode_read_as_outcomes(tmp_path):
+    """A task's score became its trials' aggregate (lifting's is their mean): ``mode_outcome`` is ``outcome``."""
+    write_batch([row("a1", depth_m=0.004)], "demo", tmp_path)
+    path = dataset_path("demo", tmp_path) / "pencil" / "old.parquet"
+    path.parent.mkdir()
+    table = pa.Table.from_pylist([row("p1", "pencil", depth_m=0.002)], schema=DATASET_SCHEMA)
+    pq.write_table(table.rename_columns(["mode_outcome" if n == "outcome" else n for n in table.schema.names]), path)
+    assert read_dataset("demo", tmp_path).column("outcome").to_pylist() == [0.004, 0.002]
 
 
 def test_files_from_before_base_keys_read_as_legacy(tmp_path):
@@ -141,12 +153,12 @@ def test_files_from_before_tasks_read_as_hammering_with_their_depths_as_outcomes
     assert "mode_depth_m" in pq.read_schema(path).names and "task" not in pq.read_schema(path).names
     table = read_dataset("demo", tmp_path)
     assert table.column("task").to_pylist() == ["hammering", "hammering"]
-    assert table.column("mode_outcome").to_pylist() == [0.004, 0.002]
+    assert table.column("outcome").to_pylist() == [0.004, 0.002]
     assert dataset_task("demo", tmp_path) == "hammering"
     # the next write rewrites the old file in the current schema, in place, so plain readers see one schema
     write_batch([row("a2")], "demo", tmp_path)
     assert pq.read_schema(path).equals(DATASET_SCHEMA, check_metadata=False)
-    assert sorted(pd.read_parquet(dataset_path("demo", tmp_path))["mode_outcome"]) == [0.002, 0.004, 0.012]
+    assert sorted(pd.read_parquet(dataset_path("demo", tmp_path))["outcome"]) == [0.002, 0.004, 0.012]
     assert read_dataset("demo", tmp_path).column("variant_id").to_pylist() == ["a1", "a2", "p1"]
 
 
