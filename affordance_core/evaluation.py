@@ -278,12 +278,13 @@ def _fmt(v) -> str:
 
 
 def report_outcome(task_name: str) -> dict:
-    """What a report's outcomes are: the task, its key in each judge's entry, and how people read them."""
+    """What a report's outcomes are: the task, its key in each judge's entry, how the simulator scores its
+    trials (``aggregate``: mode or mean), and how people read them."""
     from affordance_core.task import task_spec
 
     task = task_spec(task_name)
-    return {"task": task.name, "name": task.outcome, "key": task.key, "factor": task.display[0],
-            "unit": task.display[1], "decimals": task.trial_decimals}
+    return {"task": task.name, "name": task.outcome, "key": task.key, "aggregate": task.aggregate,
+            "factor": task.display[0], "unit": task.display[1], "decimals": task.trial_decimals}
 
 
 def report_markdown(report: Mapping) -> str:

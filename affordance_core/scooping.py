@@ -159,9 +159,9 @@ def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.n
     return forearm_rotation(phi) @ axis_rotation(2, roll + roll_error_rad)
 
 
-def _held(points_m: np.ndarray, grip_m: np.ndarray, hold: np.ndarray, arm: Arm) -> np.ndarray:
+def _held(points_m: np.ndarray, grip_at_m: np.ndarray, hold: np.ndarray, arm: Arm) -> np.ndarray:
     """Positioned-frame points (n, 3) relative to the elbow with the forearm level along +X."""
-    return np.array([arm.elbow_to_grip_m, 0.0, 0.0]) + (points_m - grip_m) @ hold.T
+    return np.array([arm.elbow_to_grip_m, 0.0, 0.0]) + (points_m - grip_at_m) @ hold.T
 
 
 def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:

@@ -99,7 +99,8 @@ def test_summary_numbers():
 
 def test_a_lifting_report_reads_its_outcome_as_a_share(tmp_path):
     report = _report(task="lifting_pancake", per_rating=0.2)
-    assert report["outcome"]["key"] == "share" and report["summary"]["P"]["spearman_outcome_rating"] == pytest.approx(1.0)
+    assert report["outcome"]["key"] == "share" and report["outcome"]["aggregate"] == "mean"
+    assert report["summary"]["P"]["spearman_outcome_rating"] == pytest.approx(1.0)
     text = write_report(report, tmp_path / "lifting")["md"].read_text()
     assert text.startswith("# Evaluation, lifting_pancake:")
     assert "Spearman pancake lifted~rating" in text and "## Per tool (category, pancake lifted in %)" in text
