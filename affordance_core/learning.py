@@ -192,7 +192,8 @@ class Predictor:
 
 
 def _sigmoid(a):
-    return 1.0 / (1.0 + np.exp(-a))
+    with np.errstate(over="ignore"):  # exp(-a) overflows to inf for a far below 0, and 1 / inf is the 0 wanted
+        return 1.0 / (1.0 + np.exp(-a))
 
 
 _LOG_FLOOR = 1e-12

@@ -6,13 +6,13 @@ along Z, and the pancake's particles above a height are counted. The pancake
 is a disc of spheres in a square lattice, grouped in tiles of 3 x 3 (each a
 rigid body) welded softly to their neighbours, so it bends under its own
 weight where it overhangs the tool, and drapes over a narrow one. The tool
-is held by its grasp part (the hand, kinematic, is a mocap body; the tool is
-a free body of its own mass welded to it, as in scooping; a person's arm
-does not slow for a pancake of 40 g, so the arm's inertia does not enter)
-with its action
-part laid flat on the pan (its thinnest axis upright, an open part's mouth
-up, the handle rising behind) and its front tipped down 5 degrees, more if
-another part would lie lower. A person jabs the tool under the pancake: the
+is held by its grasp part (the forearm, kinematic, is a mocap body; the tool
+is a free body of its own mass, carrying the hand's, welded to it; a person's
+arm does not slow for a pancake of 40 g, so the arm's inertia does not enter)
+with its action part laid flat on the pan (its thinnest axis upright, an
+open part's mouth up, the handle rising behind) and its front tipped down
+5 degrees, more if another part would lie lower or its leading edge (a
+spoon's rim) is not yet on the pan. A person jabs the tool under the pancake: the
 hand speeds up, slides until the action part's centre is under the
 pancake's, brakes gently, waits, lifts, levelling the tool about that
 centre, and holds.
@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 
 from affordance_core import shells
-from affordance_core.arm import Arm, grip_m
+from affordance_core.arm import Arm
 from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
@@ -132,7 +132,7 @@ class SceneParams:
     scooping's 20 ms a 49 g spatula held at its end sagged 8 degrees and tipped its blade into the pan."""
     hand: Arm | None = Arm()
     """Whose hand holds the tool: its mass and inertia ride with the tool (``mjcf.held_tool``), so a light tool
-    does not give under the pancake. None: the tool welded alone (version 2)."""
+    does not give under the pancake. None: the tool welded alone (as until version 3)."""
     n_eta: int = shells.N_ETA
     n_omega: int = shells.N_OMEGA
     """Surface grid of every part: an open part's cells, a closed part's mesh."""
@@ -294,8 +294,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # pancake's spheres carry none of their own.
     world.add_geom(name="pan", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.01], contype=1, conaffinity=3,
                    condim=3, friction=[p.pan_friction, 0.005, 0.0001], rgba=[0.35, 0.35, 0.38, 1.0])
-    held_tool(spec, model, pieces, p.grip_timeconst_s, p.hand, None if p.hand is None else grip_m(model, p.hand),
-              contype=1, conaffinity=2, condim=3,
+    held_tool(spec, model, pieces, p.grip_timeconst_s, p.hand, contype=1, conaffinity=2, condim=3,
               friction=[p.tool_friction, 0.005, 0.0001])
     cells = _pancake_lattice(p)
     sphere_mass = p.pancake_mass_kg / len(cells)

@@ -8,7 +8,7 @@ import math
 import mujoco
 import numpy as np
 
-from affordance_core.arm import Arm
+from affordance_core.arm import Arm, grip_m
 from affordance_core.model import ToolModel
 
 
@@ -57,12 +57,12 @@ def world_spec(name: str, timestep_s: float, solver_iterations: int, newton: boo
 
 
 def held_tool(spec: mujoco.MjSpec, model: ToolModel, pieces: dict[int, list[np.ndarray]], grip_timeconst_s: float,
-              hand: Arm | None = None, grip_m=None, **collision) -> None:
-    """A kinematic hand (the mocap body ``hand``) and the tool, a free body ``tool`` of its own mass welded to it
+              hand: Arm | None = None, **collision) -> None:
+    """A kinematic forearm (the mocap body ``hand``) and the tool, a free body ``tool`` of its own mass welded to it
     (time constant ``grip_timeconst_s``; the frames coincide), its parts' collision ``pieces`` (label -> convex
     vertex sets in the positioned frame, m) as meshes ``part_<label>_<i>`` with the ``collision`` attributes.
-    With an ``hand`` (an :class:`Arm`), the tool carries that arm's hand (de Leva's mass and inertia, no
-    geometry), its centre at ``grip_m`` (positioned frame, m): the weld is the wrist, and the hand's fingers
+    With a ``hand`` (an :class:`Arm`), the tool carries that arm's hand (de Leva's mass and inertia, no
+    geometry), its centre at the arm's grip (``arm.grip_m``): the weld is the wrist, and the hand's fingers
     hold the tool rigidly.
 
     The tool is not itself the mocap body: a mocap body has no velocity in its contacts, so friction would act
@@ -82,7 +82,7 @@ def held_tool(spec: mujoco.MjSpec, model: ToolModel, pieces: dict[int, list[np.n
     if hand is not None:
         # The hand's long axis across the grasp axis (+Z), its flexion axis the third.
         palm = tool.add_body(name="held_hand")
-        set_inertial(palm, hand.hand.mass_kg(hand.body_mass_kg), grip_m,
+        set_inertial(palm, hand.hand.mass_kg(hand.body_mass_kg), grip_m(model, hand),
                      hand.hand.inertia_kg_m2(hand.body_mass_kg, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])))
     # data: anchor, relative position and quaternion (the frames coincide), torque scale.
     spec.add_equality(name="grip", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="hand",

@@ -19,7 +19,8 @@ from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.variants import OPEN_REALISATION, Variant, apply_vector
 
 N_TRIALS = 10
-"""Trials per variant; the row's outcome is their score (``TaskSpec.aggregate``: the mode, thesis 4.6)."""
+"""Trials per variant; the row's outcome is their score (``TaskSpec.aggregate``: their mode, thesis 4.6, or
+lifting's mean)."""
 
 
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:

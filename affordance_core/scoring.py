@@ -80,7 +80,7 @@ def primary_predictor(names: Sequence[str]) -> str:
 
 
 def deepest(results: Mapping[tuple[int, int], TrialsResult]) -> tuple[int, int]:
-    """The simulated pair with the best mode (the deepest nail, the most grains); ties go to the better mean,
+    """The simulated pair with the best score (the deepest nail, the most grains); ties go to the better mean,
     then the first pair."""
     return max(results, key=lambda k: (results[k].score, float(np.mean(results[k].outcomes))))
 

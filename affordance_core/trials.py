@@ -71,7 +71,7 @@ def binned_mean(values: Sequence[float], bin_width: float, n_trials: int | None 
     if not kept:
         return 0.0
     per_unit = 1.0 / bin_width
-    return float(round(float(np.mean(kept)) * per_unit)) / per_unit
+    return float(math.floor(float(np.mean(kept)) * per_unit + 0.5)) / per_unit  # halves up, as the edges lie
 
 
 AGGREGATES = {"mode": binned_mode, "mean": binned_mean}

@@ -5,7 +5,7 @@ default) with each of ``--tools`` (built-ins; the hammer, pencil and frying pan 
 on a pool of ``--workers`` threads (MuJoCo releases the GIL inside
 ``mj_step``; every trial steps its own copy of the model) and on as many
 forked processes. Scene building is timed apart. Reported: median trials per
-second over ``--repeats``, as a markdown table, and the mode outcome of each
+second over ``--repeats``, as a markdown table, and the score (the task's aggregate) of each
 tool.
 
     PYTHONPATH=. python benchmarks/simulate.py --trials 40 --repeats 3 --workers 2
@@ -96,7 +96,7 @@ def main() -> None:
         rate = statistics.median(values)
         print(f"| {workers} | {kind} | {rate:.3g} | {1000.0 * workers / rate:.1f} |")
     shown = task.outcome if task.display[1] in task.outcome else f"{task.outcome} ({task.display[1]})"
-    print(f"\n| tool | mode {shown} | category | statuses |")
+    print(f"\n| tool | {task.aggregate} {shown} | category | statuses |")
     print("|---|---:|---:|---|")
     for name in tools:
         result = task.simulate(models[name], 10, seed=f"builtin-{name}", scene=scenes[name])

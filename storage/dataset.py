@@ -272,13 +272,13 @@ def _failed_files(name: str, store) -> list[Path]:
 
 def _legacy_upgraded(table: pa.Table) -> pa.Table:
     """A table of an older schema in the current one: no ``base_key``, the legacy key; no ``task``,
-    hammering's (its depth columns renamed)."""
+    hammering's (its depth columns renamed); ``mode_outcome`` renamed ``outcome``."""
     names = table.schema.names
     if "base_key" not in names and "base" in names:
         column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
         table = table.add_column(names.index("base") + 1, DATASET_SCHEMA.field("base_key"), column)
     names = table.schema.names
-    if "task" not in names and "base_key" in names or "mode_outcome" in names:
+    if ("task" not in names and "base_key" in names) or "mode_outcome" in names:
         table = table.rename_columns([LEGACY_COLUMNS.get(n, n) for n in names])
     names = table.schema.names
     if "task" not in names and "base_key" in names:
@@ -386,13 +386,13 @@ def require_task(name: str, task: str, store: str | os.PathLike[str] | None = No
 
 def require_trials(table: pa.Table, n_trials: int, where: str | os.PathLike[str]) -> None:
     """Refuse (``ToolInputError`` naming ``where``) to add rows of ``n_trials`` trials to a dataset (its rows:
-    ``table``) whose rows have another count: a stored variant is not simulated again, so the modes would mix
+    ``table``) whose rows have another count: a stored variant is not simulated again, so the scores would mix
     counts."""
     done = table.filter(pc.is_null(table.column("error")))
     counts = sorted(set(pc.list_value_length(done.column("trial_outcomes")).to_pylist())) if done.num_rows else []
     if counts and counts != [n_trials]:
         raise ToolInputError(where, f"holds rows of {', '.join(map(str, counts))} trials, not {n_trials}: a "
-                                    f"dataset's modes are of one trial count (name another dataset)")
+                                    f"dataset's scores are of one trial count (name another dataset)")
 
 
 def base_keys_of(table: pa.Table) -> dict[str, str]:
@@ -513,6 +513,8 @@ def _set_aside_resolved(name: str, store, base: str, done: set[str]) -> None:
 
 
 def _checked_rows(rows: Sequence[dict]) -> pa.Table:
+    # A row from Prefect's result cache may be of an older schema's names (``mode_outcome``): the same values.
+    rows = [{LEGACY_COLUMNS.get(k, k): v for k, v in r.items()} for r in rows]
     ids = [r["variant_id"] for r in rows]
     if len(set(ids)) != len(ids):
         raise ValueError("variant ids in a batch must be unique")
@@ -558,9 +560,10 @@ def write_batch(rows: Sequence[dict], name: str, store: str | os.PathLike[str] |
     return written
 
 
-def _pre_task_files(name: str, store) -> list[Path]:
-    """Files of the current layout (rows, failures, versions set aside) written before rows carried a task;
-    the old layout's and ``legacy/`` are not among them."""
+def _old_schema_files(name: str, store) -> list[Path]:
+    """Files of the current layout (rows, failures, versions set aside) written before rows carried a task
+    or with a column of an older name (``LEGACY_COLUMNS``); the old layout's and ``legacy/`` are not among
+    them."""
     found = []
     for folder in (dataset_path(name, store), aside_path(name, store)):
         for path in sorted(folder.rglob("*.parquet")) if folder.is_dir() else []:
@@ -571,16 +574,17 @@ def _pre_task_files(name: str, store) -> list[Path]:
                 names = pq.read_schema(path).names
             except (pa.ArrowInvalid, OSError) as err:
                 raise ToolInputError(path, f"not a readable Parquet file ({err})") from None
-            if "task" not in names:
+            if "task" not in names or not set(names).isdisjoint(LEGACY_COLUMNS):
                 found.append(path)
     return found
 
 
 def _upgrade_locked(name: str, store) -> bool:
     """Rewrite an old-layout dataset (``base=`` folders) in the new one, the old files moved to ``legacy/``,
-    and files of rows from before tasks in the current schema, in place (hammering's, their depth columns
-    renamed: the same values), so plain readers see one schema. Whether anything was rewritten."""
-    pre_task = _pre_task_files(name, store)
+    and files of an older schema in the current one, in place (rows from before tasks are hammering's; old
+    column names renamed: the same values), so plain readers see one schema. Whether anything was
+    rewritten."""
+    pre_task = _old_schema_files(name, store)
     for path in pre_task:
         table = _schema_checked(path)
         with atomic_path(path) as tmp:
@@ -611,7 +615,7 @@ def _upgrade_locked(name: str, store) -> bool:
 
 def upgrade_layout(name: str, store: str | os.PathLike[str] | None = None) -> bool:
     """Rewrite dataset ``name`` in the current layout and schema if it is of an old one; whether it was."""
-    if not _legacy_files(name, store) and not _pre_task_files(name, store):
+    if not _legacy_files(name, store) and not _old_schema_files(name, store):
         return False
     with _write_lock(name, store):
         return _upgrade_locked(name, store)

@@ -1,4 +1,4 @@
-"""Per-variant simulation tasks: the base tool built once, then per variant alter, build, ten trials, mode.
+"""Per-variant simulation tasks: the base tool built once, then per variant alter, build, ten trials, score.
 
 ``simulate_variant`` is cached on its inputs (the variant, the base tool's
 key, the trial count) and its own source, retried with delays (but a

@@ -58,3 +58,6 @@ def test_a_task_without_choices_is_judged_by_its_scores(calibration):
     summary = calibration.judge(task, table, 3, (0.5, 12.5, 25.5))
     assert summary["outcome_grid"] == [] and summary["chosen_on_all"] == [0.5, 12.5, 25.5]
     assert summary["held_out_family"]["exact"] == 1.0
+    # a cache written before scores had an aggregate names the score "mode"
+    old = [{**{k: v for k, v in r.items() if k != "score"}, "mode": r["score"]} for r in table]
+    assert calibration.judge(task, old, 3, (0.5, 12.5, 25.5))["per_tool"] == summary["per_tool"]

@@ -137,6 +137,12 @@ def test_files_whose_score_was_the_mode_read_as_outcomes(tmp_path):
     table = pa.Table.from_pylist([row("p1", "pencil", depth_m=0.002)], schema=DATASET_SCHEMA)
     pq.write_table(table.rename_columns(["mode_outcome" if n == "outcome" else n for n in table.schema.names]), path)
     assert read_dataset("demo", tmp_path).column("outcome").to_pylist() == [0.004, 0.002]
+    # The next write rewrites it in the current schema, and takes a row of the old names (Prefect's result
+    # cache keeps the rows an older version returned).
+    cached = {("mode_outcome" if k == "outcome" else k): v for k, v in row("a2", depth_m=0.006).items()}
+    write_batch([cached], "demo", tmp_path)
+    assert pq.read_schema(path).equals(DATASET_SCHEMA, check_metadata=False)
+    assert sorted(pd.read_parquet(dataset_path("demo", tmp_path))["outcome"]) == [0.002, 0.004, 0.006]
 
 
 def test_files_from_before_base_keys_read_as_legacy(tmp_path):
