@@ -118,7 +118,8 @@ def test_the_category_scale_gives_each_category_one_unit_and_inverts():
     # a category is the unit its outcome lands in on the scale
     assert [share_category(s) for s in share] == [int(np.clip(np.floor(c + 0.5), 1, 4)) for c in scale]
     assert np.all(np.diff(scale) > 0)  # monotone, and linear beyond the end knots
-    assert scale[0] == pytest.approx(0.5 - 0.01 / 0.025) and scale[-1] == pytest.approx(4.5 + 0.2 / 0.325)
+    assert scale[0] == pytest.approx(0.5 - 0.01 / SHARE_EDGES[0])
+    assert scale[-1] == pytest.approx(4.5 + 0.2 / (1.0 - SHARE_EDGES[2]))
 
 
 def test_ours_learns_another_tasks_outcome_on_its_category_scale():

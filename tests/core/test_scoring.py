@@ -81,6 +81,6 @@ def test_every_task_has_a_light_spec_its_world_agrees_with():
         assert (task.name, task.unit, task.key, task.category) == (name, spec.unit, spec.key, spec.category)
     # a spec is read, graded and shown with no world imported
     code = ("import sys; from affordance_core.task import task_spec; s = task_spec('lifting_pancake'); "
-            "print(s.category(0.7), s.shown(0.7), 'mujoco' in sys.modules)")
+            "print(s.category(0.9), s.shown(0.9), 'mujoco' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["4", "70", "%", "False"]
+    assert out == ["4", "90", "%", "False"]
