@@ -72,12 +72,13 @@ def info(tool: str, points: int, units: str, scale: float | None, as_json: bool)
 @cli.command("tasks")
 @json_option()
 def list_tasks(as_json: bool) -> None:
-    """List the tasks a tool can be simulated for: outcome, unit and category edges."""
+    """List the tasks a tool can be simulated for: outcome, unit, how its trials are scored, category edges."""
     from affordance_core.task import TASK_MODULES, get_task
 
     tasks = [get_task(name).to_dict() for name in TASK_MODULES]
     emit({"tasks": tasks}, as_json, lambda payload: [
-        click.echo(f"{t['name']}: {t['summary']} ({t['outcome']}, {t['unit']}); categories: {t['categories']}")
+        click.echo(f"{t['name']}: {t['summary']} ({t['outcome']}, {t['unit']}); categories of the trials' "
+                   f"{t['aggregate']}: {t['categories']}")
         for t in payload["tasks"]])
 
 
