@@ -8,7 +8,9 @@ number of grains held above the action part's lowest point after the lift.
 Here the forearm turns from level (pointing +X) to hanging straight down and
 back. The hand is driven kinematically (a mocap body: a person's arm does not
 slow down for grains of 0.1 g) and the tool, a free body of its own mass, is
-welded to it softly, so grains meet a moving tool and a jam gives a little.
+welded to it softly, so grains meet a moving tool and a jam gives a little; the
+tool carries the hand's mass and inertia (version 3), so the grains do not turn a
+light spoon in the grip.
 
 How the tool is held: a superquadric is convex, so a part whose points leave
 some of its surface bare (a mug's mouth, a spoon's hollow) is built as a wall
@@ -43,7 +45,7 @@ from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
-SIM_VERSION = "2"
+SIM_VERSION = "3"
 """Bumped whenever a change here can change a trial's count."""
 
 
@@ -77,6 +79,9 @@ class SceneParams:
     """Wall of an open part built from its covered cells."""
     grip_timeconst_s: float = 0.02
     """Time constant of the hand's weld to the tool (MuJoCo's default stiffness for a soft constraint)."""
+    hand: Arm | None = Arm()
+    """Whose hand holds the tool: its mass and inertia ride with the tool (``mjcf.held_tool``), so the grains
+    do not turn a light spoon in the grip. None: the tool welded alone (as until version 3)."""
     timestep_s: float = 0.004
     """The hand moves 2 mm a step 0.5 m from the elbow at 1 rad/s, a seventh of a grain."""
     solver_iterations: int = 20
@@ -212,7 +217,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
                        rgba=[0.6, 0.4, 0.2, 0.3], **static)
     # The hand is kinematic (a mocap body); the tool is a free body of the tool's own mass welded to it, so
     # grains meet a tool that moves and that gives a little where grains jam.
-    held_tool(spec, model, pieces, p.grip_timeconst_s, **rough)
+    held_tool(spec, model, pieces, p.grip_timeconst_s, p.hand, **rough)
     ix, iy, iz = np.meshgrid(*(np.arange(n) for n in (*counts, p.layers)), indexing="ij")
     lattice = np.column_stack([centre[0] - 0.5 * size[0] + (ix.ravel() + 0.5) * 1.02 * diameter,
                                centre[1] - 0.5 * size[1] + (iy.ravel() + 0.5) * 1.02 * diameter,
