@@ -17,3 +17,19 @@ def toolweb() -> Path:
     if not (TOOLWEB / "hammer_1_3dwh.ply").is_file():
         pytest.fail(f"shared data missing: expected ToolWeb clouds under {TOOLWEB}")
     return TOOLWEB
+
+
+def worst_grip_turn_deg(world, model, params, seed: str) -> float:
+    """The most a held tool turns in the grip over trial 0 of a task's ``world`` (its module: ``build_scene``,
+    ``trial_setup``, ``run_trial``), degrees: the angle between the hand's (mocap) frame and the tool's, which
+    coincide when the weld holds."""
+    import numpy as np
+
+    scene, worst = world.build_scene(model, params), [0.0]
+
+    def watch(_, data):
+        dot = min(1.0, abs(float(data.mocap_quat[0] @ data.xquat[scene.tool_body])))
+        worst[0] = max(worst[0], 2.0 * float(np.degrees(np.arccos(dot))))
+
+    world.run_trial(scene, world.trial_setup(seed, 0, params), watch)
+    return worst[0]

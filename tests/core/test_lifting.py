@@ -9,6 +9,7 @@ from affordance_core import assembly, lifting
 from affordance_core.categories import SHARE_EDGES, share_category
 from affordance_core.mjcf import axis_rotation
 from affordance_core.task import get_task
+from tests.conftest import worst_grip_turn_deg
 
 LIFTING = get_task("lifting_pancake")
 
@@ -93,20 +94,9 @@ def test_a_light_tool_held_in_the_hand_does_not_give_under_the_pancake(toolweb):
     under the 40 g pancake. Carried by the hand, it turns by less than a degree."""
     tool = assembly.load(str(toolweb / "chopstick_1_3dwh.ply"))
     stick = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0038)).first_model
-
-    def worst_turn_deg(params: lifting.SceneParams) -> float:
-        scene, worst = lifting.build_scene(stick, params), [0.0]
-
-        def watch(model, data):
-            dot = min(1.0, abs(float(data.mocap_quat[0] @ data.xquat[scene.tool_body])))
-            worst[0] = max(worst[0], 2.0 * np.degrees(np.arccos(dot)))
-
-        lifting.run_trial(scene, lifting.trial_setup("stick", 0, params), watch)
-        return worst[0]
-
     held = lifting.SceneParams()
-    assert held.hand is not None and worst_turn_deg(held) < 1.0
-    assert worst_turn_deg(lifting.SceneParams(hand=None)) > 10.0
+    assert held.hand is not None and worst_grip_turn_deg(lifting, stick, held, "stick") < 1.0
+    assert worst_grip_turn_deg(lifting, stick, lifting.SceneParams(hand=None), "stick") > 10.0
 
 
 def test_the_world_compiles_and_steps_without_warnings(spatula):

@@ -11,6 +11,7 @@ from affordance_core import assembly, rows, scooping, shells, variants
 from affordance_core.categories import GRAINS_EDGES, grains_category
 from affordance_core.superquadric import Superquadric
 from affordance_core.task import TASK_MODULES, get_task
+from tests.conftest import worst_grip_turn_deg
 
 SCOOPING = get_task("scooping_grains")
 
@@ -147,17 +148,6 @@ def test_a_spoon_held_in_the_hand_does_not_turn_in_the_grip_as_it_scoops(toolweb
     grains pushed it. Carried by the hand it turns by a few degrees (the 20 ms weld lags the forearm)."""
     tool = assembly.load(str(toolweb / "spoon_2_3dwh.ply"))
     spoon = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0518)).first_model
-
-    def worst_turn_deg(params: scooping.SceneParams) -> float:
-        scene, worst = scooping.build_scene(spoon, params), [0.0]
-
-        def watch(model, data):
-            dot = min(1.0, abs(float(data.mocap_quat[0] @ data.xquat[scene.tool_body])))
-            worst[0] = max(worst[0], 2.0 * np.degrees(np.arccos(dot)))
-
-        scooping.run_trial(scene, scooping.trial_setup("spoon", 0, params), watch)
-        return worst[0]
-
     held = scooping.SceneParams()
-    assert held.hand is not None and worst_turn_deg(held) < 6.0
-    assert worst_turn_deg(scooping.SceneParams(hand=None)) > 20.0
+    assert held.hand is not None and worst_grip_turn_deg(scooping, spoon, held, "spoon") < 6.0
+    assert worst_grip_turn_deg(scooping, spoon, scooping.SceneParams(hand=None), "spoon") > 20.0
