@@ -130,9 +130,11 @@ class SceneParams:
     grip_timeconst_s: float = 0.005
     """Time constant of the hand's weld to the tool, 2.5 steps (MuJoCo's least stable value is 2). At
     scooping's 20 ms a 49 g spatula held at its end sagged 8 degrees and tipped its blade into the pan."""
-    hand: Arm | None = Arm()
-    """Whose hand holds the tool: its mass and inertia ride with the tool (``mjcf.held_tool``), so a light tool
-    does not give under the pancake. None: the tool welded alone (as until version 3)."""
+    arm: Arm = Arm()
+    """Whose hand holds the tool (the arm's own inertia does not enter: the forearm is kinematic)."""
+    hand_held: bool = True
+    """The hand rides with the tool, its mass and inertia (``mjcf.held_tool``), so a light tool does not give
+    under the pancake. False: the tool welded alone (as until version 3)."""
     n_eta: int = shells.N_ETA
     n_omega: int = shells.N_OMEGA
     """Surface grid of every part: an open part's cells, a closed part's mesh."""
@@ -294,8 +296,8 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # pancake's spheres carry none of their own.
     world.add_geom(name="pan", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.01], contype=1, conaffinity=3,
                    condim=3, friction=[p.pan_friction, 0.005, 0.0001], rgba=[0.35, 0.35, 0.38, 1.0])
-    held_tool(spec, model, pieces, p.grip_timeconst_s, p.hand, contype=1, conaffinity=2, condim=3,
-              friction=[p.tool_friction, 0.005, 0.0001])
+    held_tool(spec, model, pieces, p.grip_timeconst_s, p.arm if p.hand_held else None, contype=1, conaffinity=2,
+              condim=3, friction=[p.tool_friction, 0.005, 0.0001])
     cells = _pancake_lattice(p)
     sphere_mass = p.pancake_mass_kg / len(cells)
     tile_of = (cells - cells.min(axis=0)) // p.tile_cells

@@ -79,9 +79,9 @@ class SceneParams:
     """Wall of an open part built from its covered cells."""
     grip_timeconst_s: float = 0.02
     """Time constant of the hand's weld to the tool (MuJoCo's default stiffness for a soft constraint)."""
-    hand: Arm | None = Arm()
-    """Whose hand holds the tool: its mass and inertia ride with the tool (``mjcf.held_tool``), so the grains
-    do not turn a light spoon in the grip. None: the tool welded alone (as until version 3)."""
+    hand_held: bool = True
+    """The arm's hand rides with the tool, its mass and inertia (``mjcf.held_tool``), so the grains do not turn
+    a light spoon in the grip. False: the tool welded alone (as until version 3)."""
     timestep_s: float = 0.004
     """The hand moves 2 mm a step 0.5 m from the elbow at 1 rad/s, a seventh of a grain."""
     solver_iterations: int = 20
@@ -217,7 +217,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
                        rgba=[0.6, 0.4, 0.2, 0.3], **static)
     # The hand is kinematic (a mocap body); the tool is a free body of the tool's own mass welded to it, so
     # grains meet a tool that moves and that gives a little where grains jam.
-    held_tool(spec, model, pieces, p.grip_timeconst_s, p.hand, **rough)
+    held_tool(spec, model, pieces, p.grip_timeconst_s, p.arm if p.hand_held else None, **rough)
     ix, iy, iz = np.meshgrid(*(np.arange(n) for n in (*counts, p.layers)), indexing="ij")
     lattice = np.column_stack([centre[0] - 0.5 * size[0] + (ix.ravel() + 0.5) * 1.02 * diameter,
                                centre[1] - 0.5 * size[1] + (iy.ravel() + 0.5) * 1.02 * diameter,

@@ -71,7 +71,8 @@ def simulate_tool(job: tuple) -> dict:
     result = task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))
     choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices.items()}
                if task.outcome_choices else None)
-    return {"file": path.stem, "tool": pairs.cloud.name, "class": tool_class(path.name), "family": tool_family(path.name),
+    return {"file": path.stem, "tool": pairs.cloud.name, "class": tool_class(path.name),
+            "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented, "pair": list(pair),
             "outcomes": list(result.outcomes), "statuses": list(result.statuses), "score": result.score,
             "aggregate": result.aggregate,
@@ -108,13 +109,11 @@ def _spearman(modes: np.ndarray, ratings: np.ndarray) -> float:
 def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
     """Held-out-family and in-sample agreement of simulated tools (cache rows) with their ratings. A task with
     outcome choices (``Task.outcome_choices``) has the choice made with the edges, on the same folds."""
-    if task.outcome_choices:
-        names = list(task.outcome_choices)
-        aggregate = AGGREGATES[task.aggregate]
-        modes_by = {name: np.array([aggregate(r["choices"][name], task.bin_width, trials) for r in ok])
-                    for name in names}
-    else:
-        modes_by = {"": np.array([r.get("score", r.get("mode")) for r in ok], float)}  # "mode": before 2026-12-22
+    aggregate = AGGREGATES[task.aggregate]
+    # Each score from the trials themselves, by the task's aggregate: a cache keeps the trials' outcomes.
+    modes_by = ({name: np.array([aggregate(r["choices"][name], task.bin_width, trials) for r in ok])
+                 for name in task.outcome_choices} if task.outcome_choices
+                else {"": np.array([aggregate(r["outcomes"], task.bin_width, trials) for r in ok])})
     ratings = np.array([r["rating"] for r in ok])
     families = np.array([r["family"] for r in ok])
     held_out, held_out_modes = np.zeros(len(ok), int), np.zeros(len(ok))
@@ -166,7 +165,8 @@ def markdown(summary: dict) -> str:
              f"| majority class (category {summary['majority_class']['category']}) | "
              f"{summary['majority_class']['exact']:.0%} | |", "", "## Per family", "",
              f"| family | tools | edges chosen on the others ({unit}) | held-out exact | in-sample exact | "
-             f"categories held out | human ratings | {score} {unit} (min-max) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             f"categories held out | human ratings | {score} {unit} (min-max) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     on_all = summary["chosen_on_all"]
     for family, edges in summary["chosen_per_family"].items():
         rows = [r for r in summary["per_tool"] if r["family"] == family]
@@ -178,8 +178,10 @@ def markdown(summary: dict) -> str:
         lines.append(f"| {family} | {len(rows)} | {', '.join(e if isinstance(e, str) else f'{e:g}' for e in edges)} | "
                      f"{np.mean(held == ratings):.0%} | {np.mean(categories(modes, on_all) == ratings):.0%} | "
                      f"{''.join(map(str, held))} | {''.join(map(str, ratings))} | {modes.min():g}-{modes.max():g} |")
-    lines += ["", "## Per tool (held out)", "", f"| tool | {score} {unit} | category | rating |", "| --- | --- | --- | --- |"]
-    lines += [f"| {r['tool']} | {r['score']:g} | {r['held_out_category']} | {r['rating']} |" for r in summary["per_tool"]]
+    lines += ["", "## Per tool (held out)", "", f"| tool | {score} {unit} | category | rating |",
+              "| --- | --- | --- | --- |"]
+    lines += [f"| {r['tool']} | {r['score']:g} | {r['held_out_category']} | {r['rating']} |"
+              for r in summary["per_tool"]]
     if summary["failed"]:
         lines += ["", "Not simulated: " + "; ".join(f"{r['file']} ({r['error']})" for r in summary["failed"])]
     return "\n".join(lines) + "\n"
@@ -221,8 +223,8 @@ def main() -> None:
             done[row["file"]] = row
             out.write(json.dumps(row) + "\n")
             out.flush()
-            print(f"{row['tool']}: {task.aggregate} {row['score']:g} {task.unit}, rating {row['rating']} ({row['seconds']:.0f} s)",
-                  flush=True)
+            print(f"{row['tool']}: {task.aggregate} {row['score']:g} {task.unit}, rating {row['rating']} "
+                  f"({row['seconds']:.0f} s)", flush=True)
     wall = time.perf_counter() - started
     wanted = {t.path.stem for t in labelled}
     ok = sorted((r for r in done.values() if r["file"] in wanted), key=lambda r: r["tool"].lower())

@@ -278,7 +278,7 @@ def _legacy_upgraded(table: pa.Table) -> pa.Table:
         column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
         table = table.add_column(names.index("base") + 1, DATASET_SCHEMA.field("base_key"), column)
     names = table.schema.names
-    if ("task" not in names and "base_key" in names) or "mode_outcome" in names:
+    if not set(names).isdisjoint(LEGACY_COLUMNS):
         table = table.rename_columns([LEGACY_COLUMNS.get(n, n) for n in names])
     names = table.schema.names
     if "task" not in names and "base_key" in names:
@@ -584,14 +584,14 @@ def _upgrade_locked(name: str, store) -> bool:
     and files of an older schema in the current one, in place (rows from before tasks are hammering's; old
     column names renamed: the same values), so plain readers see one schema. Whether anything was
     rewritten."""
-    pre_task = _old_schema_files(name, store)
-    for path in pre_task:
+    old_schema = _old_schema_files(name, store)
+    for path in old_schema:
         table = _schema_checked(path)
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
     legacy = _legacy_files(name, store)
     if not legacy:
-        return bool(pre_task)
+        return bool(old_schema)
     table = _concat([_read_file(path) for path in legacy])
     current = base_keys_of(table)
     for base in sorted(current):

@@ -24,7 +24,7 @@ def rows(high_for_good: dict[str, float]) -> list[dict]:
         for rating in (1, 4):
             share = {name: (value if rating == 4 else 0.0) for name, value in high_for_good.items()}
             out.append({"tool": f"{family}_{rating}", "family": family, "rating": rating, "score": share["low"],
-                        "choices": {name: [v] * 3 for name, v in share.items()}})
+                        "outcomes": [share["low"]] * 3, "choices": {name: [v] * 3 for name, v in share.items()}})
     return out
 
 
@@ -51,10 +51,11 @@ def test_choices_are_scored_by_the_task_s_aggregate(calibration):
         assert summary["aggregate"] == aggregate and summary["held_out_family"]["exact"] == exact
 
 
-def test_a_task_without_choices_is_judged_by_its_scores(calibration):
+def test_a_task_without_choices_is_judged_by_its_trials(calibration):
     task = SimpleNamespace(name="scooping_grains", unit="grains", aggregate="mode", sim_version="2", bin_width=1.0,
                            outcome_choices=None)
-    table = [{**r, "score": 30.0 * (r["rating"] == 4)} for r in rows({"low": 0.0})]
+    table = [{**r, "score": 30.0 * (r["rating"] == 4), "outcomes": [30.0 * (r["rating"] == 4)] * 3}
+             for r in rows({"low": 0.0})]
     summary = calibration.judge(task, table, 3, (0.5, 12.5, 25.5))
     assert summary["outcome_grid"] == [] and summary["chosen_on_all"] == [0.5, 12.5, 25.5]
     assert summary["held_out_family"]["exact"] == 1.0

@@ -48,8 +48,8 @@ def _simulated(task, pairs, mass, n_trials: int, labels_given: bool, frames_dir:
 
 
 def _print_simulated(task, summary: dict, frames_dir: Path | None, mjcf_path: Path | None) -> None:
-    unit = task.display[1]
-    outcomes, score = summary[f"trials_{task.unit}"], summary[f"{task.aggregate}_{task.unit}"]
+    unit, key = task.display[1], f"{task.aggregate}_{task.unit}"
+    outcomes, score = summary[f"trials_{task.unit}"], summary[key]
     click.echo(f"{summary['tool']}: {task.outcome} ({task.aggregate} of {len(outcomes)} trials) {task.shown(score)}, "
                f"category {summary['category']}; grasp part {summary['grasp_part']}, action part "
                f"{summary['action_part']}, {summary['pair_choice']} (mass {summary['mass_kg']:.3f} kg, "
@@ -57,7 +57,6 @@ def _print_simulated(task, summary: dict, frames_dir: Path | None, mjcf_path: Pa
     shown = (task.number(v, task.trial_decimals) for v in outcomes)
     click.echo(f"  trials ({unit}): " + " ".join(v if s == "ok" else s for v, s in zip(shown, summary["trial_status"])))
     if len(summary["pairs"]) > 1:
-        key = f"{task.aggregate}_{task.unit}"
         click.echo(f"  pairs (grasp->action: {task.aggregate} {unit}): " + ", ".join(
             f"{p['grasp_part']}->{p['action_part']}: {task.number(p[key])}" for p in summary["pairs"]))
     if "frames" in summary:
@@ -115,7 +114,8 @@ def _scored(pairs, mass, loaded_predictors, labels_given: bool) -> tuple[dict, s
     chosen = best_pair(predictions, primary)
     result = {"tool": pairs.cloud.name, "grasp_part": chosen[0], "action_part": chosen[1],
               **mass.to_dict(), "mass_kg": pairs.models[chosen].mass_kg, "segmented": pairs.segmented,
-              "pairs_tried": len(pairs.models), "pair_choice": pair_choice(len(pairs.models), labels_given=labels_given),
+              "pairs_tried": len(pairs.models),
+              "pair_choice": pair_choice(len(pairs.models), labels_given=labels_given),
               "predictions": {}}
     for p in loaded_predictors:
         pair = best_pair(predictions, p.name)

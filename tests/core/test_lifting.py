@@ -95,8 +95,8 @@ def test_a_light_tool_held_in_the_hand_does_not_give_under_the_pancake(toolweb):
     tool = assembly.load(str(toolweb / "chopstick_1_3dwh.ply"))
     stick = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0038)).first_model
     held = lifting.SceneParams()
-    assert held.hand is not None and worst_grip_turn_deg(lifting, stick, held, "stick") < 1.0
-    assert worst_grip_turn_deg(lifting, stick, lifting.SceneParams(hand=None), "stick") > 10.0
+    assert held.hand_held and worst_grip_turn_deg(lifting, stick, held, "stick") < 1.0
+    assert worst_grip_turn_deg(lifting, stick, lifting.SceneParams(hand_held=False), "stick") > 10.0
 
 
 def test_the_world_compiles_and_steps_without_warnings(spatula):

@@ -149,5 +149,5 @@ def test_a_spoon_held_in_the_hand_does_not_turn_in_the_grip_as_it_scoops(toolweb
     tool = assembly.load(str(toolweb / "spoon_2_3dwh.ply"))
     spoon = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0518)).first_model
     held = scooping.SceneParams()
-    assert held.hand is not None and worst_grip_turn_deg(scooping, spoon, held, "spoon") < 6.0
-    assert worst_grip_turn_deg(scooping, spoon, scooping.SceneParams(hand=None), "spoon") > 20.0
+    assert held.hand_held and worst_grip_turn_deg(scooping, spoon, held, "spoon") < 6.0
+    assert worst_grip_turn_deg(scooping, spoon, scooping.SceneParams(hand_held=False), "spoon") > 20.0
