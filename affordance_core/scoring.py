@@ -38,7 +38,8 @@ class Prediction:
 
 
 def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tuple[int, int], dict[str, Prediction]]:
-    """Every predictor's prediction for every pair, graded by its task's categories."""
+    """Every predictor's prediction for every pair, clipped to what its task's trials can give
+    (``TaskSpec.outcome_bounds``: no negative share of a pancake) and graded by its categories."""
     keys = list(pairs.models)
     rows = [feature_row(pairs.models[key]) for key in keys]
     out: dict[tuple[int, int], dict[str, Prediction]] = {key: {} for key in keys}
@@ -46,10 +47,10 @@ def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tup
         unknown = sorted(set(predictor.inputs) - set(rows[0]))
         if unknown:
             raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
-        category = task_spec(predictor.task).category  # no world (MuJoCo) imported: scoring starts quickly
+        spec = task_spec(predictor.task)  # no world (MuJoCo) imported: scoring starts quickly
         outcome, std = predictor.predict_named(rows)
-        for key, d, s in zip(keys, outcome, std):
-            out[key][predictor.name] = Prediction(float(d), category(float(d)), float(s), predictor.task)
+        for key, d, s in zip(keys, np.clip(outcome, *spec.outcome_bounds), std):
+            out[key][predictor.name] = Prediction(float(d), spec.category(float(d)), float(s), predictor.task)
     return out
 
 
@@ -67,7 +68,8 @@ def trial_seed(tool_name: str, pair: tuple[int, int], task: Task | None = None) 
     return f"{tool_name}:{pair[0]}:{pair[1]}:{name}{task.sim_version}"
 
 
-def simulate_pairs(pairs: ToolPairs, n_trials: int = 10, task: Task | None = None) -> dict[tuple[int, int], TrialsResult]:
+def simulate_pairs(pairs: ToolPairs, n_trials: int = 10,
+                   task: Task | None = None) -> dict[tuple[int, int], TrialsResult]:
     """The task's ten-trial result for every pair (hammering by default), seeded by ``trial_seed``."""
     task = task or get_task(DEFAULT_TASK)
     return {pair: task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from types import ModuleType
@@ -49,6 +50,9 @@ class TaskSpec:
     """Decimals of one trial's outcome as people read it (a nail's depth to 0.1 mm)."""
     aggregate: str = "mode"
     """How a variant's trials make its score: a key of ``trials.AGGREGATES`` (their mode, or their mean)."""
+    outcome_bounds: tuple[float, float] = (0.0, math.inf)
+    """The least and the most one trial can give (a depth or a count from 0; a share from 0 to 1): a predictor's
+    outcome is clipped to them, since a regression overshoots where the world cannot."""
     category_knots: tuple[float, ...] | None = None
     """The outcome at the foot of category 1, at the three edges and at the top of category 4 (the most a trial
     can give): ours learns the outcome mapped piecewise linearly through them onto one unit per category, so
@@ -77,7 +81,8 @@ TASK_SPECS = {spec.name: spec for spec in (
                                              "of the pancake lifted clear",
              outcome="pancake lifted", unit="share", key="share", bin_width=0.05, display=(100.0, "%"),
              edges=_edges_text("share lifted", SHARE_EDGES), ratings_csv="groundtruth_lifting_pancake.csv",
-             category=share_category, category_knots=(0.0, *SHARE_EDGES, 1.0), aggregate="mean"),
+             category=share_category, outcome_bounds=(0.0, 1.0), category_knots=(0.0, *SHARE_EDGES, 1.0),
+             aggregate="mean"),
     TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
              outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
              edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",

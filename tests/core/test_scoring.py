@@ -84,3 +84,22 @@ def test_every_task_has_a_light_spec_its_world_agrees_with():
             "print(s.category(0.9), s.shown(0.9), 'mujoco' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["4", "90", "%", "False"]
+
+
+
+def test_a_prediction_is_clipped_to_what_its_task_s_trials_can_give(hammer_pairs):
+    from dataclasses import replace
+
+    from affordance_core.task import task_spec
+
+    ho = load_predictor("HO", "/nonexistent-store")
+    # A regression overshoots where its task's world cannot: a share of a pancake below 0 or above 1.
+    low, high = (replace(ho, name=name, y_mean=shift, meta={"task": "lifting_pancake"})
+                 for name, shift in (("under", -5.0), ("over", 5.0)))
+    row = feature_row(hammer_pairs.first_model)
+    assert low.predict_named([row])[0][0] < 0.0 < 1.0 < high.predict_named([row])[0][0]
+    predictions = predict_pairs(hammer_pairs, [low, high])[(1, 2)]
+    assert (predictions["under"].outcome, predictions["under"].category) == (0.0, 1)
+    assert (predictions["over"].outcome, predictions["over"].category) == (1.0, 4)
+    assert task_spec("lifting_pancake").outcome_bounds == (0.0, 1.0)
+    assert task_spec("hammering").outcome_bounds[0] == task_spec("scooping_grains").outcome_bounds[0] == 0.0
