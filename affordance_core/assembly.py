@@ -21,6 +21,7 @@ from affordance_core.model import PartFit, ToolModel, build_tool_model, fit_part
 from affordance_core.parts import pairable, propose_pairs
 from affordance_core.segmentation import segment
 from affordance_core.superquadric import Superquadric
+from affordance_core.task import DEFAULT_TASK, task_spec
 from affordance_core.tools import BUILTIN_TOOLS, BuiltinTool, resolve_tool
 
 NATURAL_PAIRS = 1
@@ -95,7 +96,7 @@ def tool_pairs(tool: LoadedTool | ToolCloud, mass: ToolMass | None = None, *, de
                grasp_label: int | None = None, action_label: int | None = None,
                grasp_point: Sequence[float] | None = None, action_point: Sequence[float] | None = None,
                resegment: bool = False, refit: bool = False, builtin_pair: bool = False,
-               max_pairs: int | None = NATURAL_PAIRS) -> ToolPairs:
+               max_pairs: int | None = NATURAL_PAIRS, task: str = DEFAULT_TASK) -> ToolPairs:
     """Label the tool's cloud if needed, fit its parts once and position it for each pair worth trying.
 
     Labels: the cloud's own, else (or with ``resegment``) ``segment(auto=True)``.
@@ -103,7 +104,8 @@ def tool_pairs(tool: LoadedTool | ToolCloud, mass: ToolMass | None = None, *, de
     frame); a built-in's own pair fills in what is not chosen when
     ``builtin_pair``. With both parts chosen only that pair is built, else the
     ``max_pairs`` most plausible (all when None) of the cloud made pairable (a
-    one-part tool halved). Parts: a built-in's own superquadrics unless
+    one-part tool halved), as a person holds a tool for ``task``
+    (``TaskSpec.holds_blades``). Parts: a built-in's own superquadrics unless
     ``refit`` or ``resegment``, else fitted (``model.fit_parts``). Mass: a
     resolved ``mass`` (:func:`resolve_mass`), or a ``density_kg_m3`` times the
     parts' volumes.
@@ -130,18 +132,20 @@ def tool_pairs(tool: LoadedTool | ToolCloud, mass: ToolMass | None = None, *, de
     if grasp_label is not None:
         pairs = [(grasp_label, action_label)]
     else:
-        pairs = propose_pairs(cloud, max_pairs=max_pairs)
+        pairs = propose_pairs(cloud, max_pairs=max_pairs, holds_blades=task_spec(task).holds_blades)
     weight = {"mass_kg": mass.mass_kg} if mass is not None else {"density_kg_m3": density_kg_m3}
     models = {pair: build_tool_model(cloud, parts, pair[0], pair[1], **weight) for pair in pairs}
     return ToolPairs(cloud=cloud, models=models, part_fits=fits, segmented=segmented)
 
 
 def base_model(spec: str | LoadedTool, *, grasp_label: int | None = None, action_label: int | None = None,
-               material: str | None = None, mass_kg: float | None = None, n_points: int = BASE_POINTS) -> ToolModel:
+               material: str | None = None, mass_kg: float | None = None, n_points: int = BASE_POINTS,
+               task: str = DEFAULT_TASK) -> ToolModel:
     """The positioned base tool of a variant design: a built-in (its parts, pair and mass; labels may be
-    overridden) or a tool file (fitted, segmented first when unlabelled, held by its most plausible pair
-    unless both labels are given), weighed by :func:`resolve_mass`. ``spec``: a name or path (loaded with
-    ``n_points``), or a tool already loaded."""
+    overridden) or a tool file (fitted, segmented first when unlabelled, held by its most plausible pair for
+    ``task`` unless both labels are given), weighed by :func:`resolve_mass`. ``spec``: a name or path (loaded
+    with ``n_points``), or a tool already loaded."""
     tool = spec if isinstance(spec, LoadedTool) else load(spec, n_points=n_points)
     mass = resolve_mass(tool, mass_kg=mass_kg, material=material)
-    return tool_pairs(tool, mass, grasp_label=grasp_label, action_label=action_label, builtin_pair=True).first_model
+    return tool_pairs(tool, mass, grasp_label=grasp_label, action_label=action_label, builtin_pair=True,
+                      task=task).first_model

@@ -40,7 +40,7 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
         warnings.simplefilter("ignore")  # re-estimated normals: the data's, not the user's concern here
         try:
             cloud = load_tool(tool.path)
-            pairs = tool_pairs(cloud, tool_mass(cloud, mass_kg=tool.mass_kg), max_pairs=n_pairs)
+            pairs = tool_pairs(cloud, tool_mass(cloud, mass_kg=tool.mass_kg), max_pairs=n_pairs, task=task)
         except ValueError as err:  # ToolInputError among them: this tool is reported, the rest go on
             return {"tool": tool.path.stem, "error": f"{tool.path}: {err}"}
     chosen = {name: choose_predictor(group, cls) for name, group in predictors.items()}

@@ -73,6 +73,16 @@ def part_shapes(cloud: ToolCloud, labels=None) -> dict[int, dict[str, float | np
     return shapes
 
 
+def blade_beside_handle(grasp: dict, action: dict) -> bool:
+    """Whether ``grasp`` is a blade and ``action`` the handle beside it (``part_shapes`` entries): a flat part at
+    least nine tenths as wide as the other and at most a third as thick. A kitchen knife's blade (2-3 mm) beside
+    its handle (10-19 mm); a fork's flat tines beside a round handle. A spatula's handle is thicker than its
+    blade, a spoon's handle narrower than its bowl."""
+    _, g_wide, g_thin = grasp["extent_m"]
+    _, a_wide, a_thin = action["extent_m"]
+    return bool(3.0 * g_thin <= a_thin and g_wide >= 0.9 * a_wide)
+
+
 def pair_score(grasp: dict, action: dict, longest_m: float, tool_axis: np.ndarray) -> float:
     """How plausible holding ``grasp`` and striking with ``action`` is (higher is better; unitless).
 
@@ -95,13 +105,16 @@ def pair_score(grasp: dict, action: dict, longest_m: float, tool_axis: np.ndarra
     return float(score)
 
 
-def propose_pairs(cloud: ToolCloud, max_pairs: int | None = None,
-                  max_parts: int = MAX_PAIRED_PARTS) -> list[tuple[int, int]]:
+def propose_pairs(cloud: ToolCloud, max_pairs: int | None = None, max_parts: int = MAX_PAIRED_PARTS, *,
+                  holds_blades: bool = True) -> list[tuple[int, int]]:
     """Ordered (grasp, action) pairs of the cloud's largest parts, most plausible first.
 
     Every ordered pair of the ``max_parts`` largest parts (by points), ranked
-    by :func:`pair_score`; at most ``max_pairs`` (all when None). A cloud with
-    one part has no pair: call :func:`pairable` first to halve it.
+    by :func:`pair_score`; at most ``max_pairs`` (all when None). Unless
+    ``holds_blades`` (a task's ``TaskSpec.holds_blades``), a pair that holds a
+    blade beside its handle (:func:`blade_beside_handle`) comes after every
+    other. A cloud with one part has no pair: call :func:`pairable` first to
+    halve it.
     """
     if cloud.labels is None:
         raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")
@@ -111,7 +124,8 @@ def propose_pairs(cloud: ToolCloud, max_pairs: int | None = None,
     longest = max(float(cloud.extent_m.max()), 1e-9)
     centred = cloud.points - cloud.points.mean(axis=0)
     tool_axis = np.linalg.eigh(centred.T @ centred)[1][:, -1]
-    scored = [(-pair_score(shapes[grasp], shapes[action], longest, tool_axis), grasp, action)
+    scored = [(not holds_blades and blade_beside_handle(shapes[grasp], shapes[action]),
+               -pair_score(shapes[grasp], shapes[action], longest, tool_axis), grasp, action)
               for grasp, action in itertools.permutations(sorted(shapes), 2)]
-    ranked = [(int(g), int(a)) for _, g, a in sorted(scored)]
+    ranked = [(int(g), int(a)) for _, _, g, a in sorted(scored)]
     return ranked if max_pairs is None else ranked[:max_pairs]

@@ -53,6 +53,11 @@ class TaskSpec:
     outcome_bounds: tuple[float, float] = (0.0, math.inf)
     """The least and the most one trial can give (a depth or a count from 0; a share from 0 to 1): a predictor's
     outcome is clipped to them, since a regression overshoots where the world cannot."""
+    holds_blades: bool = True
+    """Whether a person may hold a tool by a blade beside its handle for this task (``parts.blade_beside_handle``;
+    otherwise the most plausible pair that does not). Hammering may: a knife held by its blade strikes with its
+    handle, as the tool's natural grip ranks it and as the simulator was calibrated. Lifting and scooping may
+    not: a person slides or dips a knife's blade holding its handle."""
     category_knots: tuple[float, ...] | None = None
     """The outcome at the foot of category 1, at the three edges and at the top of category 4 (the most a trial
     can give): ours learns the outcome mapped piecewise linearly through them onto one unit per category, so
@@ -82,11 +87,12 @@ TASK_SPECS = {spec.name: spec for spec in (
              outcome="pancake lifted", unit="share", key="share", bin_width=0.05, display=(100.0, "%"),
              edges=_edges_text("share lifted", SHARE_EDGES), ratings_csv="groundtruth_lifting_pancake.csv",
              category=share_category, outcome_bounds=(0.0, 1.0), category_knots=(0.0, *SHARE_EDGES, 1.0),
-             aggregate="mean"),
+             aggregate="mean", holds_blades=False),
     TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
              outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
              edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",
-             category=grains_category, category_knots=(0.0, *GRAINS_EDGES, 300.0)),  # a box's most grains
+             category=grains_category, category_knots=(0.0, *GRAINS_EDGES, 300.0),  # a box's most grains
+             holds_blades=False),
 )}
 """Every task's outcome and categories, by name. Hammering's ``key`` is ``depth_m``, as it was named before
 there were other tasks; the score's bins: 1 mm (thesis 4.7.1), 5% of a pancake, one grain. Lifting scores the mean

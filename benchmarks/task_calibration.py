@@ -16,7 +16,8 @@ candidate and lower edges), and the held-out family is judged with it.
 The figures quoted are those held-out ones; the edges chosen on all families,
 those the task ships with, are printed beside them; OUT (JSON) and OUT with
 ``.md`` (a page, per family and per tool) are written. The simulations are
-kept in ``--cache`` (one JSON line per tool), so a rerun only judges.
+kept in ``--cache`` (one JSON line per tool), so a rerun pairs every tool again and simulates only those
+whose pair changed.
 
     PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --out benchmarks/scooping_calibration.json
     PYTHONPATH=. python benchmarks/task_calibration.py --task lifting_pancake --out benchmarks/lifting_calibration.json
@@ -56,18 +57,21 @@ steps of 5%)."""
 
 
 def simulate_tool(job: tuple) -> dict:
-    """One tool's trials held by its most plausible pair: outcomes, statuses, score."""
-    task_name, path, mass_kg, rating, n_trials = job
+    """One tool's trials held by its most plausible pair for the task: outcomes, statuses, score. A ``cached``
+    row of the same pair is returned as it is (marked ``reused``)."""
+    task_name, path, mass_kg, rating, n_trials, cached = job
     task = get_task(task_name)
     started = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
             cloud = load_tool(path)
-            pairs = tool_pairs(cloud, tool_mass(cloud, mass_kg=mass_kg), max_pairs=1)
+            pairs = tool_pairs(cloud, tool_mass(cloud, mass_kg=mass_kg), max_pairs=1, task=task_name)
         except ValueError as err:
             return {"file": path.stem, "tool": path.stem, "error": str(err)}
     (pair, model), = pairs.models.items()
+    if cached is not None and tuple(cached["pair"]) == pair:
+        return {**cached, "reused": True}
     result = task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))
     choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices.items()}
                if task.outcome_choices else None)
@@ -211,14 +215,17 @@ def main() -> None:
             if (row.get("sim_version") == task.sim_version and len(row.get("outcomes", ())) == args.trials
                     and (task.outcome_choices is None or "choices" in row)):
                 done[row["file"]] = row
-    jobs = [(task.name, t.path, t.mass_kg, t.rating, args.trials) for t in labelled
-            if t.path.stem not in done and not args.judge_only]
+    # Every tool is paired again (the hold can change with the code); a cached row of the same pair is kept.
+    jobs = [] if args.judge_only else [(task.name, t.path, t.mass_kg, t.rating, args.trials, done.get(t.path.stem))
+                                       for t in labelled]
     started = time.perf_counter()
     failed = []
     with multiprocessing.get_context("fork").Pool(args.workers) as pool, cache.open("a") as out:
         for row in pool.imap_unordered(simulate_tool, jobs, chunksize=1):
             if "error" in row:
                 failed.append(row)
+                continue
+            if row.pop("reused", False):
                 continue
             done[row["file"]] = row
             out.write(json.dumps(row) + "\n")

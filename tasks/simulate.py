@@ -72,7 +72,7 @@ def build_base(spec: str, grasp_label: int | None = None, action_label: int | No
     """
     try:
         model = base_model(spec, grasp_label=grasp_label, action_label=action_label, material=material,
-                           mass_kg=mass_kg, n_points=n_points)
+                           mass_kg=mass_kg, n_points=n_points, task=task_name)
     except ToolInputError:
         raise
     except (ValueError, IndexError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError) as err:

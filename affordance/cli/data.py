@@ -64,7 +64,7 @@ def variants(base: str, method: str, n: int, steps: int, seed: int, task_name: s
         raise ToolInputError(out, "a variant table must be a .parquet file")
     loaded = _check_base(base, grasp_label, action_label, points=30_000)
     model = base_model(base if loaded is None else loaded, grasp_label=grasp_label, action_label=action_label,
-                       n_points=30_000)
+                       n_points=30_000, task=task_name)
     designed = design_variants(model, model.cloud.name, method, n=n, steps=steps, seed=seed, task=task_name)
     write_variants(designed, out)
     click.echo(f"wrote {out}: {len(designed)} {method} variants of {model.cloud.name} for {task_name}")

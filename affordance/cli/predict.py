@@ -98,7 +98,7 @@ def simulate(tool: str, task_name: str, grasp_label: int | None, action_label: i
     loaded = load_tool(tool, points, units=units, scale=scale)
     mass = tool_mass(loaded, mass_kg, material)
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
-                       max_pairs=n_pairs or None)
+                       max_pairs=n_pairs or None, task=task_name)
     summary = _simulated(task, pairs, mass, n_trials, grasp_label is not None, frames_dir, mjcf_path)
     emit(summary | {"seconds": time.perf_counter() - started}, as_json,
          lambda s: _print_simulated(task, s, frames_dir, mjcf_path))
@@ -167,7 +167,7 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
     loaded = load_tool(tool, points, units=units, scale=scale)
     mass = tool_mass(loaded, mass_kg, material)
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
-                       max_pairs=n_pairs or None)
+                       max_pairs=n_pairs or None, task=task_name)
     result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
     if task_name != DEFAULT_TASK:  # hammering's output is as it was before there were other tasks
         result = {"tool": result["tool"], "task": task_name, **result}

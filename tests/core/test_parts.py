@@ -3,7 +3,8 @@ import pytest
 
 from affordance_core.errors import ToolInputError
 from affordance_core.io import load_tool
-from affordance_core.parts import candidate_pairs, pairable, part_shapes, propose_pairs, split_single_part
+from affordance_core.parts import (blade_beside_handle, candidate_pairs, pairable, part_shapes, propose_pairs,
+                                  split_single_part)
 from affordance_core.tools import BUILTIN_TOOLS
 
 
@@ -61,6 +62,28 @@ def test_propose_pairs_holds_toolweb_hammers_by_the_grip(toolweb, name):
     assert propose_pairs(load_tool(toolweb / f"{name}_3dwh.ply"))[0] == TOOLWEB_GRIP_HEAD[name]
 
 
+# (handle, blade) read off the pictures: kitchenknife_3's handle is two parts, 2 and 3; tablefork_18's
+# round handle is part 1, its flat tines and neck part 0.
+TOOLWEB_HANDLE_BLADE = {"kitchenknife_1": (2, 1), "kitchenknife_2": (1, 0), "kitchenknife_3": (2, 1),
+                        "kitchenknife_4": (2, 1), "breadknife_1": (2, 1), "tablefork_18": (1, 0)}
+
+
+@pytest.mark.parametrize("name", list(TOOLWEB_HANDLE_BLADE))
+def test_a_task_that_holds_no_blade_holds_a_knife_by_its_handle(toolweb, name):
+    cloud = load_tool(toolweb / f"{name}_3dwh.ply")
+    handle, blade = TOOLWEB_HANDLE_BLADE[name]
+    assert propose_pairs(cloud, holds_blades=False)[0] == (handle, blade)
+    natural = propose_pairs(cloud)[0]  # hammering's natural grip, as calibrated: the blade held
+    shapes = part_shapes(cloud)
+    assert blade_beside_handle(shapes[natural[0]], shapes[natural[1]])
+
+
+@pytest.mark.parametrize("name", ["spoon_3", "spoon_5", "tablefork_12", "spatula_1", "meshspatula_2", "skillet_2"])
+def test_flat_handles_of_spoons_forks_spatulas_and_pans_are_held_either_way(toolweb, name):
+    cloud = load_tool(toolweb / f"{name}_3dwh.ply")
+    assert propose_pairs(cloud, holds_blades=False)[0] == propose_pairs(cloud)[0]
+
+
 def test_propose_pairs_needs_labels_and_two_parts():
     hammer = BUILTIN_TOOLS["hammer"].cloud(n_points=2000)
     with pytest.raises(ToolInputError, match="segment it first"):
@@ -84,3 +107,14 @@ def test_a_cloud_that_cannot_be_halved_is_refused_in_one_line():
     for points, problem in (([[0.0, 0.0, 0.0]], "a single point"), (np.full((40, 3), 0.1), "all 40 points coincide")):
         with pytest.raises(ToolInputError, match=rf"dot\.ply: .*{problem}"):
             propose_pairs(pairable(ToolCloud(points=points, labels=np.ones(len(points), int), source="dot.ply")))
+
+
+def test_a_tool_is_positioned_for_its_task_s_hold(toolweb):
+    from affordance_core.assembly import tool_pairs
+    from affordance_core.mass import tool_mass
+
+    cloud = load_tool(toolweb / "kitchenknife_2_3dwh.ply")
+    mass = tool_mass(cloud, mass_kg=0.2157)
+    assert list(tool_pairs(cloud, mass, task="lifting_pancake").models) == [(1, 0)]
+    assert list(tool_pairs(cloud, mass, task="scooping_grains").models) == [(1, 0)]
+    assert list(tool_pairs(cloud, mass).models) == [(0, 1)]  # hammering
