@@ -79,6 +79,12 @@ class SceneParams:
     """Wall of an open part built from its covered cells."""
     grip_timeconst_s: float = 0.02
     """Time constant of the hand's weld to the tool (MuJoCo's default stiffness for a soft constraint)."""
+    wrist_scoop: bool = False
+    """On the way up the wrist turns the tool up at the forearm's speed until it is level, and keeps it level
+    while the forearm lifts it, as a person levels a spoon. Off: the group's world turned the tool with the
+    forearm alone, its mouth some 35 degrees short of level as it leaves the grains. On a panel of 29 rated
+    tools (``benchmarks/scooping_world.py``) the wrist kept a pan's grains, spilt a mug's and moved Spearman
+    from 0.33 to 0.31."""
     hand_held: bool = True
     """The arm's hand rides with the tool, its mass and inertia (``mjcf.held_tool``), so the grains do not turn
     a light spoon in the grip. False: the tool welded alone (as until version 3)."""
@@ -164,9 +170,12 @@ def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.n
     return forearm_rotation(phi) @ axis_rotation(2, roll + roll_error_rad)
 
 
-def _held(points_m: np.ndarray, grip_at_m: np.ndarray, hold: np.ndarray, arm: Arm) -> np.ndarray:
-    """Positioned-frame points (n, 3) relative to the elbow with the forearm level along +X."""
-    return np.array([arm.elbow_to_grip_m, 0.0, 0.0]) + (points_m - grip_at_m) @ hold.T
+def _held(points_m: np.ndarray, grip_at_m: np.ndarray, hold: np.ndarray, arm: Arm,
+          pose: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Positioned-frame points (n, 3) relative to the elbow, the forearm and the wrist at ``pose``
+    (``pose_rad``; level along +X by default)."""
+    forearm, wrist = forearm_rotation(pose[0]), forearm_rotation(pose[1])
+    return forearm @ [arm.elbow_to_grip_m, 0.0, 0.0] + (points_m - grip_at_m) @ (forearm @ wrist @ hold).T
 
 
 def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
@@ -179,9 +188,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     every = np.vstack([v for vs in pieces.values() for v in vs])
     action = np.vstack(pieces[model.action_label])
     held_every = _held(every, grip, hold, p.arm)
-    held_action = _held(action, grip, hold, p.arm)
-    angles = np.linspace(0.0, p.swing_arc_rad, 19)
-    swept = np.stack([held_action @ forearm_rotation(a).T for a in angles])  # (angles, n, 3)
+    swept = np.stack([_held(action, grip, hold, p.arm, pose) for pose in _poses(p)])  # (poses, n, 3)
     # The elbow so high that the action part's lowest point passes the clearance above the floor; the box
     # under every pose in which the action part is below the grains' top, a grain to spare, so a full
     # mouth rises out of the grains before it meets a wall.
@@ -246,19 +253,30 @@ def trial_setup(seed: str | int, trial: int, params: SceneParams = SceneParams()
     return TrialSetup(elbow_shift_m=(float(shift[0]), float(shift[1])), roll_error_rad=roll, grain_jitter_m=jitter)
 
 
-def forearm_angle_rad(t_s: float, params: SceneParams = SceneParams()) -> float:
-    """The forearm's angle at time ``t_s``: level while the grains settle, down at the swing's speed, a wait,
-    back up, level for the hold."""
+def pose_rad(t_s: float, params: SceneParams = SceneParams()) -> tuple[float, float]:
+    """The forearm's and the wrist's angles (rad, about +Y) at time ``t_s``: level while the grains settle,
+    the forearm down at the swing's speed, a wait, back up at the same speed, level for the hold. With
+    ``wrist_scoop`` the wrist turns the tool up as the forearm rises, at its speed, until the tool is level
+    (the wrist at minus the forearm's angle), then holds it level."""
     p = params
-    down = p.swing_arc_rad / p.swing_speed_rad_s
+    turn = p.swing_arc_rad / p.swing_speed_rad_s
     t = t_s - p.settle_s
     if t <= 0.0:
-        return 0.0
-    if t < down:
-        return t * p.swing_speed_rad_s
-    if t < down + p.wait_s:
-        return p.swing_arc_rad
-    return max(0.0, p.swing_arc_rad - (t - down - p.wait_s) * p.swing_speed_rad_s)
+        return 0.0, 0.0
+    if t < turn:
+        return t * p.swing_speed_rad_s, 0.0
+    t -= turn + p.wait_s
+    if t < 0.0:
+        return p.swing_arc_rad, 0.0
+    forearm = max(0.0, p.swing_arc_rad - t * p.swing_speed_rad_s)
+    return forearm, -min(t * p.swing_speed_rad_s, forearm) if p.wrist_scoop else 0.0
+
+
+def _poses(params: SceneParams) -> list[tuple[float, float]]:
+    """(forearm, wrist) poses 5 degrees apart along the swing down and the swing back up (``pose_rad``)."""
+    down = np.linspace(0.0, params.swing_arc_rad, 19)
+    up = [(f, -min(params.swing_arc_rad - f, f) if params.wrist_scoop else 0.0) for f in down]
+    return [(float(f), 0.0) for f in down] + ([(float(f), w) for f, w in up] if params.wrist_scoop else [])
 
 
 def trial_duration_s(params: SceneParams = SceneParams()) -> float:
@@ -280,12 +298,13 @@ def run_trial(scene: Scene, setup: TrialSetup,
     n = len(scene.grain_bodies)
     d.qpos[7:].reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # the tool's free joint, then the grains'
 
-    def place(angle: float) -> None:
-        swing = forearm_rotation(angle) @ hold
-        d.mocap_pos[0] = elbow + forearm_rotation(angle) @ along - swing @ scene.grip_m
-        d.mocap_quat[0] = quaternion(swing)
+    def place(pose: tuple[float, float]) -> None:
+        forearm = forearm_rotation(pose[0])
+        turned = forearm @ forearm_rotation(pose[1]) @ hold
+        d.mocap_pos[0] = elbow + forearm @ along - turned @ scene.grip_m
+        d.mocap_quat[0] = quaternion(turned)
 
-    place(0.0)
+    place((0.0, 0.0))
     d.qpos[:3], d.qpos[3:7] = d.mocap_pos[0], d.mocap_quat[0]
     mujoco.mj_forward(m, d)
     if observer is not None:
@@ -293,7 +312,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
     end = trial_duration_s(p)
     unstable = False
     while d.time < end - 0.5 * p.timestep_s:
-        place(forearm_angle_rad(d.time + p.timestep_s, p))
+        place(pose_rad(d.time + p.timestep_s, p))
         mujoco.mj_step(m, d)
         if observer is not None:
             observer(m, d)

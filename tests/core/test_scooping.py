@@ -60,9 +60,22 @@ def test_the_hold_turns_the_mouth_up_with_the_forearm_level():
 def test_the_forearm_goes_down_a_quarter_turn_waits_and_comes_back():
     p = scooping.SceneParams()
     down = p.settle_s + p.swing_arc_rad / p.swing_speed_rad_s
-    assert scooping.forearm_angle_rad(0.0) == 0.0
-    assert scooping.forearm_angle_rad(down + 0.5 * p.wait_s) == pytest.approx(0.5 * math.pi)
-    assert scooping.forearm_angle_rad(scooping.trial_duration_s()) == 0.0
+    assert scooping.pose_rad(0.0) == (0.0, 0.0)
+    assert scooping.pose_rad(down + 0.5 * p.wait_s) == pytest.approx((0.5 * math.pi, 0.0))
+    assert scooping.pose_rad(down + p.wait_s + 1.0) == pytest.approx((0.5 * math.pi - 1.0, 0.0))
+    assert scooping.pose_rad(scooping.trial_duration_s()) == (0.0, 0.0)
+
+
+def test_a_levelling_wrist_turns_the_tool_up_as_the_forearm_rises_then_keeps_it_level():
+    p = scooping.SceneParams(wrist_scoop=True)
+    rise = p.settle_s + p.swing_arc_rad / p.swing_speed_rad_s + p.wait_s
+    assert scooping.trial_duration_s(p) == scooping.trial_duration_s()
+    assert scooping.pose_rad(rise - 0.1, p) == pytest.approx((0.5 * math.pi, 0.0))  # the way down is the world's
+    forearm, wrist = scooping.pose_rad(rise + 0.3, p)
+    assert forearm == pytest.approx(0.5 * math.pi - 0.3) and wrist == pytest.approx(-0.3)  # turning up
+    for t in np.linspace(rise + 0.25 * math.pi + 1e-6, scooping.trial_duration_s(p), 7):
+        forearm, wrist = scooping.pose_rad(float(t), p)
+        assert forearm + wrist == pytest.approx(0.0)  # level from halfway up
 
 
 @pytest.fixture(scope="module")
@@ -151,3 +164,8 @@ def test_a_spoon_held_in_the_hand_does_not_turn_in_the_grip_as_it_scoops(toolweb
     held = scooping.SceneParams()
     assert held.hand_held and worst_grip_turn_deg(scooping, spoon, held, "spoon") < 6.0
     assert worst_grip_turn_deg(scooping, spoon, scooping.SceneParams(hand_held=False), "spoon") > 20.0
+
+
+def test_a_mug_scooped_with_a_levelling_wrist_holds_grains(mug):
+    held = SCOOPING.simulate(mug, 1, seed="test", params=scooping.SceneParams(wrist_scoop=True))
+    assert held.statuses == ("ok",) and held.score >= 3
