@@ -117,6 +117,14 @@ class Task(TaskSpec):
 
     @classmethod
     def from_module(cls, spec: TaskSpec, module: ModuleType) -> "Task":
+        """The task of ``spec`` with ``module``'s world; a spec whose aggregate or bounds cannot score trials
+        is refused here, where numpy is imported anyway (a spec alone stays light)."""
+        from affordance_core.trials import AGGREGATES
+
+        if spec.aggregate not in AGGREGATES:
+            raise ValueError(f"task {spec.name}: aggregate {spec.aggregate!r} is none of {', '.join(AGGREGATES)}")
+        if not spec.outcome_bounds[0] < spec.outcome_bounds[1]:
+            raise ValueError(f"task {spec.name}: outcome_bounds {spec.outcome_bounds} are not increasing")
         return cls(**{f.name: getattr(spec, f.name) for f in fields(TaskSpec)}, sim_version=module.SIM_VERSION,
                    build_scene=module.build_scene, trial_setup=module.trial_setup, run_trial=module.run_trial,
                    camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S,

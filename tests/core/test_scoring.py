@@ -86,6 +86,19 @@ def test_every_task_has_a_light_spec_its_world_agrees_with():
     assert out == ["4", "90", "%", "False"]
 
 
+def test_a_task_whose_trials_cannot_be_scored_is_refused():
+    from dataclasses import replace
+
+    from affordance_core import lifting
+    from affordance_core.task import Task, task_spec
+
+    spec = task_spec("lifting_pancake")
+    with pytest.raises(ValueError, match="aggregate 'median' is none of mode, mean"):
+        Task.from_module(replace(spec, aggregate="median"), lifting)
+    with pytest.raises(ValueError, match="outcome_bounds .* are not increasing"):
+        Task.from_module(replace(spec, outcome_bounds=(1.0, 0.0)), lifting)
+    assert Task.from_module(spec, lifting).aggregate == "mean"
+
 
 def test_a_prediction_is_clipped_to_what_its_task_s_trials_can_give(hammer_pairs):
     from dataclasses import replace
