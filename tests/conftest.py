@@ -19,6 +19,14 @@ def toolweb() -> Path:
     return TOOLWEB
 
 
+def toolweb_model(name: str, mass_kg: float, task: str = "hammering"):
+    """ToolWeb's ``name`` (``mug_1``) at its measured ``mass_kg``, positioned for ``task``'s most plausible pair."""
+    from affordance_core import assembly
+
+    tool = assembly.load(str(TOOLWEB / f"{name}_3dwh.ply"))
+    return assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=mass_kg), task=task).first_model
+
+
 def worst_grip_turn_deg(world, model, params, seed: str) -> float:
     """The most a held tool turns in the grip over trial 0 of a task's ``world`` (its module: ``build_scene``,
     ``trial_setup``, ``run_trial``), degrees: the angle between the hand's (mocap) frame and the tool's, which

@@ -168,7 +168,8 @@ def test_tasks_lists_every_task_with_its_outcome_and_edges():
     assert tasks["lifting_pancake"]["unit"] == "share"
     assert "grains held >" in tasks["scooping_grains"]["categories"]
     assert "share lifted >" in tasks["lifting_pancake"]["categories"]
-    assert [tasks[n]["aggregate"] for n in ("hammering", "lifting_pancake", "scooping_grains")] == ["mode", "mean", "mode"]
+    aggregates = [tasks[n]["aggregate"] for n in ("hammering", "lifting_pancake", "scooping_grains")]
+    assert aggregates == ["mode", "mean", "mode"]
     text = affordance("tasks").stdout
     assert "categories of the trials' mean: share lifted >" in text
 

@@ -9,7 +9,7 @@ from affordance_core import assembly, lifting
 from affordance_core.categories import SHARE_EDGES, share_category
 from affordance_core.mjcf import axis_rotation
 from affordance_core.task import get_task
-from tests.conftest import worst_grip_turn_deg
+from tests.conftest import toolweb_model, worst_grip_turn_deg
 
 LIFTING = get_task("lifting_pancake")
 
@@ -22,8 +22,7 @@ def spatula():
 
 @pytest.fixture(scope="module")
 def bottle(toolweb):
-    tool = assembly.load(str(toolweb / "bottle_1_3dwh.ply"))
-    return assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.1219)).first_model
+    return toolweb_model("bottle_1", 0.1219, "lifting_pancake")
 
 
 def slide(ahead_m: float, left_m: float, p: lifting.SceneParams) -> tuple[float, float]:
@@ -73,8 +72,7 @@ def test_a_spoon_tips_until_the_rim_of_its_bowl_is_on_the_pan(toolweb, spatula):
     """A bowl's front curves up from its belly: at the blade's 5 degrees its rim stands 7 mm off the pan, above
     the pancake's spheres' centres, and rides over the pancake. Tipped as a person tips it, the rim is the
     leading edge."""
-    tool = assembly.load(str(toolweb / "tablespoon_1_3dwh.ply"))
-    spoon = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0925)).first_model
+    spoon = toolweb_model("tablespoon_1", 0.0925, "lifting_pancake")
     scene, blade = LIFTING.build_scene(spoon), LIFTING.build_scene(spatula)
     p = scene.params
 
@@ -92,8 +90,7 @@ def test_a_spoon_tips_until_the_rim_of_its_bowl_is_on_the_pan(toolweb, spatula):
 def test_a_light_tool_held_in_the_hand_does_not_give_under_the_pancake(toolweb):
     """MuJoCo's weld pulls with an acceleration: a 4 g chopstick welded alone turned 30 degrees in the grip
     under the 40 g pancake. Carried by the hand, it turns by less than a degree."""
-    tool = assembly.load(str(toolweb / "chopstick_1_3dwh.ply"))
-    stick = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0038)).first_model
+    stick = toolweb_model("chopstick_1", 0.0038, "lifting_pancake")
     held = lifting.SceneParams()
     assert held.hand_held and worst_grip_turn_deg(lifting, stick, held, "stick") < 1.0
     assert worst_grip_turn_deg(lifting, stick, lifting.SceneParams(hand_held=False), "stick") > 10.0

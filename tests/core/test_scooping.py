@@ -11,7 +11,7 @@ from affordance_core import assembly, rows, scooping, shells, variants
 from affordance_core.categories import GRAINS_EDGES, grains_category
 from affordance_core.superquadric import Superquadric
 from affordance_core.task import TASK_MODULES, get_task
-from tests.conftest import worst_grip_turn_deg
+from tests.conftest import toolweb_model, worst_grip_turn_deg
 
 SCOOPING = get_task("scooping_grains")
 
@@ -80,8 +80,7 @@ def test_a_levelling_wrist_turns_the_tool_up_as_the_forearm_rises_then_keeps_it_
 
 @pytest.fixture(scope="module")
 def mug(toolweb):
-    tool = assembly.load(str(toolweb / "mug_1_3dwh.ply"))
-    return assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.36)).first_model
+    return toolweb_model("mug_1", 0.36, "scooping_grains")
 
 
 @pytest.fixture(scope="module")
@@ -159,8 +158,7 @@ def test_every_task_is_named_and_an_unknown_one_is_refused():
 def test_a_spoon_held_in_the_hand_does_not_turn_in_the_grip_as_it_scoops(toolweb):
     """MuJoCo's weld pulls with an acceleration: welded alone, a 52 g spoon turned 47 degrees in the grip as the
     grains pushed it. Carried by the hand it turns by a few degrees (the 20 ms weld lags the forearm)."""
-    tool = assembly.load(str(toolweb / "spoon_2_3dwh.ply"))
-    spoon = assembly.tool_pairs(tool, assembly.resolve_mass(tool, mass_kg=0.0518)).first_model
+    spoon = toolweb_model("spoon_2", 0.0518, "scooping_grains")
     held = scooping.SceneParams()
     assert held.hand_held and worst_grip_turn_deg(scooping, spoon, held, "spoon") < 6.0
     assert worst_grip_turn_deg(scooping, spoon, scooping.SceneParams(hand_held=False), "spoon") > 20.0
