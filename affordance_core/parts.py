@@ -112,9 +112,9 @@ def propose_pairs(cloud: ToolCloud, max_pairs: int | None = None, max_parts: int
     Every ordered pair of the ``max_parts`` largest parts (by points), ranked
     by :func:`pair_score`; at most ``max_pairs`` (all when None). Unless
     ``holds_blades`` (a task's ``TaskSpec.holds_blades``), a pair that holds a
-    blade beside its handle (:func:`blade_beside_handle`) comes after every
-    other. A cloud with one part has no pair: call :func:`pairable` first to
-    halve it.
+    blade beside its handle (:func:`blade_beside_handle`) ranks after every
+    other, so it is tried only when more pairs are asked for. A cloud with
+    one part has no pair: call :func:`pairable` first to halve it.
     """
     if cloud.labels is None:
         raise ToolInputError(cloud.source or cloud.name, "the cloud has no part labels; segment it first")

@@ -174,8 +174,9 @@ def _held(points_m: np.ndarray, grip_at_m: np.ndarray, hold: np.ndarray, arm: Ar
           pose: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """Positioned-frame points (n, 3) relative to the elbow, the forearm and the wrist at ``pose``
     (``pose_rad``; level along +X by default)."""
-    forearm, wrist = forearm_rotation(pose[0]), forearm_rotation(pose[1])
-    return forearm @ [arm.elbow_to_grip_m, 0.0, 0.0] + (points_m - grip_at_m) @ (forearm @ wrist @ hold).T
+    # In this order a level wrist (the identity) leaves the points bit for bit as before there was one.
+    level = np.array([arm.elbow_to_grip_m, 0.0, 0.0]) + (points_m - grip_at_m) @ (forearm_rotation(pose[1]) @ hold).T
+    return level @ forearm_rotation(pose[0]).T
 
 
 def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
@@ -273,10 +274,12 @@ def pose_rad(t_s: float, params: SceneParams = SceneParams()) -> tuple[float, fl
 
 
 def _poses(params: SceneParams) -> list[tuple[float, float]]:
-    """(forearm, wrist) poses 5 degrees apart along the swing down and the swing back up (``pose_rad``)."""
-    down = np.linspace(0.0, params.swing_arc_rad, 19)
-    up = [(f, -min(params.swing_arc_rad - f, f) if params.wrist_scoop else 0.0) for f in down]
-    return [(float(f), 0.0) for f in down] + ([(float(f), w) for f, w in up] if params.wrist_scoop else [])
+    """(forearm, wrist) poses 5 degrees of the forearm apart, down and back up (``pose_rad``): the elbow's height
+    and the box are sized over them all, so with ``wrist_scoop`` the tool dips a few mm less deep."""
+    p = params
+    down = [(float(f), 0.0) for f in np.linspace(0.0, p.swing_arc_rad, 19)]
+    return down + [pose_rad(p.settle_s + (2.0 * p.swing_arc_rad - f) / p.swing_speed_rad_s + p.wait_s, p)
+                   for f, _ in down[1:]] if p.wrist_scoop else down
 
 
 def trial_duration_s(params: SceneParams = SceneParams()) -> float:

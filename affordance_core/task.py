@@ -51,18 +51,26 @@ class TaskSpec:
     aggregate: str = "mode"
     """How a variant's trials make its score: a key of ``trials.AGGREGATES`` (their mode, or their mean)."""
     outcome_bounds: tuple[float, float] = (0.0, math.inf)
-    """The least and the most one trial can give (a depth or a count from 0; a share from 0 to 1): a predictor's
-    outcome is clipped to them, since a regression overshoots where the world cannot."""
+    """The least and the most one trial can give, in ``unit`` (a depth in m or a count from 0; a share from 0 to
+    1; within them ``category_knots``' ends): a predictor's outcome is clipped to them, since a regression
+    overshoots where the world cannot."""
     holds_blades: bool = True
-    """Whether a person may hold a tool by a blade beside its handle for this task (``parts.blade_beside_handle``;
-    otherwise the most plausible pair that does not). Hammering may: a knife held by its blade strikes with its
-    handle, as the tool's natural grip ranks it and as the simulator was calibrated. Lifting and scooping may
-    not: a person slides or dips a knife's blade holding its handle."""
+    """Whether a person may hold a tool by a blade beside its handle for this task (``parts.blade_beside_handle``);
+    if not, such pairs rank after every other (``--pairs N`` may still reach them). Hammering may: a knife held by
+    its blade strikes with its handle, as the natural grip ranks it and as the simulator was calibrated. Lifting
+    and scooping may not: a person slides or dips a knife's blade holding its handle."""
     category_knots: tuple[float, ...] | None = None
     """The outcome at the foot of category 1, at the three edges and at the top of category 4 (the most a trial
     can give): ours learns the outcome mapped piecewise linearly through them onto one unit per category, so
     that each category weighs alike however its edges lie (``learning.to_category_scale``); None: the outcome
     as it is."""
+
+    def __post_init__(self) -> None:
+        low, high = self.outcome_bounds
+        knots = self.category_knots or (low, high)
+        if not (low < high and low <= knots[0] and knots[-1] <= high):
+            raise ValueError(f"task {self.name}: outcome_bounds {self.outcome_bounds} must increase and hold the "
+                             f"category knots' ends {knots[0]:g} and {knots[-1]:g}")
 
     def shown(self, value: float, decimals: int = 0) -> str:
         """An outcome as people read it: ``12 mm``, ``7 grains``, ``75 %``."""
@@ -91,8 +99,8 @@ TASK_SPECS = {spec.name: spec for spec in (
     TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
              outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
              edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",
-             category=grains_category, category_knots=(0.0, *GRAINS_EDGES, 300.0),  # a box's most grains
-             holds_blades=False),
+             category=grains_category, outcome_bounds=(0.0, 300.0), category_knots=(0.0, *GRAINS_EDGES, 300.0),
+             holds_blades=False),  # 300: a box's most grains (scooping.SceneParams.max_grains)
 )}
 """Every task's outcome and categories, by name. Hammering's ``key`` is ``depth_m``, as it was named before
 there were other tasks; the score's bins: 1 mm (thesis 4.7.1), 5% of a pancake, one grain. Lifting scores the mean
@@ -117,14 +125,12 @@ class Task(TaskSpec):
 
     @classmethod
     def from_module(cls, spec: TaskSpec, module: ModuleType) -> "Task":
-        """The task of ``spec`` with ``module``'s world; a spec whose aggregate or bounds cannot score trials
-        is refused here, where numpy is imported anyway (a spec alone stays light)."""
+        """The task of ``spec`` with ``module``'s world; a spec whose aggregate cannot score trials is refused
+        here, where numpy is imported anyway (a spec alone stays light)."""
         from affordance_core.trials import AGGREGATES
 
         if spec.aggregate not in AGGREGATES:
             raise ValueError(f"task {spec.name}: aggregate {spec.aggregate!r} is none of {', '.join(AGGREGATES)}")
-        if not spec.outcome_bounds[0] < spec.outcome_bounds[1]:
-            raise ValueError(f"task {spec.name}: outcome_bounds {spec.outcome_bounds} are not increasing")
         return cls(**{f.name: getattr(spec, f.name) for f in fields(TaskSpec)}, sim_version=module.SIM_VERSION,
                    build_scene=module.build_scene, trial_setup=module.trial_setup, run_trial=module.run_trial,
                    camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S,
@@ -148,7 +154,9 @@ class Task(TaskSpec):
     def to_dict(self) -> dict:
         return {"name": self.name, "summary": self.summary, "outcome": self.outcome, "unit": self.unit,
                 "aggregate": self.aggregate,
-                "categories": self.edges, "sim_version": self.sim_version, "ratings": self.ratings_csv}
+                "outcome_bounds": [b if math.isfinite(b) else None for b in self.outcome_bounds],  # JSON: no inf
+                "holds_blades": self.holds_blades, "categories": self.edges, "sim_version": self.sim_version,
+                "ratings": self.ratings_csv}
 
 
 TASK_MODULES = {"hammering": "affordance_core.hammering", "lifting_pancake": "affordance_core.lifting",

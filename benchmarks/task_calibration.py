@@ -16,8 +16,8 @@ candidate and lower edges), and the held-out family is judged with it.
 The figures quoted are those held-out ones; the edges chosen on all families,
 those the task ships with, are printed beside them; OUT (JSON) and OUT with
 ``.md`` (a page, per family and per tool) are written. The simulations are
-kept in ``--cache`` (one JSON line per tool), so a rerun pairs every tool again and simulates only those
-whose pair changed.
+kept in ``--cache`` (one JSON line per tool), so a rerun positions every tool again and simulates only
+those whose positioned tool (``rows.base_key``), rating or MuJoCo changed.
 
     PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --out benchmarks/scooping_calibration.json
     PYTHONPATH=. python benchmarks/task_calibration.py --task lifting_pancake --out benchmarks/lifting_calibration.json
@@ -38,6 +38,7 @@ import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import spearmanr  # noqa: E402
 
@@ -45,6 +46,7 @@ from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.evaluation import read_labels, tool_class, tool_family  # noqa: E402
 from affordance_core.io import atomic_path, load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
+from affordance_core.rows import base_key  # noqa: E402
 from affordance_core.scoring import trial_seed  # noqa: E402
 from affordance_core.task import get_task  # noqa: E402
 from affordance_core.trials import AGGREGATES  # noqa: E402
@@ -58,7 +60,8 @@ steps of 5%)."""
 
 def simulate_tool(job: tuple) -> dict:
     """One tool's trials held by its most plausible pair for the task: outcomes, statuses, score. A ``cached``
-    row of the same pair is returned as it is (marked ``reused``)."""
+    row of the same positioned tool (``rows.base_key``: its pair, fits, mass and the simulator's version), the
+    same rating and the same MuJoCo is returned as it is (marked ``reused``): trials repeat exactly only so."""
     task_name, path, mass_kg, rating, n_trials, cached = job
     task = get_task(task_name)
     started = time.perf_counter()
@@ -70,7 +73,9 @@ def simulate_tool(job: tuple) -> dict:
         except ValueError as err:
             return {"file": path.stem, "tool": path.stem, "error": str(err)}
     (pair, model), = pairs.models.items()
-    if cached is not None and tuple(cached["pair"]) == pair:
+    key = base_key(model, task_name)
+    if cached is not None and (cached.get("base_key"), cached.get("mujoco"), cached["rating"]) == (
+            key, mujoco.__version__, rating):
         return {**cached, "reused": True}
     result = task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))
     choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices.items()}
@@ -78,6 +83,7 @@ def simulate_tool(job: tuple) -> dict:
     return {"file": path.stem, "tool": pairs.cloud.name, "class": tool_class(path.name),
             "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented, "pair": list(pair),
+            "base_key": key, "mujoco": mujoco.__version__,
             "outcomes": list(result.outcomes), "statuses": list(result.statuses), "score": result.score,
             "aggregate": result.aggregate,
             "sim_version": task.sim_version, "seconds": time.perf_counter() - started,
@@ -224,6 +230,7 @@ def main() -> None:
         for row in pool.imap_unordered(simulate_tool, jobs, chunksize=1):
             if "error" in row:
                 failed.append(row)
+                done.pop(row["file"], None)  # a tool that no longer pairs is not judged by an old row
                 continue
             if row.pop("reused", False):
                 continue
@@ -236,7 +243,7 @@ def main() -> None:
     wanted = {t.path.stem for t in labelled}
     ok = sorted((r for r in done.values() if r["file"] in wanted), key=lambda r: r["tool"].lower())
     summary = judge(task, ok, args.trials, EDGE_GRID[task.name])
-    summary.update(failed=failed, unmatched_label_rows=unmatched, simulate_wall_s=wall,
+    summary.update(failed=failed, unmatched_label_rows=unmatched, wall_s=wall,
                    command=f"PYTHONPATH=. python benchmarks/task_calibration.py --task {task.name} --out {args.out}")
     with atomic_path(args.out) as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")

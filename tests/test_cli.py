@@ -168,8 +168,11 @@ def test_tasks_lists_every_task_with_its_outcome_and_edges():
     assert tasks["lifting_pancake"]["unit"] == "share"
     assert "grains held >" in tasks["scooping_grains"]["categories"]
     assert "share lifted >" in tasks["lifting_pancake"]["categories"]
-    aggregates = [tasks[n]["aggregate"] for n in ("hammering", "lifting_pancake", "scooping_grains")]
-    assert aggregates == ["mode", "mean", "mode"]
+    names = ("hammering", "lifting_pancake", "scooping_grains")
+    assert [tasks[n]["aggregate"] for n in names] == ["mode", "mean", "mode"]
+    assert tasks["hammering"]["outcome_bounds"] == [0.0, None]  # no upper bound: JSON has no infinity
+    assert tasks["lifting_pancake"]["outcome_bounds"] == [0.0, 1.0]
+    assert [tasks[n]["holds_blades"] for n in names] == [True, False, False]
     text = affordance("tasks").stdout
     assert "categories of the trials' mean: share lifted >" in text
 

@@ -86,7 +86,7 @@ def test_every_task_has_a_light_spec_its_world_agrees_with():
     assert out == ["4", "90", "%", "False"]
 
 
-def test_a_task_whose_trials_cannot_be_scored_is_refused():
+def test_a_task_whose_trials_cannot_be_scored_or_bounded_is_refused():
     from dataclasses import replace
 
     from affordance_core import lifting
@@ -95,8 +95,10 @@ def test_a_task_whose_trials_cannot_be_scored_is_refused():
     spec = task_spec("lifting_pancake")
     with pytest.raises(ValueError, match="aggregate 'median' is none of mode, mean"):
         Task.from_module(replace(spec, aggregate="median"), lifting)
-    with pytest.raises(ValueError, match="outcome_bounds .* are not increasing"):
-        Task.from_module(replace(spec, outcome_bounds=(1.0, 0.0)), lifting)
+    with pytest.raises(ValueError, match=r"outcome_bounds \(1.0, 0.0\) must increase"):
+        replace(spec, outcome_bounds=(1.0, 0.0))
+    with pytest.raises(ValueError, match="hold the category knots' ends 0 and 1"):
+        replace(spec, outcome_bounds=(0.0, 0.5))
     assert Task.from_module(spec, lifting).aggregate == "mean"
 
 
