@@ -62,3 +62,15 @@ def test_a_task_without_choices_is_judged_by_its_trials(calibration):
     # a cache written before scores had an aggregate names the score "mode"
     old = [{**{k: v for k, v in r.items() if k != "score"}, "mode": r["score"]} for r in table]
     assert calibration.judge(task, old, 3, (0.5, 12.5, 25.5))["per_tool"] == summary["per_tool"]
+
+
+def test_a_cached_tool_is_reused_only_as_the_same_positioned_tool_under_the_same_mujoco(calibration, toolweb):
+    import mujoco
+
+    path = toolweb / "kitchenknife_2_3dwh.ply"
+    fresh = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, None))
+    assert fresh["pair"] == [1, 0] and fresh["mujoco"] == mujoco.__version__  # held by its handle
+    assert calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, fresh)) == {**fresh, "reused": True}
+    for stale in ({**fresh, "base_key": "held by the blade"}, {**fresh, "mujoco": "3.0.0"}, {**fresh, "rating": 2}):
+        again = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, stale))
+        assert "reused" not in again and again["outcomes"] == fresh["outcomes"]
