@@ -66,6 +66,8 @@ BENCHMARKS = (
     Benchmark("calibration_scooping", "Calibration of scooping grains (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task scooping_grains --out {{out}}/scooping_calibration.json",
               40),
+    Benchmark("scooping_world", "Scooping: how the counts depend on the world",
+              f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world.json", 20),
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
               15),
