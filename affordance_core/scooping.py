@@ -278,8 +278,11 @@ def _poses(params: SceneParams) -> list[tuple[float, float]]:
     and the box are sized over them all, so with ``wrist_scoop`` the tool dips a few mm less deep."""
     p = params
     down = [(float(f), 0.0) for f in np.linspace(0.0, p.swing_arc_rad, 19)]
+    if not p.wrist_scoop:
+        return down
+    # Back up, at the time the rising forearm passes each angle f.
     return down + [pose_rad(p.settle_s + (2.0 * p.swing_arc_rad - f) / p.swing_speed_rad_s + p.wait_s, p)
-                   for f, _ in down[1:]] if p.wrist_scoop else down
+                   for f, _ in down[1:]]
 
 
 def trial_duration_s(params: SceneParams = SceneParams()) -> float:

@@ -218,10 +218,11 @@ def main() -> None:
     if cache.exists():
         for line in cache.read_text().splitlines():
             row = json.loads(line)
-            if (row.get("sim_version") == task.sim_version and len(row.get("outcomes", ())) == args.trials
-                    and (task.outcome_choices is None or "choices" in row)):
+            # The simulator's version is in the row's base_key, which simulate_tool checks.
+            if len(row.get("outcomes", ())) == args.trials and (task.outcome_choices is None or "choices" in row):
                 done[row["file"]] = row
-    # Every tool is paired again (the hold can change with the code); a cached row of the same pair is kept.
+    # Every tool is positioned again (the hold can change with the code); simulate_tool keeps a cached row only
+    # for the same positioned tool, rating and MuJoCo.
     jobs = [] if args.judge_only else [(task.name, t.path, t.mass_kg, t.rating, args.trials, done.get(t.path.stem))
                                        for t in labelled]
     started = time.perf_counter()
