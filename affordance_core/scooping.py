@@ -20,9 +20,15 @@ plane (the wrist) so that the action part's mouth faces up when the forearm
 is level: a spoon is held flat, a mug upright, a ladle with its bowl hanging
 below the hand. A closed tool is held as positioned, its -X side up. On the
 way down the mouth trails; on the way up it leads, so the grains it meets
-fall in. The box is placed under the action part's sweep and filled three
-layers deep there (the world's box: 5 x 7 x 5 grains); where the sweep is
-longer than 300 grains allow, the box is cut at the shallow end.
+fall in. The box is as wide as one side of the world's (5 x 7 x 5 grains;
+which side lies across the swing is calibrated: 7 grains, 21 cm), runs the
+length of the action part's sweep and is filled three layers deep; where the
+sweep is longer than 300 grains allow, the box is cut at the shallow end. A
+tool wider than the box rests on its side walls: the elbow rises until no
+point of the tool beside the box is below the walls' top, the box moved
+across by up to half its width where that lets the tool lower (version 4;
+until then the box was as wide as the tool, and a frying pan scooped more
+than a bowl).
 
 World frame: table top (the box's floor) at z = 0, the elbow at x = y = 0,
 the swing about +Y.
@@ -45,8 +51,11 @@ from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
-SIM_VERSION = "3"
+SIM_VERSION = "4"
 """Bumped whenever a change here can change a trial's count."""
+BOX_WIDTHS_GRAINS = (7, 5)
+"""The world's box was 5 x 7 grains: which side lies across the swing is the task's second calibrated constant
+(``WORLD_CHOICES``), the shipped one first."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,12 @@ class SceneParams:
     """The hand moves 2 mm a step 0.5 m from the elbow at 1 rad/s, a seventh of a grain."""
     solver_iterations: int = 20
     """Projected Gauss-Seidel sweeps a step: MuJoCo's Newton solver slows to 80 ms a step on a settled pile."""
+    box_width_grains: int | None = BOX_WIDTHS_GRAINS[0]
+    """The box's width across the swing in grains (the world's box: 5 x 7), and the tool lowered only as far as
+    its side walls let it: no point of the tool beside the box, between its ends, below the walls' top (a
+    person does not push a pan through a box's sides). None: the box as wide as the tool's sweep, at least
+    ``min_footprint_grains`` (until version 4). Along the swing the box always runs the sweep's length: a
+    box's end in the swing's path would strip the grains off a rising tool."""
     arm: Arm = Arm()
     elbow_jitter_m: float = 0.01
     """Half-range of the uniform trial-to-trial shift of the elbow, along X and Y."""
@@ -190,22 +205,28 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     action = np.vstack(pieces[model.action_label])
     held_every = _held(every, grip, hold, p.arm)
     swept = np.stack([_held(action, grip, hold, p.arm, pose) for pose in _poses(p)])  # (poses, n, 3)
+    diameter = 2.0 * p.grain_radius_m
+    fill_m = p.layers * diameter
+    wall_height = fill_m + 2 * diameter
     # The elbow so high that the action part's lowest point passes the clearance above the floor; the box
     # under every pose in which the action part is below the grains' top, a grain to spare, so a full
     # mouth rises out of the grains before it meets a wall.
     elbow = np.array([0.0, 0.0, p.clearance_m - float(swept[:, :, 2].min())])
-    diameter = 2.0 * p.grain_radius_m
-    fill_m = p.layers * diameter
     buried = swept[swept[:, :, 2].min(axis=1) + elbow[2] < fill_m + diameter]
     lo = buried[:, :, :2].min(axis=(0, 1)) - diameter
     hi = buried[:, :, :2].max(axis=(0, 1)) + diameter
     counts = np.maximum(np.ceil((hi - lo) / (1.02 * diameter)).astype(int), p.min_footprint_grains)
+    if p.box_width_grains is not None:
+        counts[1] = p.box_width_grains
     counts[0] = min(counts[0], p.max_grains // (p.layers * counts[1]))
     size = counts * 1.02 * diameter
     # A cut box keeps the end under the bottom of the swing, where the tool is deepest and scoops; the cut end
     # is where the tool skims the grains' top.
     centre = np.array([lo[0] + 0.5 * size[0], 0.5 * (lo[1] + hi[1])])
-
+    if p.box_width_grains is not None:
+        whole = np.stack([_held(every, grip, hold, p.arm, pose) for pose in _poses(p)])
+        centre[1], above = _across_side_walls(whole, centre, size, wall_height)
+        elbow[2] = max(elbow[2], above)
     spec = world_spec(f"scooping_{model.name}", p.timestep_s, p.solver_iterations)
     world = spec.worldbody
     # Grains meet grains, the box and the tool; the box and the tool never meet (the box is built round the
@@ -215,7 +236,6 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     static = dict(contype=1, conaffinity=0, condim=1)
     rough = dict(contype=1, conaffinity=0, condim=3, friction=[p.grain_friction, 0.005, 0.0001])
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.01], **static)
-    wall_height = fill_m + 2 * diameter
     for k, (axis, sign) in enumerate(((0, -1), (0, 1), (1, -1), (1, 1))):
         half = [0.5 * size[0] + 0.005, 0.5 * size[1] + 0.005, 0.5 * wall_height]
         half[axis] = 0.005
@@ -242,6 +262,23 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
                  mouth=shapes.mouth, grip_m=grip, elbow_m=elbow, grain_lattice_m=lattice, tool_body=body("tool"),
                  grain_bodies=np.array([body(f"grain_{i}") for i in range(len(lattice))]),
                  open_parts=shapes.open_parts)
+
+
+def _across_side_walls(tool_m: np.ndarray, centre_m: np.ndarray, size_m: np.ndarray, wall_height_m: float,
+                       candidates: int = 41) -> tuple[float, float]:
+    """Where across the box goes and how high the elbow must be there for every point of the tool swept through
+    the poses (poses, n, 3; relative to the elbow) that lies beside the box (inner ``size_m`` (2,), between its
+    ends) to pass above its side walls' top (``wall_height_m``). The box may move across by up to half its
+    width from ``centre_m``'s (the action part's middle): a person aims a tool where it fits, a bowl split in
+    two halves by its middle. Ties go to the place nearest the action part's middle; -inf: nothing beside."""
+    x, y, z = (tool_m[..., k].ravel() for k in range(3))
+    ys = centre_m[1] + np.linspace(-0.5, 0.5, candidates) * size_m[1]
+    between = np.abs(x - centre_m[0]) < 0.5 * size_m[0]
+    beside = between[None, :] & (np.abs(y[None, :] - ys[:, None]) >= 0.5 * size_m[1])
+    above = np.where(beside, wall_height_m - z[None, :], -np.inf).max(axis=1)
+    best = np.flatnonzero(above <= above.min() + 1e-3)  # a millimetre is a tie
+    k = best[np.argmin(np.abs(ys[best] - centre_m[1]))]
+    return float(ys[k]), float(above[k])
 
 
 def trial_setup(seed: str | int, trial: int, params: SceneParams = SceneParams()) -> TrialSetup:
@@ -339,3 +376,8 @@ def camera(scene: Scene) -> dict:
     reach = float(np.max(np.linalg.norm(scene.tool_vertices_m, axis=1)))
     return {"lookat": [0.4 * reach, 0.0, 0.45 * scene.elbow_m[2]], "distance": 2.0 * max(reach, 0.25),
             "azimuth": 90.0, "elevation": -12.0}
+
+
+WORLD_CHOICES: dict[str, SceneParams] = {f"box {w} grains wide": SceneParams(box_width_grains=w)
+                                         for w in BOX_WIDTHS_GRAINS}
+"""The candidate worlds, the shipped one first, for the calibration to simulate every tool in and choose among."""

@@ -122,6 +122,15 @@ class Task(TaskSpec):
     """For a task whose outcome has a calibrated constant of its own (how high counts as lifted): a trial's
     outcome under each candidate (name -> function of the trial), for ``benchmarks/task_calibration.py`` to
     choose among."""
+    world_choices: dict[str, object] | None = field(default=None, compare=False)
+    """For a task whose world has a calibrated constant (the side of scooping's box across the swing): the
+    candidate worlds (name -> the module's ``SceneParams``), the shipped default among them, for
+    ``benchmarks/task_calibration.py`` to simulate every tool in and choose among."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.outcome_choices and self.world_choices:
+            raise ValueError(f"task {self.name}: outcome choices and world choices cannot be calibrated together")
 
     @classmethod
     def from_module(cls, spec: TaskSpec, module: ModuleType) -> "Task":
@@ -134,7 +143,8 @@ class Task(TaskSpec):
         return cls(**{f.name: getattr(spec, f.name) for f in fields(TaskSpec)}, sim_version=module.SIM_VERSION,
                    build_scene=module.build_scene, trial_setup=module.trial_setup, run_trial=module.run_trial,
                    camera=module.camera, frame_interval_s=module.FRAME_INTERVAL_S,
-                   outcome_choices=getattr(module, "OUTCOME_CHOICES", None))
+                   outcome_choices=getattr(module, "OUTCOME_CHOICES", None),
+                   world_choices=getattr(module, "WORLD_CHOICES", None))
 
     def simulate(self, model: ToolModel, n_trials: int = 10, seed: str | int = 0, *, scene=None,
                  params=None) -> TrialsResult:

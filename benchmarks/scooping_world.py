@@ -54,6 +54,8 @@ WORLDS = {
     "grain friction 0.4": {"grain_friction": 0.4},
     "grains 7 mm": SMALL,
     "grains 7 mm, wrist levels": {**SMALL, "wrist_scoop": True},
+    "a box 7 grains wide": {"box_width_grains": 7},
+    "a box 5 grains wide": {"box_width_grains": 5},
 }
 """Each world's changes to the shipped ``SceneParams``. Friction 0.4: about dry rice or wheat on steel, against
 the group's 0.1."""
@@ -94,9 +96,9 @@ def scoop(job: tuple) -> dict:
             "median_cm3": held * grain_cm3, "box_grains": len(scene.grain_bodies), "seconds_per_trial": seconds}
 
 
-def summarise(rows: list[dict]) -> dict:
+def summarise(rows: list[dict], worlds: list[str]) -> dict:
     out = {}
-    for world in WORLDS:
+    for world in worlds:
         mine = sorted((r for r in rows if r["world"] == world), key=lambda r: r["tool"].lower())
         volume = np.array([r["median_cm3"] for r in mine])
         ratings = np.array([r["rating"] for r in mine])
@@ -114,7 +116,7 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def markdown(result: dict) -> str:
-    worlds = list(WORLDS)
+    worlds = list(result["worlds"])
     lines = ["# Scooping: how the counts depend on the world", "",
              f"Command: `{result['command']}` ({result['date']}, {result['tools']} tools, {TRIALS} trials each "
              f"per world, {result['wall_s'] / 60:.0f} min on {result['workers']} processes)", "",
@@ -147,19 +149,24 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--per-family", type=int, default=2)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--worlds", default=",".join(str(k) for k in range(len(WORLDS))),
+                        help="comma-separated indices into WORLDS (default: all; the shipped one is 0)")
     args = parser.parse_args()
+    worlds = [list(WORLDS)[int(k)] for k in args.worlds.split(",")]
     tools = panel(args.toolweb, args.per_family)
     # The slowest jobs (small grains fill big boxes) first, so the pool ends together.
-    jobs = [(w, t.path, t.mass_kg, t.rating) for w in reversed(list(WORLDS)) for t in tools]
+    jobs = [(w, t.path, t.mass_kg, t.rating) for w in sorted(worlds, key=lambda w: "7 mm" not in w) for t in tools]
     started = time.perf_counter()
     rows = []
     with multiprocessing.get_context("fork").Pool(args.workers) as pool:
         for row in pool.imap_unordered(scoop, jobs, chunksize=1):
             rows.append(row)
             print(f"{row['world']}: {row['tool']} {row['grains']} ({row['seconds_per_trial']:.1f} s/trial)", flush=True)
-    result = {"command": f"PYTHONPATH=. python benchmarks/scooping_world.py --out {args.out}",
+    chosen = "" if len(worlds) == len(WORLDS) else f" --worlds {args.worlds}"
+    result = {"command": f"PYTHONPATH=. python benchmarks/scooping_world.py --out {args.out}{chosen}",
               "date": time.strftime("%Y-%m-%d"), "tools": len(tools), "trials": TRIALS, "workers": args.workers,
-              "wall_s": time.perf_counter() - started, "worlds": summarise(rows), "changes": WORLDS,
+              "wall_s": time.perf_counter() - started, "worlds": summarise(rows, worlds),
+              "changes": {w: WORLDS[w] for w in worlds},
               "rows": sorted(rows, key=lambda r: (r["tool"].lower(), r["world"]))}
     with atomic_path(args.out) as tmp:
         tmp.write_text(json.dumps(result, indent=1) + "\n")

@@ -8,8 +8,10 @@ score (the task's aggregate: their mode, lifting's mean) is its outcome
 The physics comes from the task's world (``affordance_core/<task>.py``); the
 calibrated constants are the three category edges of the outcome, chosen
 from a grid, and, for a task whose outcome has a constant of its own
-(``Task.outcome_choices``: lifting's height of "lifted clear"), that
-constant from its candidates, chosen with the edges: for each tool family
+(``Task.outcome_choices``: lifting's height of "lifted clear") or whose world
+has one (``Task.world_choices``: scooping's box, every tool simulated in
+each candidate world), that constant from its candidates, chosen with the
+edges: for each tool family
 (``evaluation.tool_family``) the choice with the best exact agreement on all
 the other families (ties: lower mean category difference, then the earlier
 candidate and lower edges), and the held-out family is judged with it.
@@ -58,6 +60,12 @@ EDGE_GRID = {"scooping_grains": (0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 16.5, 20.5,
 steps of 5%)."""
 
 
+def _choices(task) -> dict:
+    """The task's calibrated alternatives (``Task.outcome_choices`` or ``Task.world_choices``), by name; {} for
+    none."""
+    return task.outcome_choices or task.world_choices or {}
+
+
 def simulate_tool(job: tuple) -> dict:
     """One tool's trials held by its most plausible pair for the task: outcomes, statuses, score. A ``cached``
     row of the same positioned tool (``rows.base_key``: its pair, fits, mass and the simulator's version), the
@@ -74,12 +82,21 @@ def simulate_tool(job: tuple) -> dict:
             return {"file": path.stem, "tool": path.stem, "error": str(err)}
     (pair, model), = pairs.models.items()
     key = base_key(model, task_name)
-    if cached is not None and (cached.get("base_key"), cached.get("mujoco"), cached["rating"]) == (
-            key, mujoco.__version__, rating):
+    if cached is not None and (cached.get("base_key"), cached.get("mujoco"), cached["rating"],
+                               sorted(cached.get("choices", ()))) == (key, mujoco.__version__, rating,
+                                                                      sorted(_choices(task))):
         return {**cached, "reused": True}
-    result = task.simulate(model, n_trials, seed=trial_seed(pairs.cloud.name, pair, task))
-    choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices.items()}
-               if task.outcome_choices else None)
+    seed = trial_seed(pairs.cloud.name, pair, task)
+    if task.world_choices:
+        # The first world is the shipped one: its trials are the row's outcomes.
+        runs = {name: task.simulate(model, n_trials, seed=seed, params=params)
+                for name, params in task.world_choices.items()}
+        result = next(iter(runs.values()))
+        choices = {name: list(run.outcomes) for name, run in runs.items()}
+    else:
+        result = task.simulate(model, n_trials, seed=seed)
+        choices = ({name: [float(outcome(t)) for t in result.trials] for name, outcome in task.outcome_choices.items()}
+                   if task.outcome_choices else None)
     return {"file": path.stem, "tool": pairs.cloud.name, "class": tool_class(path.name),
             "family": tool_family(path.name),
             "mass_kg": mass_kg, "rating": rating, "segmented": pairs.segmented, "pair": list(pair),
@@ -118,11 +135,12 @@ def _spearman(modes: np.ndarray, ratings: np.ndarray) -> float:
 
 def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
     """Held-out-family and in-sample agreement of simulated tools (cache rows) with their ratings. A task with
-    outcome choices (``Task.outcome_choices``) has the choice made with the edges, on the same folds."""
+    outcome or world choices (``Task.outcome_choices``, ``Task.world_choices``) has the choice made with the edges,
+    on the same folds."""
     aggregate = AGGREGATES[task.aggregate]
     # Each score from the trials themselves, by the task's aggregate: a cache keeps the trials' outcomes.
     modes_by = ({name: np.array([aggregate(r["choices"][name], task.bin_width, trials) for r in ok])
-                 for name in task.outcome_choices} if task.outcome_choices
+                 for name in _choices(task)} if _choices(task)
                 else {"": np.array([aggregate(r["outcomes"], task.bin_width, trials) for r in ok])})
     ratings = np.array([r["rating"] for r in ok])
     families = np.array([r["family"] for r in ok])
@@ -140,6 +158,7 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
     summary = {"task": task.name, "unit": task.unit, "aggregate": task.aggregate, "sim_version": task.sim_version,
                "tools": len(ok),
                "trials": trials, "edge_grid": list(grid), "outcome_grid": [n for n in modes_by if n],
+               "choice_of": "world" if task.world_choices else "outcome",
                "held_out_family": {**scores(held_out, ratings), "spearman": _spearman(held_out_modes, ratings)},
                "in_sample": {**scores(categories(modes, on_all), ratings), "spearman": _spearman(modes, ratings)},
                "majority_class": {"category": majority, "exact": float(np.mean(ratings == majority))},
@@ -163,9 +182,9 @@ def markdown(summary: dict) -> str:
              f"{summary['trials']} trials each. Calibrated: the three category edges of the {score} ({unit}), from "
              f"{', '.join(f'{e:g}' for e in summary['edge_grid'])}; for each family they are chosen on the "
              f"others. Chosen on all families: **{', '.join(f'{e:g}' for e in summary['chosen_on_all'])} {unit}**."
-             + (f" The outcome is chosen with them, from {', '.join(summary['outcome_grid'])}: on all families "
-                f"**{summary['chosen_outcome_on_all']}**; the {score} below is under it, each family's held-out "
-                "categories under the one chosen on the others." if summary["outcome_grid"] else ""),
+             + (f" The {summary['choice_of']} is chosen with them, from {', '.join(summary['outcome_grid'])}: on "
+                f"all families **{summary['chosen_outcome_on_all']}**; the {score} below is under it, each family's "
+                "held-out categories under the one chosen on the others." if summary["outcome_grid"] else ""),
              "", "| measure | held-out family | in sample |", "| --- | --- | --- |",
              f"| exact agreement with human ratings | **{cv['exact']:.0%}** | {ins['exact']:.0%} |",
              f"| within one category | {cv['within_one']:.0%} | {ins['within_one']:.0%} |",
@@ -219,7 +238,7 @@ def main() -> None:
         for line in cache.read_text().splitlines():
             row = json.loads(line)
             # The simulator's version is in the row's base_key, which simulate_tool checks.
-            if len(row.get("outcomes", ())) == args.trials and (task.outcome_choices is None or "choices" in row):
+            if len(row.get("outcomes", ())) == args.trials and (not _choices(task) or "choices" in row):
                 done[row["file"]] = row
     # Every tool is positioned again (the hold can change with the code); simulate_tool keeps a cached row only
     # for the same positioned tool, rating and MuJoCo.
