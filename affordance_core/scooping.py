@@ -269,13 +269,14 @@ def _across_side_walls(tool_m: np.ndarray, centre_m: np.ndarray, size_m: np.ndar
     """Where across the box goes and how high the elbow must be there for every point of the tool swept through
     the poses (poses, n, 3; relative to the elbow) that lies beside the box (inner ``size_m`` (2,), between its
     ends) to pass above its side walls' top (``wall_height_m``). The box may move across by up to half its
-    width from ``centre_m``'s (the action part's middle): a person aims a tool where it fits, a bowl split in
-    two halves by its middle. Ties go to the place nearest the action part's middle; -inf: nothing beside."""
-    x, y, z = (tool_m[..., k].ravel() for k in range(3))
+    width from ``centre_m``'s (the action part's middle): a person aims a tool where it fits (ToolWeb's bowl_6
+    fits 5 mm off its action part's middle). Ties go to the place nearest the action part's middle; the height
+    is -inf where nothing is beside the box."""
+    points = tool_m.reshape(-1, 3)
+    between = points[np.abs(points[:, 0] - centre_m[0]) < 0.5 * size_m[0]]
     ys = centre_m[1] + np.linspace(-0.5, 0.5, candidates) * size_m[1]
-    between = np.abs(x - centre_m[0]) < 0.5 * size_m[0]
-    beside = between[None, :] & (np.abs(y[None, :] - ys[:, None]) >= 0.5 * size_m[1])
-    above = np.where(beside, wall_height_m - z[None, :], -np.inf).max(axis=1)
+    beside = np.abs(between[None, :, 1] - ys[:, None]) >= 0.5 * size_m[1]
+    above = np.where(beside, wall_height_m - between[None, :, 2], -np.inf).max(axis=1, initial=-np.inf)
     best = np.flatnonzero(above <= above.min() + 1e-3)  # a millimetre is a tie
     k = best[np.argmin(np.abs(ys[best] - centre_m[1]))]
     return float(ys[k]), float(above[k])

@@ -1,4 +1,4 @@
-"""How scooping's counts depend on its world: grain size, grain friction and a levelling wrist.
+"""How scooping's counts depend on its world: the box's width, grain size, grain friction and a levelling wrist.
 
 A panel of rated ToolWeb tools, the first two of each family (by name) in the
 scooping ratings, each given its measured mass and held by its most plausible
@@ -49,16 +49,17 @@ SMALL = dict(grain_radius_m=SMALL_RADIUS_M, max_grains=1500,
 """Grains of 7 mm (a chickpea's size) of the world's density, the bed three of them deep (42 mm: six would
 match the world's 87 mm and quadruple a trial's cost), up to 1500 of them."""
 WORLDS = {
-    "shipped (the group's world)": {},
+    "shipped (a box 7 grains wide)": {},
+    "a box 5 grains wide": {"box_width_grains": 5},
+    "a box as wide as the tool (version 3)": {"box_width_grains": None},
     "wrist levels the tool": {"wrist_scoop": True},
     "grain friction 0.4": {"grain_friction": 0.4},
     "grains 7 mm": SMALL,
     "grains 7 mm, wrist levels": {**SMALL, "wrist_scoop": True},
-    "a box 7 grains wide": {"box_width_grains": 7},
-    "a box 5 grains wide": {"box_width_grains": 5},
 }
 """Each world's changes to the shipped ``SceneParams``. Friction 0.4: about dry rice or wheat on steel, against
-the group's 0.1."""
+the group's 0.1. The box's width is the calibration's to choose (``scooping.WORLD_CHOICES``); here it shows what
+each width does to each tool."""
 TRIALS = 3
 
 

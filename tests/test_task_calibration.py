@@ -1,4 +1,5 @@
-"""benchmarks/task_calibration.py's judging: edges, and an outcome's own constant, chosen on the other families."""
+"""benchmarks/task_calibration.py's judging: edges, and an outcome's or a world's own constant, chosen on the other
+families."""
 
 import importlib.util
 from pathlib import Path
@@ -31,7 +32,7 @@ def rows(high_for_good: dict[str, float]) -> list[dict]:
 def test_the_outcome_that_tells_tools_apart_is_chosen_on_the_other_families(calibration):
     # Under "low" every tool lifts nothing; under "high" the good ones lift everything.
     task = SimpleNamespace(name="lifting_pancake", unit="share", aggregate="mean", sim_version="1", bin_width=0.05,
-                           outcome_choices={"low": None, "high": None})
+                           outcome_choices={"low": None, "high": None}, world_choices=None)
     summary = calibration.judge(task, rows({"low": 0.0, "high": 1.0}), 3, (0.025, 0.475, 0.875))
     assert summary["chosen_outcome_on_all"] == "high"
     assert set(summary["chosen_outcome_per_family"].values()) == {"high"}
@@ -46,14 +47,14 @@ def test_choices_are_scored_by_the_task_s_aggregate(calibration):
         r["choices"]["low"] = [0.0, 0.0, 1.0 * (r["rating"] == 4)]
     for aggregate, exact in (("mean", 1.0), ("mode", 0.5)):
         task = SimpleNamespace(name="lifting_pancake", unit="share", aggregate=aggregate, sim_version="3",
-                               bin_width=0.05, outcome_choices={"low": None})
+                               bin_width=0.05, outcome_choices={"low": None}, world_choices=None)
         summary = calibration.judge(task, table, 3, (0.025, 0.075, 0.125, 0.175))
         assert summary["aggregate"] == aggregate and summary["held_out_family"]["exact"] == exact
 
 
 def test_a_task_without_choices_is_judged_by_its_trials(calibration):
     task = SimpleNamespace(name="scooping_grains", unit="grains", aggregate="mode", sim_version="2", bin_width=1.0,
-                           outcome_choices=None)
+                           outcome_choices=None, world_choices=None)
     table = [{**r, "score": 30.0 * (r["rating"] == 4), "outcomes": [30.0 * (r["rating"] == 4)] * 3}
              for r in rows({"low": 0.0})]
     summary = calibration.judge(task, table, 3, (0.5, 12.5, 25.5))
@@ -74,3 +75,28 @@ def test_a_cached_tool_is_reused_only_as_the_same_positioned_tool_under_the_same
     for stale in ({**fresh, "base_key": "held by the blade"}, {**fresh, "mujoco": "3.0.0"}, {**fresh, "rating": 2}):
         again = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, stale))
         assert "reused" not in again and again["outcomes"] == fresh["outcomes"]
+
+
+def test_the_world_that_tells_tools_apart_is_chosen_on_the_other_families(calibration):
+    task = SimpleNamespace(name="scooping_grains", unit="grains", aggregate="mode", sim_version="4", bin_width=1.0,
+                           outcome_choices=None, world_choices={"wide": None, "narrow": None})
+    table = rows({"low": 0.0, "wide": 0.0, "narrow": 30.0})
+    for r in table:
+        del r["choices"]["low"]
+    summary = calibration.judge(task, table, 3, (0.5, 12.5, 25.5))
+    assert summary["chosen_outcome_on_all"] == "narrow" and summary["choice_of"] == "world"
+    assert summary["held_out_family"]["exact"] == 1.0
+    summary.update(command="test", failed=[])
+    assert "The world is chosen with them, from wide, narrow" in calibration.markdown(summary)
+
+
+def test_a_tool_is_simulated_in_every_candidate_world_the_shipped_one_first(calibration, toolweb):
+    from affordance_core import scooping
+
+    path = toolweb / "mug_1_3dwh.ply"
+    row = calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, None))
+    assert list(row["choices"]) == list(scooping.WORLD_CHOICES)
+    assert row["outcomes"] == row["choices"][next(iter(scooping.WORLD_CHOICES))]
+    assert calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, row)) == {**row, "reused": True}
+    one_world = {**row, "choices": {k: v for k, v in list(row["choices"].items())[:1]}}
+    assert "reused" not in calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, one_world))

@@ -2,6 +2,7 @@
 warnings, grains held by a mug and not by a pencil, seeded trials, a variant that keeps its mouth."""
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -167,3 +168,45 @@ def test_a_spoon_held_in_the_hand_does_not_turn_in_the_grip_as_it_scoops(toolweb
 def test_a_mug_scooped_with_a_levelling_wrist_holds_grains(mug):
     held = SCOOPING.simulate(mug, 1, seed="test", params=scooping.SceneParams(wrist_scoop=True))
     assert held.statuses == ("ok",) and held.score >= 3
+
+
+def deepest_action_m(scene) -> float:
+    """The lowest the action part reaches over the swing (m above the box's floor), the elbow where it is built."""
+    p = scene.params
+    hold = scooping.hold_rotation(scene.mouth)
+    swept = [scooping._held(scene.action_vertices_m, scene.grip_m, hold, p.arm, pose) for pose in scooping._poses(p)]
+    return scene.elbow_m[2] + min(float(s[:, 2].min()) for s in swept)
+
+
+def test_a_pan_wider_than_the_box_rests_on_its_side_walls(toolweb):
+    """A 26 cm frying pan over a box 7 grains (21 cm) wide stays above the walls, its face at the grains' top;
+    version 3's box, as wide as the pan, let it dip to the floor and hold some 20 grains."""
+    pan = toolweb_model("fyingpan_1", 0.9676, "scooping_grains")
+    shipped = scooping.SceneParams()
+    assert shipped.box_width_grains == 7
+    scene = SCOOPING.build_scene(pan)
+    top_m = shipped.layers * 2 * shipped.grain_radius_m
+    assert deepest_action_m(scene) > top_m - shipped.grain_radius_m
+    assert np.ptp(scene.grain_lattice_m[:, 1]) < 7 * 2.04 * shipped.grain_radius_m
+    as_wide = SCOOPING.build_scene(pan, scooping.SceneParams(box_width_grains=None))
+    assert deepest_action_m(as_wide) == pytest.approx(shipped.clearance_m)
+
+
+def test_a_bowl_is_dipped_where_it_fits_between_the_walls(mug, toolweb):
+    """ToolWeb's bowl_6 (18 cm) fits the 21 cm box only off its action part's middle, by 5 mm: the box moves
+    across and the bowl reaches the floor's clearance, as the mug does; centred, it would rest on a wall."""
+    bowl = toolweb_model("bowl_6", 0.2449, "scooping_grains")
+    scene = SCOOPING.build_scene(bowl)
+    assert deepest_action_m(scene) == pytest.approx(scene.params.clearance_m)
+    held = scooping._held(scene.action_vertices_m, scene.grip_m, scooping.hold_rotation(scene.mouth),
+                          scene.params.arm)
+    assert abs(scene.grain_lattice_m[:, 1].mean() - 0.5 * (held[:, 1].min() + held[:, 1].max())) > 0.003
+    assert deepest_action_m(SCOOPING.build_scene(mug)) == pytest.approx(scene.params.clearance_m)
+
+
+def test_the_calibration_chooses_between_the_box_s_sides_the_shipped_one_first():
+    first, *others = scooping.WORLD_CHOICES.values()
+    assert first == scooping.SceneParams() and [w.box_width_grains for w in others] == [5]
+    assert all(replace(w, box_width_grains=None) == replace(first, box_width_grains=None) for w in others)
+    with pytest.raises(ValueError, match="outcome choices and world choices"):
+        replace(get_task("lifting_pancake"), world_choices=scooping.WORLD_CHOICES)
