@@ -21,7 +21,7 @@ is level: a spoon is held flat, a mug upright, a ladle with its bowl hanging
 below the hand. A closed tool is held as positioned, its -X side up. On the
 way down the mouth trails; on the way up it leads, so the grains it meets
 fall in. The box is as wide as one side of the world's (5 x 7 x 5 grains;
-which side lies across the swing is calibrated: 7 grains, 21 cm), runs the
+which side lies across the swing is calibrated: 5 grains, 15 cm), runs the
 length of the action part's sweep and is filled three layers deep; where the
 sweep is longer than 300 grains allow, the box is cut at the shallow end. A
 tool wider than the box rests on its side walls: the elbow rises until no
@@ -53,9 +53,9 @@ FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
 SIM_VERSION = "4"
 """Bumped whenever a change here can change a trial's count."""
-BOX_WIDTHS_GRAINS = (7, 5)
+BOX_WIDTHS_GRAINS = (5, 7)
 """The world's box was 5 x 7 grains: which side lies across the swing is the task's second calibrated constant
-(``WORLD_CHOICES``), the shipped one first."""
+(``WORLD_CHOICES``), the shipped one first: every family's fold chose 5 (benchmarks/scooping_calibration.md)."""
 
 
 @dataclass(frozen=True)
@@ -270,7 +270,7 @@ def _across_side_walls(tool_m: np.ndarray, centre_m: np.ndarray, size_m: np.ndar
     the poses (poses, n, 3; relative to the elbow) that lies beside the box (inner ``size_m`` (2,), between its
     ends) to pass above its side walls' top (``wall_height_m``). The box may move across by up to half its
     width from ``centre_m``'s (the action part's middle): a person aims a tool where it fits (ToolWeb's bowl_6
-    fits 5 mm off its action part's middle). Ties go to the place nearest the action part's middle; the height
+    fits a box 7 grains wide 5 mm off its action part's middle). Ties go to the place nearest the action part's middle; the height
     is -inf where nothing is beside the box."""
     points = tool_m.reshape(-1, 3)
     between = points[np.abs(points[:, 0] - centre_m[0]) < 0.5 * size_m[0]]

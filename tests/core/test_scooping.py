@@ -103,15 +103,18 @@ def test_the_world_compiles_and_steps_without_warnings(mug):
 
 def test_the_box_lies_under_the_bottom_of_the_swing_even_when_cut(mug):
     pan = assembly.load("fryingpan")
-    for model in (mug, assembly.tool_pairs(pan, assembly.resolve_mass(pan)).first_model):
-        scene = SCOOPING.build_scene(model)
+    # At most 150 grains, the pan's 16-grain sweep (5 grains wide, 3 deep) is cut to 10.
+    cut = scooping.SceneParams(max_grains=150)
+    for model, params in ((mug, scooping.SceneParams()),
+                          (assembly.tool_pairs(pan, assembly.resolve_mass(pan)).first_model, cut)):
+        scene = SCOOPING.build_scene(model, params)
         hold = scooping.hold_rotation(scene.mouth)
         held = scooping._held(scene.action_vertices_m, scene.grip_m, hold, scene.params.arm)
         bottom = scene.elbow_m + held @ scooping.forearm_rotation(0.5 * math.pi).T  # the forearm hanging
         grains_x = scene.grain_lattice_m[:, 0]
         assert grains_x.min() - scene.params.grain_radius_m <= bottom[:, 0].min()
         assert bottom[:, 0].max() <= grains_x.max() + scene.params.grain_radius_m
-    assert len(scene.grain_bodies) > scene.params.max_grains - 3 * 7  # the pan's long sweep cut the box
+    assert len(scene.grain_bodies) == cut.max_grains  # the pan's long sweep cut the box
 
 
 def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
@@ -179,24 +182,26 @@ def deepest_action_m(scene) -> float:
 
 
 def test_a_pan_wider_than_the_box_rests_on_its_side_walls(toolweb):
-    """A 26 cm frying pan over a box 7 grains (21 cm) wide stays above the walls, its face at the grains' top;
+    """A 26 cm frying pan over a box 5 grains (15 cm) wide stays above the walls, its face at the grains' top;
     version 3's box, as wide as the pan, let it dip to the floor and hold some 20 grains."""
     pan = toolweb_model("fyingpan_1", 0.9676, "scooping_grains")
     shipped = scooping.SceneParams()
-    assert shipped.box_width_grains == 7
+    assert shipped.box_width_grains == 5
     scene = SCOOPING.build_scene(pan)
     top_m = shipped.layers * 2 * shipped.grain_radius_m
     assert deepest_action_m(scene) > top_m - shipped.grain_radius_m
-    assert np.ptp(scene.grain_lattice_m[:, 1]) < 7 * 2.04 * shipped.grain_radius_m
+    assert np.ptp(scene.grain_lattice_m[:, 1]) < 5 * 2.04 * shipped.grain_radius_m
     as_wide = SCOOPING.build_scene(pan, scooping.SceneParams(box_width_grains=None))
     assert deepest_action_m(as_wide) == pytest.approx(shipped.clearance_m)
 
 
 def test_a_bowl_is_dipped_where_it_fits_between_the_walls(mug, toolweb):
-    """ToolWeb's bowl_6 (18 cm) fits the 21 cm box only off its action part's middle, by 5 mm: the box moves
-    across and the bowl reaches the floor's clearance, as the mug does; centred, it would rest on a wall."""
+    """ToolWeb's bowl_6 (18 cm) fits a box 7 grains (21 cm) wide only off its action part's middle, by 5 mm:
+    the box moves across and the bowl reaches the floor's clearance, as the mug does in the shipped box;
+    centred, it would rest on a wall. The shipped box, 15 cm wide, holds it up."""
     bowl = toolweb_model("bowl_6", 0.2449, "scooping_grains")
-    scene = SCOOPING.build_scene(bowl)
+    assert deepest_action_m(SCOOPING.build_scene(bowl)) > 0.05
+    scene = SCOOPING.build_scene(bowl, scooping.SceneParams(box_width_grains=7))
     assert deepest_action_m(scene) == pytest.approx(scene.params.clearance_m)
     held = scooping._held(scene.action_vertices_m, scene.grip_m, scooping.hold_rotation(scene.mouth),
                           scene.params.arm)
@@ -206,7 +211,7 @@ def test_a_bowl_is_dipped_where_it_fits_between_the_walls(mug, toolweb):
 
 def test_the_calibration_chooses_between_the_box_s_sides_the_shipped_one_first():
     first, *others = scooping.WORLD_CHOICES.values()
-    assert first == scooping.SceneParams() and [w.box_width_grains for w in others] == [5]
+    assert first == scooping.SceneParams() and [w.box_width_grains for w in others] == [7]
     assert all(replace(w, box_width_grains=None) == replace(first, box_width_grains=None) for w in others)
     with pytest.raises(ValueError, match="outcome choices and world choices"):
         replace(get_task("lifting_pancake"), world_choices=scooping.WORLD_CHOICES)
