@@ -25,8 +25,9 @@ which side lies across the swing is calibrated: 5 grains, 15 cm), runs the
 length of the action part's sweep and is filled three layers deep; where the
 sweep is longer than 300 grains allow, the box is cut at the shallow end. A
 tool wider than the box rests on its side walls: the elbow rises until no
-point of the tool beside the box is below the walls' top, the box moved
-across by up to half its width where that lets the tool lower (version 4;
+point of the tool beside the box is below the walls' top (as held, before a
+trial's draws), the box moved across by up to half its width to where the
+tool's points beside it lie lowest (version 4;
 until then the box was as wide as the tool, and a frying pan scooped more
 than a bowl).
 
@@ -269,9 +270,12 @@ def _across_side_walls(tool_m: np.ndarray, centre_m: np.ndarray, size_m: np.ndar
     """Where across the box goes and how high the elbow must be there for every point of the tool swept through
     the poses (poses, n, 3; relative to the elbow) that lies beside the box (inner ``size_m`` (2,), between its
     ends) to pass above its side walls' top (``wall_height_m``). The box may move across by up to half its
-    width from ``centre_m``'s (the action part's middle): a person aims a tool where it fits (ToolWeb's bowl_6
-    fits a box 7 grains wide 5 mm off its action part's middle). Ties go to the place nearest the action part's middle; the height
-    is -inf where nothing is beside the box."""
+    width from ``centre_m``'s (the middle of the action part's buried sweep) to where the points beside it
+    need the lowest elbow, even where the floor's clearance binds first: a person aims a tool where it fits
+    (ToolWeb's bowl_6 fits a box 7 grains wide 5 mm off its action part's middle). Ties (a millimetre) go to
+    the place nearest the middle; the height is -inf where nothing is beside the box. The trials' draws (the
+    elbow's shift, the hold's roll) are not in the poses: a trial may put the tool a little below a wall's
+    top, through a wall it does not collide with."""
     points = tool_m.reshape(-1, 3)
     between = points[np.abs(points[:, 0] - centre_m[0]) < 0.5 * size_m[0]]
     ys = centre_m[1] + np.linspace(-0.5, 0.5, candidates) * size_m[1]

@@ -124,8 +124,9 @@ class Task(TaskSpec):
     choose among."""
     world_choices: dict[str, object] | None = field(default=None, compare=False)
     """For a task whose world has a calibrated constant (the side of scooping's box across the swing): the
-    candidate worlds (name -> the module's ``SceneParams``), the shipped default among them, for
-    ``benchmarks/task_calibration.py`` to simulate every tool in and choose among."""
+    candidate worlds (name -> the module's ``SceneParams``), the shipped default first (its trials are a
+    calibration row's outcomes), for ``benchmarks/task_calibration.py`` to simulate every tool in and choose
+    among."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

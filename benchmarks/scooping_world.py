@@ -45,9 +45,11 @@ TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tool
 WORLD = scooping.SceneParams()
 SMALL_RADIUS_M = 0.007
 SMALL = dict(grain_radius_m=SMALL_RADIUS_M, max_grains=1500,
-             grain_mass_kg=WORLD.grain_mass_kg * (SMALL_RADIUS_M / WORLD.grain_radius_m) ** 3)
+             grain_mass_kg=WORLD.grain_mass_kg * (SMALL_RADIUS_M / WORLD.grain_radius_m) ** 3,
+             box_width_grains=round(WORLD.box_width_grains * WORLD.grain_radius_m / SMALL_RADIUS_M))
 """Grains of 7 mm (a chickpea's size) of the world's density, the bed three of them deep (42 mm: six would
-match the world's 87 mm and quadruple a trial's cost), up to 1500 of them."""
+match the world's 87 mm and quadruple a trial's cost), up to 1500 of them, in a box of the shipped width in
+metres (``box_width_grains`` counts grains)."""
 WORLDS = {
     "shipped (a box 5 grains wide)": {},
     "a box 7 grains wide": {"box_width_grains": 7},
