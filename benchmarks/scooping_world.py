@@ -157,8 +157,9 @@ def main() -> None:
     args = parser.parse_args()
     worlds = [list(WORLDS)[int(k)] for k in args.worlds.split(",")]
     tools = panel(args.toolweb, args.per_family)
-    # The slowest jobs (small grains fill big boxes) first, so the pool ends together.
-    jobs = [(w, t.path, t.mass_kg, t.rating) for w in sorted(worlds, key=lambda w: "7 mm" not in w) for t in tools]
+    # The slowest jobs (small grains fill big boxes, last in WORLDS) first, so the pool ends together.
+    jobs = [(w, t.path, t.mass_kg, t.rating) for w in sorted(worlds, key=list(WORLDS).index, reverse=True)
+            for t in tools]
     started = time.perf_counter()
     rows = []
     with multiprocessing.get_context("fork").Pool(args.workers) as pool:
