@@ -258,6 +258,34 @@ def fit_parts(cloud: ToolCloud, *, taper: bool = True, seed: int = 0) -> tuple[d
     return superquadrics, fits
 
 
+JOIN_INLIER_FRACTION = 0.98
+"""Two parts are one surface split in two when one superquadric fitted to their points together explains at least
+this share of them (``joined_action``). Set from the shapes, not from any rating: on ToolWeb's 116 tools every
+bowl's two halves are explained 0.997-1.000, plate_1's and bottle_9's too, the next pair (a chopstick) 0.965 and
+a mug's body and handle 0.91-0.93."""
+
+
+def joined_action(model: ToolModel) -> tuple[Superquadric, tuple[int, ...]]:
+    """The action part as the surface it belongs to: joined with every other part that one superquadric, fitted
+    to their points together (``fit_parts``, in their own frame), explains with them (``JOIN_INLIER_FRACTION``),
+    as ToolWeb's bowls are split into two halves each fitted out to a whole, closed bowl. Returns that
+    superquadric (the action part's own where nothing joins it) and the labels joined, the action's first."""
+    cloud, action = model.cloud, model.action_label
+    if cloud.labels is None:
+        return model.parts[action], (action,)
+
+    def fitted_together(labels: list[int]) -> tuple[Superquadric, PartFit]:
+        together = cloud.select(np.isin(cloud.labels, labels))
+        parts, fits = fit_parts(together.replace(labels=np.full(len(together.points), action)))
+        return parts[action], fits[action]
+
+    joined = [action] + [label for label in model.parts if label != action
+                         and fitted_together([action, label])[1].inlier_fraction >= JOIN_INLIER_FRACTION]
+    if len(joined) == 1:
+        return model.parts[action], (action,)
+    return fitted_together(joined)[0], tuple(joined)
+
+
 def nearest_part(cloud: ToolCloud, point: Sequence[float]) -> int:
     """The label of the part holding the cloud point nearest to ``point`` (m), as in thesis 4.5.1."""
     if cloud.labels is None:

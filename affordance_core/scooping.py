@@ -47,12 +47,12 @@ import numpy as np
 from affordance_core import shells
 from affordance_core.arm import Arm, grip_m
 from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
-from affordance_core.model import ToolModel
+from affordance_core.model import ToolModel, joined_action
 from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
-SIM_VERSION = "4"
+SIM_VERSION = "5"
 """Bumped whenever a change here can change a trial's count."""
 BOX_WIDTHS_GRAINS = (5, 7)
 """The world's box was 5 x 7 grains: which side lies across the swing is the task's second calibrated constant
@@ -116,6 +116,10 @@ class SceneParams:
     n_eta: int = shells.N_ETA
     n_omega: int = shells.N_OMEGA
     """Surface grid of every part: an open part's cells, a closed part's mesh."""
+    join_split_action: bool = True
+    """The action part is built as the surface it belongs to (``model.joined_action``): a ToolWeb bowl's two
+    halves, each fitted out to a whole bowl, make one open bowl, where each half's superquadric covered the
+    other's mouth (version 5; until then every bowl was a closed ball and held 0-1 grains)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,7 +202,8 @@ def _held(points_m: np.ndarray, grip_at_m: np.ndarray, hold: np.ndarray, arm: Ar
 def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     """Build and compile the scooping world of a positioned tool."""
     p = params
-    shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m)
+    shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m,
+                                joined_action(model) if p.join_split_action else None)
     pieces = shapes.pieces
     hold = hold_rotation(shapes.mouth)
     grip = grip_m(model, p.arm)

@@ -133,16 +133,26 @@ class ToolShapes:
     mouth: np.ndarray | None
 
 
-def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float) -> ToolShapes:
+def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float,
+                joined: tuple[Superquadric, tuple[int, ...]] | None = None) -> ToolShapes:
     """An open part is its wall (``wall_m`` thick) over the covered cells of an (n_eta, n_omega) grid; a closed
     one (or one with no covered cell to build a wall of) its solid mesh on that grid. Cells count as covered by
     any of the tool's points, so a part split in two halves closes up again, and where they lie inside another
-    part."""
+    part. ``joined``: the action part's superquadric and the labels it stands for (``model.joined_action``):
+    the action part is built on it, the other labels joined have no pieces, and only the parts not joined
+    count as cover."""
     points = model.cloud.points
     reach = reach_m(points)
+    surfaces = dict(model.parts)
+    gone: tuple[int, ...] = ()
+    if joined is not None:
+        surfaces[model.action_label], gone = joined[0], joined[1][1:]
     pieces, open_parts, mouth = {}, [], None
-    for label, sq in model.parts.items():
-        others = [other for key, other in model.parts.items() if key != label]
+    for label, sq in surfaces.items():
+        if label in gone:
+            pieces[label] = []
+            continue
+        others = [other for key, other in surfaces.items() if key != label and key not in gone]
         covered = coverage(sq, points, n_eta, n_omega, reach, others)
         wall = shell_pieces(sq, covered, wall_m) if is_open(covered) else []
         if wall:
