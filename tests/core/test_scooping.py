@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from affordance_core import assembly, rows, scooping, shells, variants
+from affordance_core.model import joined_action
 from affordance_core.categories import GRAINS_EDGES, grains_category
 from affordance_core.superquadric import Superquadric
 from affordance_core.task import TASK_MODULES, get_task
@@ -196,17 +197,48 @@ def test_a_pan_wider_than_the_box_rests_on_its_side_walls(toolweb):
 
 
 def test_a_bowl_is_dipped_where_it_fits_between_the_walls(mug, toolweb):
-    """ToolWeb's bowl_6 (18 cm) fits a box 7 grains (21 cm) wide only off its action part's middle, by 5 mm:
-    the box moves across and the bowl reaches the floor's clearance, as the mug does in the shipped box;
-    centred, it would rest on a wall. The shipped box, 15 cm wide, holds it up."""
+    """ToolWeb's bowl_6, 18 cm across, reaches the floor's clearance in a box 7 grains (21 cm) wide, as the mug
+    does in the shipped box; the shipped box, 15 cm wide, holds it up on its walls."""
     bowl = toolweb_model("bowl_6", 0.2449, "scooping_grains")
     assert deepest_action_m(SCOOPING.build_scene(bowl)) > 0.05
     scene = SCOOPING.build_scene(bowl, scooping.SceneParams(box_width_grains=7))
     assert deepest_action_m(scene) == pytest.approx(scene.params.clearance_m)
-    held = scooping._held(scene.action_vertices_m, scene.grip_m, scooping.hold_rotation(scene.mouth),
-                          scene.params.arm)
-    assert abs(scene.grain_lattice_m[:, 1].mean() - 0.5 * (held[:, 1].min() + held[:, 1].max())) > 0.003
     assert deepest_action_m(SCOOPING.build_scene(mug)) == pytest.approx(scene.params.clearance_m)
+
+
+def test_the_box_moves_across_to_where_the_tool_fits_between_its_walls():
+    """A tool 20 cm across, from y = -8 to 12 cm, over a box 21 cm wide built round y = 0: centred, its edge
+    would lie beside the box, over a wall; moved 1.5-2.5 cm across, nothing is beside it."""
+    y = np.linspace(-0.08, 0.12, 21)
+    tool = np.column_stack([np.zeros_like(y), y, np.full_like(y, 0.02)])[None]  # one pose, every point low
+    size = np.array([0.3, 0.21])
+    centre_y, above = scooping._across_side_walls(tool, np.zeros(2), size, wall_height_m=0.15)
+    assert 0.015 < centre_y < 0.025 and above == -np.inf
+    _, narrow_above = scooping._across_side_walls(tool, np.zeros(2), np.array([0.3, 0.15]), 0.15)
+    assert narrow_above == pytest.approx(0.13)
+
+
+def test_a_bowl_cut_in_halves_is_one_open_bowl_and_scoops(toolweb):
+    """ToolWeb cuts each bowl into two halves, and each half's superquadric is fitted out to a whole, closed bowl
+    that covered the other's mouth: every bowl held 0-1 grains. Joined, the halves make one open bowl, its mouth
+    up as held, and in a box it fits (7 grains, 21 cm wide) it holds more grains than a mug holds."""
+    bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
+    surface, labels = joined_action(bowl)
+    assert labels[0] == bowl.action_label and sorted(labels) == sorted(bowl.parts)
+    p = scooping.SceneParams()
+    shapes = shells.tool_shapes(bowl, p.n_eta, p.n_omega, p.wall_m, (surface, labels))
+    assert shapes.open_parts == (bowl.action_label,) and shapes.pieces[bowl.grasp_label] == []
+    assert (scooping.hold_rotation(shapes.mouth) @ shapes.mouth)[2] == pytest.approx(1.0)
+    held = SCOOPING.simulate(bowl, 1, seed="test", params=scooping.SceneParams(box_width_grains=7))
+    assert held.statuses == ("ok",) and held.score >= 10
+
+
+def test_a_mugs_handle_a_hammers_head_and_a_spoons_handle_are_not_joined_to_the_action_part(mug, toolweb):
+    spoon = toolweb_model("spoon_2", 0.0518, "scooping_grains")
+    hammer = toolweb_model("hammer_1", 0.6, "scooping_grains")
+    for model in (mug, spoon, hammer):
+        surface, labels = joined_action(model)
+        assert labels == (model.action_label,) and surface is model.parts[model.action_label]
 
 
 def test_the_calibration_chooses_between_the_box_s_sides_the_shipped_one_first():
