@@ -59,7 +59,7 @@ deployments:
     description: >-
       generate_dataset on demand, for any task, e.g.
       prefect deployment run generate-dataset/adhoc -p base_tools='["fryingpan"]' -p method=sobol -p n=256 -p dataset=pans
-      prefect deployment run generate-dataset/adhoc -p base_tools='["spatula"]' -p task=scooping_grains
+      prefect deployment run generate-dataset/adhoc -p base_tools='["ladle"]' -p task=scooping_grains
       (without -p dataset, a task's rows go to its own dataset: default for hammering, else the task's name)
     entrypoint: flows/generate.py:generate_dataset
     tags: [dataset]

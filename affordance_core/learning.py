@@ -465,10 +465,10 @@ def table_task(table, where: str) -> str:
     return tasks[0] if tasks else DEFAULT_TASK
 
 
-CANONICAL_TOOLS = {"lifting_pancake": ("spatula", "S")}
+CANONICAL_TOOLS = {"lifting_pancake": ("spatula", "S"), "scooping_grains": ("ladle", "L")}
 """A task's canonical built-in tool, the thesis' hammer for it, and the letter that names its thesis-style
-predictors (SO, SP+I, SP-I: spatula only, spatula and pencil); the pencil is every task's poor tool. Scooping
-has no built-in spoon yet, so it trains ours only."""
+predictors (SO, SP+I, SP-I: spatula only, spatula and pencil; LO, LP+I, LP-I for the ladle); the pencil is every
+task's poor tool."""
 
 
 def task_specs(task: str) -> dict[str, PredictorSpec]:

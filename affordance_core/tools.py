@@ -35,6 +35,9 @@ class Part:
     name: str
     superquadric: Superquadric
     material: str
+    open_above_m: float | None = None
+    """An open part (a ladle's bowl): its surface above this height along its own z axis (m, in the part's
+    frame) is its mouth and has no points. None: closed."""
 
     @property
     def density_kg_m3(self) -> float:
@@ -102,6 +105,9 @@ class BuiltinTool:
                 count = int(np.ceil(oversample * n_points * share[i]))
                 sample = part.superquadric.sample_surface(count, seed=rng)
                 buried = np.zeros(len(sample), dtype=bool)
+                if part.open_above_m is not None:
+                    sq = part.superquadric
+                    buried |= (sample - sq.translation) @ sq.rotation[:, 2] > part.open_above_m
                 for other in self.parts:
                     if other is not part:
                         buried |= other.superquadric.contains(sample)
@@ -183,10 +189,28 @@ def _spatula() -> BuiltinTool:
     )
 
 
+def _ladle() -> BuiltinTool:
+    # A 33 cm stainless soup ladle: a handle 24 cm long, 2 cm wide and 8 mm thick (a moulded grip; a 2 mm strip's
+    # two faces would lie within one normal-estimation neighbourhood), and a round bowl 9 cm across and 4.5 cm
+    # deep, open towards +X, its rim meeting the handle's end, so that held level the bowl hangs below the hand.
+    handle = Superquadric(0.004, 0.01, 0.12, e1=0.3, e2=0.5, rotation=_Z_UP, translation=[0.0, 0.0, 0.12])
+    bowl = Superquadric(0.045, 0.045, 0.045, e1=1.0, e2=1.0, rotation=_Z_ALONG_X, translation=[0.0, 0.0, 0.28])
+    return BuiltinTool(
+        name="ladle",
+        description="soup ladle, 33 cm, stainless steel: a bowl 9 cm across; its solid parts stand for the thin "
+                    "steel",
+        parts=(Part(1, "handle", handle, "stainless_steel"),
+               Part(2, "bowl", bowl, "stainless_steel", open_above_m=0.0)),
+        grasp_label=1,
+        action_label=2,
+        measured_mass_kg=0.2,
+    )
+
+
 BUILTIN_TOOLS: dict[str, BuiltinTool] = {tool.name: tool for tool in (_claw_hammer(), _pencil(), _frying_pan(),
-                                                                      _spatula())}
+                                                                      _spatula(), _ladle())}
 """The built-in tools by name: ``hammer``, ``pencil``, ``fryingpan``, ``spatula`` (the canonical tool for lifting a
-pancake)."""
+pancake), ``ladle`` (for scooping grains)."""
 
 
 def builtin_tool(name: str) -> BuiltinTool:

@@ -31,14 +31,15 @@ def _print_trained(result: dict) -> None:
 @cli.command(help="Train predictors on a stored dataset (Prefect flow train_predictors) into the model registry. "
                   "Default: the thesis' HO, HP+I and HP-I on the default dataset (hammering); a dataset of another "
                   "task trains MB+IM of that task (registered as MB+IM@TASK), and lifting's thesis-style SO, "
-                  "SP+I and SP-I (spatula for hammer) when named. MB+IM, ours, learns from every "
-                  "base tool of its dataset; --folds K also trains K ensembles that each leave a K-th of the tool "
-                  "families (ToolWeb classes and their near-synonyms) out, which `evaluate` uses to judge each tool "
+                  "SP+I and SP-I (spatula for hammer) or scooping's LO, LP+I and LP-I (ladle) when named. MB+IM, "
+                  "ours, learns from every base tool of its dataset; --folds K also trains K ensembles that each "
+                  "leave a K-th of the tool families (ToolWeb classes and their near-synonyms) out, which `evaluate` "
+                  "uses to judge each tool "
                   "by nets that never saw a ToolWeb tool of its family (the built-in tools stay in every fold).")
 @click.option("--dataset", default="default", show_default=True, help="dataset to learn from")
 @click.option("--predictor", "predictors", multiple=True,
-              help="HO, HP+I, HP-I or MB+IM; lifting's SO, SP+I, SP-I or MB+IM (repeatable; default: HO, HP+I, "
-                   "HP-I; another task: MB+IM)")
+              help="HO, HP+I, HP-I or MB+IM; lifting's SO, SP+I, SP-I, scooping's LO, LP+I, LP-I, or MB+IM "
+                   "(repeatable; default: HO, HP+I, HP-I; another task: MB+IM)")
 @click.option("--members", default=10, show_default=True, type=click.IntRange(1, 100), help="nets per ensemble")
 @click.option("--folds", default=0, show_default=True, type=click.IntRange(0, 50),
               help="class folds for MB+IM's honest evaluation (0: none)")

@@ -15,7 +15,7 @@ from affordance_core.errors import ToolDataWarning
 from affordance_core.materials import DEFAULT_MATERIAL
 from affordance_core.task import DEFAULT_TASK, TASK_MODULES
 
-TOOL_HELP = "a built-in tool name (hammer, pencil, fryingpan, spatula) or a tool file (.ply .pcd .obj .stl .off)"
+TOOL_HELP = "a built-in tool name (hammer, pencil, fryingpan, spatula, ladle) or a tool file (.ply .pcd .obj .stl .off)"
 
 
 def stacked(*decorators):

@@ -84,15 +84,16 @@ def test_the_thesis_predictors_have_the_thesis_inputs():
     assert PREDICTOR_SPECS["MB+IM"].bases is None
 
 
-def test_lifting_has_the_thesis_three_on_its_spatula_and_scooping_ours_only():
-    lifting = task_specs("lifting_pancake")
-    assert list(lifting) == ["SO", "SP+I", "SP-I", "MB+IM"]
-    for name, thesis in (("SO", "HO"), ("SP+I", "HP+I"), ("SP-I", "HP-I")):
-        assert lifting[name].inputs == PREDICTOR_SPECS[thesis].inputs and not lifting[name].log_depth
-        assert lifting[name].bases == tuple("spatula" if b == "hammer" else b for b in PREDICTOR_SPECS[thesis].bases)
-        assert "hammer" not in lifting[name].description
-    assert lifting["MB+IM"].bases is None and not lifting["MB+IM"].log_depth
-    assert list(task_specs("scooping_grains")) == ["MB+IM"]  # no built-in spoon to be its canonical tool yet
+@pytest.mark.parametrize("task, tool, letter", [("lifting_pancake", "spatula", "S"), ("scooping_grains", "ladle", "L")])
+def test_lifting_and_scooping_have_the_thesis_three_on_their_own_canonical_tool(task, tool, letter):
+    specs = task_specs(task)
+    assert list(specs) == [f"{letter}O", f"{letter}P+I", f"{letter}P-I", "MB+IM"]
+    for suffix, thesis in (("O", "HO"), ("P+I", "HP+I"), ("P-I", "HP-I")):
+        spec = specs[letter + suffix]
+        assert spec.inputs == PREDICTOR_SPECS[thesis].inputs and not spec.log_depth
+        assert spec.bases == tuple(tool if b == "hammer" else b for b in PREDICTOR_SPECS[thesis].bases)
+        assert "hammer" not in spec.description
+    assert specs["MB+IM"].bases is None and not specs["MB+IM"].log_depth
     assert task_specs("hammering") is PREDICTOR_SPECS
 
 

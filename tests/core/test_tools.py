@@ -16,6 +16,7 @@ def test_the_three_built_ins_exist():
     ("hammer", (0.28, 0.36), (0.5, 0.9)),     # 16 oz claw hammer
     ("pencil", (0.17, 0.19), (0.003, 0.008)),
     ("fryingpan", (0.38, 0.50), (0.8, 2.0)),
+    ("ladle", (0.28, 0.36), (0.1, 0.3)),      # soup ladle, bowl 9 cm
 ])
 def test_built_ins_are_sized_like_the_real_objects(name, length_m, mass_kg):
     tool = BUILTIN_TOOLS[name]
@@ -47,6 +48,23 @@ def test_built_in_parts_touch(name):
         mine = cloud.part(label).points
         others = cloud.points[cloud.labels != label]
         assert cKDTree(others).query(mine)[0].min() < 0.002
+
+
+def test_the_ladle_s_bowl_is_open_towards_its_working_side_and_scoops():
+    """The ladle's bowl has no points on its front half, so the scooping scene builds it as a wall open to +X (the
+    built-ins' working side) and holds it mouth up; it is the canonical tool of scooping's thesis-style three."""
+    from affordance_core import assembly, scooping, shells
+    from affordance_core.learning import CANONICAL_TOOLS
+
+    ladle = BUILTIN_TOOLS["ladle"]
+    bowl = ladle.part(ladle.action_label)
+    points = ladle.cloud(n_points=8000).part(ladle.action_label).points
+    assert bowl.open_above_m == 0.0 and points[:, 0].max() <= 1e-9 < -points[:, 0].min()
+    model = assembly.base_model("ladle", task="scooping_grains")
+    p = scooping.SceneParams()
+    shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m)
+    assert shapes.open_parts == (ladle.action_label,) and shapes.mouth[0] > 0.99
+    assert CANONICAL_TOOLS["scooping_grains"][0] == "ladle"
 
 
 def test_built_in_cloud_is_deterministic():
