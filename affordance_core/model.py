@@ -263,27 +263,40 @@ JOIN_INLIER_FRACTION = 0.98
 this share of them (``joined_action``). Set from the shapes, not from any rating: on ToolWeb's 116 tools every
 bowl's two halves are explained 0.997-1.000, plate_1's and bottle_9's too, the next pair (a chopstick) 0.965 and
 a mug's body and handle 0.91-0.93."""
+JOIN_ACTION_SHARE = 1.0 / 3.0
+"""...and only when the action part holds at least this share of the points fitted together, so that an action
+part mostly inside another (a variant's shrunken head) is never rebuilt on its neighbour's surface. Every join on
+ToolWeb has the action part holding half its pair's points or more (bowls 0.50-0.57, bottle_9 0.81, plate_1 0.95)."""
+
+
+def _fitted_together(cloud: ToolCloud, labels: Sequence[int]) -> tuple[Superquadric, PartFit]:
+    """One superquadric fitted (``fit_parts``, in their own frame) to the points of ``labels`` taken as one part."""
+    together = cloud.select(np.isin(cloud.labels, labels))
+    parts, fits = fit_parts(together.replace(labels=np.full(len(together.points), labels[0])))
+    return parts[labels[0]], fits[labels[0]]
 
 
 def joined_action(model: ToolModel) -> tuple[Superquadric, tuple[int, ...]]:
     """The action part as the surface it belongs to: joined with every other part that one superquadric, fitted
-    to their points together (``fit_parts``, in their own frame), explains with them (``JOIN_INLIER_FRACTION``),
-    as ToolWeb's bowls are split into two halves each fitted out to a whole, closed bowl. Returns that
-    superquadric (the action part's own where nothing joins it) and the labels joined, the action's first."""
+    to their points together, explains with them (``JOIN_INLIER_FRACTION``, ``JOIN_ACTION_SHARE``), as ToolWeb
+    cuts its bowls into two halves, each fitted out to a whole, closed bowl. Returns that superquadric (the
+    action part's own where nothing joins it) and the labels joined, the action's first. Only the surface
+    joins: mass and inertia stay each part's, and the hand still holds the grasp part."""
     cloud, action = model.cloud, model.action_label
     if cloud.labels is None:
         return model.parts[action], (action,)
-
-    def fitted_together(labels: list[int]) -> tuple[Superquadric, PartFit]:
-        together = cloud.select(np.isin(cloud.labels, labels))
-        parts, fits = fit_parts(together.replace(labels=np.full(len(together.points), action)))
-        return parts[action], fits[action]
-
-    joined = [action] + [label for label in model.parts if label != action
-                         and fitted_together([action, label])[1].inlier_fraction >= JOIN_INLIER_FRACTION]
-    if len(joined) == 1:
+    own = int(np.sum(cloud.labels == action))
+    pairs = {}
+    for label in model.parts:
+        count = int(np.sum(cloud.labels == label))
+        if label != action and own >= JOIN_ACTION_SHARE * (own + count):
+            pairs[label] = _fitted_together(cloud, [action, label])
+    joined = [label for label, (_, fit) in pairs.items() if fit.inlier_fraction >= JOIN_INLIER_FRACTION]
+    if not joined:
         return model.parts[action], (action,)
-    return fitted_together(joined)[0], tuple(joined)
+    if len(joined) == 1:
+        return pairs[joined[0]][0], (action, joined[0])
+    return _fitted_together(cloud, [action, *joined])[0], (action, *joined)
 
 
 def nearest_part(cloud: ToolCloud, point: Sequence[float]) -> int:

@@ -277,7 +277,7 @@ def _across_side_walls(tool_m: np.ndarray, centre_m: np.ndarray, size_m: np.ndar
     ends) to pass above its side walls' top (``wall_height_m``). The box may move across by up to half its
     width from ``centre_m``'s (the middle of the action part's buried sweep) to where the points beside it
     need the lowest elbow, even where the floor's clearance binds first: a person aims a tool where it fits
-    (ToolWeb's bowl_6 fits a box 7 grains wide 5 mm off its action part's middle). Ties (a millimetre) go to
+    (a tool wider on one side of its action part's middle than on the other). Ties (a millimetre) go to
     the place nearest the middle; the height is -inf where nothing is beside the box. The trials' draws (the
     elbow's shift, the hold's roll) are not in the poses: a trial may put the tool a little below a wall's
     top, through a wall it does not collide with."""

@@ -92,7 +92,8 @@ class BuiltinTool:
         """Area-uniform samples of the tool's outer surface, labelled by part, with true normals.
 
         Surface of one part buried inside another is not outer surface, so it is
-        dropped; the remaining samples keep one density across parts.
+        dropped, as is an open part's mouth (``Part.open_above_m``); the
+        remaining samples keep one density across parts.
         """
         if n_points <= 0:
             raise ToolInputError(self.name, f"n_points must be positive, got {n_points}")
@@ -191,10 +192,11 @@ def _spatula() -> BuiltinTool:
 
 def _ladle() -> BuiltinTool:
     # A 33 cm stainless soup ladle: a handle 24 cm long, 2 cm wide and 8 mm thick (a moulded grip; a 2 mm strip's
-    # two faces would lie within one normal-estimation neighbourhood), and a round bowl 9 cm across and 4.5 cm
-    # deep, open towards +X, its rim meeting the handle's end, so that held level the bowl hangs below the hand.
+    # two faces would lie within one normal-estimation neighbourhood), and a round bowl 9 cm across and 4 cm deep,
+    # open towards +X, its rim meeting the handle's end, so that held level the bowl hangs below the hand. Its
+    # depth, the bowl's shortest semi-axis, is what positioning turns towards +X (a sphere would leave it a tie).
     handle = Superquadric(0.004, 0.01, 0.12, e1=0.3, e2=0.5, rotation=_Z_UP, translation=[0.0, 0.0, 0.12])
-    bowl = Superquadric(0.045, 0.045, 0.045, e1=1.0, e2=1.0, rotation=_Z_ALONG_X, translation=[0.0, 0.0, 0.28])
+    bowl = Superquadric(0.045, 0.045, 0.04, e1=1.0, e2=1.0, rotation=_Z_ALONG_X, translation=[0.0, 0.0, 0.28])
     return BuiltinTool(
         name="ladle",
         description="soup ladle, 33 cm, stainless steel: a bowl 9 cm across; its solid parts stand for the thin "

@@ -3,8 +3,8 @@
 # - the task's dataset of every ToolWeb tool people rated for it, with its measured mass (itself and $N Sobol
 #   variants, $TRIALS trials each: 4 and 5 unless set; $METHOD: sobol over every tool's bounds unless set, or
 #   local, around each tool), and our MB+IM trained on it with 5 family folds;
-# - where the task has a canonical built-in (lifting: the spatula), the thesis' three trained on sweeps of it and
-#   of the pencil (dataset TASK_thesis, $TRIALS trials each): SO, SP+I and SP-I;
+# - where the task has a canonical built-in (lifting: the spatula; scooping: the ladle), the thesis' three trained on
+#   sweeps of it and of the pencil (dataset TASK_thesis, $TRIALS trials each): SO, SP+I and SP-I (LO, LP+I, LP-I);
 # - the evaluation of them, the simulator ($EVAL_TRIALS trials, 10 unless set) and the baselines against those
 #   ratings, each tool judged by the MB+IM fold that never saw its family.
 #
@@ -32,7 +32,7 @@ for f in "${rated[@]}"; do bases+=(--base "$f"); done
 $A generate --task "$TASK" --method "$METHOD" --n "$N" --trials "$TRIALS" --masses "$CSV" "${bases[@]}"
 $A dataset info "$TASK"
 $A train --dataset "$TASK" --predictor MB+IM --folds 5
-# the thesis-style three, where the task has a canonical tool: their names (SO SP+I SP-I) and that tool
+# the thesis-style three, where the task has a canonical tool: their names (SO SP+I SP-I; LO LP+I LP-I) and that tool
 read -r -a thesis < <($PY 'import sys; from affordance_core.learning import task_specs
 print(" ".join(n for n, s in task_specs(sys.argv[1]).items() if s.bases))' "$TASK")
 predictors=()

@@ -34,8 +34,8 @@ def _print_trained(result: dict) -> None:
                   "SP+I and SP-I (spatula for hammer) or scooping's LO, LP+I and LP-I (ladle) when named. MB+IM, "
                   "ours, learns from every base tool of its dataset; --folds K also trains K ensembles that each "
                   "leave a K-th of the tool families (ToolWeb classes and their near-synonyms) out, which `evaluate` "
-                  "uses to judge each tool "
-                  "by nets that never saw a ToolWeb tool of its family (the built-in tools stay in every fold).")
+                  "uses to judge each tool by nets that never saw a ToolWeb tool of its family (the built-in tools "
+                  "stay in every fold).")
 @click.option("--dataset", default="default", show_default=True, help="dataset to learn from")
 @click.option("--predictor", "predictors", multiple=True,
               help="HO, HP+I, HP-I or MB+IM; lifting's SO, SP+I, SP-I, scooping's LO, LP+I, LP-I, or MB+IM "

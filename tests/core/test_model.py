@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from affordance_core import shells
 from affordance_core.errors import ToolInputError
 from affordance_core.model import VECTOR_NAMES, build_tool_model, composite_mass_properties, x_offset_m
 from affordance_core.tools import BUILTIN_TOOLS
@@ -29,11 +30,14 @@ def test_positioning_puts_the_grasp_on_z_the_action_on_top_and_the_base_at_the_o
     np.testing.assert_allclose(grasp.centroid[:2], 0.0, atol=1e-9)
     assert model.cloud.points[:, 2].min() == pytest.approx(0.0, abs=1e-12)
     assert action.centroid[2] > grasp.centroid[2]
-    # the action side faces +X
-    assert model.cloud.points[model.cloud.labels == model.action_label][:, 0].max() > 0
+    # the action side faces +X: its points reach past the grasp axis there, or (the ladle's bowl) its open side
+    if model.action_openings is None:
+        assert model.cloud.points[model.cloud.labels == model.action_label][:, 0].max() > 0
+    else:
+        assert shells.mouth_direction(action, model.action_openings)[0] > 0.99
 
 
-@pytest.mark.parametrize("name", ["hammer", "fryingpan"])
+@pytest.mark.parametrize("name", ["hammer", "fryingpan", "ladle"])
 def test_positioned_tool_does_not_depend_on_its_starting_pose(name):
     still, moved = built_in_model(name), built_in_model(name, MOTION)
     np.testing.assert_allclose(moved.vector, still.vector, atol=1e-9)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from affordance_core import assembly, rows, scooping, shells, variants
-from affordance_core.model import joined_action
 from affordance_core.categories import GRAINS_EDGES, grains_category
+from affordance_core.model import joined_action
 from affordance_core.superquadric import Superquadric
 from affordance_core.task import TASK_MODULES, get_task
 from tests.conftest import toolweb_model, worst_grip_turn_deg
@@ -239,6 +239,27 @@ def test_a_mugs_handle_a_hammers_head_and_a_spoons_handle_are_not_joined_to_the_
     for model in (mug, spoon, hammer):
         surface, labels = joined_action(model)
         assert labels == (model.action_label,) and surface is model.parts[model.action_label]
+
+
+def test_an_action_part_mostly_inside_another_is_not_rebuilt_on_its_surface(toolweb):
+    """A part that keeps a tenth of its points (a variant's shrunken head, say) is never joined to its neighbour,
+    whose superquadric explains them all: the action part would be built on the neighbour's surface."""
+    bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
+    labels = bowl.cloud.labels.copy()
+    own = np.flatnonzero(labels == bowl.action_label)
+    labels[own[len(own) // 10:]] = bowl.grasp_label
+    shrunk = replace(bowl, cloud=bowl.cloud.replace(labels=labels))
+    surface, joined = joined_action(shrunk)
+    assert joined == (bowl.action_label,) and surface is shrunk.parts[bowl.action_label]
+
+
+def test_the_built_in_ladle_is_held_with_its_open_bowl_up():
+    """The ladle's bowl, open towards +X, is a wall over its covered cells, held mouth up as the forearm is level."""
+    ladle = assembly.base_model("ladle", task="scooping_grains")
+    p = scooping.SceneParams()
+    shapes = shells.tool_shapes(ladle, p.n_eta, p.n_omega, p.wall_m)
+    assert shapes.open_parts == (ladle.action_label,) and shapes.mouth[0] > 0.99
+    assert (scooping.hold_rotation(shapes.mouth) @ shapes.mouth)[2] == pytest.approx(1.0)
 
 
 def test_the_calibration_chooses_between_the_box_s_sides_the_shipped_one_first():

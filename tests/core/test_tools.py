@@ -50,21 +50,11 @@ def test_built_in_parts_touch(name):
         assert cKDTree(others).query(mine)[0].min() < 0.002
 
 
-def test_the_ladle_s_bowl_is_open_towards_its_working_side_and_scoops():
-    """The ladle's bowl has no points on its front half, so the scooping scene builds it as a wall open to +X (the
-    built-ins' working side) and holds it mouth up; it is the canonical tool of scooping's thesis-style three."""
-    from affordance_core import assembly, scooping, shells
-    from affordance_core.learning import CANONICAL_TOOLS
-
+def test_the_ladle_s_bowl_has_no_points_on_its_open_front_half():
     ladle = BUILTIN_TOOLS["ladle"]
-    bowl = ladle.part(ladle.action_label)
+    assert ladle.part(ladle.action_label).open_above_m == 0.0
     points = ladle.cloud(n_points=8000).part(ladle.action_label).points
-    assert bowl.open_above_m == 0.0 and points[:, 0].max() <= 1e-9 < -points[:, 0].min()
-    model = assembly.base_model("ladle", task="scooping_grains")
-    p = scooping.SceneParams()
-    shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m)
-    assert shapes.open_parts == (ladle.action_label,) and shapes.mouth[0] > 0.99
-    assert CANONICAL_TOOLS["scooping_grains"][0] == "ladle"
+    assert points[:, 0].max() <= 1e-9 < -points[:, 0].min()  # the bowl's centre at x = 0, its mouth towards +X
 
 
 def test_built_in_cloud_is_deterministic():
