@@ -21,7 +21,7 @@ is level: a spoon is held flat, a mug upright, a ladle with its bowl hanging
 below the hand. A closed tool is held as positioned, its -X side up. On the
 way down the mouth trails; on the way up it leads, so the grains it meets
 fall in. The box is as wide as one side of the world's (5 x 7 x 5 grains;
-which side lies across the swing is calibrated: 5 grains, 15 cm), runs the
+which side lies across the swing is calibrated: 7 grains, 21 cm), runs the
 length of the action part's sweep and is filled three layers deep; where the
 sweep is longer than 300 grains allow, the box is cut at the shallow end. A
 tool wider than the box rests on its side walls: the elbow rises until no
@@ -54,9 +54,10 @@ FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
 SIM_VERSION = "5"
 """Bumped whenever a change here can change a trial's count."""
-BOX_WIDTHS_GRAINS = (5, 7)
+BOX_WIDTHS_GRAINS = (7, 5)
 """The world's box was 5 x 7 grains: which side lies across the swing is the task's second calibrated constant
-(``WORLD_CHOICES``), the shipped one first: every family's fold chose 5 (benchmarks/scooping_calibration.md)."""
+(``WORLD_CHOICES``), the shipped one first: chosen on all families, 7 (benchmarks/scooping_calibration.md; in
+version 4, with every bowl closed, 5)."""
 
 
 @dataclass(frozen=True)

@@ -104,8 +104,8 @@ def test_the_world_compiles_and_steps_without_warnings(mug):
 
 def test_the_box_lies_under_the_bottom_of_the_swing_even_when_cut(mug):
     pan = assembly.load("fryingpan")
-    # At most 150 grains, the pan's 16-grain sweep (5 grains wide, 3 deep) is cut to 10.
-    cut = scooping.SceneParams(max_grains=150)
+    # At most 150 grains, the pan's 16-grain sweep (in a box 5 grains wide, 3 deep) is cut to 10.
+    cut = scooping.SceneParams(max_grains=150, box_width_grains=5)
     for model, params in ((mug, scooping.SceneParams()),
                           (assembly.tool_pairs(pan, assembly.resolve_mass(pan)).first_model, cut)):
         scene = SCOOPING.build_scene(model, params)
@@ -183,25 +183,25 @@ def deepest_action_m(scene) -> float:
 
 
 def test_a_pan_wider_than_the_box_rests_on_its_side_walls(toolweb):
-    """A 26 cm frying pan over a box 5 grains (15 cm) wide stays above the walls, its face at the grains' top;
-    version 3's box, as wide as the pan, let it dip to the floor and hold some 20 grains."""
+    """A 26 cm frying pan over the shipped box, 7 grains (21 cm) wide, stays above the walls, its face at the
+    grains' top; version 3's box, as wide as the pan, let it dip to the floor and hold some 20 grains."""
     pan = toolweb_model("fyingpan_1", 0.9676, "scooping_grains")
     shipped = scooping.SceneParams()
-    assert shipped.box_width_grains == 5
+    assert shipped.box_width_grains == 7
     scene = SCOOPING.build_scene(pan)
     top_m = shipped.layers * 2 * shipped.grain_radius_m
     assert deepest_action_m(scene) > top_m - shipped.grain_radius_m
-    assert np.ptp(scene.grain_lattice_m[:, 1]) < 5 * 2.04 * shipped.grain_radius_m
+    assert np.ptp(scene.grain_lattice_m[:, 1]) < 7 * 2.04 * shipped.grain_radius_m
     as_wide = SCOOPING.build_scene(pan, scooping.SceneParams(box_width_grains=None))
     assert deepest_action_m(as_wide) == pytest.approx(shipped.clearance_m)
 
 
 def test_a_bowl_is_dipped_where_it_fits_between_the_walls(mug, toolweb):
-    """ToolWeb's bowl_6, 18 cm across, reaches the floor's clearance in a box 7 grains (21 cm) wide, as the mug
-    does in the shipped box; the shipped box, 15 cm wide, holds it up on its walls."""
+    """ToolWeb's bowl_6, 18 cm across, reaches the floor's clearance in the shipped box, 7 grains (21 cm) wide, as
+    the mug does; a box 5 grains (15 cm) wide holds it up on its walls."""
     bowl = toolweb_model("bowl_6", 0.2449, "scooping_grains")
-    assert deepest_action_m(SCOOPING.build_scene(bowl)) > 0.05
-    scene = SCOOPING.build_scene(bowl, scooping.SceneParams(box_width_grains=7))
+    assert deepest_action_m(SCOOPING.build_scene(bowl, scooping.SceneParams(box_width_grains=5))) > 0.05
+    scene = SCOOPING.build_scene(bowl)
     assert deepest_action_m(scene) == pytest.approx(scene.params.clearance_m)
     assert deepest_action_m(SCOOPING.build_scene(mug)) == pytest.approx(scene.params.clearance_m)
 
@@ -221,7 +221,7 @@ def test_the_box_moves_across_to_where_the_tool_fits_between_its_walls():
 def test_a_bowl_cut_in_halves_is_one_open_bowl_and_scoops(toolweb):
     """ToolWeb cuts each bowl into two halves, and each half's superquadric is fitted out to a whole, closed bowl
     that covered the other's mouth: every bowl held 0-1 grains. Joined, the halves make one open bowl, its mouth
-    up as held, and in a box it fits (7 grains, 21 cm wide) it holds more grains than a mug holds."""
+    up as held, and in the shipped box (7 grains, 21 cm wide) it holds more grains than a mug holds."""
     bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
     surface, labels = joined_action(bowl)
     assert labels[0] == bowl.action_label and sorted(labels) == sorted(bowl.parts)
@@ -229,7 +229,7 @@ def test_a_bowl_cut_in_halves_is_one_open_bowl_and_scoops(toolweb):
     shapes = shells.tool_shapes(bowl, p.n_eta, p.n_omega, p.wall_m, (surface, labels))
     assert shapes.open_parts == (bowl.action_label,) and shapes.pieces[bowl.grasp_label] == []
     assert (scooping.hold_rotation(shapes.mouth) @ shapes.mouth)[2] == pytest.approx(1.0)
-    held = SCOOPING.simulate(bowl, 1, seed="test", params=scooping.SceneParams(box_width_grains=7))
+    held = SCOOPING.simulate(bowl, 1, seed="test")
     assert held.statuses == ("ok",) and held.score >= 10
 
 
@@ -264,7 +264,7 @@ def test_the_built_in_ladle_is_held_with_its_open_bowl_up():
 
 def test_the_calibration_chooses_between_the_box_s_sides_the_shipped_one_first():
     first, *others = scooping.WORLD_CHOICES.values()
-    assert first == scooping.SceneParams() and [w.box_width_grains for w in others] == [7]
+    assert first == scooping.SceneParams() and [w.box_width_grains for w in others] == [5]
     assert all(replace(w, box_width_grains=None) == replace(first, box_width_grains=None) for w in others)
     with pytest.raises(ValueError, match="outcome choices and world choices"):
         replace(get_task("lifting_pancake"), world_choices=scooping.WORLD_CHOICES)
