@@ -51,8 +51,8 @@ SMALL = dict(grain_radius_m=SMALL_RADIUS_M, max_grains=1500,
 match the world's 87 mm and quadruple a trial's cost), up to 1500 of them, in a box of the shipped width in
 metres (``box_width_grains`` counts grains)."""
 WORLDS = {
-    "shipped (a box 5 grains wide)": {},
-    "a box 7 grains wide": {"box_width_grains": 7},
+    "shipped (a box 7 grains wide)": {},
+    "a box 5 grains wide": {"box_width_grains": 5},
     "a box as wide as the tool (version 3)": {"box_width_grains": None},
     "wrist levels the tool": {"wrist_scoop": True},
     "grain friction 0.4": {"grain_friction": 0.4},
