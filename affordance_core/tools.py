@@ -105,14 +105,14 @@ class BuiltinTool:
             for i, part in enumerate(self.parts):
                 count = int(np.ceil(oversample * n_points * share[i]))
                 sample = part.superquadric.sample_surface(count, seed=rng)
-                buried = np.zeros(len(sample), dtype=bool)
+                dropped = np.zeros(len(sample), dtype=bool)  # the mouth of an open part, and what others bury
                 if part.open_above_m is not None:
                     sq = part.superquadric
-                    buried |= (sample - sq.translation) @ sq.rotation[:, 2] > part.open_above_m
+                    dropped |= (sample - sq.translation) @ sq.rotation[:, 2] > part.open_above_m
                 for other in self.parts:
                     if other is not part:
-                        buried |= other.superquadric.contains(sample)
-                sample = sample[~buried]
+                        dropped |= other.superquadric.contains(sample)
+                sample = sample[~dropped]
                 points.append(sample)
                 normals.append(part.superquadric.surface_normals(sample))
                 labels.append(np.full(len(sample), part.label))
