@@ -96,18 +96,37 @@ class ToolModel:
     center_of_mass_m: np.ndarray
     inertia_kg_m2: np.ndarray
     principal_inertia_kg_m2: np.ndarray
+    join: tuple[int, ...] | None = None
+    """The labels ``joined`` stands for, the action's first, as a variant carries them from its base: fitted
+    together whatever the fit. None: found by ``joined_action``."""
 
     @property
     def named_vector(self) -> dict[str, float]:
         return {name: float(value) for name, value in zip(VECTOR_NAMES, self.vector)}
 
     @cached_property
+    def joined(self) -> tuple[Superquadric, tuple[int, ...]]:
+        """``joined_action`` of this tool, or its ``join`` fitted together, computed once: a scene built twice, or
+        every variant of a base, reads it."""
+        if self.join is None:
+            return joined_action(self)
+        if len(self.join) == 1:
+            return self.parts[self.action_label], self.join
+        return _fitted_together(self.cloud, list(self.join))[0], self.join
+
+    @cached_property
     def action_openings(self) -> np.ndarray | None:
         """The action part's covered cells (read-only; ``shells.coverage`` on the ``shells.N_ETA`` x
-        ``N_OMEGA`` grid, by all the tool's points, other parts counting as cover) when it is open, as the
-        scenes see it; None when closed. Computed once: every variant of a base reads it."""
-        others = [sq for label, sq in self.parts.items() if label != self.action_label]
-        covered = shells.coverage(self.parts[self.action_label], self.cloud.points, others=others)
+        ``N_OMEGA`` grid, by all the tool's points, other parts counting as cover) when it is open; None when
+        closed. A part ``joined`` to it is another stretch of the same surface, so its points and its
+        superquadric cover nothing: a bowl's half keeps its own half, and the scenes join it to the other
+        again. Computed once: every variant of a base reads it."""
+        partners = self.joined[1][1:]
+        others = [sq for label, sq in self.parts.items() if label != self.action_label and label not in partners]
+        points = self.cloud.points
+        if partners:
+            points = points[~np.isin(self.cloud.labels, partners)]
+        covered = shells.coverage(self.parts[self.action_label], points, others=others)
         covered.flags.writeable = False
         return covered if shells.is_open(covered) else None
 

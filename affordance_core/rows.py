@@ -16,7 +16,7 @@ from datetime import datetime, timezone
 
 from affordance_core.model import ToolModel, feature_row
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
-from affordance_core.variants import OPEN_REALISATION, Variant, apply_vector
+from affordance_core.variants import JOINED_REALISATION, OPEN_REALISATION, Variant, apply_vector
 
 N_TRIALS = 10
 """Trials per variant; the row's outcome is their score (``TaskSpec.aggregate``: their mode, thesis 4.6, or
@@ -25,8 +25,8 @@ lifting's mean)."""
 
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
-    as before there were others), its simulator version and, for an open action part, how its variants are
-    realised (``variants.OPEN_REALISATION``)."""
+    as before there were others), its simulator version and, for an open action part or one with parts joined
+    to it, how its variants are realised (``variants.OPEN_REALISATION``, ``JOINED_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
                        f"{named}sim={sim_version(task)}".encode())
@@ -39,6 +39,8 @@ def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
         h.update(model.cloud.labels.tobytes())
         if model.action_openings is not None:
             h.update(f"open_realisation={OPEN_REALISATION}".encode())
+        if model.joined[1][1:]:
+            h.update(f"joined_realisation={JOINED_REALISATION}".encode())
     return h.hexdigest()[:16]
 
 

@@ -47,7 +47,7 @@ import numpy as np
 from affordance_core import shells
 from affordance_core.arm import Arm, grip_m
 from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
-from affordance_core.model import ToolModel, joined_action
+from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.1
@@ -204,7 +204,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     """Build and compile the scooping world of a positioned tool."""
     p = params
     shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m,
-                                joined_action(model) if p.join_split_action else None)
+                                model.joined if p.join_split_action else None)
     pieces = shapes.pieces
     hold = hold_rotation(shapes.mouth)
     grip = grip_m(model, p.arm)

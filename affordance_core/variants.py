@@ -202,8 +202,10 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
     every part's points, so a handle tilted over the mouth covers some, and
     cells smaller than the reach open wider). Surface of other parts that the old action
     part hid is sampled in, and
-    other points now inside the new part are dropped. Other parts are
-    unchanged. Density is kept, so mass follows the new volume. The result is
+    other points now inside the new part are dropped. Parts joined to the action
+    part (``ToolModel.joined``: a bowl cut in two halves) are the same surface:
+    they neither hide it nor lose points inside it, and the variant stays joined
+    to them (``ToolModel.join``). Other parts are unchanged. Density is kept, so mass follows the new volume. The result is
     rebuilt by ``build_tool_model``; its vector equals the clamped request
     except where repositioning moves it (a part now below the base) or the
     principal axis of the new action part is a different axis (angle_z).
@@ -217,11 +219,13 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
 
     new = _new_action(model, target)
     others = {label: sq for label, sq in model.parts.items() if label != model.action_label}
-    cloud = _resampled_cloud(model.cloud, model.action_label, old, new, others, rng, model.action_openings)
+    cloud = _resampled_cloud(model.cloud, model.action_label, old, new, others, rng, model.action_openings,
+                             joined=model.joined[1][1:])
     parts = {**others, model.action_label: new}
     result = build_tool_model(cloud, parts, model.grasp_label, model.action_label,
                               density_kg_m3=model.density_kg_m3)
-    return replace(result, name=model.name)
+    # A bowl's halves stay one surface however far the variant takes its half from the other's shape.
+    return replace(result, name=model.name, join=model.joined[1] if model.joined[1][1:] else None)
 
 
 def _new_action(model: ToolModel, target: np.ndarray) -> Superquadric:
@@ -294,16 +298,26 @@ OPEN_REALISATION = "2"
 """How a variant of a base with an open action part is realised: since 2 it keeps the base's openings (before,
 the new part was sampled all over and so closed). The base's key names it (``rows.base_key``), so such rows
 realised before are recomputed; a closed part is realised as it always was."""
+JOINED_REALISATION = "1"
+"""How a variant of a base whose action part has parts joined to it (``ToolModel.joined``: a bowl cut in two) is
+realised: since 1 the joined parts neither hide nor cover the action part, so a bowl's half keeps its own cells
+and the scene joins it to the other again (before, the other half's superquadric hid most of the new half's
+samples, and 3 of bowl_5's first 6 local variants came out closed, holding nothing). Named in the base's key."""
 
 
 def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new: Superquadric,
                      others: Mapping[int, Superquadric], rng: np.random.Generator,
-                     covered: np.ndarray | None) -> ToolCloud:
+                     covered: np.ndarray | None, joined: Sequence[int] = ()) -> ToolCloud:
     is_action = cloud.labels == action_label
+    # A part joined to the action part is one surface with it (a bowl's other half): it hides none of it.
+    others = {label: sq for label, sq in others.items() if label not in joined}
     n_old = int(is_action.sum())
     # points per m^2 of exposed surface: from the old action part, else the whole tool
-    probe = old.sample_surface(4000, seed=rng)
-    exposed_old = old.surface_area_m2 * float(_exposed(probe, others.values()).mean())
+    probe_eta, probe_omega = old.sample_surface_angles(4000, seed=rng)
+    on_points = _exposed(old.surface_points(probe_eta, probe_omega), others.values())
+    if joined and covered is not None:  # a half's points lie on its covered cells only, its partner on the rest
+        on_points &= covered[shells.cell_of(old, probe_eta, probe_omega, *covered.shape)]
+    exposed_old = old.surface_area_m2 * float(on_points.mean())
     if n_old > 0 and exposed_old > 0:
         density = n_old / exposed_old
     else:
@@ -316,7 +330,8 @@ def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new
         normals.append(sq.surface_normals(sample))
         labels.append(np.full(len(sample), label, dtype=np.int64))
 
-    kept = ~is_action & ~new.contains(cloud.points)  # other parts' points now inside the new part go
+    # other parts' points now inside the new part go, except a joined part's, which are its own surface
+    kept = ~is_action & (~new.contains(cloud.points) | np.isin(cloud.labels, joined))
     points.append(cloud.points[kept])
     normals.append(None if cloud.normals is None else cloud.normals[kept])
     labels.append(cloud.labels[kept])

@@ -141,6 +141,31 @@ def test_a_variant_keeps_its_bases_mouth_and_still_scoops(mug, pencil):
     assert held.statuses == ("ok",) and held.score >= 5
 
 
+def test_a_variant_of_a_bowl_cut_in_two_is_a_bowl_again(toolweb):
+    """A bowl's half varied keeps its own cells: the other half neither hides nor covers it, so the scene joins
+    the two again and the bowl, its own vector realised or its action half a tenth larger, is open and scoops.
+    Before, the other half's superquadric hid the new half's samples and such variants held nothing."""
+    bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
+    assert bowl.joined[1][1:] == (bowl.grasp_label,)
+    p = scooping.SceneParams()
+    for factor in (1.0, 1.1):
+        vector = np.array(bowl.vector)
+        vector[:3] *= factor
+        variant = variants.apply_vector(bowl, vector)
+        assert variant.joined[1] == bowl.joined[1]
+        shapes = shells.tool_shapes(variant, p.n_eta, p.n_omega, p.wall_m, variant.joined)
+        assert shapes.open_parts == (bowl.action_label,) and shapes.pieces[bowl.grasp_label] == []
+    held = SCOOPING.simulate(variant, 1, seed="test")
+    assert held.statuses == ("ok",) and held.score >= 5
+
+
+def test_a_joined_bases_key_names_how_its_variants_are_realised(toolweb, pencil, monkeypatch):
+    bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
+    keys = rows.base_key(bowl), rows.base_key(pencil)
+    monkeypatch.setattr(rows, "JOINED_REALISATION", "0")
+    assert rows.base_key(bowl) != keys[0] and rows.base_key(pencil) == keys[1]
+
+
 def test_an_open_bases_key_names_how_its_variants_are_realised(mug, pencil, monkeypatch):
     keys = rows.base_key(mug), rows.base_key(pencil)
     monkeypatch.setattr(rows, "OPEN_REALISATION", "1")
