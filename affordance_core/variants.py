@@ -205,7 +205,8 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
     other points now inside the new part are dropped. Parts joined to the action
     part (``ToolModel.joined``: a bowl cut in two halves) are the same surface:
     they neither hide it nor lose points inside it, and the variant stays joined
-    to them (``ToolModel.join``). Other parts are unchanged. Density is kept, so mass follows the new volume. The result is
+    to them (``ToolModel.join``). Other parts are unchanged. Density is kept, so
+    mass follows the new volume. The result is
     rebuilt by ``build_tool_model``; its vector equals the clamped request
     except where repositioning moves it (a part now below the base) or the
     principal axis of the new action part is a different axis (angle_z).
