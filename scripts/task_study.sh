@@ -4,7 +4,8 @@
 #   variants, $TRIALS trials each: 4 and 5 unless set; $METHOD: sobol over every tool's bounds unless set, or
 #   local, around each tool), and our MB+IM trained on it with 5 family folds;
 # - where the task has a canonical built-in (lifting: the spatula; scooping: the ladle), the thesis' three trained on
-#   sweeps of it and of the pencil (dataset TASK_thesis, $TRIALS trials each): SO, SP+I and SP-I (LO, LP+I, LP-I);
+#   sweeps of it and of the pencil (dataset TASK_thesis, $STEPS steps each way per entry, 18 unless set, $TRIALS
+#   trials each): SO, SP+I and SP-I (LO, LP+I, LP-I);
 # - the evaluation of them, the simulator ($EVAL_TRIALS trials, 10 unless set) and the baselines against those
 #   ratings, each tool judged by the MB+IM fold that never saw its family.
 #
@@ -20,6 +21,7 @@ N="${N:-4}"
 TRIALS="${TRIALS:-5}"
 EVAL_TRIALS="${EVAL_TRIALS:-10}"
 METHOD="${METHOD:-sobol}"
+STEPS="${STEPS:-18}"
 A=.venv/bin/affordance
 PY=".venv/bin/python -W ignore -c"
 CSV="$TOOLWEB/$($PY 'import sys; from affordance_core.task import task_spec
@@ -39,8 +41,8 @@ predictors=()
 if [ "${#thesis[@]}" -gt 0 ]; then
   canonical=$($PY 'import sys; from affordance_core.learning import CANONICAL_TOOLS
 print(CANONICAL_TOOLS[sys.argv[1]][0])' "$TASK")
-  $A generate --task "$TASK" --dataset "${TASK}_thesis" --method sweep --trials "$TRIALS" --base "$canonical" \
-    --base pencil
+  $A generate --task "$TASK" --dataset "${TASK}_thesis" --method sweep --steps "$STEPS" --trials "$TRIALS" \
+    --base "$canonical" --base pencil
   for p in "${thesis[@]}"; do predictors+=(--predictor "$p"); done
   $A train --dataset "${TASK}_thesis" "${predictors[@]}"
 fi
