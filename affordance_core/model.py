@@ -82,7 +82,8 @@ class ToolModel:
     parts: label -> superquadric in the positioned frame (m). cloud: the tool's
     points in the same frame. vector: the ten model numbers (m, rad).
     mass_kg, density_kg_m3, center_of_mass_m (3,), inertia_kg_m2 (3, 3) about
-    the centre of mass, principal_inertia_kg_m2 (3,) ascending.
+    the centre of mass, principal_inertia_kg_m2 (3,) ascending. join: the
+    labels a variant carries from its base's ``joined``, None for a base.
     """
 
     name: str
@@ -97,8 +98,8 @@ class ToolModel:
     inertia_kg_m2: np.ndarray
     principal_inertia_kg_m2: np.ndarray
     join: tuple[int, ...] | None = None
-    """The labels ``joined`` stands for, the action's first, as a variant carries them from its base: fitted
-    together whatever the fit. None: found by ``joined_action``."""
+    """The labels ``joined`` stands for, the action's first, as a variant carries them from its base. None:
+    found by ``joined_action``."""
 
     @property
     def named_vector(self) -> dict[str, float]:
@@ -106,21 +107,24 @@ class ToolModel:
 
     @cached_property
     def joined(self) -> tuple[Superquadric, tuple[int, ...]]:
-        """``joined_action`` of this tool, or its ``join`` fitted together, computed once: a scene built twice, or
-        every variant of a base, reads it."""
+        """``joined_action`` of this tool, computed once: a scene built twice, or every variant of a base, reads
+        it. A variant's ``join`` is fitted together however well one superquadric explains it (a variant moves
+        its half from the other's shape on purpose), while the action part holds ``JOIN_ACTION_SHARE`` of its
+        points; else the action part stands alone."""
         if self.join is None:
             return joined_action(self)
-        if len(self.join) == 1:
-            return self.parts[self.action_label], self.join
+        action, labels = self.action_label, self.cloud.labels
+        if np.sum(labels == action) < JOIN_ACTION_SHARE * np.sum(np.isin(labels, self.join)):
+            return self.parts[action], (action,)
         return _fitted_together(self.cloud, list(self.join))[0], self.join
 
     @cached_property
     def action_openings(self) -> np.ndarray | None:
         """The action part's covered cells (read-only; ``shells.coverage`` on the ``shells.N_ETA`` x
-        ``N_OMEGA`` grid, by all the tool's points, other parts counting as cover) when it is open; None when
-        closed. A part ``joined`` to it is another stretch of the same surface, so its points and its
-        superquadric cover nothing: a bowl's half keeps its own half, and the scenes join it to the other
-        again. Computed once: every variant of a base reads it."""
+        ``N_OMEGA`` grid, by the tool's points, other parts counting as cover, but not the parts ``joined`` to
+        it: another stretch of the same surface, whose points and superquadric cover nothing, so a bowl's half
+        keeps its own half and the scenes join it to the other again) when it is open; None when closed.
+        Computed once: every variant of a base reads it."""
         partners = self.joined[1][1:]
         others = [sq for label, sq in self.parts.items() if label != self.action_label and label not in partners]
         points = self.cloud.points

@@ -118,7 +118,7 @@ class SceneParams:
     n_omega: int = shells.N_OMEGA
     """Surface grid of every part: an open part's cells, a closed part's mesh."""
     join_split_action: bool = True
-    """The action part is built as the surface it belongs to (``model.joined_action``): a ToolWeb bowl's two
+    """The action part is built as the surface it belongs to (``ToolModel.joined``): a ToolWeb bowl's two
     halves, each fitted out to a whole bowl, make one open bowl, where each half's superquadric covered the
     other's mouth (version 5; until then every bowl was a closed ball and held 0-1 grains)."""
 

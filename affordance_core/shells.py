@@ -138,7 +138,7 @@ def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float,
     """An open part is its wall (``wall_m`` thick) over the covered cells of an (n_eta, n_omega) grid; a closed
     one (or one with no covered cell to build a wall of) its solid mesh on that grid. Cells count as covered by
     any of the tool's points, so a part split in two halves closes up again, and where they lie inside another
-    part. ``joined``: the action part's superquadric and the labels it stands for (``model.joined_action``):
+    part. ``joined``: the action part's superquadric and the labels it stands for (``ToolModel.joined``):
     the action part is built on it, the other labels joined have no pieces, and only the parts not joined
     count as cover."""
     points = model.cloud.points

@@ -204,8 +204,8 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
     part hid is sampled in, and
     other points now inside the new part are dropped. Parts joined to the action
     part (``ToolModel.joined``: a bowl cut in two halves) are the same surface:
-    they neither hide it nor lose points inside it, and the variant stays joined
-    to them (``ToolModel.join``). Other parts are unchanged. Density is kept, so
+    they neither hide nor cover it, lose no points inside it, and the variant
+    stays joined to them (``ToolModel.join``). Other parts are unchanged. Density is kept, so
     mass follows the new volume. The result is
     rebuilt by ``build_tool_model``; its vector equals the clamped request
     except where repositioning moves it (a part now below the base) or the
@@ -299,11 +299,12 @@ OPEN_REALISATION = "2"
 """How a variant of a base with an open action part is realised: since 2 it keeps the base's openings (before,
 the new part was sampled all over and so closed). The base's key names it (``rows.base_key``), so such rows
 realised before are recomputed; a closed part is realised as it always was."""
-JOINED_REALISATION = "1"
+JOINED_REALISATION = "2"
 """How a variant of a base whose action part has parts joined to it (``ToolModel.joined``: a bowl cut in two) is
-realised: since 1 the joined parts neither hide nor cover the action part, so a bowl's half keeps its own cells
-and the scene joins it to the other again (before, the other half's superquadric hid most of the new half's
-samples, and 3 of bowl_5's first 6 local variants came out closed, holding nothing). Named in the base's key."""
+realised: the joined parts neither hide nor cover the action part, so a bowl's half keeps its own cells, and the
+variant stays joined to them while its action part holds ``model.JOIN_ACTION_SHARE`` of their points
+(``ToolModel.join``). Before, the other half's superquadric hid most of the new half's samples, and 3 of bowl_5's
+first 6 local variants came out closed, holding nothing. Named in the base's key."""
 
 
 def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new: Superquadric,

@@ -152,7 +152,7 @@ def test_a_variant_of_a_bowl_cut_in_two_is_a_bowl_again(toolweb):
         vector = np.array(bowl.vector)
         vector[:3] *= factor
         variant = variants.apply_vector(bowl, vector)
-        assert variant.joined[1] == bowl.joined[1]
+        assert variant.join == bowl.joined[1] == variant.joined[1]  # carried, though the fit explains under 98%
         shapes = shells.tool_shapes(variant, p.n_eta, p.n_omega, p.wall_m, variant.joined)
         assert shapes.open_parts == (bowl.action_label,) and shapes.pieces[bowl.grasp_label] == []
     held = SCOOPING.simulate(variant, 1, seed="test")
@@ -268,7 +268,8 @@ def test_a_mugs_handle_a_hammers_head_and_a_spoons_handle_are_not_joined_to_the_
 
 def test_an_action_part_mostly_inside_another_is_not_rebuilt_on_its_surface(toolweb):
     """A part that keeps a tenth of its points (a variant's shrunken head, say) is never joined to its neighbour,
-    whose superquadric explains them all: the action part would be built on the neighbour's surface."""
+    whose superquadric explains them all: the action part would be built on the neighbour's surface. A variant
+    that carries its base's join is held to the same share."""
     bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
     labels = bowl.cloud.labels.copy()
     own = np.flatnonzero(labels == bowl.action_label)
@@ -276,6 +277,9 @@ def test_an_action_part_mostly_inside_another_is_not_rebuilt_on_its_surface(tool
     shrunk = replace(bowl, cloud=bowl.cloud.replace(labels=labels))
     surface, joined = joined_action(shrunk)
     assert joined == (bowl.action_label,) and surface is shrunk.parts[bowl.action_label]
+    # nor when it is a variant that carries its base's join
+    carried = replace(shrunk, join=bowl.joined[1])
+    assert carried.joined == (shrunk.parts[bowl.action_label], (bowl.action_label,))
 
 
 def test_the_built_in_ladle_is_held_with_its_open_bowl_up():
