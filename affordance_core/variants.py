@@ -220,13 +220,14 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
 
     new = _new_action(model, target)
     others = {label: sq for label, sq in model.parts.items() if label != model.action_label}
+    partners = model.joined[1][1:]
     cloud = _resampled_cloud(model.cloud, model.action_label, old, new, others, rng, model.action_openings,
-                             joined=model.joined[1][1:])
+                             joined=partners)
     parts = {**others, model.action_label: new}
     result = build_tool_model(cloud, parts, model.grasp_label, model.action_label,
                               density_kg_m3=model.density_kg_m3)
     # A bowl's halves stay one surface however far the variant takes its half from the other's shape.
-    return replace(result, name=model.name, join=model.joined[1] if model.joined[1][1:] else None)
+    return replace(result, name=model.name, join=model.joined[1] if partners else None)
 
 
 def _new_action(model: ToolModel, target: np.ndarray) -> Superquadric:
