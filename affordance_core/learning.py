@@ -62,6 +62,7 @@ class PredictorSpec:
     hidden: int = HIDDEN
     log_depth: bool = False  # learn log(1 + depth in mm): the category edges 1, 5, 10 mm are near log-spaced
     category_knots: tuple[float, ...] | None = None  # learn the outcome on the category scale through these
+    sorted_axes: bool = False  # a1..a3 taken thinnest first (``TaskSpec.sorted_action_axes``)
 
 
 OURS = "MB+IM"
@@ -116,6 +117,7 @@ class Predictor:
     log_inputs: tuple[str, ...] = ()
     log_depth: bool = False
     category_knots: tuple[float, ...] | None = None
+    sorted_axes: bool = False
 
     @property
     def task(self) -> str:
@@ -128,7 +130,7 @@ class Predictor:
         if x.shape[1] != len(self.inputs):
             raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
                              f"got {x.shape[1]}")
-        z = (_logged(x, self.inputs, self.log_inputs) - self.x_mean) / self.x_scale
+        z = (_transformed(x, self.inputs, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
         if self.category_knots is not None:
             return from_category_scale(out, self.category_knots)
@@ -145,8 +147,9 @@ class Predictor:
 
     def to_dict(self) -> dict:
         knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
+        axes = {"sorted_axes": True} if self.sorted_axes else {}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
-                "log_depth": self.log_depth, **knots,
+                "log_depth": self.log_depth, **knots, **axes,
                 "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
                            "y_mean": self.y_mean, "y_scale": self.y_scale},
                 "nets": [{"w1": n.w1.tolist(), "b1": n.b1.tolist(), "w2": n.w2.tolist(), "b2": n.b2}
@@ -170,6 +173,9 @@ class Predictor:
             raise ValueError("inputs must be distinct names")
         if not isinstance(data.get("log_depth", False), bool):
             raise ValueError("log_depth must be true or false")
+        sorted_axes = data.get("sorted_axes", False)
+        if not isinstance(sorted_axes, bool) or (sorted_axes and not set(AXES) <= set(inputs)):
+            raise ValueError(f"sorted_axes must be true or false, and true only with inputs {', '.join(AXES)}")
         knots = data.get("category_knots")
         if knots is not None:
             knots = _checked_knots(knots)
@@ -188,7 +194,7 @@ class Predictor:
                    x_scale=np.array(scaler["x_scale"], dtype=float).reshape(len(inputs)),
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
-                   log_depth=bool(data.get("log_depth", False)), category_knots=knots)
+                   log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes)
 
 
 def _sigmoid(a):
@@ -239,11 +245,20 @@ def _piecewise(x: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     return np.where(x < xs[0], below, np.where(x > xs[-1], above, inside))
 
 
-def _logged(x: np.ndarray, inputs: Sequence[str], log_inputs: Sequence[str]) -> np.ndarray:
-    """``x`` with the ``log_inputs`` columns replaced by their natural log (floored at 1e-12)."""
-    if not log_inputs:
+AXES = ("a1", "a2", "a3")
+"""The action part's semi-axes (m) among the inputs, which ``sorted_axes`` takes thinnest first."""
+
+
+def _transformed(x: np.ndarray, inputs: Sequence[str], log_inputs: Sequence[str], sorted_axes: bool = False
+                 ) -> np.ndarray:
+    """``x`` with, if ``sorted_axes``, the :data:`AXES` columns sorted ascending in each row, then the
+    ``log_inputs`` columns replaced by their natural log (floored at 1e-12)."""
+    if not log_inputs and not sorted_axes:
         return x
     x = np.array(x, dtype=float)
+    if sorted_axes:
+        cols = [inputs.index(name) for name in AXES]
+        x[:, cols] = np.sort(x[:, cols], axis=1)
     cols = [inputs.index(name) for name in log_inputs]
     x[:, cols] = np.log(np.maximum(x[:, cols], _LOG_FLOOR))
     return x
@@ -361,14 +376,15 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                     split_seed: int = 0, meta: Mapping[str, object] | None = None,
                     log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False,
                     category: Callable[[float], int] = depth_category, unit: str = "m",
-                    category_knots: Sequence[float] | None = None) -> Predictor:
+                    category_knots: Sequence[float] | None = None, sorted_axes: bool = False) -> Predictor:
     """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, outcome): a
     nail's depth in m by default, else a task's outcome in ``unit``, graded by ``category``.
 
     Inputs (the ``log_inputs`` as logs) are standardised on the training rows
     (constant columns get scale 1); so is the target, the outcome or, with
     ``log_depth``, log(1 + depth in mm), or with ``category_knots`` the outcome on the category scale
-    (:func:`to_category_scale`). Metrics: the ensemble's and each member's RMSE, R^2 and category
+    (:func:`to_category_scale`); with ``sorted_axes`` the semi-axes a1..a3 are taken thinnest first. Metrics:
+    the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
     """
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
@@ -381,8 +397,10 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     inputs, log_inputs = tuple(inputs), tuple(log_inputs)
     if set(log_inputs) - set(inputs):
         raise ValueError(f"{name}: log inputs {sorted(set(log_inputs) - set(inputs))} are not inputs")
+    if sorted_axes and not set(AXES) <= set(inputs):
+        raise ValueError(f"{name}: sorted_axes needs the inputs {', '.join(AXES)}")
     train, val, test = split_indices(len(x), split_seed)
-    xl = _logged(x, inputs, log_inputs)
+    xl = _transformed(x, inputs, log_inputs, sorted_axes)
     x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
     knots = None if category_knots is None else _checked_knots(tuple(category_knots))
@@ -400,7 +418,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
         nets.append(net)
         runs.append(run)
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
-                          log_depth=log_depth, category_knots=knots)
+                          log_depth=log_depth, category_knots=knots, sorted_axes=sorted_axes)
     members_pred = predictor.predict_members(x[test])
     member_metrics = [regression_metrics(y[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
@@ -409,7 +427,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
     return Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}),
-                     log_inputs, log_depth, knots)
+                     log_inputs, log_depth, knots, sorted_axes)
 
 
 def table_hash(columns: Mapping[str, Sequence]) -> str:
@@ -489,6 +507,7 @@ def task_specs(task: str) -> dict[str, PredictorSpec]:
                     "thesis:", f"thesis-style, {task}:").replace("hammer", tool))
     ours = PREDICTOR_SPECS[OURS]
     specs[OURS] = replace(ours, log_depth=False, category_knots=task_spec(task).category_knots,
+                          sorted_axes=task_spec(task).sorted_action_axes,
                           description=ours.description.replace("ours:", f"ours, {task}:"))
     return specs
 
@@ -512,4 +531,5 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
             "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     return train_predictor(registered, spec.inputs, x, y, members=members or spec.members, meta=meta,
                            log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth,
-                           category=task.category, unit=task.unit, category_knots=spec.category_knots)
+                           category=task.category, unit=task.unit, category_knots=spec.category_knots,
+                           sorted_axes=spec.sorted_axes)

@@ -65,6 +65,11 @@ class TaskSpec:
     that each category weighs alike however its edges lie (``learning.to_category_scale``); None: the outcome
     as it is."""
 
+    sorted_action_axes: bool = False
+    """Whether the world lays the action part by its principal axes whatever their labels (lifting: its thinnest
+    axis upright), so that ours learns the action part's semi-axes thinnest first (``learning.AXES``): the same
+    blade is fitted as (2, 50, 100) mm in one tool and (100, 50, 2) mm in another."""
+
     def __post_init__(self) -> None:
         low, high = self.outcome_bounds
         knots = self.category_knots or (low, high)
@@ -95,7 +100,7 @@ TASK_SPECS = {spec.name: spec for spec in (
              outcome="pancake lifted", unit="share", key="share", bin_width=0.05, display=(100.0, "%"),
              edges=_edges_text("share lifted", SHARE_EDGES), ratings_csv="groundtruth_lifting_pancake.csv",
              category=share_category, outcome_bounds=(0.0, 1.0), category_knots=(0.0, *SHARE_EDGES, 1.0),
-             aggregate="mean", holds_blades=False),
+             aggregate="mean", holds_blades=False, sorted_action_axes=True),
     TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
              outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
              edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",
