@@ -143,3 +143,30 @@ def test_ours_learns_another_tasks_outcome_on_its_category_scale():
         Predictor.from_dict(bad)
     with pytest.raises(ValueError, match="not both"):
         train_predictor("t", ("a", "b", "c"), x, share, log_depth=True, category_knots=knots)
+
+
+def test_lifting_learns_the_action_part_s_semi_axes_thinnest_first():
+    """Lifting lays the action part by its principal axes, so which fitted axis is the blade's thickness must not
+    matter to its MB+IM: a row and the same row with a1..a3 permuted predict alike; elsewhere the labels stay."""
+    assert task_specs("lifting_pancake")["MB+IM"].sorted_axes
+    assert not task_specs("scooping_grains")["MB+IM"].sorted_axes and not PREDICTOR_SPECS["MB+IM"].sorted_axes
+    assert not task_specs("lifting_pancake")["SO"].sorted_axes  # the thesis' three read the vector as it is
+    rng = np.random.default_rng(0)
+    axes = rng.uniform(0.001, 0.2, (300, 3))
+    x = np.column_stack([axes, rng.uniform(-1, 1, 300)])
+    share = np.clip(1.0 - 100 * axes.min(axis=1), 0.0, 1.0)  # only the thinnest axis matters, as for a blade
+    inputs = ("a1", "a2", "a3", "angle_z")
+    predictor = train_predictor("t", inputs, x, share, members=2, category=share_category, unit="share",
+                                log_inputs=("a1", "a2", "a3"), category_knots=(0.0, *SHARE_EDGES, 1.0),
+                                sorted_axes=True)
+    permuted = x[:, [2, 0, 1, 3]]
+    assert np.allclose(predictor.predict(permuted)[0], predictor.predict(x)[0])
+    again = Predictor.from_dict(predictor.to_dict())
+    assert again.sorted_axes and np.array_equal(again.predict(x)[0], predictor.predict(x)[0])
+    labelled = train_predictor("t", inputs, x, share, members=1)
+    assert "sorted_axes" not in labelled.to_dict()  # a predictor without it is written as before
+    assert not np.allclose(labelled.predict(permuted)[0], labelled.predict(x)[0])
+    with pytest.raises(ValueError, match="sorted_axes"):
+        Predictor.from_dict(predictor.to_dict() | {"sorted_axes": "yes"})
+    with pytest.raises(ValueError, match="a1, a2, a3"):
+        train_predictor("t", ("a", "b", "c"), x[:, :3], share, sorted_axes=True)
