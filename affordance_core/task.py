@@ -68,7 +68,8 @@ class TaskSpec:
     sorted_action_axes: bool = False
     """Whether the world lays the action part by its principal axes whatever their labels (lifting: its thinnest
     axis upright), so that ours learns the action part's semi-axes thinnest first (``learning.AXES``): the same
-    blade is fitted as (2, 50, 100) mm in one tool and (100, 50, 2) mm in another."""
+    blade is fitted as (2, 50, 100) mm in one tool and (100, 50, 2) mm in another. Only the lengths are sorted:
+    e1, e2, kx and ky still describe the fitted z axis, wherever it lands among them."""
 
     def __post_init__(self) -> None:
         low, high = self.outcome_bounds

@@ -159,6 +159,8 @@ def test_lifting_learns_the_action_part_s_semi_axes_thinnest_first():
     predictor = train_predictor("t", inputs, x, share, members=2, category=share_category, unit="share",
                                 log_inputs=("a1", "a2", "a3"), category_knots=(0.0, *SHARE_EDGES, 1.0),
                                 sorted_axes=True)
+    assert np.all(np.diff(predictor.x_mean[:3]) > 0)  # trained on the sorted axes, not only predicting with them
+    assert predictor.metrics["test"]["category_exact"] >= 0.8
     permuted = x[:, [2, 0, 1, 3]]
     assert np.allclose(predictor.predict(permuted)[0], predictor.predict(x)[0])
     again = Predictor.from_dict(predictor.to_dict())
@@ -168,5 +170,8 @@ def test_lifting_learns_the_action_part_s_semi_axes_thinnest_first():
     assert not np.allclose(labelled.predict(permuted)[0], labelled.predict(x)[0])
     with pytest.raises(ValueError, match="sorted_axes"):
         Predictor.from_dict(predictor.to_dict() | {"sorted_axes": "yes"})
+    with pytest.raises(ValueError, match="a1, a2, a3"):
+        Predictor.from_dict(labelled.to_dict() | {"inputs": ["a", "b", "c", "d"], "sorted_axes": True})
+    assert not Predictor.from_dict(labelled.to_dict() | {"sorted_axes": False}).sorted_axes
     with pytest.raises(ValueError, match="a1, a2, a3"):
         train_predictor("t", ("a", "b", "c"), x[:, :3], share, sorted_axes=True)

@@ -52,9 +52,10 @@ def test_lifting_rows_are_generated_into_their_own_dataset(affordance, tmp_path)
 
 
 def _lifting_rows(n: int) -> list[dict]:
-    """Rows of spatula variants whose lifted share follows the blade's width (a1), as a lifting dataset's
+    """Rows of spatula variants whose lifted share follows the blade's thickness (a1), as a lifting dataset's
     would, across the four categories (linear in a1 on the category scale ours learns): enough of them to train
-    on without simulating hundreds of lifts."""
+    on without simulating hundreds of lifts. a1 is drawn below a2 and a3, so it stays the thinnest: lifting's
+    ours sorts the semi-axes."""
     rng = np.random.default_rng(0)
     knots = task_spec("lifting_pancake").category_knots
     rows = []
