@@ -101,12 +101,17 @@ def fit_superquadric(points, normals=None, *, taper: bool = True, seed: int = 0)
     return fit_superquadric_report(points, normals, taper=taper, seed=seed).superquadric
 
 
-def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: int = 0) -> SuperquadricFit:
+def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: int = 0,
+                            quick: bool = False) -> SuperquadricFit:
     """Fit one superquadric to world points (N, 3), m, with its fit quality.
 
     normals: optional outward unit normals (N, 3); they only seed one more
     start (centre where the normal lines meet). taper: also fit linear
     tapering kx, ky along the part z axis. seed: seeds the point subsets.
+    quick: stages 1 and 2 alone (no escape, no closest-point refinement),
+    about two thirds of the cost: for telling how well a superquadric can
+    explain the points (ranking candidate parts), not for the part's
+    parameters (a one-sided view's depth and a noisy part's e stay off).
     Raises ToolInputError on too few, non-finite or degenerate (coincident or
     collinear) points.
     """
@@ -134,10 +139,11 @@ def fit_superquadric_report(points, normals=None, *, taper: bool = True, seed: i
     if taper:
         model = _taper_starts(model, search[:_TAPER_POINTS], free)
     model.run(search, free, _SURVIVOR_ITERS, frozen=False)
-    best = int(np.argmin(model.nll(search)))
-    refine = x[_subset(len(x), _REFINE_POINTS, rng)]
-    model = _escape(model.take(np.array([best])), search, refine, free, taper)
-    model.run(refine, free, _REFINE_ITERS, frozen=False, euclidean=True)
+    model = model.take(np.array([int(np.argmin(model.nll(search)))]))
+    if not quick:
+        refine = x[_subset(len(x), _REFINE_POINTS, rng)]
+        model = _escape(model, search, refine, free, taper)
+        model.run(refine, free, _REFINE_ITERS, frozen=False, euclidean=True)
 
     sq = _to_superquadric(model.theta[0], model.rot[0], centre0, unit)
     distance = sq.radial_distance(pts)

@@ -31,9 +31,10 @@ AUTO_NOISY_CUT_SCORES = (0.45, 0.3)
 PROFILE_ELONGATION = 2.5  # width-profile cuts only for tools this many times longer than wide
 PROFILE_BINS = 40
 PROFILE_MIN_BINS = 3  # the shortest end a profile cut leaves, in bins
-# Subsets fitted per part of a noisy cloud, the closer fit kept: a 400-point fit of a long noisy part now
-# and then lands in a worse minimum (a hammer handle at 1% noise: 1.2 mm RMS instead of 0.55), which
-# would move borders and, when scoring candidates, rank them by luck.
+# Subsets fitted per part of a noisy cloud when re-placing its borders, the closer fit kept: a 400-point
+# fit of a long noisy part now and then lands in a worse minimum (a hammer handle at 1% noise: 1.2 mm RMS
+# instead of 0.55), which would move the borders. Scoring candidates fits once: two fits cost 40% of a
+# noisy cloud's segmentation and moved its held-out Rand by less than a noise draw does (docs/benchmarks.md).
 NOISY_FIT_TRIES = 2
 # Closest-point distances on noisy clouds are to a fit's surface sampled every half voxel: a point on
 # the surface is then < 1/4 voxel (0.4 sigma) off a sample.
@@ -168,15 +169,16 @@ def _misfit_clip_m(graph: SupervoxelGraph) -> float:
     return max(AUTO_MISFIT_SHARE * graph.longest_m, AUTO_NOISE_CLIP * graph.noise_m)
 
 
-def _fit_part(points: np.ndarray, subset_seed: int = 1) -> tuple[Superquadric, np.ndarray] | None:
+def _fit_part(points: np.ndarray, subset_seed: int = 1, quick: bool = False) -> tuple[Superquadric, np.ndarray] | None:
     """A tapered superquadric fitted to at most ``AUTO_FIT_POINTS`` of a part's points (m), and those
-    points; None for a part of under 30 points or a degenerate (flat or collinear) one."""
+    points; None for a part of under 30 points or a degenerate (flat or collinear) one. quick: see
+    :func:`~affordance_core.fitting.fit_superquadric_report`."""
     if len(points) < 30:
         return None
     if len(points) > AUTO_FIT_POINTS:
         points = points[np.random.default_rng(subset_seed).choice(len(points), AUTO_FIT_POINTS, replace=False)]
     try:
-        return fit_superquadric_report(points, taper=True, seed=0).superquadric, points
+        return fit_superquadric_report(points, taper=True, seed=0, quick=quick).superquadric, points
     except ToolInputError:
         return None
 
@@ -185,10 +187,11 @@ def _part_misfit(points: np.ndarray, graph: SupervoxelGraph) -> float:
     """How far a part's points (m) lie from a superquadric fitted to them, clipped at
     :func:`_misfit_clip_m`; 0 for a part too small to fit or one the fitter refuses.
 
-    Clean cloud: the mean radial distance over the clip (0..1). Noisy cloud:
-    the mean squared closest-point distance over (2% of the tool's length)
-    squared, for the better of ``NOISY_FIT_TRIES`` fits to different subsets,
-    each judged on all of the points (the clip may exceed 2%, so this can
+    Clean cloud: the mean radial distance over the clip (0..1), of a quick
+    fit (``fit_superquadric_report(quick=True)``, a third of a full fit's
+    cost). Noisy cloud: the mean squared closest-point distance over (2% of
+    the tool's length) squared, of one full fit to at most 400 of the
+    points, judged on all of them (the clip may exceed 2%, so this can
     exceed 1). The radial distance multiplies noise by the obliquity of the
     ray from the part's centre (on a noisy pencil's rod, many times over), so
     splitting any long noisy part would look like a gain; noise of variance
@@ -197,28 +200,29 @@ def _part_misfit(points: np.ndarray, graph: SupervoxelGraph) -> float:
     """
     clip = _misfit_clip_m(graph)
     if not graph.noisy:
-        fitted = _fit_part(points)
+        fitted = _fit_part(points, quick=True)
         if fitted is None:
             return 0.0
         sq, points = fitted
         distance = np.abs(sq.radial_distance(points))
         return float(np.mean(np.minimum(np.nan_to_num(distance, nan=clip, posinf=clip), clip)) / clip)
     spacing = SURFACE_SPACING_VOXELS * graph.voxel_m
-    best = _best_fit(points, lambda sq: float(np.mean(np.minimum(_surface_distance(sq, points, spacing), clip) ** 2)))
+    best = _best_fit(points, lambda sq: float(np.mean(np.minimum(_surface_distance(sq, points, spacing), clip) ** 2)),
+                     tries=1)
     return best[0] / (AUTO_MISFIT_SHARE * graph.longest_m) ** 2 if best else 0.0
 
 
-def _best_fit(points: np.ndarray, misfit) -> tuple[float, Superquadric] | None:
-    """Of ``NOISY_FIT_TRIES`` fits to different subsets of a noisy part's points (m), the one of
+def _best_fit(points: np.ndarray, misfit, tries: int = NOISY_FIT_TRIES) -> tuple[float, Superquadric] | None:
+    """Of ``tries`` fits to different subsets of a noisy part's points (m), the one of
     least ``misfit(sq)``, with that misfit; None where none fits (see :func:`_fit_part`)."""
-    tries = []
-    for seed in range(NOISY_FIT_TRIES if len(points) > AUTO_FIT_POINTS else 1):  # else each try fits all points
+    fits = []
+    for seed in range(tries if len(points) > AUTO_FIT_POINTS else 1):  # else each try fits all points
         fitted = _fit_part(points, subset_seed=seed + 1)
         if fitted is not None:
-            tries.append((misfit(fitted[0]), seed, fitted[0]))
-    if not tries:
+            fits.append((misfit(fitted[0]), seed, fitted[0]))
+    if not fits:
         return None
-    least, _, sq = min(tries)
+    least, _, sq = min(fits)
     return least, sq
 
 
