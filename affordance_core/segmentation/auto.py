@@ -60,10 +60,11 @@ def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams,
     weaker = [score for score in AUTO_NOISY_CUT_SCORES if score < params.min_cut_score] if graph.noisy else []
     cut_scores = {params.min_cut_score, *weaker}
     candidates: dict[bytes, np.ndarray] = {}
+    sweeps: dict = {}  # shared by the runs at one tolerance: the cut score only thresholds their cuts
     for tolerance in sorted({params.concavity_tolerance_deg, *AUTO_TOLERANCES_DEG}):
         for cut_score in sorted(cut_scores):
             tuned = replace(params, concavity_tolerance_deg=tolerance, min_cut_score=cut_score)
-            labels = _segment_graph(graph, tuned)
+            labels = _segment_graph(graph, tuned, sweeps)
             for state in _merge_down(graph, labels, tuned):
                 candidates.setdefault(_canonical(state).tobytes(), state)
     cache = {} if cache is None else cache  # part misfits, by the part's sample mask

@@ -17,13 +17,18 @@ from affordance_core.segmentation.params import SegmentationParams
 ISLAND_QUERY_MAX = 64
 
 
-def _segment_graph(graph: SupervoxelGraph, params: SegmentationParams) -> np.ndarray:
-    """Supervoxel -> segment (S,): LCCP components, concave cuts, then merge of tiny segments."""
+def _segment_graph(graph: SupervoxelGraph, params: SegmentationParams, sweeps: dict | None = None) -> np.ndarray:
+    """Supervoxel -> segment (S,): LCCP components, concave cuts, then merge of tiny segments.
+
+    sweeps: a cache of the merged components and of each segment's best cut, kept between calls on the
+    same graph (``auto`` runs each tolerance at several min cut scores, which only threshold the cuts).
+    """
     min_points = _min_points(graph, params)
     convex = graph.convex_with(params.concavity_tolerance_deg)
-    labels = _components(graph.n_supervoxels, graph.edges[convex])
-    labels = _merge_small(graph, labels, min_points)
-    labels = _cut(graph, labels, convex, params, min_points)
+    cache = ({} if sweeps is None else sweeps).setdefault((params.concavity_tolerance_deg, min_points), {})
+    if "components" not in cache:
+        cache["components"] = _merge_small(graph, _components(graph.n_supervoxels, graph.edges[convex]), min_points)
+    labels = _cut(graph, cache["components"], convex, params, min_points, cache)
     return _merge_small(graph, labels, min_points)
 
 
@@ -78,8 +83,9 @@ def _join_nearest(graph: SupervoxelGraph, labels: np.ndarray, victim: int) -> np
 
 
 def _cut(graph: SupervoxelGraph, labels: np.ndarray, convex: np.ndarray,
-         params: SegmentationParams, min_points: float) -> np.ndarray:
-    """Bisect segments along their Fiedler ordering where the cut is mostly concave (CPC's role)."""
+         params: SegmentationParams, min_points: float, sweeps: dict) -> np.ndarray:
+    """Bisect segments along their Fiedler ordering where the cut is mostly concave (CPC's role);
+    ``sweeps``: each segment's best cut by its members, at this tolerance and min_points."""
     labels = labels.copy()
     queue = list(np.unique(labels))
     cuts = 0
@@ -88,7 +94,7 @@ def _cut(graph: SupervoxelGraph, labels: np.ndarray, convex: np.ndarray,
         members = np.flatnonzero(labels == label)
         if graph.n_points[members].sum() < 2 * min_points or len(members) < 4:
             continue
-        side = _best_cut(graph, members, convex, params, min_points)
+        side = _best_cut(graph, members, convex, params, min_points, sweeps)
         if side is None:
             continue
         new = labels.max() + 1
@@ -133,8 +139,25 @@ def _fiedler(e: np.ndarray, weight: np.ndarray, n: int) -> np.ndarray | None:
     return vectors[:, np.argsort(values)[1]] * scale
 
 
-def _best_cut(graph, members, convex, params: SegmentationParams, min_points: float):
-    """Boolean mask over ``members`` of one side of the best concave cut, or None."""
+def _best_cut(graph, members, convex, params: SegmentationParams, min_points: float, sweeps: dict):
+    """Boolean mask over ``members`` of one side of the best concave cut if its score reaches the min cut
+    score, or None; the sweep itself cached in ``sweeps`` (see :func:`_segment_graph`)."""
+    best = _best_sweep(graph, members, convex, min_points, sweeps)
+    return None if best is None or best[0] < params.min_cut_score else best[1]
+
+
+def _best_sweep(graph, members, convex, min_points: float, sweeps: dict):
+    """(score, mask over ``members`` of one side) of the cut of ``members`` along their Fiedler ordering
+    with the largest concave share of its contact, or None where no cut leaves both sides ``min_points``.
+    A segment in pieces is cut as its largest piece is, at that piece's score. Cached in ``sweeps`` by
+    the members."""
+    key = members.tobytes()
+    if key not in sweeps:
+        sweeps[key] = _sweep(graph, members, convex, min_points, sweeps)
+    return sweeps[key]
+
+
+def _sweep(graph, members, convex, min_points: float, sweeps: dict):
     local = -np.ones(graph.n_supervoxels, dtype=np.int64)
     local[members] = np.arange(len(members))
     e_local = local[graph.edges]
@@ -150,13 +173,14 @@ def _best_cut(graph, members, convex, params: SegmentationParams, min_points: fl
         # their nearest supervoxel there for now; _cut splits them off again and the final
         # merge of small segments gives them to a neighbour.
         main = piece == np.bincount(piece, weights=graph.n_points[members]).argmax()
-        main_side = _best_cut(graph, members[main], convex, params, min_points)
-        if main_side is None:
+        best = _best_sweep(graph, members[main], convex, min_points, sweeps)
+        if best is None:
             return None
+        score, main_side = best
         _, nearest = cKDTree(graph.centroid_m[members[main]]).query(graph.centroid_m[members[~main]])
         side = np.empty(n, dtype=bool)
         side[main], side[~main] = main_side, main_side[nearest]
-        return side
+        return score, side
     concave = ~convex[inside]
     # Concave edges weigh little: the Fiedler vector then changes fast across them.
     weight = graph.contact[inside] * np.where(concave, 0.02, 1.0)
@@ -186,8 +210,6 @@ def _best_cut(graph, members, convex, params: SegmentationParams, min_points: fl
     if not ok.any():
         return None
     k = int(np.flatnonzero(ok)[np.argmax(score[ok])])
-    if score[k] < params.min_cut_score:
-        return None
     side = np.zeros(n, dtype=bool)
     side[order[:k]] = True
-    return side
+    return float(score[k]), side
