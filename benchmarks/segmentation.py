@@ -42,6 +42,11 @@ Reference: PCL's CPC reached mean Rand 0.62 with its default parameters and
     PYTHONPATH=. python benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08
     PYTHONPATH=. python benchmarks/segmentation.py --scan sl_2v_30k --part-costs 0.02,0.03,0.04,0.06,0.08
     PYTHONPATH=. python benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075
+    PYTHONPATH=. python benchmarks/segmentation.py --compare before.json,after.json
+
+With ``--compare`` it reads two saved runs of the same clouds (two commits,
+say) and gives ``auto``'s mean Rand on each, the clouds that moved and the
+hammers' head and handle.
 """
 
 from __future__ import annotations
@@ -242,6 +247,30 @@ def builtin_noise_table(draws: int, shares: tuple[float, ...] = BUILTIN_SHARES) 
     return "\n".join(lines)
 
 
+def compare_runs(before: dict, after: dict) -> str:
+    """Two saved runs (--out) of the same clouds, e.g. two commits: auto's mean Rand on the clouds (draw 0)
+    both hold, the clouds whose Rand moved, and head and handle apart."""
+    def by_name(run):
+        return {r["name"]: r for r in run["rows"] if r.get("draw", 0) == 0}
+
+    old, new = by_name(before), by_name(after)
+    names = [n for n in new if n in old]
+    if not names:
+        raise SystemExit("the two runs share no clouds")
+    moved = [(n, old[n]["auto"]["rand"], new[n]["auto"]["rand"]) for n in names
+             if abs(old[n]["auto"]["rand"] - new[n]["auto"]["rand"]) > 1e-9]
+    apart = [sum(1 for n in names if run[n]["auto"].get("head_handle_separated")) for run in (old, new)]
+    lines = ["| `auto`, draw 0 | before | after |", "|---|---:|---:|",
+             f"| mean Rand, {len(names)} clouds | {np.mean([old[n]['auto']['rand'] for n in names]):.3f} "
+             f"| {np.mean([new[n]['auto']['rand'] for n in names]):.3f} |",
+             f"| segments | {np.mean([old[n]['auto']['segments'] for n in names]):.2f} "
+             f"| {np.mean([new[n]['auto']['segments'] for n in names]):.2f} |",
+             f"| head and handle apart | {apart[0]} | {apart[1]} |", "",
+             f"{len(moved)} clouds moved, {sum(1 for _, a, b in moved if b > a)} up: "
+             + ", ".join(f"{n} {a:.3f} -> {b:.3f}" for n, a, b in moved)]
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=TOOLWEB, help="ToolWeb folder")
@@ -264,7 +293,15 @@ def main() -> None:
     parser.add_argument("--joint-folds", default="", metavar="A.json,B.json",
                         help="instead: choose one part cost by family folds over saved --part-costs runs (--out) "
                              "together, e.g. clean clouds and scan-like copies")
+    parser.add_argument("--compare", default="", metavar="BEFORE.json,AFTER.json",
+                        help="instead: compare two saved runs (--out) of the same clouds")
     args = parser.parse_args()
+    if args.compare:
+        paths = [Path(p) for p in args.compare.split(",") if p]
+        if len(paths) != 2:
+            parser.error("--compare takes two saved runs, BEFORE.json,AFTER.json")
+        print(compare_runs(*(json.loads(p.read_text()) for p in paths)))
+        return
     if args.joint_folds:
         paths = [Path(p) for p in args.joint_folds.split(",") if p]
         print(joint_part_cost_folds({p.stem: json.loads(p.read_text()) for p in paths}))
