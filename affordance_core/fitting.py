@@ -36,6 +36,8 @@ one-sided view's depth still off). All hypotheses run as one vectorised batch:
    closest point is tracked from iteration to iteration (see
    ``residuals._euclidean``), which costs about twice a first-order iteration.
 
+With ``quick`` the fit stops after step 2 and returns its best survivor.
+
 Every step is projected into the data's support: the centre stays inside the
 box holding the points between their 1% and 99% quantiles along the cloud's
 PCA axes, and each semi-axis at most that box's full width along the part

@@ -253,13 +253,18 @@ def compare_runs(before: dict, after: dict) -> str:
     def by_name(run):
         return {r["name"]: r for r in run["rows"] if r.get("draw", 0) == 0}
 
+    for field in ("noise_share", "scan"):
+        if before.get(field) != after.get(field):
+            raise SystemExit(f"the runs differ in {field}: {before.get(field)} and {after.get(field)}")
     old, new = by_name(before), by_name(after)
     names = [n for n in new if n in old]
     if not names:
         raise SystemExit("the two runs share no clouds")
     moved = [(n, old[n]["auto"]["rand"], new[n]["auto"]["rand"]) for n in names
              if abs(old[n]["auto"]["rand"] - new[n]["auto"]["rand"]) > 1e-9]
-    apart = [sum(1 for n in names if run[n]["auto"].get("head_handle_separated")) for run in (old, new)]
+    hammers = [n for n in names if "head_handle_separated" in old[n]["auto"]]
+    apart = [f"{sum(1 for n in hammers if run[n]['auto']['head_handle_separated'])} of {len(hammers)}"
+             for run in (old, new)]
     lines = ["| `auto`, draw 0 | before | after |", "|---|---:|---:|",
              f"| mean Rand, {len(names)} clouds | {np.mean([old[n]['auto']['rand'] for n in names]):.3f} "
              f"| {np.mean([new[n]['auto']['rand'] for n in names]):.3f} |",

@@ -33,8 +33,8 @@ PROFILE_BINS = 40
 PROFILE_MIN_BINS = 3  # the shortest end a profile cut leaves, in bins
 # Subsets fitted per part of a noisy cloud when re-placing its borders, the closer fit kept: a 400-point
 # fit of a long noisy part now and then lands in a worse minimum (a hammer handle at 1% noise: 1.2 mm RMS
-# instead of 0.55), which would move the borders. Scoring candidates fits once: two fits cost 40% of a
-# noisy cloud's segmentation and moved its held-out Rand by less than a noise draw does (docs/benchmarks.md).
+# instead of 0.55), which would move the borders. Scoring candidates fits once: with one fit the mean Rand
+# of ToolWeb at 1% noise and of its sl_2v scans moved by less than a noise draw's luck (docs/benchmarks.md).
 NOISY_FIT_TRIES = 2
 # Closest-point distances on noisy clouds are to a fit's surface sampled every half voxel: a point on
 # the surface is then < 1/4 voxel (0.4 sigma) off a sample.
@@ -189,8 +189,8 @@ def _part_misfit(points: np.ndarray, graph: SupervoxelGraph) -> float:
     :func:`_misfit_clip_m`; 0 for a part too small to fit or one the fitter refuses.
 
     Clean cloud: the mean radial distance over the clip (0..1), of a quick
-    fit (``fit_superquadric_report(quick=True)``, a third of a full fit's
-    cost). Noisy cloud: the mean squared closest-point distance over (2% of
+    fit (``fit_superquadric_report(quick=True)``, about two thirds of a
+    full fit's cost). Noisy cloud: the mean squared closest-point distance over (2% of
     the tool's length) squared, of one full fit to at most 400 of the
     points, judged on all of them (the clip may exceed 2%, so this can
     exceed 1). The radial distance multiplies noise by the obliquity of the

@@ -246,23 +246,26 @@ def test_jacobian_of_the_closest_point_distance_matches_finite_differences():
 
 
 def test_a_quick_fit_tells_one_part_from_two():
-    # What segmentation's candidate search asks of it: each shape explained about as closely as a full fit
-    # explains it, and two parts taken as one explained far worse.
+    # What segmentation's candidate search asks of it: on exact samples each shape explained as closely as a
+    # full fit explains it; under noise (0.5 mm, where a tapered cylinder's quick fit is 3 times as far off as
+    # its full fit) still far closer than two parts taken as one.
     handle = Superquadric(0.012, 0.012, 0.10, e1=0.3, e2=1.0, kx=0.2, ky=0.2, **POSE)
     head = Superquadric(0.015, 0.02, 0.05, e1=0.2, e2=0.4, rotation=POSE["rotation"] @ Rotation.from_euler(
         "y", 90, degrees=True).as_matrix(), translation=handle.part_to_world(np.array([0.0, 0.0, 0.115])))
+    rng = np.random.default_rng(0)
 
     def misfit(points, quick):
         return float(np.mean(np.abs(fit_superquadric_report(points, quick=quick).superquadric.radial_distance(points))))
 
-    for shape, seed in ((handle, 11), (head, 12), (TAPERED_CYLINDER, 13), (ROUNDED, 14)):
+    shapes = ((handle, 11), (head, 12), (TAPERED_CYLINDER, 13), (ROUNDED, 14))
+    for shape, seed in shapes:
         points = shape.sample_surface(400, seed=seed)
-        quick = misfit(points, quick=True)
-        assert quick < 0.005 * float(np.mean(shape.scale))
-        assert quick < 2.0 * misfit(points, quick=False) + 1e-5
+        assert misfit(points, quick=True) < 2.0 * misfit(points, quick=False) + 1e-6
     both = np.vstack([handle.sample_surface(300, seed=15), head.sample_surface(100, seed=16)])
-    assert misfit(both, quick=True) > 5.0 * max(misfit(handle.sample_surface(400, seed=11), quick=True),
-                                                misfit(head.sample_surface(400, seed=12), quick=True))
+    two_as_one = misfit(both + rng.normal(0.0, 5e-4, both.shape), quick=True)
+    for shape, seed in shapes:
+        points = shape.sample_surface(400, seed=seed)
+        assert misfit(points + rng.normal(0.0, 5e-4, points.shape), quick=True) < 0.2 * two_as_one
 
 
 def test_same_seed_same_result():

@@ -60,13 +60,13 @@ NOISY_MISSES = {
     ("hammer", False, 0.01): "default parameters under 1% noise: Rand 0.936 in the cloud's own frame (any pose). "
                              "Segmented in the input's frame it was 0.979 in the built-in's axis-aligned pose but "
                              "0.937-0.955 in 6 random poses: the pass belonged to the pose",
-    ("hammer", True, 0.01): "under 1% noise the claw's split saves about what a part costs: auto keeps it on 3 of "
-                            "6 noise draws (Rand 0.951-0.973) and merges it into the head on this one (0.946)",
+    ("hammer", True, 0.01): "under 1% noise the claw's split saves about what a part costs: auto's Rand over noise "
+                            "draws 0-5 is 0.927-0.965, only this one (0.965) at 0.95 or more",
     ("spatula", True, 0.01): "1% noise is 2.2 mm on the 2.5 mm blade: auto's Rand over noise draws 0-5 is "
-                             "0.80-0.98 (2 of 6 at 0.95 or more), and draw 0 gives 0.892 on one Xeon and passed on "
-                             "another: the result belongs to the draw and the machine's rounding",
-    ("pencil", True, 0.005): "0.5% noise is 0.9 mm on a 3.6 mm radius: the tip (6% of the points) saves less "
-                             "misfit than a part costs, and the pencil stays whole on all 6 noise draws (0.880)",
+                             "0.80-0.98 (2 of 6 at 0.95 or more); draw 0 gave 0.892 on one Xeon and passed on "
+                             "another, and 0.983 here since the cheaper candidate fits: it belongs to the draw",
+    ("pencil", True, 0.005): "0.5% noise is 0.9 mm on a 3.6 mm radius: auto parts the tip on all 6 noise draws "
+                             "but off its border (Rand 0.931-0.970, 2 of 6 at 0.95 or more; this one 0.943)",
     ("pencil", True, 0.01): "1% noise is 1.8 mm on a 3.6 mm radius: the tip (6% of the points) saves less misfit "
                             "than a part costs, and the pencil stays whole on all 6 noise draws (Rand 0.880)",
 }
