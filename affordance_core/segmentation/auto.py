@@ -190,10 +190,10 @@ def _part_misfit(points: np.ndarray, graph: SupervoxelGraph) -> float:
 
     Clean cloud: the mean radial distance over the clip (0..1), of a quick
     fit (``fit_superquadric_report(quick=True)``, about two thirds of a
-    full fit's cost). Noisy cloud: the mean squared closest-point distance over (2% of
-    the tool's length) squared, of one full fit to at most 400 of the
-    points, judged on all of them (the clip may exceed 2%, so this can
-    exceed 1). The radial distance multiplies noise by the obliquity of the
+    full fit's cost). Noisy cloud: the mean squared closest-point distance
+    over (2% of the tool's length) squared, of one full fit to at most 400
+    of the points, judged on all of them (the clip may exceed 2%, so this
+    can exceed 1). The radial distance multiplies noise by the obliquity of the
     ray from the part's centre (on a noisy pencil's rod, many times over), so
     splitting any long noisy part would look like a gain; noise of variance
     s^2 adds s^2 to a squared distance whatever the partition, so savings in
