@@ -27,6 +27,7 @@ Sources of the numbers (docs/strike.md has the reasoning):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -121,6 +122,16 @@ def hill_torque_n_m(speed_rad_s: float, peak_torque_n_m: float, max_speed_rad_s:
     torque = peak_torque_n_m * curvature * (max_speed_rad_s - speed_rad_s) / (speed_rad_s + b)
     slope = -peak_torque_n_m * curvature * (max_speed_rad_s + b) / (speed_rad_s + b) ** 2
     return torque, slope
+
+
+def axis_rotation(axis: int, angle_rad: float) -> np.ndarray:
+    """The rotation (3, 3) by ``angle_rad`` about world axis ``axis`` (0 X, 1 Y, 2 Z), right-handed: the elbow
+    swings about Y."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r = np.eye(3)
+    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+    return r
 
 
 def elbow_m(model: "ToolModel", arm: Arm) -> np.ndarray:

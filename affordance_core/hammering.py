@@ -35,90 +35,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from affordance_core.arm import Arm, elbow_m, hill_torque_n_m
-from affordance_core.materials import density_kg_m3
-from affordance_core.mjcf import axis_rotation, diverged, set_inertial, tool_part_bodies
-from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
+from affordance_core.arm import axis_rotation, hill_torque_n_m
+from affordance_core.mjcf import diverged, set_inertial, tool_part_bodies
+from affordance_core.model import ToolModel
+from affordance_core.strike import Blow, SceneParams, nail_mass_kg, nominal_blow
 from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.01
 SIM_VERSION = "3"
 """Bumped whenever a change here can change a trial's depth (it is part of variant ids)."""
-
-
-@dataclass(frozen=True)
-class SceneParams:
-    """Everything physical about the hammering world but the tool. SI units.
-
-    From the world (DESIGN.md, the Gazebo world): the nail's damping, the
-    2 s contact window and the 0.5 s read-out. From the literature: the arm
-    (``arm``), the nail's size and mass, steel's friction, the aim error. Two
-    constants are calibrated by leave-one-family-out cross-validation on
-    ToolWeb's ratings (benchmarks/calibration.md): the nail's friction and the
-    swing's top speed (``Arm.max_speed_rad_s``). Numerical: the timestep, the
-    contact stiffness, the chunking and the rest tests.
-    """
-
-    timestep_s: float = 2e-4
-    """Largest timestep; each chunk of steps takes a shorter one where the tool moves fast."""
-    min_timestep_s: float = 2e-6
-    step_travel_m: float = 5e-4
-    """Most any tool point may move relative to the nail in one step near it: no tunnelling through a 2 mm
-    nail head. Farther away a chunk of steps may cover half the gap to the nail."""
-    target_distance_m: float = NAIL_DISTANCE_M
-    box_height_m: float = NAIL_HEIGHT_M
-    box_half_size_m: tuple[float, float] = (0.06, 0.06)
-    nail_friction_n: float = 450.0
-    """Calibrated (benchmarks/calibration.md): the wood's Coulomb resistance to the nail sliding in; the
-    Gazebo world's nominal total is 1200 N."""
-    nail_damping_n_s_m: float = 40.0
-    nail_protrusion_m: float = 0.03
-    """Nail standing out of the box, head included, before the blow (a nail started by a tap)."""
-    nail_head_radius_m: float = 0.00357
-    """8d common nail (ASTM F1667): head 0.281 in (7.14 mm) across."""
-    nail_head_height_m: float = 0.002
-    nail_shank_radius_m: float = 0.00166
-    """8d common nail: shank 0.131 in (3.33 mm) across."""
-    nail_length_m: float = 0.0635
-    """8d common nail: 2.5 in."""
-    arm: Arm = Arm()
-    effort_jitter: float = 0.05
-    """Relative half-range of the uniform trial-to-trial jitter of the peak torque (a person's effort)."""
-    swing_arc_rad: tuple[float, float] = (1.05, 1.40)
-    """Uniform range of the arc swung from the raised tool to the nominal blow (60-80 degrees): chosen."""
-    aim_sd_m: tuple[float, float] = (0.004, 0.004)
-    """Standard deviations of the aim error at the nail head, along the swing and sideways. Rapid aimed
-    movements of 20-30 cm in 150-200 ms end with a spread of 4-10 mm (Schmidt et al. 1979, Psychol Rev
-    86:415); a practised hammer blow sits at the low end."""
-    tool_nail_friction: float = 0.57
-    """Sliding friction of dry steel on steel (kinetic, clean and dry; Serway's and Marks' tables)."""
-    contact_timeconst_steps: float = 2.0
-    """Time constant of contacts, the nail's friction and limit, in timesteps: 2 is the stiffest MuJoCo
-    allows. Set for the shortest step; MuJoCo's ``refsafe`` raises it to 2 steps of the step in use."""
-    contact_dampratio: float = 1.0
-    contact_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
-    friction_solimp: tuple[float, float, float] = (0.9999, 0.9999, 0.001)
-    """Impedance of the nail's friction: near 1, or the soft constraint lets the nail creep under a resting tool."""
-    grip_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
-    contact_window_s: float = 2.0
-    readout_s: float = 0.5
-    mesh_n_eta: int = 16
-    mesh_n_omega: int = 32
-    chunk_steps: int = 10
-    """Steps between Python checks (contact, rest, NaN, the muscle's torque); one step at a time once the tool
-    is within ``near_nail_m`` of the nail, so the grip holds the tool for at most one step of the blow."""
-    near_nail_m: float = 0.006
-    """More than a chunk's travel near the nail (10 steps of step_travel_m)."""
-    rest_speed_m_s: float = 1e-3
-    rest_energy_j: float = 0.05
-    """The nail has stopped when it moves slower than rest_speed and the tool has left it or its kinetic
-    energy is below this (0.05 J could push the nail 0.1 mm against 450 N)."""
-    rest_duration_s: float = 0.02
-    follow_through_rad: float = 0.6
-    """A blow that has swung this far past the nominal contact without touching the nail has missed it."""
-    stall_speed_rad_s: float = 0.05
-    stall_duration_s: float = 0.2
-    """Before contact, an arm turning slower than stall_speed for this long has missed."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,39 +116,6 @@ class Trial:
 # ------------------------------------------------------------------ scene
 def _contact_solref(params: SceneParams) -> list[float]:
     return [params.contact_timeconst_steps * params.min_timestep_s, params.contact_dampratio]
-
-
-def nail_mass_kg(params: SceneParams = SceneParams()) -> float:
-    """The steel nail's mass from its head and shank, kg (an 8d common nail: about 4.5 g, 100 to the pound)."""
-    p = params
-    head = math.pi * p.nail_head_radius_m**2 * p.nail_head_height_m
-    shank = math.pi * p.nail_shank_radius_m**2 * (p.nail_length_m - p.nail_head_height_m)
-    return density_kg_m3("carbon_steel") * (head + shank)
-
-
-@dataclass(frozen=True)
-class Blow:
-    """The nominal blow of a tool in the arm: the elbow in the tool's frame ((3,), m; ``elbow_m``), the elbow
-    angle (rad) at which the action part's centre is level with the elbow, and the striking point (3,): the
-    action part's lowest collision-mesh vertex in that pose within a nail head's half-width of the swing
-    plane, relative to the elbow in world axes, m."""
-
-    elbow_m: np.ndarray
-    contact_angle_rad: float
-    strike_from_elbow_m: np.ndarray
-
-
-def nominal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> Blow:
-    """Where a person aims: the action part's centre level with the elbow at the blow, the nail under its
-    lowest point (``Blow``)."""
-    elbow = elbow_m(model, params.arm)
-    action = model.parts[model.action_label]
-    to_centre = action.centroid - elbow
-    angle = 0.5 * math.pi - math.atan2(to_centre[0], to_centre[2])
-    vertices = action.mesh(params.mesh_n_eta, params.mesh_n_omega)[0]
-    band = vertices[np.abs(vertices[:, 1]) <= params.nail_head_radius_m]
-    posed = ((band if len(band) else vertices) - elbow) @ axis_rotation(1, angle).T
-    return Blow(elbow_m=elbow, contact_angle_rad=angle, strike_from_elbow_m=posed[np.argmin(posed[:, 2])])
 
 
 def build_spec(model: ToolModel, params: SceneParams = SceneParams()) -> tuple[mujoco.MjSpec, np.ndarray]:

@@ -46,7 +46,11 @@ INERTIA_INPUTS = VECTOR_INPUTS + INERTIA_NAMES
 MASS_INPUTS = INERTIA_INPUTS + ("mass_kg",)
 SWING_INPUTS = MASS_INPUTS + COM_NAMES + ("x_offset_m",)
 """Ours also reads where the mass sits and where the tool pivots: with the moments about the centre of mass
-they fix the moment about the pivot, which sets how fast the constant torque swings the tool."""
+they fix the moment about the pivot, which sets how fast the arm swings the tool."""
+BLOW_INPUTS = SWING_INPUTS + ("blow_depth_m",)
+"""Hammering's ours also reads the depth of the tool's ideal blow (``strike.ideal_blow``): the swing's physics
+worked out by hand, the same for every family, so the nets learn only what the shape costs a real blow (a
+miss, a glance, the box's stop) and do not have to relearn the arm's mechanics from each family's shapes."""
 
 
 @dataclass(frozen=True)
@@ -73,10 +77,12 @@ PREDICTOR_SPECS: dict[str, PredictorSpec] = {
                           description="thesis: hammer and pencil variants, 10-vector + 3 principal inertia moments"),
     "HP-I": PredictorSpec("HP-I", VECTOR_INPUTS, ("hammer", "pencil"),
                           description="thesis: hammer and pencil variants, the 10-vector"),
-    OURS: PredictorSpec(OURS, SWING_INPUTS, None,
+    OURS: PredictorSpec(OURS, BLOW_INPUTS, None,
                         description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
-                                    "inertia, mass, centre of mass and pivot X-offset; sizes and masses as logs",
-                        log_inputs=("a1", "a2", "a3", "dist_centers") + INERTIA_NAMES + ("mass_kg",), log_depth=True),
+                                    "inertia, mass, centre of mass, pivot X-offset and the ideal blow's depth; "
+                                    "sizes, masses and that depth as logs",
+                        log_inputs=("a1", "a2", "a3", "dist_centers") + INERTIA_NAMES + ("mass_kg", "blow_depth_m"),
+                        log_depth=True),
 }
 """The thesis' three predictors and ours (multi-base, inertia and mass: MB+IM)."""
 
@@ -506,9 +512,12 @@ def task_specs(task: str) -> dict[str, PredictorSpec]:
                 specs[name] = replace(spec, name=name, bases=bases, description=spec.description.replace(
                     "thesis:", f"thesis-style, {task}:").replace("hammer", tool))
     ours = PREDICTOR_SPECS[OURS]
-    specs[OURS] = replace(ours, log_depth=False, category_knots=task_spec(task).category_knots,
+    specs[OURS] = replace(ours, inputs=SWING_INPUTS, log_inputs=tuple(n for n in ours.log_inputs if n in SWING_INPUTS),
+                          log_depth=False, category_knots=task_spec(task).category_knots,
                           sorted_axes=task_spec(task).sorted_action_axes,
-                          description=ours.description.replace("ours:", f"ours, {task}:"))
+                          description=f"ours, {task}: every base tool (built-ins and ToolWeb), Sobol variants; "
+                                      "10-vector, inertia, mass, centre of mass and pivot X-offset; sizes and masses "
+                                      "as logs")
     return specs
 
 

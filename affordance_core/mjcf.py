@@ -3,7 +3,6 @@ solver and the held tool, the check that a run went wrong, turns about an axis a
 
 from __future__ import annotations
 
-import math
 
 import mujoco
 import numpy as np
@@ -93,15 +92,6 @@ def held_tool(spec: mujoco.MjSpec, model: ToolModel, pieces: dict[int, list[np.n
 def diverged(data: mujoco.MjData) -> bool:
     """Whether a simulation has gone wrong: a MuJoCo warning was raised, or a position or velocity is not finite."""
     return bool(data.warning.number.any()) or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
-
-
-def axis_rotation(axis: int, angle_rad: float) -> np.ndarray:
-    """The rotation (3, 3) by ``angle_rad`` about world axis ``axis`` (0 X, 1 Y, 2 Z), right-handed."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    r = np.eye(3)
-    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
-    return r
 
 
 def quaternion(rotation: np.ndarray) -> np.ndarray:

@@ -36,12 +36,10 @@ INERTIA_NAMES = ("inertia_1_kg_m2", "inertia_2_kg_m2", "inertia_3_kg_m2")
 """Names of the principal moments of inertia about the centre of mass, ascending (kg*m^2)."""
 COM_NAMES = ("com_x_m", "com_y_m", "com_z_m")
 """Names of the centre of mass's coordinates in the positioned frame (m)."""
-FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m",)
-"""Every input a predictor may read, named as the dataset's columns (:func:`feature_row`)."""
 NAIL_DISTANCE_M = 0.325
-"""The nail's distance along X from the arm's base, m (the thesis' scene; ``hammering.SceneParams`` too)."""
+"""The nail's distance along X from the arm's base, m (the thesis' scene; ``strike.SceneParams`` too)."""
 NAIL_HEIGHT_M = 0.05
-"""The nail head's height below the pivot, m: the box it stands on (``hammering.SceneParams``)."""
+"""The nail head's height below the pivot, m: the box it stands on (``strike.SceneParams``)."""
 DEMO_ACTION_VECTOR = np.array([1.0, 0.0, 0.0])
 
 
@@ -359,15 +357,6 @@ def x_offset_m(model: ToolModel, target_distance_m: float = NAIL_DISTANCE_M,
     radius = float(np.linalg.norm(strike_point_m(model)))
     reach = np.sqrt(max(radius**2 - target_height_m**2, 0.0))
     return float(target_distance_m - reach)
-
-
-def feature_row(model: ToolModel) -> dict[str, float]:
-    """The predictors' inputs of a positioned tool, keyed by ``FEATURE_NAMES``: the 10-vector, the three
-    principal moments (kg*m^2), mass (kg), centre of mass (m) and the pivot's X-offset (m). The one row
-    builder: dataset rows are written with it and tools are scored with it."""
-    values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
-              x_offset_m(model))
-    return {name: float(value) for name, value in zip(FEATURE_NAMES, values, strict=True)}
 
 
 def _angle_between(u: np.ndarray, v: np.ndarray) -> float:

@@ -1,7 +1,7 @@
 """Dataset rows: one variant of a base tool altered, built, simulated and scored, or its failure.
 
 A row holds the variant's design (base, method, requested vector, task),
-the realised tool's predictor inputs (``model.feature_row``), its trials'
+the realised tool's predictor inputs (``features.feature_row``), its trials'
 outcomes and their score (the task's aggregate of them: mode or mean), in the task's unit (hammering: nail depth in m);
 columns as ``storage.dataset.DATASET_SCHEMA``. ``base_key`` names the base's
 geometry and the task's simulator, so rows of an older base are told apart.
@@ -14,7 +14,8 @@ import json
 import time
 from datetime import datetime, timezone
 
-from affordance_core.model import ToolModel, feature_row
+from affordance_core.features import feature_row
+from affordance_core.model import ToolModel
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.variants import JOINED_REALISATION, OPEN_REALISATION, Variant, apply_vector
 
@@ -23,13 +24,21 @@ N_TRIALS = 10
 lifting's mean)."""
 
 
+KEYED_FEATURES = {DEFAULT_TASK: ("blow_depth_m",)}
+"""Feature columns a task's predictors read that its rows of before them lack (null, read from older files):
+its base keys name them, so those rows are of an older base version and ``generate`` writes the rows anew."""
+
+
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
-    as before there were others), its simulator version and, for an open action part or one with parts joined
-    to it, how its variants are realised (``variants.OPEN_REALISATION``, ``JOINED_REALISATION``)."""
+    as before there were others), its simulator version, its ``KEYED_FEATURES`` and, for an open action part
+    or one with parts joined to it, how its variants are realised (``variants.OPEN_REALISATION``,
+    ``JOINED_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
                        f"{named}sim={sim_version(task)}".encode())
+    if task in KEYED_FEATURES:
+        h.update(f"features={','.join(KEYED_FEATURES[task])}".encode())
     for label in sorted(model.parts):
         sq = model.parts[label]
         h.update(repr((label, *sq.parameters().values())).encode())

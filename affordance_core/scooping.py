@@ -45,8 +45,8 @@ import mujoco
 import numpy as np
 
 from affordance_core import shells
-from affordance_core.arm import Arm, grip_m
-from affordance_core.mjcf import axis_rotation, diverged, held_tool, quaternion, world_spec
+from affordance_core.arm import Arm, axis_rotation, grip_m
+from affordance_core.mjcf import diverged, held_tool, quaternion, world_spec
 from affordance_core.model import ToolModel
 from affordance_core.trials import stable_seed
 

@@ -2,7 +2,7 @@
 the best pair wins.
 
 ``predict_pairs`` and ``simulate_pairs`` judge the positioned models of
-``assembly.tool_pairs``; predictors read each model's ``model.feature_row``.
+``assembly.tool_pairs``; predictors read each model's ``features.feature_row``.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 from affordance_core.assembly import ToolPairs
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS, Predictor
-from affordance_core.model import feature_row
+from affordance_core.features import feature_row
 from affordance_core.task import DEFAULT_TASK, Task, get_task, task_spec
 from affordance_core.trials import TrialsResult
 

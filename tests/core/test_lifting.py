@@ -7,7 +7,7 @@ import pytest
 
 from affordance_core import assembly, lifting
 from affordance_core.categories import SHARE_EDGES, share_category
-from affordance_core.mjcf import axis_rotation
+from affordance_core.arm import axis_rotation
 from affordance_core.task import get_task
 from tests.conftest import toolweb_model, worst_grip_turn_deg
 

@@ -8,7 +8,7 @@ import pytest
 from affordance_core.assembly import LoadedTool, tool_pairs
 from affordance_core.learning import PREDICTOR_SPECS
 from affordance_core.mass import tool_mass
-from affordance_core.model import feature_row
+from affordance_core.features import feature_row
 from affordance_core.scoring import best_pair, deepest, pair_choice, predict_pairs, simulate_pairs
 from affordance_core.tools import BUILTIN_TOOLS
 from storage.dataset import DATASET_SCHEMA

@@ -1,0 +1,19 @@
+"""The predictors' inputs of a positioned tool, named as the dataset's columns: one row builder, with which
+dataset rows are written (``rows.variant_row``) and tools are scored (``scoring.predict_pairs``)."""
+
+from __future__ import annotations
+
+from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES, ToolModel, x_offset_m
+from affordance_core.strike import ideal_blow
+
+FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m", "blow_depth_m")
+"""Every input a predictor may read (:func:`feature_row`)."""
+
+
+def feature_row(model: ToolModel) -> dict[str, float]:
+    """The inputs of a positioned tool, keyed by ``FEATURE_NAMES``: the 10-vector, the three principal moments
+    (kg*m^2), mass (kg), centre of mass (m), the pivot's X-offset (m) and the depth its ideal blow in the
+    striking arm drives the nail (``strike.ideal_blow``, m: the physics a shape's family does not change)."""
+    values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
+              x_offset_m(model), ideal_blow(model).depth_m)
+    return {name: float(value) for name, value in zip(FEATURE_NAMES, values, strict=True)}

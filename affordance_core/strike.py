@@ -1,0 +1,212 @@
+"""A hammer blow worked out by hand: the hammering world's constants, where a person aims, and the ideal blow.
+
+numpy only: the simulator (``hammering``, MuJoCo) builds its world from these,
+and scoring reads :func:`ideal_blow` without importing MuJoCo. The ideal blow
+is the simulated one without its contacts: the arm's swing integrated about
+the elbow (``arm``: the forearm, hand and tool's moment, Hill's torque and
+gravity) over the mean arc, then the tool let go at the nominal striking
+point, whose effective mass drives the nail against the wood's friction and
+damping. No aim error, no glancing, no stop at the box: what the shape costs
+a blow beyond its mass and reach is left to the trials (docs/strike.md).
+SI units: kg, m, rad, s, N, J.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from affordance_core.arm import Arm, axis_rotation, elbow_m, hill_torque_n_m
+from affordance_core.materials import density_kg_m3
+from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
+
+GRAVITY_M_S2 = 9.81
+SWING_STEPS = 100
+"""Steps of the swing's integration (midpoint rule in the elbow angle): the ideal depth to well under 0.1%."""
+
+
+@dataclass(frozen=True)
+class SceneParams:
+    """Everything physical about the hammering world but the tool. SI units.
+
+    From the world (DESIGN.md, the Gazebo world): the nail's damping, the
+    2 s contact window and the 0.5 s read-out. From the literature: the arm
+    (``arm``), the nail's size and mass, steel's friction, the aim error. Two
+    constants are calibrated by leave-one-family-out cross-validation on
+    ToolWeb's ratings (benchmarks/calibration.md): the nail's friction and the
+    swing's top speed (``Arm.max_speed_rad_s``). Numerical: the timestep, the
+    contact stiffness, the chunking and the rest tests.
+    """
+
+    timestep_s: float = 2e-4
+    """Largest timestep; each chunk of steps takes a shorter one where the tool moves fast."""
+    min_timestep_s: float = 2e-6
+    step_travel_m: float = 5e-4
+    """Most any tool point may move relative to the nail in one step near it: no tunnelling through a 2 mm
+    nail head. Farther away a chunk of steps may cover half the gap to the nail."""
+    target_distance_m: float = NAIL_DISTANCE_M
+    box_height_m: float = NAIL_HEIGHT_M
+    box_half_size_m: tuple[float, float] = (0.06, 0.06)
+    nail_friction_n: float = 450.0
+    """Calibrated (benchmarks/calibration.md): the wood's Coulomb resistance to the nail sliding in; the
+    Gazebo world's nominal total is 1200 N."""
+    nail_damping_n_s_m: float = 40.0
+    nail_protrusion_m: float = 0.03
+    """Nail standing out of the box, head included, before the blow (a nail started by a tap)."""
+    nail_head_radius_m: float = 0.00357
+    """8d common nail (ASTM F1667): head 0.281 in (7.14 mm) across."""
+    nail_head_height_m: float = 0.002
+    nail_shank_radius_m: float = 0.00166
+    """8d common nail: shank 0.131 in (3.33 mm) across."""
+    nail_length_m: float = 0.0635
+    """8d common nail: 2.5 in."""
+    arm: Arm = Arm()
+    effort_jitter: float = 0.05
+    """Relative half-range of the uniform trial-to-trial jitter of the peak torque (a person's effort)."""
+    swing_arc_rad: tuple[float, float] = (1.05, 1.40)
+    """Uniform range of the arc swung from the raised tool to the nominal blow (60-80 degrees): chosen."""
+    aim_sd_m: tuple[float, float] = (0.004, 0.004)
+    """Standard deviations of the aim error at the nail head, along the swing and sideways. Rapid aimed
+    movements of 20-30 cm in 150-200 ms end with a spread of 4-10 mm (Schmidt et al. 1979, Psychol Rev
+    86:415); a practised hammer blow sits at the low end."""
+    tool_nail_friction: float = 0.57
+    """Sliding friction of dry steel on steel (kinetic, clean and dry; Serway's and Marks' tables)."""
+    contact_timeconst_steps: float = 2.0
+    """Time constant of contacts, the nail's friction and limit, in timesteps: 2 is the stiffest MuJoCo
+    allows. Set for the shortest step; MuJoCo's ``refsafe`` raises it to 2 steps of the step in use."""
+    contact_dampratio: float = 1.0
+    contact_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
+    friction_solimp: tuple[float, float, float] = (0.9999, 0.9999, 0.001)
+    """Impedance of the nail's friction: near 1, or the soft constraint lets the nail creep under a resting tool."""
+    grip_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
+    contact_window_s: float = 2.0
+    readout_s: float = 0.5
+    mesh_n_eta: int = 16
+    mesh_n_omega: int = 32
+    chunk_steps: int = 10
+    """Steps between Python checks (contact, rest, NaN, the muscle's torque); one step at a time once the tool
+    is within ``near_nail_m`` of the nail, so the grip holds the tool for at most one step of the blow."""
+    near_nail_m: float = 0.006
+    """More than a chunk's travel near the nail (10 steps of step_travel_m)."""
+    rest_speed_m_s: float = 1e-3
+    rest_energy_j: float = 0.05
+    """The nail has stopped when it moves slower than rest_speed and the tool has left it or its kinetic
+    energy is below this (0.05 J could push the nail 0.1 mm against 450 N)."""
+    rest_duration_s: float = 0.02
+    follow_through_rad: float = 0.6
+    """A blow that has swung this far past the nominal contact without touching the nail has missed it."""
+    stall_speed_rad_s: float = 0.05
+    stall_duration_s: float = 0.2
+    """Before contact, an arm turning slower than stall_speed for this long has missed."""
+
+
+
+def nail_mass_kg(params: SceneParams = SceneParams()) -> float:
+    """The steel nail's mass from its head and shank, kg (an 8d common nail: about 4.5 g, 100 to the pound)."""
+    p = params
+    head = math.pi * p.nail_head_radius_m**2 * p.nail_head_height_m
+    shank = math.pi * p.nail_shank_radius_m**2 * (p.nail_length_m - p.nail_head_height_m)
+    return density_kg_m3("carbon_steel") * (head + shank)
+
+
+@dataclass(frozen=True)
+class Blow:
+    """The nominal blow of a tool in the arm: the elbow in the tool's frame ((3,), m; ``elbow_m``), the elbow
+    angle (rad) at which the action part's centre is level with the elbow, and the striking point (3,): the
+    action part's lowest collision-mesh vertex in that pose within a nail head's half-width of the swing
+    plane, relative to the elbow in world axes, m."""
+
+    elbow_m: np.ndarray
+    contact_angle_rad: float
+    strike_from_elbow_m: np.ndarray
+
+
+def nominal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> Blow:
+    """Where a person aims: the action part's centre level with the elbow at the blow, the nail under its
+    lowest point (``Blow``)."""
+    elbow = elbow_m(model, params.arm)
+    action = model.parts[model.action_label]
+    to_centre = action.centroid - elbow
+    angle = 0.5 * math.pi - math.atan2(to_centre[0], to_centre[2])
+    vertices = action.mesh(params.mesh_n_eta, params.mesh_n_omega)[0]
+    band = vertices[np.abs(vertices[:, 1]) <= params.nail_head_radius_m]
+    posed = ((band if len(band) else vertices) - elbow) @ axis_rotation(1, angle).T
+    return Blow(elbow_m=elbow, contact_angle_rad=angle, strike_from_elbow_m=posed[np.argmin(posed[:, 2])])
+
+
+@dataclass(frozen=True)
+class IdealBlow:
+    """The nominal blow worked out by hand (:func:`ideal_blow`): the elbow's speed at contact (rad/s), the
+    striking point's downward speed (m/s), the tool's effective mass there along the nail (kg), its kinetic
+    energy into the nail (J) and the depth it drives the nail (m) with no stop at the box."""
+
+    elbow_speed_rad_s: float
+    strike_speed_m_s: float
+    effective_mass_kg: float
+    energy_j: float
+    depth_m: float
+
+
+def arm_moments(arm: Arm) -> tuple[float, float]:
+    """The forearm and hand's moment of inertia about the elbow's swing axis (kg*m^2) and their first moment
+    along the forearm (kg*m: mass times the distance of their centre of mass from the elbow)."""
+    m = arm.body_mass_kg
+    first = second = 0.0
+    start = 0.0
+    for segment in (arm.forearm, arm.hand):
+        com = start + segment.com_share * segment.length_m
+        mass = segment.mass_kg(m)
+        first += mass * com
+        second += mass * (com**2 + (segment.gyration_shares[0] * segment.length_m) ** 2)
+        start += segment.length_m
+    return second, first
+
+
+def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBlow:
+    """The positioned tool's nominal blow (:func:`nominal_blow`) in the arm, worked out by hand.
+
+    The swing from rest over the mean of ``swing_arc_rad`` to the nominal
+    contact: ``d(I w^2 / 2) / d theta = T(w) + gravity``, with ``I`` the arm's
+    and the tool's moments about the elbow and ``T`` Hill's torque at the
+    peak effort. At contact the grip lets go (as in the trials), so the tool
+    meets the nail as a free body: its effective mass at the striking point
+    along the nail, ``1 / (1/m + k' I_c^-1 k)`` with ``k = r x z``, moving at
+    the point's downward speed ``v``, is slowed by the wood's friction ``F``
+    and damping ``c``: depth ``(m_e / c) (v - (F / c) ln(1 + c v / F))``.
+    """
+    arm = params.arm
+    blow = nominal_blow(model, params)
+    com = model.center_of_mass_m - blow.elbow_m  # tool frame, from the elbow
+    mass, inertia = model.mass_kg, model.inertia_kg_m2
+    arm_moment, arm_first = arm_moments(arm)
+    moment = arm_moment + inertia[1, 1] + mass * (com[0] ** 2 + com[2] ** 2)
+    first = mass * com + np.array([0.0, 0.0, arm_first])  # kg*m, tool frame: the weight's lever at each angle
+
+    def power(angle: float, energy: float) -> float:  # d energy / d angle, N*m
+        speed = math.sqrt(2.0 * max(energy, 0.0) / moment)
+        torque, _ = hill_torque_n_m(speed, arm.peak_torque_n_m, arm.max_speed_rad_s, arm.hill_curvature)
+        lever_x = math.cos(angle) * first[0] + math.sin(angle) * first[2]  # the first moment's X at this angle
+        return torque + GRAVITY_M_S2 * lever_x
+
+    arc = 0.5 * sum(params.swing_arc_rad)
+    step = arc / SWING_STEPS
+    energy = 0.0
+    for angle in blow.contact_angle_rad - arc + step * np.arange(SWING_STEPS):
+        half = energy + 0.5 * step * power(angle, energy)
+        energy = max(energy + step * power(angle + 0.5 * step, half), 0.0)
+    speed = math.sqrt(2.0 * energy / moment)
+
+    rotation = axis_rotation(1, blow.contact_angle_rad)
+    lever = blow.strike_from_elbow_m - rotation @ com  # striking point from the centre of mass, world axes
+    k = np.array([lever[1], -lever[0], 0.0])  # lever x z
+    effective = 1.0 / (1.0 / mass + k @ np.linalg.solve(rotation @ inertia @ rotation.T, k))
+    strike = max(speed * float(blow.strike_from_elbow_m[0]), 0.0)  # about Y, a point ahead of the elbow moves down
+    friction, damping = params.nail_friction_n, params.nail_damping_n_s_m
+    if damping > 0.0:
+        depth = effective / damping * (strike - friction / damping * math.log1p(damping * strike / friction))
+    else:
+        depth = effective * strike**2 / (2.0 * friction)
+    return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike, effective_mass_kg=float(effective),
+                     energy_j=0.5 * float(effective) * strike**2, depth_m=float(depth))
