@@ -13,7 +13,8 @@ FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_of
 def feature_row(model: ToolModel) -> dict[str, float]:
     """The inputs of a positioned tool, keyed by ``FEATURE_NAMES``: the 10-vector, the three principal moments
     (kg*m^2), mass (kg), centre of mass (m), the pivot's X-offset (m) and the depth its ideal blow in the
-    striking arm drives the nail (``strike.ideal_blow``, m: the physics a shape's family does not change)."""
+    striking arm drives the nail (``strike.ideal_blow``, m: the physics a shape's family does not change).
+    Every task's rows carry the blow, for one row builder; only hammering's predictors read it."""
     values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
               x_offset_m(model), ideal_blow(model).depth_m)
     return {name: float(value) for name, value in zip(FEATURE_NAMES, values, strict=True)}

@@ -1,8 +1,7 @@
 """MuJoCo scene pieces every task's world shares: a body's inertial, a positioned tool's part bodies, the
-solver and the held tool, the check that a run went wrong, turns about an axis and their quaternions."""
+solver and the held tool, the check that a run went wrong, and a rotation's quaternion."""
 
 from __future__ import annotations
-
 
 import mujoco
 import numpy as np

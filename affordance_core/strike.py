@@ -102,7 +102,6 @@ class SceneParams:
     """Before contact, an arm turning slower than stall_speed for this long has missed."""
 
 
-
 def nail_mass_kg(params: SceneParams = SceneParams()) -> float:
     """The steel nail's mass from its head and shank, kg (an 8d common nail: about 4.5 g, 100 to the pound)."""
     p = params
@@ -175,6 +174,12 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     along the nail, ``1 / (1/m + k' I_c^-1 k)`` with ``k = r x z``, moving at
     the point's downward speed ``v``, is slowed by the wood's friction ``F``
     and damping ``c``: depth ``(m_e / c) (v - (F / c) ln(1 + c v / F))``.
+
+    Left out: the striking point's horizontal speed (``w`` times its depth
+    below the elbow: 8% of ``v`` for the built-in hammer), the tool's
+    friction on the nail head, and the nail's own 4.8 g: the simulated nail,
+    held by the wood's friction, does not take a free body's share of a
+    light blow's momentum (``benchmarks/ideal_blow.py`` measures both ways).
     """
     arm = params.arm
     blow = nominal_blow(model, params)
@@ -184,7 +189,7 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     moment = arm_moment + inertia[1, 1] + mass * (com[0] ** 2 + com[2] ** 2)
     first = mass * com + np.array([0.0, 0.0, arm_first])  # kg*m, tool frame: the weight's lever at each angle
 
-    def power(angle: float, energy: float) -> float:  # d energy / d angle, N*m
+    def energy_per_rad(angle: float, energy: float) -> float:  # d energy / d angle: the net torque, N*m
         speed = math.sqrt(2.0 * max(energy, 0.0) / moment)
         torque, _ = hill_torque_n_m(speed, arm.peak_torque_n_m, arm.max_speed_rad_s, arm.hill_curvature)
         lever_x = math.cos(angle) * first[0] + math.sin(angle) * first[2]  # the first moment's X at this angle
@@ -194,19 +199,21 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     step = arc / SWING_STEPS
     energy = 0.0
     for angle in blow.contact_angle_rad - arc + step * np.arange(SWING_STEPS):
-        half = energy + 0.5 * step * power(angle, energy)
-        energy = max(energy + step * power(angle + 0.5 * step, half), 0.0)
+        half = energy + 0.5 * step * energy_per_rad(angle, energy)
+        energy = max(energy + step * energy_per_rad(angle + 0.5 * step, half), 0.0)
     speed = math.sqrt(2.0 * energy / moment)
 
     rotation = axis_rotation(1, blow.contact_angle_rad)
     lever = blow.strike_from_elbow_m - rotation @ com  # striking point from the centre of mass, world axes
     k = np.array([lever[1], -lever[0], 0.0])  # lever x z
     effective = 1.0 / (1.0 / mass + k @ np.linalg.solve(rotation @ inertia @ rotation.T, k))
-    strike = max(speed * float(blow.strike_from_elbow_m[0]), 0.0)  # about Y, a point ahead of the elbow moves down
+    # about Y, a point ahead of the elbow moves down
+    strike_speed_m_s = max(speed * float(blow.strike_from_elbow_m[0]), 0.0)
     friction, damping = params.nail_friction_n, params.nail_damping_n_s_m
     if damping > 0.0:
-        depth = effective / damping * (strike - friction / damping * math.log1p(damping * strike / friction))
+        depth = effective / damping * (strike_speed_m_s - friction / damping
+                                       * math.log1p(damping * strike_speed_m_s / friction))
     else:
-        depth = effective * strike**2 / (2.0 * friction)
-    return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike, effective_mass_kg=float(effective),
-                     energy_j=0.5 * float(effective) * strike**2, depth_m=float(depth))
+        depth = effective * strike_speed_m_s**2 / (2.0 * friction)
+    return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=float(effective),
+                     energy_j=0.5 * float(effective) * strike_speed_m_s**2, depth_m=float(depth))

@@ -7,7 +7,7 @@ judged by the deepest of its ``--pairs N`` most plausible pairs, and simulated
 with ten trials at every point of a grid of the two calibrated constants: the
 nail's friction (N) and one arm constant, the peak torque (N*m) or the top
 speed (rad/s) of the elbow (``--torques`` / ``--speeds``: one of them a single
-value). Everything else in the scene comes from the literature (``affordance_core/arm.py``, ``hammering.SceneParams``).
+value). Everything else in the scene comes from the literature (``affordance_core/arm.py``, ``strike.SceneParams``).
 
 Cross-validation over tool families (``evaluation.tool_family``: the mallet with
 the hammers, skillets with pans, the knives together, ...): for each family the

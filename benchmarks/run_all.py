@@ -95,6 +95,12 @@ BENCHMARKS = (
     Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
               "--out {out}/scans_mbim_folds.json", 30),
+    Benchmark("mbim_scans_noblow", "MB+IM against its simulator, held out by family (without the ideal blow)",
+              f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/noblow_store "
+              f"--without blow_depth_m && {PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate "
+              "--store {out}/noblow_store --out {out}/scans_mbim_folds_noblow.json", 35),
+    Benchmark("ideal_blow", "The ideal blow against the simulator",
+              f"{PY} benchmarks/ideal_blow.py --workers 2 --out {{out}}/ideal_blow.json", 3),
     Benchmark("scans", "Scan-like copies",
               f"{PY} benchmarks/scans.py --shard 0/8 --out {{out}}/scans_s0.json && "
               f"{PY} benchmarks/scans.py --shard 4/8 --out {{out}}/scans_s4.json && "

@@ -580,7 +580,7 @@ def _old_schema_files(name: str, store) -> list[Path]:
                 names = pq.read_schema(path).names
             except (pa.ArrowInvalid, OSError) as err:
                 raise ToolInputError(path, f"not a readable Parquet file ({err})") from None
-            if "task" not in names or not set(names).isdisjoint(LEGACY_COLUMNS):
+            if "task" not in names or "blow_depth_m" not in names or not set(names).isdisjoint(LEGACY_COLUMNS):
                 found.append(path)
     return found
 
@@ -588,7 +588,7 @@ def _old_schema_files(name: str, store) -> list[Path]:
 def _upgrade_locked(name: str, store) -> bool:
     """Rewrite an old-layout dataset (``base=`` folders) in the new one, the old files moved to ``legacy/``,
     and files of an older schema in the current one, in place (rows from before tasks are hammering's; old
-    column names renamed: the same values), so plain readers see one schema. Whether anything was
+    column names renamed: the same values; no ideal blow, null), so plain readers see one schema. Whether anything was
     rewritten."""
     old_schema = _old_schema_files(name, store)
     for path in old_schema:

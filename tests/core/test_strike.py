@@ -1,0 +1,92 @@
+"""The ideal blow worked out by hand (``strike.ideal_blow``) against the simulated arm and nail, and its physics."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from affordance_core import strike
+from affordance_core.model import build_tool_model
+from affordance_core.task import get_task
+from affordance_core.tools import BUILTIN_TOOLS
+
+LANDING = ("hammer", "fryingpan", "spatula", "ladle")
+"""The built-ins whose ten simulated blows all land on the nail (the pencil's point misses it)."""
+
+
+def built_in_model(name):
+    tool = BUILTIN_TOOLS[name]
+    return build_tool_model(tool.cloud(n_points=20_000), {p.label: p.superquadric for p in tool.parts},
+                            tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {name: built_in_model(name) for name in (*LANDING, "pencil")}
+
+
+@pytest.fixture(scope="module")
+def trials(models):
+    hammering = get_task("hammering")
+    return {name: hammering.simulate(models[name], 10, seed=f"strike-{name}").trials for name in LANDING}
+
+
+@pytest.mark.parametrize("name", LANDING)
+def test_the_ideal_swing_reaches_the_simulated_arms_speed(models, trials, name):
+    simulated = np.median([t.contact_speed_rad_s for t in trials[name]])
+    assert strike.ideal_blow(models[name]).elbow_speed_rad_s == pytest.approx(simulated, rel=0.03)
+
+
+@pytest.mark.parametrize("name", LANDING)
+def test_where_every_blow_lands_the_ideal_depth_is_the_trials(models, trials, name):
+    depths = [t.depth_m for t in trials[name]]
+    assert all(t.status == "ok" for t in trials[name])
+    stop_m = strike.SceneParams().nail_protrusion_m - strike.SceneParams().nail_head_height_m
+    ideal = strike.ideal_blow(models[name]).depth_m
+    assert min(ideal, stop_m) == pytest.approx(np.median(depths), rel=0.2)
+
+
+def test_the_ideal_depth_orders_the_built_ins_by_what_they_can_drive(models):
+    depth = {name: strike.ideal_blow(model).depth_m for name, model in models.items()}
+    assert sorted(depth, key=depth.get) == ["pencil", "spatula", "ladle", "hammer", "fryingpan"]
+    assert depth["pencil"] < 1e-4 and depth["fryingpan"] > 0.028  # a pencil's 4 g cannot; the pan is stopped by the box
+
+
+def test_the_swing_integration_has_converged(models, monkeypatch):
+    coarse = strike.ideal_blow(models["hammer"])
+    monkeypatch.setattr(strike, "SWING_STEPS", 2000)
+    fine = strike.ideal_blow(models["hammer"])
+    assert coarse.depth_m == pytest.approx(fine.depth_m, rel=1e-3)
+    assert coarse.elbow_speed_rad_s == pytest.approx(fine.elbow_speed_rad_s, rel=1e-3)
+
+
+def test_the_blows_energy_and_mass_obey_the_mechanics(models):
+    for model in models.values():
+        blow = strike.ideal_blow(model)
+        assert 0.0 < blow.effective_mass_kg <= model.mass_kg  # a lever only lightens the blow
+        assert blow.energy_j == pytest.approx(0.5 * blow.effective_mass_kg * blow.strike_speed_m_s**2)
+    # without damping the wood takes the whole energy through its friction: depth = energy / force
+    undamped = strike.SceneParams(nail_damping_n_s_m=0.0)
+    blow = strike.ideal_blow(models["hammer"], undamped)
+    assert blow.depth_m == pytest.approx(blow.energy_j / undamped.nail_friction_n)
+    assert strike.ideal_blow(models["hammer"]).depth_m < blow.depth_m
+    # a stronger arm swings faster and drives deeper
+    stronger = strike.SceneParams(arm=strike.Arm(peak_torque_n_m=60.0))
+    assert strike.ideal_blow(models["hammer"], stronger).depth_m > strike.ideal_blow(models["hammer"]).depth_m
+
+
+def test_hammering_rows_from_before_the_ideal_blow_are_of_an_older_base_version(models, monkeypatch):
+    from affordance_core import rows
+
+    keys = {task: rows.base_key(models["spatula"], task) for task in ("hammering", "lifting_pancake")}
+    monkeypatch.setattr(rows, "KEYED_FEATURES", {})
+    assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # generate writes them anew
+    assert rows.base_key(models["spatula"], "lifting_pancake") == keys["lifting_pancake"]  # its MB+IM reads no blow
+
+
+def test_scoring_reads_the_ideal_blow_without_importing_a_simulator_or_torch():
+    code = ("import sys; from affordance_core.features import feature_row; from affordance_core.scoring import "
+            "predict_pairs; print(sorted(m for m in ('mujoco', 'torch', 'open3d') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
