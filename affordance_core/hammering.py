@@ -38,7 +38,7 @@ import numpy as np
 from affordance_core.arm import axis_rotation, hill_torque_n_m
 from affordance_core.mjcf import diverged, set_inertial, tool_part_bodies
 from affordance_core.model import ToolModel
-from affordance_core.strike import Blow, SceneParams, nail_mass_kg, nominal_blow
+from affordance_core.strike import Blow, SceneParams, nail_mass_kg, nail_travel_m, nominal_blow
 from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.01
@@ -158,7 +158,7 @@ def _build_spec(model: ToolModel, params: SceneParams) -> tuple[mujoco.MjSpec, n
                    solref_friction=solref, solref_limit=solref,
                    solimp_friction=list(p.friction_solimp) + [0.5, 2.0],
                    limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                   range=[-p.nail_protrusion_m, p.nail_protrusion_m - p.nail_head_height_m])
+                   range=[-p.nail_protrusion_m, nail_travel_m(p)])
     metal = dict(contype=1, conaffinity=2, solref=solref, solimp=list(p.contact_solimp) + [0.5, 2.0],
                  friction=[p.tool_nail_friction, 0.005, 0.0001], rgba=[0.7, 0.7, 0.75, 1.0])
     nail.add_geom(name="nail_head", type=mujoco.mjtGeom.mjGEOM_CYLINDER,

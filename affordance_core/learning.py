@@ -29,6 +29,7 @@ from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
+from affordance_core.strike import nail_travel_m
 from affordance_core.task import DEFAULT_TASK, task_spec
 from affordance_core.tools import BUILTIN_TOOLS
 
@@ -67,6 +68,7 @@ class PredictorSpec:
     log_depth: bool = False  # learn log(1 + depth in mm): the category edges 1, 5, 10 mm are near log-spaced
     category_knots: tuple[float, ...] | None = None  # learn the outcome on the category scale through these
     sorted_axes: bool = False  # a1..a3 taken thinnest first (``TaskSpec.sorted_action_axes``)
+    offset: tuple[str, float] | None = None  # log_depth only: learn it less this input's depth (up to a ceiling, m)
 
 
 OURS = "MB+IM"
@@ -80,9 +82,10 @@ PREDICTOR_SPECS: dict[str, PredictorSpec] = {
     OURS: PredictorSpec(OURS, BLOW_INPUTS, None,
                         description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
                                     "inertia, mass, centre of mass, pivot X-offset and the ideal blow's depth; "
-                                    "sizes, masses and that depth as logs",
+                                    "sizes, masses and that depth as logs; learns what the shape costs the ideal "
+                                    "blow (the log depth less the ideal one's, stopped by the box)",
                         log_inputs=("a1", "a2", "a3", "dist_centers") + INERTIA_NAMES + ("mass_kg", "blow_depth_m"),
-                        log_depth=True),
+                        log_depth=True, offset=("blow_depth_m", nail_travel_m())),
 }
 """The thesis' three predictors and ours (multi-base, inertia and mass: MB+IM)."""
 
@@ -124,6 +127,8 @@ class Predictor:
     log_depth: bool = False
     category_knots: tuple[float, ...] | None = None
     sorted_axes: bool = False
+    offset: tuple[str, float] | None = None
+    """With ``log_depth``: the input whose depth (m, up to a ceiling) the nets learn the difference from."""
 
     @property
     def task(self) -> str:
@@ -138,6 +143,8 @@ class Predictor:
                              f"got {x.shape[1]}")
         z = (_transformed(x, self.inputs, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
+        if self.offset is not None:
+            out = out + _offset_target(x, self.inputs, self.offset)
         if self.category_knots is not None:
             return from_category_scale(out, self.category_knots)
         return _depth_from_target(out) if self.log_depth else out
@@ -154,8 +161,9 @@ class Predictor:
     def to_dict(self) -> dict:
         knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
         axes = {"sorted_axes": True} if self.sorted_axes else {}
+        offset = {} if self.offset is None else {"offset": {"input": self.offset[0], "ceiling": self.offset[1]}}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
-                "log_depth": self.log_depth, **knots, **axes,
+                "log_depth": self.log_depth, **knots, **axes, **offset,
                 "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
                            "y_mean": self.y_mean, "y_scale": self.y_scale},
                 "nets": [{"w1": n.w1.tolist(), "b1": n.b1.tolist(), "w2": n.w2.tolist(), "b2": n.b2}
@@ -187,6 +195,12 @@ class Predictor:
             knots = _checked_knots(knots)
             if data.get("log_depth", False):
                 raise ValueError("a predictor learns on the category scale or log depths, not both")
+        offset = data.get("offset")
+        if offset is not None:
+            if not (isinstance(offset, Mapping) and offset.get("input") in inputs and data.get("log_depth", False)
+                    and isinstance(offset.get("ceiling"), (int, float)) and float(offset["ceiling"]) > 0):
+                raise ValueError("offset must name an input and a positive ceiling, on log depths")
+            offset = (str(offset["input"]), float(offset["ceiling"]))
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
                    np.asarray([scaler["y_mean"], scaler["y_scale"]], float)]
         numbers += [a for n in nets for a in (n.w1, n.b1, n.w2, np.asarray([n.b2]))]
@@ -200,7 +214,8 @@ class Predictor:
                    x_scale=np.array(scaler["x_scale"], dtype=float).reshape(len(inputs)),
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
-                   log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes)
+                   log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes,
+                   offset=offset)
 
 
 def _sigmoid(a):
@@ -218,6 +233,12 @@ def _target_from_depth(depth_m: np.ndarray) -> np.ndarray:
 
 def _depth_from_target(target: np.ndarray) -> np.ndarray:
     return np.expm1(target) / 1e3
+
+
+def _offset_target(x: np.ndarray, inputs: Sequence[str], offset: tuple[str, float]) -> np.ndarray:
+    """The log-depth target of the offset input's depth (m), up to its ceiling, per row of ``x``."""
+    name, ceiling = offset
+    return _target_from_depth(np.minimum(np.asarray(x, float)[:, list(inputs).index(name)], ceiling))
 
 
 CATEGORY_SCALE = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
@@ -382,14 +403,17 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                     split_seed: int = 0, meta: Mapping[str, object] | None = None,
                     log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False,
                     category: Callable[[float], int] = depth_category, unit: str = "m",
-                    category_knots: Sequence[float] | None = None, sorted_axes: bool = False) -> Predictor:
+                    category_knots: Sequence[float] | None = None, sorted_axes: bool = False,
+                    offset: tuple[str, float] | None = None) -> Predictor:
     """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, outcome): a
     nail's depth in m by default, else a task's outcome in ``unit``, graded by ``category``.
 
     Inputs (the ``log_inputs`` as logs) are standardised on the training rows
     (constant columns get scale 1); so is the target, the outcome or, with
     ``log_depth``, log(1 + depth in mm), or with ``category_knots`` the outcome on the category scale
-    (:func:`to_category_scale`); with ``sorted_axes`` the semi-axes a1..a3 are taken thinnest first. Metrics:
+    (:func:`to_category_scale`); with ``offset`` (an input and a ceiling, m; log depths only) the log depth less
+    that input's, so the nets learn the difference from a depth worked out by hand (``strike.ideal_blow``);
+    with ``sorted_axes`` the semi-axes a1..a3 are taken thinnest first. Metrics:
     the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
     """
@@ -412,7 +436,11 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     knots = None if category_knots is None else _checked_knots(tuple(category_knots))
     if knots is not None and log_depth:
         raise ValueError(f"{name}: learn on the category scale or log depths, not both")
+    if offset is not None and (not log_depth or offset[0] not in inputs):
+        raise ValueError(f"{name}: an offset is an input's depth, learnt on log depths")
     target = to_category_scale(y, knots) if knots is not None else _target_from_depth(y) if log_depth else y
+    if offset is not None:
+        target = target - _offset_target(x, inputs, offset)
     y_mean, y_scale = float(target[train].mean()), float(target[train].std()) or 1.0
     z, t = (xl - x_mean) / x_scale, (target - y_mean) / y_scale
     import torch
@@ -424,7 +452,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
         nets.append(net)
         runs.append(run)
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
-                          log_depth=log_depth, category_knots=knots, sorted_axes=sorted_axes)
+                          log_depth=log_depth, category_knots=knots, sorted_axes=sorted_axes, offset=offset)
     members_pred = predictor.predict_members(x[test])
     member_metrics = [regression_metrics(y[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
@@ -433,7 +461,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
     return Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}),
-                     log_inputs, log_depth, knots, sorted_axes)
+                     log_inputs, log_depth, knots, sorted_axes, offset)
 
 
 def table_hash(columns: Mapping[str, Sequence]) -> str:
@@ -513,7 +541,7 @@ def task_specs(task: str) -> dict[str, PredictorSpec]:
                     "thesis:", f"thesis-style, {task}:").replace("hammer", tool))
     ours = PREDICTOR_SPECS[OURS]
     specs[OURS] = replace(ours, inputs=SWING_INPUTS, log_inputs=tuple(n for n in ours.log_inputs if n in SWING_INPUTS),
-                          log_depth=False, category_knots=task_spec(task).category_knots,
+                          log_depth=False, offset=None, category_knots=task_spec(task).category_knots,
                           sorted_axes=task_spec(task).sorted_action_axes,
                           description=f"ours, {task}: every base tool (built-ins and ToolWeb), Sobol variants; "
                                       "10-vector, inertia, mass, centre of mass and pivot X-offset; sizes and masses "
@@ -541,4 +569,4 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
     return train_predictor(registered, spec.inputs, x, y, members=members or spec.members, meta=meta,
                            log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth,
                            category=task.category, unit=task.unit, category_knots=spec.category_knots,
-                           sorted_axes=spec.sorted_axes)
+                           sorted_axes=spec.sorted_axes, offset=spec.offset)

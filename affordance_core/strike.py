@@ -110,6 +110,11 @@ def nail_mass_kg(params: SceneParams = SceneParams()) -> float:
     return density_kg_m3("carbon_steel") * (head + shank)
 
 
+def nail_travel_m(params: SceneParams = SceneParams()) -> float:
+    """How far the nail can be driven before its head meets the box, m: the deepest a blow can score."""
+    return params.nail_protrusion_m - params.nail_head_height_m
+
+
 @dataclass(frozen=True)
 class Blow:
     """The nominal blow of a tool in the arm: the elbow in the tool's frame ((3,), m; ``elbow_m``), the elbow

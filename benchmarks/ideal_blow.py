@@ -9,7 +9,8 @@ often the ideal depth's category is the simulator's and the people's, the
 Spearman correlations, the elbow's speed at contact against the trials'
 median, the CPU time of one ideal blow, and the tools where the two disagree
 with their trials' outcomes (a miss or a glance is what the ideal blow leaves
-out).
+out). The ideal depth is graded as the simulator grades its blows: stopped
+by the box, rounded to whole millimetres.
 
     PYTHONPATH=. python benchmarks/ideal_blow.py --workers 2 --out benchmarks/ideal_blow.json
 """
@@ -34,13 +35,17 @@ from scipy.stats import spearmanr  # noqa: E402
 
 from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.categories import depth_category  # noqa: E402
+from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
+from affordance_core.trials import binned_mode  # noqa: E402
 from affordance_core.evaluation import LabelledTool, read_labels, tool_class  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.scoring import simulate_pairs  # noqa: E402
-from affordance_core.strike import SceneParams, ideal_blow, nail_mass_kg  # noqa: E402
+from affordance_core.strike import SceneParams, ideal_blow, nail_mass_kg, nail_travel_m  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
+BIN_M = task_spec(DEFAULT_TASK).bin_width
+"""The simulator's bins, m (``trials.binned_mode``)."""
 LIGHT_KG = 0.03
 """Tools lighter than this at their striking point are where the nail's 4.8 g could matter."""
 
@@ -52,6 +57,11 @@ def inelastic_depth_m(effective_mass_kg: float, strike_speed_m_s: float, params:
     mass, speed = effective_mass_kg + nail, effective_mass_kg * strike_speed_m_s / (effective_mass_kg + nail)
     friction, damping = params.nail_friction_n, params.nail_damping_n_s_m
     return mass / damping * (speed - friction / damping * np.log1p(damping * speed / friction))
+
+
+def scored_category(depth_m: float) -> int:
+    """A depth's category as the simulator scores a blow: stopped by the box, on whole-millimetre bins."""
+    return depth_category(binned_mode([min(depth_m, nail_travel_m())], BIN_M))
 
 
 def judge(tool: LabelledTool) -> dict:
@@ -70,7 +80,7 @@ def judge(tool: LabelledTool) -> dict:
             "rating": tool.rating, "mass_kg": tool.mass_kg, "pair": list(pair),
             "sim_depth_m": result.score, "sim_category": result.category, "outcomes_m": list(result.outcomes),
             "statuses": list(result.statuses), "sim_speed_rad_s": float(np.median(speeds)) if speeds else None,
-            "ideal_depth_m": blow.depth_m, "ideal_category": depth_category(blow.depth_m),
+            "ideal_depth_m": blow.depth_m, "ideal_category": scored_category(blow.depth_m),
             "ideal_speed_rad_s": blow.elbow_speed_rad_s, "effective_mass_kg": blow.effective_mass_kg,
             "energy_j": blow.energy_j, "inelastic_depth_m": inelastic_depth_m(blow.effective_mass_kg,
                                                                                blow.strike_speed_m_s),
@@ -82,9 +92,10 @@ def table(rows: list[dict]) -> str:
     sim = np.array([r["sim_category"] for r in rows])
     rating = np.array([r["rating"] for r in rows])
     ideal_d = np.array([r["ideal_depth_m"] for r in rows])
-    stop_m = SceneParams().nail_protrusion_m - SceneParams().nail_head_height_m
+    stop_m = nail_travel_m()
     inelastic_d = np.array([r["inelastic_depth_m"] for r in rows])
-    inelastic = np.array([depth_category(d) for d in inelastic_d])
+    inelastic = np.array([scored_category(d) for d in inelastic_d])
+    raw = np.array([depth_category(d) for d in ideal_d])
     light = np.array([r["effective_mass_kg"] < LIGHT_KG for r in rows])
     sim_d = np.array([r["sim_depth_m"] for r in rows])
     square = np.array([all(s == "ok" for s in r["statuses"]) and max(r["outcomes_m"]) - min(r["outcomes_m"]) <= 0.003
@@ -97,6 +108,7 @@ def table(rows: list[dict]) -> str:
              f"| {spearmanr(ideal_d, rating)[0]:.2f} |",
              f"| simulator | {len(rows)} | | | | {np.mean(sim == rating):.0%} | {spearmanr(sim_d, rating)[0]:.2f} |",
              "",
+             f"Graded as it is, unbinned: the ideal category is the simulator's on {np.mean(raw == sim):.0%}.",
              f"Tools whose ten blows all landed within 3 mm of each other: {square.sum()}; there the ideal category is "
              f"the simulator's on {np.mean(ideal[square] == sim[square]):.0%} and the ideal depth is a median "
              f"{np.median(np.minimum(ideal_d, stop_m)[square] / np.maximum(sim_d[square], 1e-4)):.2f} times the "

@@ -2,7 +2,8 @@
 
 MB+IM (every family) and its family folds are trained as ``affordance train
 --dataset D --predictor MB+IM --folds K`` trains them, on the same rows, but
-with the named inputs left out; ``benchmarks/scans.py --simulate --store
+with the named inputs left out (and the offset, when it is one of them: the
+nets then learn the depth itself); ``benchmarks/scans.py --simulate --store
 OUT`` then judges them beside the shipped inputs' (``--store SRC``), so the
 difference an input makes is measured on the same rows, tools and trials.
 
@@ -44,6 +45,7 @@ def main() -> None:
     learning.PREDICTOR_SPECS[OURS] = replace(
         spec, inputs=tuple(n for n in spec.inputs if n not in dropped),
         log_inputs=tuple(n for n in spec.log_inputs if n not in dropped),
+        offset=None if spec.offset and spec.offset[0] in dropped else spec.offset,
         description=f"{spec.description} (ablation: without {', '.join(dropped)})")
     from flows.train import train_predictors
 

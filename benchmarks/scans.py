@@ -23,7 +23,9 @@ dropped, goes through the product's own steps:
 With ``--simulate`` each rated copy is also simulated (10 trials) at the
 pair it was judged at, and the table says how often MB+IM's category equals
 the simulator's there: whether the predictor follows its simulator off the
-clouds it was trained beside.
+clouds it was trained beside; beside it, how often the ideal blow's does
+(``strike.ideal_blow``, scored as the simulator scores a blow: nothing
+learnt, so no family is held out).
 
 ``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
 baseline the scans lose against). Scan seconds are CPU seconds too.
@@ -65,6 +67,9 @@ from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scans import ScanSpec, scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
+from affordance_core.strike import ideal_blow, nail_travel_m  # noqa: E402
+from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
+from affordance_core.trials import binned_mode  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
@@ -131,7 +136,15 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
         out.update(category=p.category, depth_m=p.outcome)
         if simulate:
             out["sim_category"] = simulate_pairs(pairs)[pair].category
+            out["ideal_category"] = ideal_category(pairs.models[pair])
     return out
+
+
+def ideal_category(model) -> int:
+    """The category of the ideal blow's depth (``strike.ideal_blow``), stopped by the box and scored as the
+    simulator scores a blow (whole-millimetre bins)."""
+    spec = task_spec(DEFAULT_TASK)
+    return spec.category(binned_mode([min(ideal_blow(model).depth_m, nail_travel_m())], spec.bin_width))
 
 
 def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors,
@@ -171,22 +184,23 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                                   category_agrees=verdict["category"] == row["clean_category"])
                 if "sim_category" in verdict:
                     result.update(sim_category=verdict["sim_category"],
-                                  follows_simulator=verdict["category"] == verdict["sim_category"])
+                                  follows_simulator=verdict["category"] == verdict["sim_category"],
+                                  ideal_follows_simulator=verdict["ideal_category"] == verdict["sim_category"])
             except ValueError as err:  # a copy the fit cannot model counts as a disagreement, and says why
                 result.update(error=str(err), pair_agrees=False)
                 if mass is not None and predictor is not None:
                     result["category_agrees"] = False
                     if simulate:
-                        result["follows_simulator"] = False
+                        result["follows_simulator"] = result["ideal_follows_simulator"] = False
             row["presets"][preset] = result
     return row
 
 
 def table(rows: list[dict], presets: list[str]) -> str:
     lines = ["| preset | clouds | points (median) | true parts seen | Rand auto | segments | pair agrees | "
-             "MB+IM category agrees (rated) | mean abs category change | MB+IM = simulator (rated) | scan s | "
-             "segment s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "MB+IM category agrees (rated) | mean abs category change | MB+IM = simulator (rated) | "
+             "ideal blow = simulator | scan s | segment s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for preset in presets:
         results = [r["presets"][preset] for r in rows]
         rated = [(res, r) for res, r in zip(results, rows) if "category_agrees" in res]
@@ -195,6 +209,8 @@ def table(rows: list[dict], presets: list[str]) -> str:
                  if rated else "-")
         simulated = [res["follows_simulator"] for res in results if "follows_simulator" in res]
         follows = f"{100 * np.mean(simulated):.0f}% ({len(simulated)})" if simulated else "-"
+        ideal = [res["ideal_follows_simulator"] for res in results if "ideal_follows_simulator" in res]
+        follows += f" | {100 * np.mean(ideal):.0f}%" if ideal else " | -"
         lines.append(_row(preset, results, rated, change, agree, follows))
     return "\n".join(lines)
 

@@ -175,3 +175,25 @@ def test_lifting_learns_the_action_part_s_semi_axes_thinnest_first():
     assert not Predictor.from_dict(labelled.to_dict() | {"sorted_axes": False}).sorted_axes
     with pytest.raises(ValueError, match="a1, a2, a3"):
         train_predictor("t", ("a", "b", "c"), x[:, :3], share, sorted_axes=True)
+
+
+def test_an_offset_predictor_learns_what_a_shape_costs_a_depth_worked_out_by_hand():
+    # rows whose outcome is the hand-worked depth (up to the box's stop) halved where a glance costs it half
+    rng = np.random.default_rng(3)
+    x = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(1e-4, 0.05, 400)])
+    y = np.minimum(x[:, 1], 0.028) * np.where(x[:, 0] > 0.5, 0.5, 1.0)
+    predictor = train_predictor("t", ("glance", "ideal"), x, y, members=2, log_inputs=("ideal",), log_depth=True,
+                                offset=("ideal", 0.028))
+    assert predictor.metrics["test"]["category_exact"] >= 0.9
+    again = Predictor.from_dict(predictor.to_dict())
+    assert again.offset == ("ideal", 0.028) and np.array_equal(again.predict(x)[0], predictor.predict(x)[0])
+    plain = train_predictor("t", ("glance", "ideal"), x, y, members=1, log_depth=True)
+    assert "offset" not in plain.to_dict()  # files of predictors without one read and write as before
+    with pytest.raises(ValueError, match="offset"):
+        Predictor.from_dict(predictor.to_dict() | {"offset": {"input": "other", "ceiling": 0.028}})
+    with pytest.raises(ValueError, match="on log depths"):
+        train_predictor("t", ("glance", "ideal"), x, y, offset=("ideal", 0.028))
+    # hammering's MB+IM learns on top of the ideal blow; the other tasks' learn their outcome itself
+    assert PREDICTOR_SPECS["MB+IM"].offset == ("blow_depth_m", pytest.approx(0.028))
+    assert task_specs("lifting_pancake")["MB+IM"].offset is None
+    assert "blow_depth_m" not in task_specs("scooping_grains")["MB+IM"].inputs

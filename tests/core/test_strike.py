@@ -42,7 +42,7 @@ def test_the_ideal_swing_reaches_the_simulated_arms_speed(models, trials, name):
 def test_where_every_blow_lands_the_ideal_depth_is_the_trials(models, trials, name):
     depths = [t.depth_m for t in trials[name]]
     assert all(t.status == "ok" for t in trials[name])
-    stop_m = strike.SceneParams().nail_protrusion_m - strike.SceneParams().nail_head_height_m
+    stop_m = strike.nail_travel_m()
     ideal = strike.ideal_blow(models[name]).depth_m
     assert min(ideal, stop_m) == pytest.approx(np.median(depths), rel=0.2)
 
@@ -50,7 +50,8 @@ def test_where_every_blow_lands_the_ideal_depth_is_the_trials(models, trials, na
 def test_the_ideal_depth_orders_the_built_ins_by_what_they_can_drive(models):
     depth = {name: strike.ideal_blow(model).depth_m for name, model in models.items()}
     assert sorted(depth, key=depth.get) == ["pencil", "spatula", "ladle", "hammer", "fryingpan"]
-    assert depth["pencil"] < 1e-4 and depth["fryingpan"] > 0.028  # a pencil's 4 g cannot; the pan is stopped by the box
+    assert depth["pencil"] < 1e-4  # a pencil's 4 g cannot drive it
+    assert depth["fryingpan"] > strike.nail_travel_m()  # the pan would drive it past the box's stop
 
 
 def test_the_swing_integration_has_converged(models, monkeypatch):
