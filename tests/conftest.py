@@ -19,6 +19,16 @@ def toolweb() -> Path:
     return TOOLWEB
 
 
+def builtin_model(name: str, n_points: int = 20_000):
+    """Built-in tool ``name`` with its own parts and mass, positioned by its own (grasp, action) pair."""
+    from affordance_core.model import build_tool_model
+    from affordance_core.tools import BUILTIN_TOOLS
+
+    tool = BUILTIN_TOOLS[name]
+    return build_tool_model(tool.cloud(n_points=n_points), {p.label: p.superquadric for p in tool.parts},
+                            tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
+
+
 def toolweb_model(name: str, mass_kg: float, task: str = "hammering"):
     """ToolWeb's ``name`` (``mug_1``) at its measured ``mass_kg``, positioned for ``task``'s most plausible pair."""
     from affordance_core import assembly

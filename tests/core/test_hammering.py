@@ -12,22 +12,15 @@ from affordance_core import arm, hammering
 from affordance_core.task import get_task
 from affordance_core.trials import TRIAL_STATUSES, binned_mode
 from affordance_core.categories import depth_category
-from affordance_core.model import build_tool_model
-from affordance_core.tools import BUILTIN_TOOLS
+from tests.conftest import builtin_model
 
 N_TRIALS = 10
 HAMMERING = get_task("hammering")
 
 
-def built_in_model(name):
-    tool = BUILTIN_TOOLS[name]
-    return build_tool_model(tool.cloud(n_points=20_000), {p.label: p.superquadric for p in tool.parts},
-                            tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
-
-
 @pytest.fixture(scope="module")
 def models():
-    return {name: built_in_model(name) for name in ("hammer", "pencil", "fryingpan")}
+    return {name: builtin_model(name) for name in ("hammer", "pencil", "fryingpan")}
 
 
 @pytest.fixture(scope="module")

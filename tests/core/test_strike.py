@@ -7,23 +7,16 @@ import numpy as np
 import pytest
 
 from affordance_core import strike
-from affordance_core.model import build_tool_model
 from affordance_core.task import get_task
-from affordance_core.tools import BUILTIN_TOOLS
+from tests.conftest import builtin_model
 
 LANDING = ("hammer", "fryingpan", "spatula", "ladle")
 """The built-ins whose ten simulated blows all land on the nail (the pencil's point misses it)."""
 
 
-def built_in_model(name):
-    tool = BUILTIN_TOOLS[name]
-    return build_tool_model(tool.cloud(n_points=20_000), {p.label: p.superquadric for p in tool.parts},
-                            tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
-
-
 @pytest.fixture(scope="module")
 def models():
-    return {name: built_in_model(name) for name in (*LANDING, "pencil")}
+    return {name: builtin_model(name) for name in (*LANDING, "pencil")}
 
 
 @pytest.fixture(scope="module")
