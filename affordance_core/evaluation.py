@@ -2,7 +2,7 @@
 
 Per tool: each predictor's outcome (a nail's depth, a share of the pancake
 lifted, grains held: the task's) and category, the simulator's own result and
-the human rating. Per predictor (and for the simulator and two baselines):
+the human rating. Per predictor (and for the simulator, hammering's ideal blow and two baselines):
 mean absolute category difference (the thesis' "accuracy", lower is better),
 exact and within-one agreement, Spearman of outcome against rating, and mean
 absolute category difference from the simulator. The baselines never see a
@@ -26,6 +26,14 @@ from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import FORMATS, atomic_path
 
 BASELINES = ("majority", "mass-only")
+IDEAL_BLOW = "ideal-blow"
+"""Hammering's judge worked out by hand (``strike.ideal_score_m``): physics, nothing learnt, no simulator."""
+
+
+def reference_judges(task: str) -> tuple[str, ...]:
+    """The judges a report shows beside a task's predictors: its simulator, hammering's ideal blow and the
+    baselines."""
+    return ("simulator", *((IDEAL_BLOW,) if task == "hammering" else ()), *BASELINES)
 _CLASS_SPELLING = {"fyingpan": "fryingpan"}  # ToolWeb's own spelling of one file
 
 
@@ -382,7 +390,7 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
     names = list(judges)
     mae = [report["summary"][n]["mean_abs_category_diff"] for n in names]
     exact = [100 * report["summary"][n]["exact"] for n in names]
-    colours = ["#4c72b0" if n not in ("simulator",) + BASELINES else "#999999" for n in names]
+    colours = ["#4c72b0" if n not in ("simulator", IDEAL_BLOW) + BASELINES else "#999999" for n in names]
     labels = [_label(report, n) for n in names]
     left.bar(labels, mae, color=colours)
     left.set_ylabel("mean |category - rating|")

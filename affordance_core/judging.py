@@ -7,11 +7,12 @@ import time
 import warnings
 
 from affordance_core.assembly import NATURAL_PAIRS, tool_pairs
-from affordance_core.evaluation import LabelledTool, mass_category, tool_class, tool_family
+from affordance_core.evaluation import IDEAL_BLOW, LabelledTool, mass_category, tool_class, tool_family
 from affordance_core.io import load_tool
 from affordance_core.learning import Predictor
 from affordance_core.mass import tool_mass
 from affordance_core.scoring import best_pair, deepest, predict_pairs, simulate_pairs
+from affordance_core.strike import ideal_score_m
 from affordance_core.task import DEFAULT_TASK, get_task
 from affordance_core.tools import BUILTIN_TOOLS
 
@@ -56,6 +57,11 @@ def judge_tool(tool: LabelledTool, predictors: dict[str, list[Predictor]], prima
     sim_pair = deepest(results)
     judges["simulator"] = {world.key: results[sim_pair].score, "category": results[sim_pair].category,
                            "grasp_part": sim_pair[0], "action_part": sim_pair[1]}
+    if task == DEFAULT_TASK:  # the deepest of the pairs tried, as the simulator's
+        ideal = {pair: ideal_score_m(model) for pair, model in pairs.models.items()}
+        pair = max(ideal, key=ideal.get)
+        judges[IDEAL_BLOW] = {world.key: ideal[pair], "category": world.category(ideal[pair]),
+                              "grasp_part": pair[0], "action_part": pair[1]}
     base = chosen[primary][0].meta.get("baselines", {})
     judges["majority"] = {"category": int(base.get("majority_category", 1))}
     judges["mass-only"] = {"category": mass_category(tool.mass_kg, base.get("mass_thresholds_kg", [0, 0, 0]))}

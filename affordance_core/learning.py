@@ -197,8 +197,9 @@ class Predictor:
                 raise ValueError("a predictor learns on the category scale or log depths, not both")
         offset = data.get("offset")
         if offset is not None:
-            if not (isinstance(offset, Mapping) and offset.get("input") in inputs and data.get("log_depth", False)
-                    and isinstance(offset.get("ceiling"), (int, float)) and float(offset["ceiling"]) > 0):
+            ceiling = offset.get("ceiling") if isinstance(offset, Mapping) else None
+            if not (offset.get("input") in inputs and data.get("log_depth", False) and not isinstance(ceiling, bool)
+                    and isinstance(ceiling, (int, float)) and 0 < ceiling < float("inf")):
                 raise ValueError("offset must name an input and a positive ceiling, on log depths")
             offset = (str(offset["input"]), float(offset["ceiling"]))
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),

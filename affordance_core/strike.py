@@ -21,6 +21,8 @@ import numpy as np
 from affordance_core.arm import Arm, axis_rotation, elbow_m, hill_torque_n_m
 from affordance_core.materials import density_kg_m3
 from affordance_core.model import NAIL_DISTANCE_M, NAIL_HEIGHT_M, ToolModel
+from affordance_core.task import DEFAULT_TASK, task_spec
+from affordance_core.trials import binned_mode
 
 GRAVITY_M_S2 = 9.81
 SWING_STEPS = 100
@@ -222,3 +224,10 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
         depth = effective * strike_speed_m_s**2 / (2.0 * friction)
     return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=float(effective),
                      energy_j=0.5 * float(effective) * strike_speed_m_s**2, depth_m=float(depth))
+
+
+def ideal_score_m(model: ToolModel, params: SceneParams = SceneParams()) -> float:
+    """The ideal blow's depth scored as the trials score theirs (``TaskSpec.bin_width``, whole millimetres),
+    stopped by the box, m: a judge beside the simulator that needs no simulator."""
+    depth_m = min(ideal_blow(model, params).depth_m, nail_travel_m(params))
+    return binned_mode([depth_m], task_spec(DEFAULT_TASK).bin_width)

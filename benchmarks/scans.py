@@ -67,9 +67,8 @@ from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scans import ScanSpec, scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
-from affordance_core.strike import ideal_blow, nail_travel_m  # noqa: E402
+from affordance_core.strike import ideal_score_m  # noqa: E402
 from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
-from affordance_core.trials import binned_mode  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
@@ -141,10 +140,8 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
 
 
 def ideal_category(model) -> int:
-    """The category of the ideal blow's depth (``strike.ideal_blow``), stopped by the box and scored as the
-    simulator scores a blow (whole-millimetre bins)."""
-    spec = task_spec(DEFAULT_TASK)
-    return spec.category(binned_mode([min(ideal_blow(model).depth_m, nail_travel_m())], spec.bin_width))
+    """The category of the ideal blow's depth, scored as the simulator scores a blow (``strike.ideal_score_m``)."""
+    return task_spec(DEFAULT_TASK).category(ideal_score_m(model))
 
 
 def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors,

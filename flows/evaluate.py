@@ -21,7 +21,7 @@ from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core.assembly import NATURAL_PAIRS
 from affordance_core.errors import ToolInputError
-from affordance_core.evaluation import BASELINES, per_class, read_labels, report_outcome, summarise, write_report
+from affordance_core.evaluation import per_class, read_labels, reference_judges, report_outcome, summarise, write_report
 from affordance_core.scoring import pair_choice, primary_predictor
 from affordance_core.task import DEFAULT_TASK
 from flows.configure import configure
@@ -59,7 +59,7 @@ def evaluate_predictors(tools_dir: str, labels_csv: str, out_dir: str, predictor
         if count:
             logger.warning("%s judged %d of %d tools with nets that trained on ToolWeb tools of their own family "
                            "(train it with --folds for an honest figure)", name, count, len(judged))
-    judges = names + ["simulator", *BASELINES]
+    judges = names + list(reference_judges(task))
     report = {"task": task, "outcome": outcome, "tools_dir": str(tools_dir), "labels": str(labels_csv), "created_at":
               datetime.now(timezone.utc).isoformat(timespec="seconds"), "judges": judges, "primary": primary,
               "pairs": n_pairs, "pair_choice": pair_choice(n_pairs),

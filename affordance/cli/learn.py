@@ -96,8 +96,9 @@ def _print_report(report: dict, out_dir: Path) -> None:
 
 
 @cli.command(help="Judge every tool of a labels CSV (file,mass_kg,rating; ToolWeb's CSVs as they are) for a task "
-                  "(hammering by default) with each of its predictors, the simulator and two baselines; write "
-                  "report.json, report.md and PNG charts (Prefect flow evaluate_predictors).")
+                  "(hammering by default) with each of its predictors, the simulator, hammering's ideal blow worked "
+                  "out by hand and two baselines; write report.json, report.md and PNG charts (Prefect flow "
+                  "evaluate_predictors).")
 @task_option
 @click.option("--tools", "tools_dir", required=True, type=click.Path(path_type=Path), help="folder of tool files")
 @click.option("--labels", "labels_csv", type=click.Path(path_type=Path),

@@ -136,6 +136,10 @@ def _print_scored(spec, result: dict, primary: str) -> None:
         shown = f"{spec.shown(p[spec.key], 1):>9} +- {spec.number(p[f'std_{spec.unit}'], 1)}"
         click.echo(f"  {name:<6} {shown}  category {p['category']} ({CATEGORY_NAMES[p['category']]}), "
                    f"pair {p['grasp_part']}->{p['action_part']}")
+    if "ideal_blow" in result:
+        blow = result["ideal_blow"]
+        click.echo(f"  {'ideal':<6} {spec.shown(blow[spec.key], 1):>9}         category {blow['category']} "
+                   f"({CATEGORY_NAMES[blow['category']]}), the blow worked out by hand at the pair held")
     click.echo(f"  {result['seconds']:.2f} s")
 
 
@@ -169,7 +173,12 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
     pairs = tool_pairs(loaded, mass, grasp_label=grasp_label, action_label=action_label, resegment=resegment,
                        max_pairs=n_pairs or None, task=task_name)
     result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
-    if task_name != DEFAULT_TASK:  # hammering's output is as it was before there were other tasks
+    if task_name == DEFAULT_TASK:  # beside the predictors, the blow worked out by hand at the pair held
+        from affordance_core.strike import ideal_score_m
+
+        depth_m = ideal_score_m(pairs.models[(result["grasp_part"], result["action_part"])])
+        result["ideal_blow"] = {"depth_m": depth_m, "category": spec.category(depth_m)}
+    else:  # hammering's output is as it was before there were other tasks
         result = {"tool": result["tool"], "task": task_name, **result}
     emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(spec, r, primary))
 

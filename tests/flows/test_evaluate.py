@@ -16,10 +16,11 @@ def test_evaluate_a_few_toolweb_tools(prefect_server, tmp_path, toolweb):
     report = evaluate_predictors(str(toolweb), str(labels), str(out), n_trials=4)
     assert [t["tool"] for t in report["tools"]] == ["hammer_8_3dwh", "mug_1_3dwh", "tablefork_2_3dwh"]
     assert report["unmatched_label_rows"] == [f"{labels}:4: Tablefork_1_3dwh.ply"]
-    assert report["judges"] == ["HO", "HP+I", "HP-I", "MB+IM", "simulator", "majority", "mass-only"]
+    assert report["judges"] == ["HO", "HP+I", "HP-I", "MB+IM", "simulator", "ideal-blow", "majority", "mass-only"]
     hammer, mug, fork = report["tools"]
     assert not hammer["segmented"] and fork["segmented"] and fork["parts"] >= 2
     assert hammer["judges"]["simulator"]["category"] >= 3 and hammer["judges"]["MB+IM"]["category"] >= 3
+    assert hammer["judges"]["ideal-blow"]["category"] >= 3 and fork["judges"]["ideal-blow"]["category"] <= 2
     for tool in report["tools"]:
         assert set(tool["judges"]) == set(report["judges"])
     assert report["summary"]["simulator"]["tools"] == 3
