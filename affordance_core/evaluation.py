@@ -24,6 +24,7 @@ import numpy as np
 from affordance_core.categories import CATEGORY_NAMES
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import FORMATS, atomic_path
+from affordance_core.task import DEFAULT_TASK
 
 BASELINES = ("majority", "mass-only")
 IDEAL_BLOW = "ideal-blow"
@@ -33,7 +34,9 @@ IDEAL_BLOW = "ideal-blow"
 def reference_judges(task: str) -> tuple[str, ...]:
     """The judges a report shows beside a task's predictors: its simulator, hammering's ideal blow and the
     baselines."""
-    return ("simulator", *((IDEAL_BLOW,) if task == "hammering" else ()), *BASELINES)
+    return ("simulator", *((IDEAL_BLOW,) if task == DEFAULT_TASK else ()), *BASELINES)
+
+
 _CLASS_SPELLING = {"fyingpan": "fryingpan"}  # ToolWeb's own spelling of one file
 
 
