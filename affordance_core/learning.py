@@ -49,9 +49,10 @@ SWING_INPUTS = MASS_INPUTS + COM_NAMES + ("x_offset_m",)
 """Ours also reads where the mass sits and where the tool pivots: with the moments about the centre of mass
 they fix the moment about the pivot, which sets how fast the arm swings the tool."""
 BLOW_INPUTS = SWING_INPUTS + ("blow_depth_m",)
-"""Hammering's ours also reads the depth of the tool's ideal blow (``strike.ideal_blow``): the swing's physics
-worked out by hand, the same for every family, so the nets learn only what the shape costs a real blow (a
-miss, a glance, the box's stop) and do not have to relearn the arm's mechanics from each family's shapes."""
+"""Hammering's ours also reads the depth of the tool's ideal blow (``strike.ideal_blow``) and learns on top of
+it: the swing's physics worked out by hand, the same for every family, so the nets mostly learn what the shape
+costs a real blow (a miss, a glance, the box's stop) rather than relearn the arm's mechanics from each
+family's shapes."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,12 @@ class PredictorSpec:
 
 
 OURS = "MB+IM"
+_OURS_SWING = PredictorSpec(OURS, SWING_INPUTS, None,
+                            description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
+                                        "inertia, mass, centre of mass and pivot X-offset; sizes and masses as logs",
+                            log_inputs=("a1", "a2", "a3", "dist_centers") + INERTIA_NAMES + ("mass_kg",),
+                            log_depth=True)
+"""Ours as every task but hammering learns it (``task_specs``), and as hammering's did before the ideal blow."""
 PREDICTOR_SPECS: dict[str, PredictorSpec] = {
     "HO": PredictorSpec("HO", VECTOR_INPUTS, ("hammer",),
                         description="thesis: hammer variants only, the 10-vector"),
@@ -79,13 +86,12 @@ PREDICTOR_SPECS: dict[str, PredictorSpec] = {
                           description="thesis: hammer and pencil variants, 10-vector + 3 principal inertia moments"),
     "HP-I": PredictorSpec("HP-I", VECTOR_INPUTS, ("hammer", "pencil"),
                           description="thesis: hammer and pencil variants, the 10-vector"),
-    OURS: PredictorSpec(OURS, BLOW_INPUTS, None,
-                        description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
-                                    "inertia, mass, centre of mass, pivot X-offset and the ideal blow's depth; "
-                                    "sizes, masses and that depth as logs; learns what the shape costs the ideal "
-                                    "blow (the log depth less the ideal one's, stopped by the box)",
-                        log_inputs=("a1", "a2", "a3", "dist_centers") + INERTIA_NAMES + ("mass_kg", "blow_depth_m"),
-                        log_depth=True, offset=("blow_depth_m", nail_travel_m())),
+    OURS: replace(_OURS_SWING, inputs=BLOW_INPUTS, log_inputs=_OURS_SWING.log_inputs + ("blow_depth_m",),
+                  offset=("blow_depth_m", nail_travel_m()),
+                  description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
+                              "inertia, mass, centre of mass, pivot X-offset and the ideal blow's depth; "
+                              "sizes, masses and that depth as logs; learns what the shape costs the ideal "
+                              "blow (the log depth less the ideal one's, stopped by the box)"),
 }
 """The thesis' three predictors and ours (multi-base, inertia and mass: MB+IM)."""
 
@@ -540,13 +546,9 @@ def task_specs(task: str) -> dict[str, PredictorSpec]:
                 bases = tuple(tool if b == "hammer" else b for b in spec.bases)
                 specs[name] = replace(spec, name=name, bases=bases, description=spec.description.replace(
                     "thesis:", f"thesis-style, {task}:").replace("hammer", tool))
-    ours = PREDICTOR_SPECS[OURS]
-    specs[OURS] = replace(ours, inputs=SWING_INPUTS, log_inputs=tuple(n for n in ours.log_inputs if n in SWING_INPUTS),
-                          log_depth=False, offset=None, category_knots=task_spec(task).category_knots,
+    specs[OURS] = replace(_OURS_SWING, log_depth=False, category_knots=task_spec(task).category_knots,
                           sorted_axes=task_spec(task).sorted_action_axes,
-                          description=f"ours, {task}: every base tool (built-ins and ToolWeb), Sobol variants; "
-                                      "10-vector, inertia, mass, centre of mass and pivot X-offset; sizes and masses "
-                                      "as logs")
+                          description=_OURS_SWING.description.replace("ours:", f"ours, {task}:"))
     return specs
 
 

@@ -216,18 +216,28 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     effective = 1.0 / (1.0 / mass + k @ np.linalg.solve(rotation @ inertia @ rotation.T, k))
     # about Y, a point ahead of the elbow moves down
     strike_speed_m_s = max(speed * float(blow.strike_from_elbow_m[0]), 0.0)
+    return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=float(effective),
+                     energy_j=0.5 * float(effective) * strike_speed_m_s**2,
+                     depth_m=nail_depth_m(float(effective), strike_speed_m_s, params))
+
+
+def nail_depth_m(mass_kg: float, speed_m_s: float, params: SceneParams = SceneParams()) -> float:
+    """How far a mass (kg) meeting the nail at a speed (m/s) drives it against the wood's friction ``F`` and
+    damping ``c``, m, with no stop at the box: ``(m / c) (v - (F / c) ln(1 + c v / F))``, ``m v^2 / 2F``
+    without damping."""
     friction, damping = params.nail_friction_n, params.nail_damping_n_s_m
     if damping > 0.0:
-        depth = effective / damping * (strike_speed_m_s - friction / damping
-                                       * math.log1p(damping * strike_speed_m_s / friction))
-    else:
-        depth = effective * strike_speed_m_s**2 / (2.0 * friction)
-    return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=float(effective),
-                     energy_j=0.5 * float(effective) * strike_speed_m_s**2, depth_m=float(depth))
+        return mass_kg / damping * (speed_m_s - friction / damping * math.log1p(damping * speed_m_s / friction))
+    return mass_kg * speed_m_s**2 / (2.0 * friction)
+
+
+def scored_depth_m(depth_m: float, params: SceneParams = SceneParams()) -> float:
+    """A blow's depth scored as the trials score theirs: stopped by the box, on whole-millimetre bins
+    (``TaskSpec.bin_width``), m."""
+    return binned_mode([min(depth_m, nail_travel_m(params))], task_spec(DEFAULT_TASK).bin_width)
 
 
 def ideal_score_m(model: ToolModel, params: SceneParams = SceneParams()) -> float:
-    """The ideal blow's depth scored as the trials score theirs (``TaskSpec.bin_width``, whole millimetres),
-    stopped by the box, m: a judge beside the simulator that needs no simulator."""
-    depth_m = min(ideal_blow(model, params).depth_m, nail_travel_m(params))
-    return binned_mode([depth_m], task_spec(DEFAULT_TASK).bin_width)
+    """The ideal blow's depth scored as the trials score theirs (:func:`scored_depth_m`), m: a judge beside
+    the simulator that needs no simulator."""
+    return scored_depth_m(ideal_blow(model, params).depth_m, params)

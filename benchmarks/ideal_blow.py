@@ -35,17 +35,14 @@ from scipy.stats import spearmanr  # noqa: E402
 
 from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.categories import depth_category  # noqa: E402
-from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
-from affordance_core.trials import binned_mode  # noqa: E402
 from affordance_core.evaluation import LabelledTool, read_labels, tool_class  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.scoring import simulate_pairs  # noqa: E402
-from affordance_core.strike import SceneParams, ideal_blow, nail_mass_kg, nail_travel_m  # noqa: E402
+from affordance_core.strike import (SceneParams, ideal_blow, nail_depth_m, nail_mass_kg, nail_travel_m,  # noqa: E402
+                                    scored_depth_m)
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
-BIN_M = task_spec(DEFAULT_TASK).bin_width
-"""The simulator's bins, m (``trials.binned_mode``)."""
 LIGHT_KG = 0.03
 """Tools lighter than this at their striking point are where the nail's 4.8 g could matter."""
 
@@ -53,15 +50,13 @@ LIGHT_KG = 0.03
 def inelastic_depth_m(effective_mass_kg: float, strike_speed_m_s: float, params: SceneParams = SceneParams()) -> float:
     """The ideal depth had the nail's mass taken its share of the blow as a free body (an inelastic hit), m: the
     alternative ``strike.ideal_blow`` leaves out, measured here."""
-    nail = nail_mass_kg(params)
-    mass, speed = effective_mass_kg + nail, effective_mass_kg * strike_speed_m_s / (effective_mass_kg + nail)
-    friction, damping = params.nail_friction_n, params.nail_damping_n_s_m
-    return mass / damping * (speed - friction / damping * np.log1p(damping * speed / friction))
+    mass_kg = effective_mass_kg + nail_mass_kg(params)
+    return nail_depth_m(mass_kg, effective_mass_kg * strike_speed_m_s / mass_kg, params)
 
 
 def scored_category(depth_m: float) -> int:
-    """A depth's category as the simulator scores a blow: stopped by the box, on whole-millimetre bins."""
-    return depth_category(binned_mode([min(depth_m, nail_travel_m())], BIN_M))
+    """A depth's category as the simulator scores a blow (``strike.scored_depth_m``)."""
+    return depth_category(scored_depth_m(depth_m))
 
 
 def judge(tool: LabelledTool) -> dict:
