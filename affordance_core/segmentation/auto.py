@@ -3,6 +3,7 @@ scored by how well one superquadric explains each part, plus a cost per extra pa
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -57,6 +58,21 @@ def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams,
     latter from winning. On a noisy cloud the cuts also run at lower min cut
     scores, as the denoising leaves fewer edges of a crease concave.
     """
+    cache = {} if cache is None else cache  # part misfits, by the part's sample mask
+    candidates = _candidates(graph, params)
+    best_index, best_score = _least_score(graph, candidates, cache, params.part_cost)
+    best = candidates[best_index]
+    if best.max() == 0:
+        # No concave cut pays off: try the shoulder of the width profile, where a convex
+        # crease (a pencil's sharpened tip, a table knife's blade) may part the tool.
+        knee = _profile_cut(graph)
+        if knee is not None and _auto_score(graph, knee, cache, params.part_cost) < best_score:
+            return knee, False
+    return best, True
+
+
+def _candidates(graph: SupervoxelGraph, params: SegmentationParams) -> list[np.ndarray]:
+    """The distinct supervoxel labellings :func:`_auto_labels` chooses from, in the order found."""
     weaker = [score for score in AUTO_NOISY_CUT_SCORES if score < params.min_cut_score] if graph.noisy else []
     cut_scores = {params.min_cut_score, *weaker}
     candidates: dict[bytes, np.ndarray] = {}
@@ -67,16 +83,7 @@ def _auto_labels(graph: SupervoxelGraph, params: SegmentationParams,
             labels = _segment_graph(graph, tuned, sweeps)
             for state in _merge_down(graph, labels, tuned):
                 candidates.setdefault(_canonical(state).tobytes(), state)
-    cache = {} if cache is None else cache  # part misfits, by the part's sample mask
-    scores = {key: _auto_score(graph, labels, cache, params.part_cost) for key, labels in candidates.items()}
-    best = candidates[min(scores, key=scores.get)]
-    if best.max() == 0:
-        # No concave cut pays off: try the shoulder of the width profile, where a convex
-        # crease (a pencil's sharpened tip, a table knife's blade) may part the tool.
-        knee = _profile_cut(graph)
-        if knee is not None and _auto_score(graph, knee, cache, params.part_cost) < min(scores.values()):
-            return knee, False
-    return best, True
+    return list(candidates.values())
 
 
 def _profile_cut(graph: SupervoxelGraph) -> np.ndarray | None:
@@ -149,19 +156,72 @@ def _merge_down(graph: SupervoxelGraph, labels: np.ndarray, params: Segmentation
         labels = _compact(labels)
 
 
+def _least_score(graph: SupervoxelGraph, candidates: list[np.ndarray], cache: dict[bytes, float],
+                 part_cost: float | None = None) -> tuple[int, float]:
+    """The index of the candidate of least :func:`_auto_score` (the first of equal ones) and that score,
+    fitting only parts of candidates that could still win.
+
+    Best first: every part adds a misfit >= 0, so a candidate's part cost plus
+    the misfits of its parts already fitted (in ``cache``) bounds its score
+    from below. The candidate of least bound has its largest unfitted part
+    fitted, until the least bound is a complete candidate's score; candidates
+    within rounding of it are then scored in full, and the least score wins,
+    as it would if every candidate were scored.
+    """
+    parts = [_sample_parts(graph, labels) for labels in candidates]
+    cost = _part_cost(graph, part_cost)
+
+    def bound(i: int) -> float:
+        keys, sizes, _ = parts[i]
+        total = len(graph.sample_sv)
+        return cost * candidates[i].max() + sum(cache[key] * size / total for key, size in zip(keys, sizes)
+                                                if key in cache)
+
+    queue = [(bound(i), i) for i in range(len(candidates))]
+    heapq.heapify(queue)
+    while True:
+        stored, i = heapq.heappop(queue)
+        now = bound(i)
+        if now > stored:  # parts it shares were fitted for another candidate since: queue it afresh
+            heapq.heappush(queue, (now, i))
+            continue
+        keys, sizes, masks = parts[i]
+        unfitted = [j for j, key in enumerate(keys) if key not in cache]
+        if not unfitted:
+            break
+        j = max(unfitted, key=lambda j: sizes[j])
+        cache[keys[j]] = _part_misfit(graph.sample_m[masks[j]], graph)
+        heapq.heappush(queue, (bound(i), i))
+    # The margin keeps every candidate whose score only rounds above this one's.
+    rivals = [i] + [k for stored, k in queue if stored <= now + 1e-9]
+    scores = {k: _auto_score(graph, candidates[k], cache, part_cost) for k in rivals}
+    best = min(sorted(scores), key=scores.get)
+    return best, scores[best]
+
+
+def _part_cost(graph: SupervoxelGraph, part_cost: float | None) -> float:
+    if part_cost is None:
+        return AUTO_NOISY_PART_PENALTY if graph.noisy else AUTO_PART_PENALTY
+    return part_cost
+
+
+def _sample_parts(graph: SupervoxelGraph, labels: np.ndarray) -> tuple[list[bytes], list[int], list[np.ndarray]]:
+    """A candidate's parts among the sample points, in label order: cache keys, sizes and masks."""
+    sample_labels = labels[graph.sample_sv]
+    masks = [sample_labels == label for label in np.unique(sample_labels)]
+    return [np.packbits(mask).tobytes() for mask in masks], [int(mask.sum()) for mask in masks], masks
+
+
 def _auto_score(graph: SupervoxelGraph, labels: np.ndarray, cache: dict[bytes, float],
                 part_cost: float | None = None) -> float:
-    sample_labels = labels[graph.sample_sv]
-    total = len(sample_labels)
-    if part_cost is None:
-        part_cost = AUTO_NOISY_PART_PENALTY if graph.noisy else AUTO_PART_PENALTY
-    score = part_cost * labels.max()
-    for label in np.unique(sample_labels):
-        mask = sample_labels == label
-        key = np.packbits(mask).tobytes()
+    """A candidate's score (see :func:`_auto_labels`), its parts' misfits looked up in or added to ``cache``."""
+    keys, sizes, masks = _sample_parts(graph, labels)
+    total = len(graph.sample_sv)
+    score = _part_cost(graph, part_cost) * labels.max()
+    for key, size, mask in zip(keys, sizes, masks):
         if key not in cache:
             cache[key] = _part_misfit(graph.sample_m[mask], graph)
-        score += cache[key] * mask.sum() / total
+        score += cache[key] * size / total
     return score
 
 

@@ -10,7 +10,7 @@ from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import load_tool
 from affordance_core.evaluation import rand_index
 from affordance_core.segmentation import DEFAULT_PARAMS, SegmentationParams, segment, segment_cloud
-from affordance_core.segmentation.auto import AUTO_NOISY_PART_PENALTY, _auto_score
+from affordance_core.segmentation.auto import AUTO_NOISY_PART_PENALTY, _auto_score, _candidates, _least_score
 from affordance_core.segmentation.graph import build_graph
 from affordance_core.segmentation.noise import denoised
 from affordance_core.segmentation.refine import _refined
@@ -131,6 +131,24 @@ def test_noisy_misfit_does_not_reward_halving_a_rod(builtin_clouds):
     cache: dict = {}
     # Misfit alone, the part cost taken out: the halves fit no closer than the whole.
     assert _auto_score(graph, halves, cache) - AUTO_NOISY_PART_PENALTY > _auto_score(graph, whole, cache) > 0
+
+
+@pytest.mark.parametrize("share", [0.0, 0.01])
+def test_best_first_search_ends_where_scoring_every_candidate_would(builtin_clouds, share):
+    hammer = builtin_clouds["hammer"]
+    cloud = noisy(hammer, share) if share else hammer.replace(labels=None)
+    points, noise_m = denoised(cloud.points)
+    flat = cloud.replace(points=points)
+    graph = build_graph(flat, DEFAULT_PARAMS.resolved(flat, noise_m), noise_m)
+    assert graph.noisy == bool(share)
+    candidates = _candidates(graph, DEFAULT_PARAMS)
+    every: dict = {}
+    scores = [_auto_score(graph, labels, every) for labels in candidates]
+    searched: dict = {}
+    index, score = _least_score(graph, candidates, searched)
+    assert (index, score) == (int(np.argmin(scores)), min(scores))
+    assert searched.items() <= every.items()
+    assert len(searched) < len(every)  # parts of candidates that could not win were never fitted
 
 
 def test_a_stray_point_does_not_stop_the_cuts(builtin_clouds):
