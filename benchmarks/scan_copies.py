@@ -23,7 +23,8 @@ from pathlib import Path
 
 from affordance_core.evaluation import read_labels
 from affordance_core.io import load_tool, save_ply
-from affordance_core.scans import ScanSpec, scan
+from affordance_core.scanners import ScanSpec
+from affordance_core.scans import scan
 from benchmarks.scans import DISTANCE_M, PRESETS, TOOLWEB
 
 

@@ -64,7 +64,8 @@ from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
-from affordance_core.scans import ScanSpec, scan  # noqa: E402
+from affordance_core.scanners import ScanSpec  # noqa: E402
+from affordance_core.scans import scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
 from affordance_core.strike import ideal_score_m  # noqa: E402

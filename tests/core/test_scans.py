@@ -8,8 +8,8 @@ from scipy.spatial import cKDTree
 
 from affordance_core.errors import ToolDataWarning, ToolInputError
 from affordance_core.io import load_tool
-from affordance_core.scans import (SCANNERS, STRUCTURED_LIGHT, TIME_OF_FLIGHT, ScanSpec, camera_positions_m,
-                                   save_scan_mesh, scan, scan_mesh)
+from affordance_core.scanners import SCANNERS, STRUCTURED_LIGHT, TIME_OF_FLIGHT, ScanSpec
+from affordance_core.scans import camera_positions_m, save_scan_mesh, scan, scan_mesh
 from affordance_core.tools import BUILTIN_TOOLS
 
 
