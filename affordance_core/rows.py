@@ -17,7 +17,8 @@ from datetime import datetime, timezone
 from affordance_core.features import feature_row
 from affordance_core.model import ToolModel
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
-from affordance_core.variants import JOINED_REALISATION, OPEN_REALISATION, Variant, apply_vector
+from affordance_core.alteration import JOINED_REALISATION, OPEN_REALISATION, apply_vector
+from affordance_core.variants import Variant
 
 N_TRIALS = 10
 """Trials per variant; the row's outcome is their score (``TaskSpec.aggregate``: their mode, thesis 4.6, or
@@ -32,7 +33,7 @@ its base keys name them, so those rows are of an older base version and ``genera
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
     as before there were others), its simulator version, its ``KEYED_FEATURES`` and, for an open action part
-    or one with parts joined to it, how its variants are realised (``variants.OPEN_REALISATION``,
+    or one with parts joined to it, how its variants are realised (``alteration.OPEN_REALISATION``,
     ``JOINED_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
 N_ETA, N_OMEGA = 16, 32
 """Cells of the surface grid, pole to pole and around: the grid the scenes build open parts on, and on which a
-variant keeps its base's openings (``variants.apply_vector``). At 8 x 16 a mug's rim cells closed its mouth to
+variant keeps its base's openings (``alteration.apply_vector``). At 8 x 16 a mug's rim cells closed its mouth to
 4 cm, barely a grain."""
 OPEN_SHARE = 0.1
 """A part counts as open when at least this share of its surface cells has no points near it."""

@@ -22,7 +22,8 @@ TOOLWEB = Path(__file__).resolve().parents[2] / "shared" / "data" / "toolweb"
 
 from affordance_core import assembly, shells  # noqa: E402
 from affordance_core.io import atomic_path  # noqa: E402
-from affordance_core.variants import apply_vector, design_variants  # noqa: E402
+from affordance_core.alteration import apply_vector  # noqa: E402
+from affordance_core.variants import design_variants  # noqa: E402
 
 TOOLS = ("mug_1", "mug_2", "spoon_2", "tablespoon_1", "bowl_2", "ladle_1")
 """Open tools of four families: mugs, spoons, a bowl, the ladle."""

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from affordance_core import assembly, rows, scooping, shells, variants
+from affordance_core import alteration, assembly, rows, scooping, shells
 from affordance_core.categories import GRAINS_EDGES, grains_category
 from affordance_core.model import joined_action
 from affordance_core.superquadric import Superquadric
@@ -136,8 +136,8 @@ def test_a_variant_keeps_its_bases_mouth_and_still_scoops(mug, pencil):
     for factor in (1.0, 0.7, 1.3):
         vector = np.array(mug.vector)
         vector[:3] *= factor
-        np.testing.assert_array_equal(variants.apply_vector(mug, vector).action_openings, openings)
-    held = SCOOPING.simulate(variants.apply_vector(mug, mug.vector), 1, seed="test")
+        np.testing.assert_array_equal(alteration.apply_vector(mug, vector).action_openings, openings)
+    held = SCOOPING.simulate(alteration.apply_vector(mug, mug.vector), 1, seed="test")
     assert held.statuses == ("ok",) and held.score >= 5
 
 
@@ -151,7 +151,7 @@ def test_a_variant_of_a_bowl_cut_in_two_is_a_bowl_again(toolweb):
     for factor in (1.0, 1.1):
         vector = np.array(bowl.vector)
         vector[:3] *= factor
-        variant = variants.apply_vector(bowl, vector)
+        variant = alteration.apply_vector(bowl, vector)
         assert variant.join == bowl.joined[1] == variant.joined[1]  # carried, though the fit explains under 98%
         shapes = shells.tool_shapes(variant, p.n_eta, p.n_omega, p.wall_m, variant.joined)
         assert shapes.open_parts == (bowl.action_label,) and shapes.pieces[bowl.grasp_label] == []

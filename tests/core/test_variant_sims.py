@@ -6,7 +6,8 @@ import pytest
 from affordance_core import hammering
 from affordance_core.task import get_task
 from affordance_core.assembly import base_model
-from affordance_core.variants import apply_vector, shipped_bounds, sobol, sweep
+from affordance_core.alteration import apply_vector
+from affordance_core.variants import shipped_bounds, sobol, sweep
 
 
 def sample(name):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from affordance_core import hammering
+from affordance_core import alteration as A
 from affordance_core import variants as V
 from affordance_core.model import VECTOR_NAMES, build_tool_model, model_vector
 from affordance_core.tools import BUILTIN_TOOLS
@@ -49,7 +50,7 @@ def test_apply_vector_round_trip_per_parameter(hammer, name, change):
     i = VECTOR_NAMES.index(name)
     requested = hammer.vector.copy()
     requested[i] = change(requested[i])
-    result = V.apply_vector(hammer, requested)
+    result = A.apply_vector(hammer, requested)
     assert np.allclose(result.vector, requested, rtol=0, atol=1e-9)
     assert np.allclose(model_vector(result.parts[result.grasp_label], result.parts[result.action_label]),
                        requested, rtol=0, atol=1e-9)
@@ -66,12 +67,12 @@ def test_apply_vector_all_at_once(hammer):
     requested = hammer.vector * np.array([1.1, 0.9, 1.2, 1, 1, 1, 1, 1, 1, 0.9])
     requested[3:8] = [0.6, 0.7, -0.2, 0.2, math.radians(70)]
     requested[8] = math.radians(12)
-    result = V.apply_vector(hammer, requested)
+    result = A.apply_vector(hammer, requested)
     assert np.allclose(result.vector, requested, atol=1e-9)
 
 
 def test_base_vector_reproduces_base(hammer):
-    result = V.apply_vector(hammer, hammer.vector)
+    result = A.apply_vector(hammer, hammer.vector)
     assert np.allclose(result.vector, hammer.vector, atol=1e-12)
     assert result.mass_kg == pytest.approx(hammer.mass_kg)
     assert np.allclose(result.inertia_kg_m2, hammer.inertia_kg_m2, rtol=1e-9, atol=1e-15)
@@ -82,7 +83,7 @@ def test_shrinking_really_shrinks(hammer):
     """The thesis bug: the old action points stayed, so a smaller head hit like the old one."""
     requested = hammer.vector.copy()
     requested[:3] *= 0.5
-    small = V.apply_vector(hammer, requested, seed=3)
+    small = A.apply_vector(hammer, requested, seed=3)
     old_pts, new_pts = _action_points(hammer), _action_points(small)
     old_extent, new_extent = np.ptp(old_pts, axis=0), np.ptp(new_pts, axis=0)
     assert np.all(new_extent <= 0.55 * old_extent + 1e-6)
@@ -105,7 +106,7 @@ def test_shrinking_really_shrinks(hammer):
 def test_growing_grows(hammer):
     requested = hammer.vector.copy()
     requested[2] *= 1.5
-    big = V.apply_vector(hammer, requested)
+    big = A.apply_vector(hammer, requested)
     assert np.ptp(_action_points(big)[:, 0]) > 1.4 * np.ptp(_action_points(hammer)[:, 0])
     assert big.mass_kg > hammer.mass_kg
 
@@ -116,24 +117,24 @@ def test_clamping_at_bounds(hammer):
     requested[3:7] = [0.0, 3.0, -2.0, 1.5]
     requested[7] = 2.0
     requested[9] = -1.0
-    clamped = V.clamp_vector(requested, hammer)
-    assert clamped[:3].tolist() == [V.A_MIN_M, V.A_MIN_M, V.A_MAX_M]
+    clamped = A.clamp_vector(requested, hammer)
+    assert clamped[:3].tolist() == [A.A_MIN_M, A.A_MIN_M, A.A_MAX_M]
     assert clamped[3:7].tolist() == [0.1, 2.0, -1.0, 1.0]
     assert clamped[7] == pytest.approx(math.pi / 2)
-    assert clamped[9] == V.DIST_MIN_M
+    assert clamped[9] == A.DIST_MIN_M
     # angle_centers: the action centre may not go below the grasp centre
     requested = hammer.vector.copy()
     requested[8] = math.radians(80)
     g = np.linalg.norm(hammer.parts[hammer.grasp_label].centroid)
     limit = math.atan2(hammer.vector[9], g)
-    assert V.clamp_vector(requested, hammer)[8] == pytest.approx(limit)
-    result = V.apply_vector(hammer, requested)
+    assert A.clamp_vector(requested, hammer)[8] == pytest.approx(limit)
+    result = A.apply_vector(hammer, requested)
     assert result.vector[8] == pytest.approx(limit, abs=1e-9)
     assert result.parts[result.action_label].centroid[2] >= result.parts[result.grasp_label].centroid[2] - 1e-9
     tiny = hammer.vector.copy()
     tiny[:5] = [1e-6, 1e-6, 1e-6, 0.01, 9.0]
-    result = V.apply_vector(hammer, tiny)
-    assert np.allclose(result.vector[:5], [V.A_MIN_M] * 3 + [0.1, 2.0], atol=1e-12)
+    result = A.apply_vector(hammer, tiny)
+    assert np.allclose(result.vector[:5], [A.A_MIN_M] * 3 + [0.1, 2.0], atol=1e-12)
 
 
 def test_sweep_size_and_unique_ids(hammer):
@@ -145,7 +146,7 @@ def test_sweep_size_and_unique_ids(hammer):
     assert len(base) == 1 and np.allclose(base[0].vector, hammer.vector)
     for v in variants:
         assert v.method == "sweep"
-        assert np.array_equal(V.clamp_vector(v.vector, hammer), np.array(v.vector))
+        assert np.array_equal(A.clamp_vector(v.vector, hammer), np.array(v.vector))
         changed = np.flatnonzero(np.abs(np.array(v.vector) - base[0].vector) > 1e-12)
         assert v.parameter is None or changed.tolist() == [VECTOR_NAMES.index(v.parameter)]
     per = {name: sum(v.parameter == name for v in variants) for name in VECTOR_NAMES}
@@ -162,9 +163,9 @@ def test_sweep_on_axis_base(pencil):
     assert len({v.variant_id for v in variants}) == len(variants)
     assert all(v.vector[8] >= 0 and v.vector[7] >= 0 for v in variants)
     # the tip's a1 can shrink only to the 1 mm floor
-    assert min(v.vector[0] for v in variants if v.parameter == "a1") == V.A_MIN_M
+    assert min(v.vector[0] for v in variants if v.parameter == "a1") == A.A_MIN_M
     tilted = next(v for v in variants if v.parameter == "angle_centers")
-    result = V.apply_vector(pencil, tilted.vector)
+    result = A.apply_vector(pencil, tilted.vector)
     assert np.allclose(result.vector, tilted.vector, atol=1e-9)
 
 
@@ -225,7 +226,7 @@ def test_bounds_from_vectors():
     bounds = V.bounds_from_vectors(vectors, margin=0.1)
     low, high = np.array(bounds.low), np.array(bounds.high)
     assert np.all(low <= vectors.min(axis=0)) and np.all(high >= vectors.max(axis=0))
-    assert np.all(low >= V.VALID_LOW) and np.all(high <= V.VALID_HIGH)
+    assert np.all(low >= A.VALID_LOW) and np.all(high <= A.VALID_HIGH)
     span = vectors.max(axis=0) - vectors.min(axis=0)
     kx = VECTOR_NAMES.index("kx")
     assert low[kx] == pytest.approx(vectors[:, kx].min() - 0.1 * span[kx])
@@ -261,8 +262,8 @@ def test_sobol_in_bounds_and_reproducible(hammer):
     # realised on the hammer's handle and claw
     clamped = V.sobol(bounds, 4, seed=7, base_name="hammer", base=hammer)
     for v in clamped:
-        assert np.array_equal(V.clamp_vector(v.vector, hammer), np.array(v.vector))
-    result = V.apply_vector(hammer, clamped[0].vector)
+        assert np.array_equal(A.clamp_vector(v.vector, hammer), np.array(v.vector))
+    result = A.apply_vector(hammer, clamped[0].vector)
     kept = [0, 1, 2, 3, 4, 5, 6, 8, 9]  # angle_z follows whichever head axis is most distinct
     assert np.allclose(result.vector[kept], np.array(clamped[0].vector)[kept], atol=1e-9)
     assert set(result.parts) == set(hammer.parts)
@@ -271,11 +272,11 @@ def test_sobol_in_bounds_and_reproducible(hammer):
 def test_a_local_design_stays_near_its_base_and_is_offered_by_the_cli(hammer):
     designed = V.design_variants(hammer, "hammer", "local", n=16, seed=3)
     assert len(designed) == 17 and {v.method for v in designed} == {"local"}
-    assert np.allclose(designed[0].vector, V.clamp_vector(hammer.vector, hammer))  # the base itself first
+    assert np.allclose(designed[0].vector, A.clamp_vector(hammer.vector, hammer))  # the base itself first
     bounds = V.local_bounds(hammer)
     own = hammer.vector
     assert np.allclose(np.array(bounds.high)[:3], own[:3] * 1.5)
-    assert np.allclose(np.array(bounds.low)[3:5], np.maximum(own[3:5] - 0.3, V.VALID_LOW[3:5]))
+    assert np.allclose(np.array(bounds.low)[3:5], np.maximum(own[3:5] - 0.3, A.VALID_LOW[3:5]))
     vectors = np.array([v.vector for v in designed])
     assert all(bounds.contains(v) for v in vectors) and len(np.unique(vectors, axis=0)) == 17
     # space-filling around the base: each length both shorter and longer than the base's
@@ -290,6 +291,6 @@ def test_sweep_keeps_the_action_part_above_the_base():
     variants = V.sweep(pan, "fryingpan")
     for name in ("angle_centers", "a1"):  # a tilted or wider pan would dip below the handle's end
         extreme = max((v for v in variants if v.parameter == name), key=lambda v: v.vector[VECTOR_NAMES.index(name)])
-        result = V.apply_vector(pan, extreme.vector)
+        result = A.apply_vector(pan, extreme.vector)
         assert np.allclose(result.vector, extreme.vector, atol=1e-9)
         assert _action_points(result)[:, 2].min() > 1e-3
