@@ -43,6 +43,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import psutil
 
+from flows.server import STARTUP_TIMEOUT_S
+
 IDLE_TICK_S = 0.5
 IDLE_CPU_S = 0.05
 """A tick in which the server uses less CPU than this (s) is quiet; its periodic services use ~0.03 s/s."""
@@ -67,6 +69,9 @@ def main() -> None:
     work = tempfile.mkdtemp(prefix="factory-bench-")
     os.environ["PREFECT_HOME"] = os.path.join(work, "prefect")
     os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
+    # A fresh home migrates its database on the first start: on a busy 2-core machine that outlasts
+    # Prefect's 20 s default, so allow what the CLI's own server does.
+    os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", str(STARTUP_TIMEOUT_S))
     os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
     os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
 
