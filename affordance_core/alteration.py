@@ -21,14 +21,14 @@ from scipy.spatial import cKDTree
 
 from affordance_core.cloud import ToolCloud
 from affordance_core.errors import ToolInputError
-from affordance_core.model import VECTOR_NAMES, ToolModel, build_tool_model, principal_axis
+from affordance_core.model import VECTOR_INDEX, VECTOR_NAMES, ToolModel, build_tool_model, principal_axis
 from affordance_core.superquadric import E_MAX, E_MIN, K_MAX, Superquadric
 from affordance_core import shells
 
-_IDX = {name: i for i, name in enumerate(VECTOR_NAMES)}
 _Z = np.array([0.0, 0.0, 1.0])
 _X = np.array([1.0, 0.0, 0.0])
 _Y = np.array([0.0, 1.0, 0.0])
+
 A_MIN_M = 1e-3
 """Smallest action semi-axis, m."""
 A_MAX_M = 1.0
@@ -65,8 +65,8 @@ def clamp_vector(vector: Sequence[float], model: ToolModel | None = None) -> np.
     v = np.clip(v, VALID_LOW, VALID_HIGH)
     if model is not None:
         g = float(np.linalg.norm(model.parts[model.grasp_label].centroid))
-        i = _IDX["angle_centers"]
-        v[i] = min(v[i], angle_centers_limit(g, v[_IDX["dist_centers"]]))
+        i = VECTOR_INDEX["angle_centers"]
+        v[i] = min(v[i], angle_centers_limit(g, v[VECTOR_INDEX["dist_centers"]]))
     return v
 
 
@@ -122,7 +122,7 @@ def apply_vector(model: ToolModel, vector: Sequence[float], *, seed: int = 0) ->
 
 def _new_action(model: ToolModel, target: np.ndarray) -> Superquadric:
     grasp, old = model.parts[model.grasp_label], model.parts[model.action_label]
-    new = _tilted(_reshaped(old, target), target[_IDX["angle_z"]])
+    new = _tilted(_reshaped(old, target), target[VECTOR_INDEX["angle_z"]])
     return new.transformed(np.eye(3), _placed_centre(grasp.centroid, old.centroid, target) - new.centroid)
 
 
@@ -167,7 +167,7 @@ def _tilted(sq: Superquadric, angle_z: float) -> Superquadric:
 
 def _placed_centre(c_grasp: np.ndarray, c_action: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Action centre at angle phi from the grasp centre seen from the base and distance d from it."""
-    phi, d = float(v[_IDX["angle_centers"]]), float(v[_IDX["dist_centers"]])
+    phi, d = float(v[VECTOR_INDEX["angle_centers"]]), float(v[VECTOR_INDEX["dist_centers"]])
     g = float(np.linalg.norm(c_grasp))
     up = c_grasp / g if g > 1e-12 else _Z
     side = c_action - (c_action @ up) * up

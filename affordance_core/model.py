@@ -32,6 +32,8 @@ _COVERAGE_SAMPLES = 2000
 
 VECTOR_NAMES = SHAPE_FIELDS + ("angle_z", "angle_centers", "dist_centers")
 """The model vector's ten entries, in order (DESIGN.md)."""
+VECTOR_INDEX = {name: i for i, name in enumerate(VECTOR_NAMES)}
+"""Each entry's position in the model vector."""
 INERTIA_NAMES = ("inertia_1_kg_m2", "inertia_2_kg_m2", "inertia_3_kg_m2")
 """Names of the principal moments of inertia about the centre of mass, ascending (kg*m^2)."""
 COM_NAMES = ("com_x_m", "com_y_m", "com_z_m")

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from affordance_core.alteration import VALID_HIGH, VALID_LOW, angle_centers_limit, clamp_vector, stays_above_base
-from affordance_core.model import VECTOR_NAMES, ToolModel
+from affordance_core.model import VECTOR_INDEX, VECTOR_NAMES, ToolModel
 from affordance_core import task as tasks
 from affordance_core.task import DEFAULT_TASK, known_task
 
@@ -35,8 +35,6 @@ LOCAL_SPREAD = np.array([1.5] * 3 + [0.3] * 2 + [0.3] * 2 + [math.radians(15.0)]
 """How far ``local`` goes each way from the base: a factor for the lengths (a1..a3 1.5, dist_centers 1.25), an
 offset for the rest (e and K 0.3, angles 15 degrees). Chosen, not fitted: a change a person would call "the same
 kind of tool, made otherwise" (a spoon half as broad again, a blade tilted a little)."""
-
-_IDX = {name: i for i, name in enumerate(VECTOR_NAMES)}
 
 
 # ---------------------------------------------------------------- stepping
@@ -159,10 +157,10 @@ def sweep(base: ToolModel, base_name: str, steps: int = 18,
     seen = {tuple(_rounded(start))}
     g = float(np.linalg.norm(base.parts[base.grasp_label].centroid))
     for name in VECTOR_NAMES:
-        i = _IDX[name]
+        i = VECTOR_INDEX[name]
         low, high = float(VALID_LOW[i]), float(VALID_HIGH[i])
         if name == "angle_centers":
-            high = angle_centers_limit(g, start[_IDX["dist_centers"]])
+            high = angle_centers_limit(g, start[VECTOR_INDEX["dist_centers"]])
             low = min(start[i], _off_axis_angle(base))
         for value in _sweep_values(float(start[i]), low, high, step_sizes[name], steps):
             vector = start.copy()
