@@ -42,6 +42,7 @@ VALID_LOW = np.array([A_MIN_M] * 3 + [E_MIN] * 2 + [-K_MAX] * 2 + [0.0, 0.0, DIS
 VALID_HIGH = np.array([A_MAX_M] * 3 + [E_MAX] * 2 + [K_MAX] * 2 + [np.pi / 2, np.pi / 2, DIST_MAX_M])
 """Model-independent upper limits of the ten vector entries."""
 
+
 # ---------------------------------------------------------------- clamping
 def angle_centers_limit(grasp_height_m: float, dist_centers_m: float) -> float:
     """Largest angle_centers keeping the action centre no lower than the grasp centre: atan(d / g).
