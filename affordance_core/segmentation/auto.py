@@ -193,7 +193,7 @@ def _least_score(graph: SupervoxelGraph, candidates: list[np.ndarray], cache: di
         cache[keys[j]] = _part_misfit(graph.sample_m[masks[j]], graph)
         heapq.heappush(queue, (bound(i), i))
     # The margin keeps every candidate whose score only rounds above this one's.
-    rivals = [i] + [k for stored, k in queue if stored <= now + 1e-9]
+    rivals = [i] + [k for stored, k in queue if stored <= now + 1e-9 * max(1.0, abs(now))]
     scores = {k: _auto_score(graph, candidates[k], cache, part_cost) for k in rivals}
     best = min(sorted(scores), key=scores.get)
     return best, scores[best]

@@ -151,6 +151,43 @@ def test_best_first_search_ends_where_scoring_every_candidate_would(builtin_clou
     assert len(searched) < len(every)  # parts of candidates that could not win were never fitted
 
 
+def test_best_first_search_keeps_ties_zero_misfits_and_a_shared_cache(monkeypatch):
+    # Misfits drawn from a few values (zeros, ties, sums that round: 0.1 + 0.2) per part, over random
+    # candidates on a toy graph: the search must pick what scoring every candidate picks, and fit no part twice.
+    from types import SimpleNamespace
+
+    from affordance_core.segmentation import auto
+
+    for trial in range(300):
+        rng = np.random.default_rng(trial)
+        n_sv = int(rng.integers(3, 8))
+        sample_sv = rng.integers(0, n_sv, int(rng.integers(5, 30)))
+        graph = SimpleNamespace(sample_sv=sample_sv, noisy=bool(trial % 2),
+                                sample_m=np.repeat(np.arange(len(sample_sv), dtype=float)[:, None], 3, axis=1))
+        misfits, fitted = {}, []
+
+        def part_misfit(points, _graph):
+            key = tuple(points[:, 0].astype(int))
+            fitted.append(key)
+            return misfits.setdefault(key, float(rng.choice([0.0, 0.1, 0.2, 0.1 + 0.2, 0.3])))
+
+        monkeypatch.setattr(auto, "_part_misfit", part_misfit)
+        states = {}
+        for _ in range(int(rng.integers(1, 15))):
+            labels = auto._canonical(rng.integers(0, int(rng.integers(1, min(4, n_sv) + 1)), n_sv))
+            states.setdefault(labels.tobytes(), labels)
+        candidates = list(states.values())
+        cost = [None, 0.0, 0.02, 0.04][trial % 4]
+        every: dict = {}
+        scores = [auto._auto_score(graph, labels, every, cost) for labels in candidates]
+        expected = (int(np.argmin(scores)), min(scores))
+        fitted.clear()
+        assert auto._least_score(graph, candidates, {}, cost) == expected
+        assert len(fitted) == len(set(fitted))
+        half = dict(list(every.items())[: len(every) // 2])  # as segment_by_part_cost shares one cache
+        assert auto._least_score(graph, candidates, half, cost) == expected
+
+
 def test_a_stray_point_does_not_stop_the_cuts(builtin_clouds):
     hammer = builtin_clouds["hammer"]
     stray = np.array([[0.0, 0.05, 0.15]])  # 3.4 cm off the handle's side: a supervoxel of its own
