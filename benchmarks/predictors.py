@@ -37,7 +37,6 @@ from pathlib import Path  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import PREDICTOR_SPECS, train_predictor  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
-from affordance_core.scans import scan  # noqa: E402
 from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.scoring import predict_pairs  # noqa: E402
 from storage.dataset import read_dataset  # noqa: E402
@@ -45,7 +44,7 @@ from storage.registry import load_predictor, shipped_names  # noqa: E402
 from affordance_core.learning import training_rows  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scans import PRESETS as SCAN_PRESETS, spec_for  # noqa: E402  (benchmarks/scans.py)
+from scans import PRESETS as SCAN_PRESETS, scan_copy  # noqa: E402  (benchmarks/scans.py)
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 SCORE_IMPORTS = ("import sys, affordance.cli, affordance_core.scoring, affordance_core.segmentation, "
@@ -114,7 +113,7 @@ def main() -> None:
             warnings.simplefilter("ignore")
             cloud = load_tool(path)
             if args.scan:
-                cloud = scan(cloud, spec_for(args.scan, path.name.removesuffix("_3dwh.ply"))).replace(labels=None)
+                cloud = scan_copy(cloud, args.scan, path.name.removesuffix("_3dwh.ply")).replace(labels=None)
         cpu_s, wall_s, pairs = score_cpu(cloud, predictors)
         reseg_s = cpu_s if pairs.segmented else score_cpu(cloud, predictors, resegment=True)[0]
         rows.append((path.stem, len(cloud), pairs.segmented, cpu_s, wall_s, reseg_s))

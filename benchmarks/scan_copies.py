@@ -24,8 +24,8 @@ from pathlib import Path
 from affordance_core.evaluation import read_labels
 from affordance_core.io import load_tool, save_ply
 from affordance_core.scanners import ScanSpec
-from affordance_core.scans import scan
-from benchmarks.scans import DISTANCE_M, PRESETS, TOOLWEB
+from affordance_core.scans import save_scan_mesh, scan
+from benchmarks.scans import DISTANCE_M, MESH_PRESETS, PRESETS, TOOLWEB
 
 
 def copy_name(source: Path, preset_index: int) -> str:
@@ -58,8 +58,10 @@ def main() -> None:
             name = copy_name(tool.path, k)
             spec = ScanSpec(distance_m=DISTANCE_M, seed=zlib.crc32(f"{tool.path.name}/train".encode()),
                             **PRESETS[preset])
-            scanned = scan(clean, spec).replace(labels=None, name=Path(name).stem)
-            save_ply(scanned, args.out / name)
+            if preset in MESH_PRESETS:  # the range images' mesh itself, as a scanner writes it
+                save_scan_mesh(clean.replace(labels=None, name=Path(name).stem), spec, args.out / name)
+            else:
+                save_ply(scan(clean, spec).replace(labels=None, name=Path(name).stem), args.out / name)
             masses.append(f"{name},{tool.mass_kg}")
         print(f"{tool.path.name}: {len(presets)} copies", flush=True)
     (args.out / "masses.csv").write_text("\n".join(masses) + "\n")

@@ -28,7 +28,9 @@ clouds it was trained beside; beside it, how often the ideal blow's does
 learnt, so no family is held out).
 
 ``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
-baseline the scans lose against). Scan seconds are CPU seconds too.
+baseline the scans lose against). ``sl_2v_mesh`` is ``sl_2v`` as a scanner's
+software delivers it, a mesh of the range images, loaded as any mesh is
+(``MESH_PRESETS``). Scan seconds are CPU seconds too.
 
     PYTHONPATH=. python benchmarks/scans.py --out /tmp/scans_bench.json
     PYTHONPATH=. python benchmarks/scans.py --limit 10 --presets clean,sl_1v
@@ -49,6 +51,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 import zlib  # noqa: E402
@@ -65,7 +68,7 @@ from affordance_core.learning import OURS  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scanners import ScanSpec  # noqa: E402
-from affordance_core.scans import scan  # noqa: E402
+from affordance_core.scans import save_scan_mesh, scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
 from affordance_core.strike import ideal_score_m  # noqa: E402
@@ -82,6 +85,7 @@ PRESETS: dict[str, dict | None] = {
     "sl_2v_5k": {"scanner": "structured_light", "n_views": 2, "n_points": 5_000},
     "sl_2v_30k": {"scanner": "structured_light", "n_views": 2, "n_points": 30_000},
     "sl_2v": {"scanner": "structured_light", "n_views": 2},  # the camera's own density, not resampled
+    "sl_2v_mesh": {"scanner": "structured_light", "n_views": 2},  # sl_2v's range images as a mesh (MESH_PRESETS)
 }
 """Every scan at 0.7 m, 60 degrees above the table, 2% of the surface in 3 holes. sl_1v and sl_2v keep the
 camera's own density (a Kinect v1 gives a big tool 20k points, a fork 2k); the other merged views are
@@ -90,6 +94,10 @@ resampled to 20,000 points (a merged scan is thinned in practice; three views wo
 cloud's sampling, and neighbouring pixels land on one source point's flat surfel: a small tool's 30k copy
 is a mosaic of flat patches no camera makes (surface variation 0 at 5 neighbours, where its own-density
 scan reads 0.03)."""
+MESH_PRESETS = {"sl_2v_mesh"}
+"""Presets delivered as a scanner's software writes them: the range images triangulated (``scans.scan_mesh``),
+written as a PLY and loaded as ``affordance`` loads any mesh (``io.load_tool``: 30,000 samples spread by area,
+each with its face's normal and label)."""
 DISTANCE_M = 0.7
 
 
@@ -100,6 +108,17 @@ def cloud_seed(name: str) -> int:
 def spec_for(preset: str, name: str) -> ScanSpec | None:
     settings = PRESETS[preset]
     return None if settings is None else ScanSpec(distance_m=DISTANCE_M, seed=cloud_seed(name), **settings)
+
+
+def scan_copy(cloud: ToolCloud, preset: str, name: str) -> ToolCloud:
+    """The preset's scan-like copy of the cloud (the cloud itself for ``clean``), labels carried from the source."""
+    spec = spec_for(preset, name)
+    if spec is None:
+        return cloud
+    if preset not in MESH_PRESETS:
+        return scan(cloud, spec)
+    with tempfile.TemporaryDirectory(prefix="scan-mesh-") as folder:
+        return load_tool(save_scan_mesh(cloud, spec, Path(folder) / f"{name}.ply"))
 
 
 def true_pair(pairs, truth: np.ndarray) -> tuple[int, int]:
@@ -163,9 +182,8 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                "clean_category": reference.get("category"),
                "presets": {}}
         for preset in presets:
-            spec = spec_for(preset, name)
             start = time.process_time()
-            scanned = clean if spec is None else scan(clean, spec)
+            scanned = scan_copy(clean, preset, name)
             scan_s = time.process_time() - start
             start = time.process_time()
             labels = segment(scanned.replace(labels=None), auto=True)

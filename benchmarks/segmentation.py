@@ -70,12 +70,11 @@ from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.errors import ToolDataWarning  # noqa: E402
 from affordance_core.evaluation import rand_index, tool_family  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
-from affordance_core.scans import scan  # noqa: E402
 from affordance_core.segmentation import segment, segment_by_part_cost  # noqa: E402
 from affordance_core.tools import BUILTIN_TOOLS  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scans import PRESETS as SCAN_PRESETS, spec_for  # noqa: E402  (benchmarks/scans.py)
+from scans import PRESETS as SCAN_PRESETS, scan_copy  # noqa: E402  (benchmarks/scans.py)
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 # (grasp, action) = (handle grip, head) labels of the ToolWeb hammers, as in tests/core/test_model_fit.py.
@@ -119,7 +118,7 @@ def run_one(path: Path, noise_share: float = 0.0, draw: int = 0, part_costs: tup
         if cloud.labels is None:
             return None
         if scan_preset:  # judged against the labels the scan carried from the source
-            cloud = scan(cloud, spec_for(scan_preset, path.name.removesuffix("_3dwh.ply")))
+            cloud = scan_copy(cloud, scan_preset, path.name.removesuffix("_3dwh.ply"))
         bare = with_noise(cloud, noise_share, draw) if noise_share else cloud.replace(labels=None)
         name = path.name.removesuffix("_3dwh.ply")
         row = {"name": name, "class": tool_class(name), "points": len(cloud), "draw": draw,
