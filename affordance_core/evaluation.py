@@ -393,7 +393,8 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
     names = list(judges)
     mae = [report["summary"][n]["mean_abs_category_diff"] for n in names]
     exact = [100 * report["summary"][n]["exact"] for n in names]
-    colours = ["#4c72b0" if n not in ("simulator", IDEAL_BLOW) + BASELINES else "#999999" for n in names]
+    references = reference_judges(report.get("task", DEFAULT_TASK))
+    colours = ["#4c72b0" if n not in references else "#999999" for n in names]
     labels = [_label(report, n) for n in names]
     left.bar(labels, mae, color=colours)
     left.set_ylabel("mean |category - rating|")
@@ -406,8 +407,9 @@ def plot_summary(report: Mapping, path: Path, judges: Sequence[str]) -> Path:
         for i, v in enumerate(values):
             ax.text(i, v, fmt.format(v), ha="center", va="bottom", fontsize=8)
         ax.tick_params(axis="x", rotation=30, labelsize=8)
-    fig.suptitle(f"{report['outcome']['task']}, {len(report['tools'])} tools: predictors, the simulator and "
-                 "baselines", fontsize=10)
+    beside = ", ".join(n for n in names if n in references)
+    fig.suptitle(f"{report['outcome']['task']}, {len(report['tools'])} tools: predictors (blue) and the judges "
+                 f"beside them (grey: {beside})", fontsize=10)
     fig.tight_layout()
     return save_png(fig, path)
 
