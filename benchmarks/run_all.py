@@ -156,7 +156,8 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool) -> dict:
         with open(out / f"{b.name}.txt", "w") as log:
             rc = subprocess.run(command, shell=True, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT).returncode
         done[b.name] = {"command": command, "rc": rc, "seconds": round(time.perf_counter() - started, 1),
-                        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+                        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                        "commit": manifest["machine"]["commit"]}
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(manifest, indent=1) + "\n")
         tmp.replace(path)
@@ -180,14 +181,17 @@ def report(manifest: dict, out: Path) -> str:
     """The run as markdown: when and where, then each benchmark's command and its output's markdown lines."""
     m = manifest["machine"]
     lines = ["# Benchmarks", "",
-             f"One run of `benchmarks/run_all.py`, started {manifest['started']}, commit {m['commit']}"
+             f"One run of `benchmarks/run_all.py`, started {manifest['started']}, commit {m['commit']} (where a "
+             f"benchmark ran at another, resumed from an earlier commit, its section says so)"
              f"{'' if m['clean_tree'] else ' (with uncommitted changes)'}, on {m['cores']} cores of {m['cpu']}, "
              f"{m['memory']} memory, Python {m['python']}. Compare rows of this run only.", ""]
     by_name = {b.name: b for b in BENCHMARKS}
     for name, entry in manifest["benchmarks"].items():
         b = by_name.get(name)
+        commit = entry.get("commit", m["commit"])
+        at = "" if commit == m["commit"] else f", at commit {commit}"
         lines += [f"## {b.title if b else name}", "", f"    {entry['command']}", "",
-                  f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes.", ""]
+                  f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes{at}.", ""]
         text = (out / f"{name}.txt").read_text() if (out / f"{name}.txt").exists() else ""
         lines += _results(text)
     return "\n".join(lines).rstrip() + "\n"

@@ -34,7 +34,10 @@ def test_a_report_keeps_the_tables_and_summaries_and_drops_progress_lines(tmp_pa
                 "machine": {"host": "h", "cpu": "a CPU", "cores": 2, "memory": "24 GB", "python": "3.11",
                             "commit": "abc1234", "clean_tree": True},
                 "benchmarks": {"segmentation_clean": {"command": "python benchmarks/segmentation.py", "rc": 0,
-                                                      "seconds": 60.0, "finished": "2026-12-19T00:01:00+00:00"}}}
+                                                      "seconds": 60.0, "finished": "2026-12-19T00:01:00+00:00",
+                                                      "commit": "0ld0001"},
+                               "mass": {"command": "python benchmarks/mass.py", "rc": 0, "seconds": 6.0,
+                                        "finished": "2026-12-19T00:02:00+00:00", "commit": "abc1234"}}}
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     done = run_all("--out", str(tmp_path), "--report-only")
     assert done.returncode == 0, done.stderr
@@ -42,6 +45,8 @@ def test_a_report_keeps_the_tables_and_summaries_and_drops_progress_lines(tmp_pa
     assert "commit abc1234" in report and "## Segmentation by family folds: clean clouds" in report
     assert "| bottle | 2 | 0.858 |" in report and "slowest cloud, auto: 6.62 s" in report
     assert "bottle_1         true" not in report and "INFO" not in report
+    # a run resumed at a later commit names the earlier one beside the benchmarks it ran
+    assert "1.0 minutes, at commit 0ld0001." in report and "0.1 minutes." in report
 
 
 def test_a_failed_benchmark_makes_the_run_exit_1(tmp_path):
