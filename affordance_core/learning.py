@@ -53,6 +53,7 @@ class PredictorSpec:
     category_knots: tuple[float, ...] | None = None  # learn the outcome on the category scale through these
     sorted_axes: bool = False  # a1..a3 taken thinnest first (``TaskSpec.sorted_action_axes``)
     offset: tuple[str, float] | None = None  # log_depth only: learn it less this input's depth (up to a ceiling, m)
+    offset_bounds: bool = False  # with offset: its depth bounds the outcome, so the nets learn only a cost
 
 
 OURS = "MB+IM"
@@ -104,6 +105,8 @@ class Predictor:
     sorted_axes: bool = False
     offset: tuple[str, float] | None = None
     """With ``log_depth``: the input whose depth (m, up to a ceiling) the nets learn the difference from."""
+    offset_bounds: bool = False
+    """With ``offset``: the offset's depth is an upper bound, so each net's difference is taken as at most 0."""
 
     @property
     def task(self) -> str:
@@ -118,6 +121,8 @@ class Predictor:
                              f"got {x.shape[1]}")
         z = (_transformed(x, self.inputs, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
+        if self.offset_bounds:
+            out = np.minimum(out, 0.0)
         if self.offset is not None:
             out = out + _offset_target(x, self.inputs, self.offset)
         if self.category_knots is not None:
@@ -136,7 +141,9 @@ class Predictor:
     def to_dict(self) -> dict:
         knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
         axes = {"sorted_axes": True} if self.sorted_axes else {}
-        offset = {} if self.offset is None else {"offset": {"input": self.offset[0], "ceiling": self.offset[1]}}
+        bounds = {"bounds": True} if self.offset_bounds else {}
+        offset = {} if self.offset is None else {"offset": {"input": self.offset[0], "ceiling": self.offset[1],
+                                                            **bounds}}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
                 "log_depth": self.log_depth, **knots, **axes, **offset,
                 "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
@@ -174,8 +181,12 @@ class Predictor:
         if offset is not None:
             ceiling = offset.get("ceiling") if isinstance(offset, Mapping) else None
             if not (offset.get("input") in inputs and data.get("log_depth", False) and not isinstance(ceiling, bool)
-                    and isinstance(ceiling, (int, float)) and 0 < ceiling < float("inf")):
-                raise ValueError("offset must name an input and a positive ceiling, on log depths")
+                    and isinstance(ceiling, (int, float)) and 0 < ceiling < float("inf")
+                    and isinstance(offset.get("bounds", False), bool)):
+                raise ValueError("offset must name an input and a positive ceiling, on log depths (bounds: "
+                                 "true or false)")
+        offset_bounds = bool(offset.get("bounds", False)) if offset is not None else False
+        if offset is not None:
             offset = (str(offset["input"]), float(offset["ceiling"]))
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
                    np.asarray([scaler["y_mean"], scaler["y_scale"]], float)]
@@ -191,7 +202,7 @@ class Predictor:
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
                    log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes,
-                   offset=offset)
+                   offset=offset, offset_bounds=offset_bounds)
 
 
 _LOG_FLOOR = 1e-12
@@ -286,7 +297,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                     log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False,
                     category: Callable[[float], int] = depth_category, unit: str = "m",
                     category_knots: Sequence[float] | None = None, sorted_axes: bool = False,
-                    offset: tuple[str, float] | None = None) -> Predictor:
+                    offset: tuple[str, float] | None = None, offset_bounds: bool = False) -> Predictor:
     """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, outcome): a
     nail's depth in m by default, else a task's outcome in ``unit``, graded by ``category``.
 
@@ -294,7 +305,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     (constant columns get scale 1); so is the target, the outcome or, with
     ``log_depth``, log(1 + depth in mm), or with ``category_knots`` the outcome on the category scale
     (:func:`to_category_scale`); with ``offset`` (an input and a ceiling, m; log depths only) the log depth less
-    that input's, so the nets learn the difference from a depth worked out by hand (``strike.ideal_blow``);
+    that input's, so the nets learn the difference from a depth worked out by hand (``strike.ideal_blow``),
+    and with ``offset_bounds`` only a cost (differences above 0 taken as 0, in training and prediction);
     with ``sorted_axes`` the semi-axes a1..a3 are taken thinnest first. Metrics:
     the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
@@ -321,8 +333,12 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     if offset is not None and (not log_depth or offset[0] not in inputs):
         raise ValueError(f"{name}: an offset is an input's depth, learnt on log depths")
     target = to_category_scale(y, knots) if knots is not None else _target_from_depth(y) if log_depth else y
+    if offset_bounds and offset is None:
+        raise ValueError(f"{name}: offset_bounds needs an offset")
     if offset is not None:
         target = target - _offset_target(x, inputs, offset)
+        if offset_bounds:
+            target = np.minimum(target, 0.0)
     y_mean, y_scale = float(target[train].mean()), float(target[train].std()) or 1.0
     z, t = (xl - x_mean) / x_scale, (target - y_mean) / y_scale
     import torch
@@ -334,7 +350,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
         nets.append(net)
         runs.append(run)
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
-                          log_depth=log_depth, category_knots=knots, sorted_axes=sorted_axes, offset=offset)
+                          log_depth=log_depth, category_knots=knots, sorted_axes=sorted_axes, offset=offset,
+                          offset_bounds=offset_bounds)
     members_pred = predictor.predict_members(x[test])
     member_metrics = [regression_metrics(y[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
@@ -343,7 +360,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
     return Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}),
-                     log_inputs, log_depth, knots, sorted_axes, offset)
+                     log_inputs, log_depth, knots, sorted_axes, offset, offset_bounds)
 
 
 def table_hash(columns: Mapping[str, Sequence]) -> str:
@@ -447,4 +464,4 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
     return train_predictor(registered, spec.inputs, x, y, members=members or spec.members, meta=meta,
                            log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth,
                            category=task.category, unit=task.unit, category_knots=spec.category_knots,
-                           sorted_axes=spec.sorted_axes, offset=spec.offset)
+                           sorted_axes=spec.sorted_axes, offset=spec.offset, offset_bounds=spec.offset_bounds)

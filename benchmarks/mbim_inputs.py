@@ -1,13 +1,17 @@
-"""Train MB+IM without some of its inputs: an ablation, in a store of its own that reads another's datasets.
+"""Train MB+IM another way: an ablation, in a store of its own that reads another's datasets.
 
 MB+IM (every family) and its family folds are trained as ``affordance train
 --dataset D --predictor MB+IM --folds K`` trains them, on the same rows, but
-with the named inputs left out (and the offset, when it is one of them: the
-nets then learn the depth itself); ``benchmarks/scans.py --simulate --store
-OUT`` then judges them beside the shipped inputs' (``--store SRC``), so the
-difference an input makes is measured on the same rows, tools and trials.
+with the named inputs left out (``--without``; the offset too, when it is one
+of them: the nets then learn the depth itself) or with the ideal blow's depth
+taken as a bound (``--offset-bounds`` on or off: the nets learn only what the
+shape costs it). ``benchmarks/scans.py --simulate --store OUT`` or
+``affordance evaluate`` in OUT then judge them beside the shipped ones
+(``--store SRC``), so the difference is measured on the same rows, tools and
+trials.
 
     PYTHONPATH=. python benchmarks/mbim_inputs.py --store /tmp/study --out-store /tmp/noblow --without blow_depth_m
+    PYTHONPATH=. python benchmarks/mbim_inputs.py --store /tmp/study --out-store /tmp/cost --offset-bounds on
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--store", type=Path, required=True, help="store whose datasets are read")
     parser.add_argument("--out-store", type=Path, required=True, help="store the ablated predictors are saved to")
-    parser.add_argument("--without", required=True, help="comma-separated inputs to leave out")
+    parser.add_argument("--without", default="", help="comma-separated inputs to leave out")
+    parser.add_argument("--offset-bounds", choices=("on", "off"), default=None,
+                        help="take the offset's depth as a bound (the nets learn only a cost), or not")
     parser.add_argument("--dataset", default="broad")
     parser.add_argument("--folds", type=int, default=5)
     parser.add_argument("--members", type=int, default=10)
@@ -35,6 +41,8 @@ def main() -> None:
     unknown = sorted(set(dropped) - set(spec.inputs))
     if unknown:
         parser.error(f"not inputs of {OURS}: {', '.join(unknown)} (its inputs: {', '.join(spec.inputs)})")
+    if not dropped and args.offset_bounds is None:
+        parser.error("nothing to change: give --without or --offset-bounds")
     if args.out_store.resolve() == args.store.resolve():
         parser.error("--out-store must differ from --store: the ablated predictors would shadow the real ones")
     args.out_store.mkdir(parents=True, exist_ok=True)
@@ -42,11 +50,15 @@ def main() -> None:
         link = args.out_store / folder
         if not link.exists():
             link.symlink_to((args.store / folder).resolve(), target_is_directory=True)
+    offset = None if spec.offset and spec.offset[0] in dropped else spec.offset
+    bounds = spec.offset_bounds if args.offset_bounds is None else args.offset_bounds == "on"
+    changes = ([f"without {', '.join(dropped)}"] if dropped else []) + \
+        ([f"offset bounds {args.offset_bounds}"] if args.offset_bounds else [])
     learning.PREDICTOR_SPECS[OURS] = replace(
         spec, inputs=tuple(n for n in spec.inputs if n not in dropped),
         log_inputs=tuple(n for n in spec.log_inputs if n not in dropped),
-        offset=None if spec.offset and spec.offset[0] in dropped else spec.offset,
-        description=f"{spec.description} (ablation: without {', '.join(dropped)})")
+        offset=offset, offset_bounds=bounds and offset is not None,
+        description=f"{spec.description} (ablation: {'; '.join(changes)})")
     from flows.train import train_predictors
 
     summaries = run_flow(train_predictors, args.dataset, [OURS], str(args.out_store), args.members, args.folds)

@@ -198,3 +198,24 @@ def test_an_offset_predictor_learns_what_a_shape_costs_a_depth_worked_out_by_han
     assert PREDICTOR_SPECS["MB+IM"].offset == ("blow_depth_m", pytest.approx(0.028))
     assert task_specs("lifting_pancake")["MB+IM"].offset is None
     assert "blow_depth_m" not in task_specs("scooping_grains")["MB+IM"].inputs
+
+
+def test_a_bounding_offset_lets_the_nets_learn_only_a_cost():
+    # outcomes above the hand-worked depth (a noisy gain) are learnt as that depth: no prediction exceeds it
+    rng = np.random.default_rng(4)
+    x = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(1e-3, 0.02, 400)])
+    y = x[:, 1] * np.where(x[:, 0] > 0.5, 0.5, 1.0 + rng.uniform(0.0, 0.6, 400))
+    bounded = train_predictor("t", ("glance", "ideal"), x, y, members=2, log_inputs=("ideal",), log_depth=True,
+                              offset=("ideal", 0.028), offset_bounds=True)
+    members = bounded.predict_members(x)
+    assert (members <= x[:, 1] * (1 + 1e-9)).all()
+    assert np.mean(members.mean(axis=0)[x[:, 0] > 0.6] / x[x[:, 0] > 0.6, 1]) < 0.7  # the glance's cost, learnt
+    again = Predictor.from_dict(bounded.to_dict())
+    assert again.offset_bounds and np.array_equal(again.predict(x)[0], bounded.predict(x)[0])
+    unbounded = train_predictor("t", ("glance", "ideal"), x, y, members=1, log_inputs=("ideal",), log_depth=True,
+                                offset=("ideal", 0.028))
+    assert "bounds" not in unbounded.to_dict()["offset"] and (unbounded.predict(x)[0] > x[:, 1]).any()
+    with pytest.raises(ValueError, match="bounds"):
+        Predictor.from_dict(bounded.to_dict() | {"offset": {"input": "ideal", "ceiling": 0.028, "bounds": "yes"}})
+    with pytest.raises(ValueError, match="needs an offset"):
+        train_predictor("t", ("glance", "ideal"), x, y, log_depth=True, offset_bounds=True)
