@@ -35,7 +35,8 @@ BLOW_INPUTS = SWING_INPUTS + ("blow_depth_m",)
 """Hammering's ours also reads the depth of the tool's ideal blow (``strike.ideal_blow``) and learns on top of
 it: the swing's physics worked out by hand, the same for every family, so the nets mostly learn what the shape
 costs a real blow (a miss, a glance, the box's stop) rather than relearn the arm's mechanics from each
-family's shapes."""
+family's shapes. The ideal blow loses nothing, so the nets learn only a cost (``offset_bounds``): free to add
+depth, they added it to families they had not seen (bottles, rolling pins) where the trials gave none."""
 
 
 @dataclass(frozen=True)
@@ -71,11 +72,11 @@ PREDICTOR_SPECS: dict[str, PredictorSpec] = {
     "HP-I": PredictorSpec("HP-I", VECTOR_INPUTS, ("hammer", "pencil"),
                           description="thesis: hammer and pencil variants, the 10-vector"),
     OURS: replace(_OURS_SWING, inputs=BLOW_INPUTS, log_inputs=_OURS_SWING.log_inputs + ("blow_depth_m",),
-                  offset=("blow_depth_m", nail_travel_m()),
+                  offset=("blow_depth_m", nail_travel_m()), offset_bounds=True,
                   description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
                               "inertia, mass, centre of mass, pivot X-offset and the ideal blow's depth; "
                               "sizes, masses and that depth as logs; learns what the shape costs the ideal "
-                              "blow (the log depth less the ideal one's, stopped by the box)"),
+                              "blow (the log depth less the ideal one's, stopped by the box, at most 0)"),
 }
 """The thesis' three predictors and ours (multi-base, inertia and mass: MB+IM)."""
 

@@ -196,6 +196,7 @@ def test_an_offset_predictor_learns_what_a_shape_costs_a_depth_worked_out_by_han
         train_predictor("t", ("glance", "ideal"), x, y, offset=("ideal", 0.028))
     # hammering's MB+IM learns on top of the ideal blow; the other tasks' learn their outcome itself
     assert PREDICTOR_SPECS["MB+IM"].offset == ("blow_depth_m", pytest.approx(0.028))
+    assert PREDICTOR_SPECS["MB+IM"].offset_bounds
     assert task_specs("lifting_pancake")["MB+IM"].offset is None
     assert "blow_depth_m" not in task_specs("scooping_grains")["MB+IM"].inputs
 
