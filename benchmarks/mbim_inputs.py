@@ -21,6 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from affordance.cli.app import run_flow
+from flows.configure import configure
 from affordance_core import learning
 from affordance_core.learning import OURS, PREDICTOR_SPECS
 
@@ -36,6 +37,7 @@ def main() -> None:
     parser.add_argument("--folds", type=int, default=5)
     parser.add_argument("--members", type=int, default=10)
     args = parser.parse_args()
+    configure(quiet=True)  # as the CLI: no telemetry from an offline machine, a flow's progress lines only
     spec = PREDICTOR_SPECS[OURS]
     dropped = [name for name in args.without.split(",") if name]
     unknown = sorted(set(dropped) - set(spec.inputs))

@@ -92,6 +92,12 @@ BENCHMARKS = (
               f"{PY} benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075,0.01", 8),
     Benchmark("study", "The ToolWeb evaluation", "scripts/toolweb_study.sh {out}/toolweb && cat {out}/toolweb/report.md",
               40),
+    Benchmark("mbim_cost", "MB+IM learns only a cost: chosen by family folds",
+              f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/free_store --offset-bounds off "
+              f"&& AFFORDANCE_HOME={{out}}/free_store .venv/bin/affordance evaluate --tools ../shared/data/toolweb "
+              "--labels ../shared/data/toolweb/groundtruth_hammering_nail.csv --out {out}/free_report "
+              f"--predictor MB+IM && {PY} benchmarks/report_choice.py {{out}}/free_report/report.json "
+              "{out}/toolweb/report.json", 8),
     Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
               "--out {out}/scans_mbim_folds.json", 30),

@@ -1,0 +1,72 @@
+"""Choose between two ways of training a predictor by family folds, from their evaluation reports.
+
+Two ``affordance evaluate`` reports of the same tools (``report.json``), one
+predictor trained two ways (say MB+IM with and without ``offset_bounds``),
+each tool judged by a fold that never saw its family. For each family in
+turn, the way whose categories agree more often with the target on the
+other families is chosen, and the held-out family is judged with it; the
+figure is the share of tools agreeing so, against the simulator's category
+and against people's rating. A way chosen for every family is chosen
+without looking at any family it is judged on.
+
+    PYTHONPATH=. python benchmarks/report_choice.py /tmp/free/report/report.json reports/toolweb/report.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def categories(path: Path, predictor: str) -> dict[str, tuple[str, int, int, int]]:
+    """Per tool judged by all three: its class, the predictor's, the simulator's category and the rating."""
+    try:
+        report = json.loads(path.read_text())
+        tools = report["tools"]
+    except (OSError, ValueError, KeyError) as error:
+        raise SystemExit(f"error: {path}: not an evaluation report ({error})") from None
+    return {t["tool"]: (t["class"], t["judges"][predictor]["category"], t["judges"]["simulator"]["category"],
+                        t["rating"])
+            for t in tools if predictor in t["judges"] and "simulator" in t["judges"]}
+
+
+def held_out_choice(classes: np.ndarray, ways: list[np.ndarray], target: np.ndarray) -> tuple[float, list[int]]:
+    """The share of tools agreeing with ``target`` when each family is judged by the way (an index into
+    ``ways``, categories per tool) agreeing most on the other families (ties: the first), and the choices."""
+    agree = np.zeros(len(target), dtype=bool)
+    chosen = []
+    for family in sorted(set(classes)):
+        held = classes == family
+        best = int(np.argmax([np.mean(way[~held] == target[~held]) for way in ways]))
+        chosen.append(best)
+        agree[held] = ways[best][held] == target[held]
+    return float(agree.mean()), chosen
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("reports", nargs=2, type=Path, help="report.json of way A, then of way B")
+    parser.add_argument("--predictor", default="MB+IM")
+    args = parser.parse_args()
+    a, b = (categories(path, args.predictor) for path in args.reports)
+    names = sorted(set(a) & set(b))
+    if not names or any(a[n][2:] != b[n][2:] for n in names):
+        raise SystemExit("error: the reports must judge the same tools with the same simulator and ratings")
+    classes = np.array([a[n][0] for n in names])
+    ways = [np.array([r[n][1] for n in names]) for r in (a, b)]
+    print(f"{len(names)} tools of {len(set(classes))} families; A = {args.reports[0]}, B = {args.reports[1]}\n")
+    print("| target | A | B | chosen by family folds | B chosen for |")
+    print("|---|---:|---:|---:|---:|")
+    for label, column in (("the simulator's category", 2), ("people's rating", 3)):
+        target = np.array([a[n][column] for n in names])
+        share, chosen = held_out_choice(classes, ways, target)
+        print(f"| {label} | {np.mean(ways[0] == target):.1%} | {np.mean(ways[1] == target):.1%} | {share:.1%} "
+              f"| {sum(chosen)} of {len(chosen)} families |")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
