@@ -25,7 +25,8 @@ pair it was judged at, and the table says how often MB+IM's category equals
 the simulator's there: whether the predictor follows its simulator off the
 clouds it was trained beside; beside it, how often the ideal blow's does
 (``strike.ideal_blow``, scored as the simulator scores a blow: nothing
-learnt, so no family is held out).
+learnt, so no family is held out). ``--out`` keeps, per copy, the
+simulator's depth and trial statuses beside the ideal depth.
 
 ``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
 baseline the scans lose against). ``sl_2v_mesh`` is ``sl_2v`` as a scanner's
@@ -154,14 +155,11 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
         p = predict_pairs(pairs, [predictor])[pair][predictor.name]
         out.update(category=p.category, depth_m=p.outcome)
         if simulate:
-            out["sim_category"] = simulate_pairs(pairs)[pair].category
-            out["ideal_category"] = ideal_category(pairs.models[pair])
+            trials = simulate_pairs(pairs)[pair]
+            out.update(sim_category=trials.category, sim_depth_m=trials.score, sim_statuses=list(trials.statuses),
+                       ideal_depth_m=ideal_score_m(pairs.models[pair]))
+            out["ideal_category"] = task_spec(DEFAULT_TASK).category(out["ideal_depth_m"])
     return out
-
-
-def ideal_category(model) -> int:
-    """The category of the ideal blow's depth, scored as the simulator scores a blow (``strike.ideal_score_m``)."""
-    return task_spec(DEFAULT_TASK).category(ideal_score_m(model))
 
 
 def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors,
@@ -199,7 +197,8 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                     result.update(category=verdict["category"], depth_m=verdict["depth_m"],
                                   category_agrees=verdict["category"] == row["clean_category"])
                 if "sim_category" in verdict:
-                    result.update(sim_category=verdict["sim_category"],
+                    result.update(sim_category=verdict["sim_category"], sim_depth_m=verdict["sim_depth_m"],
+                                  sim_statuses=verdict["sim_statuses"], ideal_depth_m=verdict["ideal_depth_m"],
                                   follows_simulator=verdict["category"] == verdict["sim_category"],
                                   ideal_follows_simulator=verdict["ideal_category"] == verdict["sim_category"])
             except ValueError as err:  # a copy the fit cannot model counts as a disagreement, and says why
