@@ -35,8 +35,11 @@ BLOW_INPUTS = SWING_INPUTS + ("blow_depth_m",)
 """Hammering's ours also reads the depth of the tool's ideal blow (``strike.ideal_blow``) and learns on top of
 it: the swing's physics worked out by hand, the same for every family, so the nets mostly learn what the shape
 costs a real blow (a miss, a glance, the box's stop) rather than relearn the arm's mechanics from each
-family's shapes. The ideal blow loses nothing, so the nets learn only a cost (``offset_bounds``): free to add
-depth, they added it to families they had not seen (bottles, rolling pins) where the trials gave none."""
+family's shapes. The ideal blow leaves out only losses (a glance, a miss, the box's stop), so its depth is
+taken as a bound and the nets learn only a cost (``offset_bounds``). It is not a strict one: a trial's arc and
+effort vary about the ideal blow's means. Free to add depth, the nets added it to families they had not seen
+(bottles, rolling pins) where the trials gave none; bounded was chosen by family folds
+(``benchmarks/report_choice.py``)."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,7 @@ class PredictorSpec:
     category_knots: tuple[float, ...] | None = None  # learn the outcome on the category scale through these
     sorted_axes: bool = False  # a1..a3 taken thinnest first (``TaskSpec.sorted_action_axes``)
     offset: tuple[str, float] | None = None  # log_depth only: learn it less this input's depth (up to a ceiling, m)
-    offset_bounds: bool = False  # with offset: its depth bounds the outcome, so the nets learn only a cost
+    offset_bounds: bool = False  # with offset: its depth taken as a bound, so the nets learn only a cost
 
 
 OURS = "MB+IM"
@@ -107,7 +110,12 @@ class Predictor:
     offset: tuple[str, float] | None = None
     """With ``log_depth``: the input whose depth (m, up to a ceiling) the nets learn the difference from."""
     offset_bounds: bool = False
-    """With ``offset``: the offset's depth is an upper bound, so each net's difference is taken as at most 0."""
+    """With ``offset``: the offset's depth is taken as a bound, so each net's difference is taken as at most 0
+    (the ensemble's mean and spread are then those of the bounded members)."""
+
+    def __post_init__(self) -> None:
+        if self.offset_bounds and self.offset is None:
+            raise ValueError(f"{self.name}: offset_bounds needs an offset")
 
     @property
     def task(self) -> str:
@@ -122,10 +130,8 @@ class Predictor:
                              f"got {x.shape[1]}")
         z = (_transformed(x, self.inputs, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
-        if self.offset_bounds:
-            out = np.minimum(out, 0.0)
         if self.offset is not None:
-            out = out + _offset_target(x, self.inputs, self.offset)
+            out = (np.minimum(out, 0.0) if self.offset_bounds else out) + _offset_target(x, self.inputs, self.offset)
         if self.category_knots is not None:
             return from_category_scale(out, self.category_knots)
         return _depth_from_target(out) if self.log_depth else out
@@ -181,7 +187,8 @@ class Predictor:
         offset = data.get("offset")
         if offset is not None:
             ceiling = offset.get("ceiling") if isinstance(offset, Mapping) else None
-            if not (offset.get("input") in inputs and data.get("log_depth", False) and not isinstance(ceiling, bool)
+            if not (isinstance(offset, Mapping) and offset.get("input") in inputs and data.get("log_depth", False)
+                    and not isinstance(ceiling, bool)
                     and isinstance(ceiling, (int, float)) and 0 < ceiling < float("inf")
                     and isinstance(offset.get("bounds", False), bool)):
                 raise ValueError("offset must name an input and a positive ceiling, on log depths (bounds: "

@@ -53,6 +53,8 @@ def main() -> None:
         if not link.exists():
             link.symlink_to((args.store / folder).resolve(), target_is_directory=True)
     offset = None if spec.offset and spec.offset[0] in dropped else spec.offset
+    if offset is None and args.offset_bounds == "on":
+        parser.error(f"--offset-bounds on needs the offset, and --without drops it ({spec.offset[0]})")
     bounds = spec.offset_bounds if args.offset_bounds is None else args.offset_bounds == "on"
     changes = ([f"without {', '.join(dropped)}"] if dropped else []) + \
         ([f"offset bounds {args.offset_bounds}"] if args.offset_bounds else [])

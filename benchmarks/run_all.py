@@ -187,14 +187,15 @@ def report(manifest: dict, out: Path) -> str:
     """The run as markdown: when and where, then each benchmark's command and its output's markdown lines."""
     m = manifest["machine"]
     lines = ["# Benchmarks", "",
-             f"One run of `benchmarks/run_all.py`, started {manifest['started']}, commit {m['commit']} (where a "
-             f"benchmark ran at another, resumed from an earlier commit, its section says so)"
+             f"One run of `benchmarks/run_all.py`, started {manifest['started']}, commit {m['commit']}"
              f"{'' if m['clean_tree'] else ' (with uncommitted changes)'}, on {m['cores']} cores of {m['cpu']}, "
              f"{m['memory']} memory, Python {m['python']}. Compare rows of this run only.", ""]
+    if any(entry.get("commit", "unknown") != m["commit"] for entry in manifest["benchmarks"].values()):
+        lines[-2] += " A resumed run: the benchmarks that ran at another commit say which."
     by_name = {b.name: b for b in BENCHMARKS}
     for name, entry in manifest["benchmarks"].items():
         b = by_name.get(name)
-        commit = entry.get("commit", m["commit"])
+        commit = entry.get("commit", "unknown")
         at = "" if commit == m["commit"] else f", at commit {commit}"
         lines += [f"## {b.title if b else name}", "", f"    {entry['command']}", "",
                   f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes{at}.", ""]

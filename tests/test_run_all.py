@@ -46,7 +46,7 @@ def test_a_report_keeps_the_tables_and_summaries_and_drops_progress_lines(tmp_pa
     assert "| bottle | 2 | 0.858 |" in report and "slowest cloud, auto: 6.62 s" in report
     assert "bottle_1         true" not in report and "INFO" not in report
     # a run resumed at a later commit names the earlier one beside the benchmarks it ran
-    assert "1.0 minutes, at commit 0ld0001." in report and "0.1 minutes." in report
+    assert "1.0 minutes, at commit 0ld0001." in report and "0.1 minutes." in report and "A resumed run" in report
 
 
 def test_a_failed_benchmark_makes_the_run_exit_1(tmp_path):

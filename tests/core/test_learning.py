@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -218,5 +220,9 @@ def test_a_bounding_offset_lets_the_nets_learn_only_a_cost():
     assert "bounds" not in unbounded.to_dict()["offset"] and (unbounded.predict(x)[0] > x[:, 1]).any()
     with pytest.raises(ValueError, match="bounds"):
         Predictor.from_dict(bounded.to_dict() | {"offset": {"input": "ideal", "ceiling": 0.028, "bounds": "yes"}})
+    with pytest.raises(ValueError, match="offset must name"):
+        Predictor.from_dict(bounded.to_dict() | {"offset": "ideal"})
     with pytest.raises(ValueError, match="needs an offset"):
         train_predictor("t", ("glance", "ideal"), x, y, log_depth=True, offset_bounds=True)
+    with pytest.raises(ValueError, match="needs an offset"):
+        replace(bounded, offset=None)
