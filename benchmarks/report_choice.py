@@ -22,13 +22,19 @@ from pathlib import Path
 import numpy as np
 
 
+def fail(message: str) -> None:
+    """Bad input: one line on stderr, exit status 2."""
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def categories(path: Path, predictor: str) -> dict[str, tuple[str, int, int, int]]:
     """Per tool judged by all three: its class, the predictor's, the simulator's category and the rating."""
     try:
         report = json.loads(path.read_text())
         tools = report["tools"]
     except (OSError, ValueError, KeyError) as error:
-        raise SystemExit(f"error: {path}: not an evaluation report ({error})") from None
+        fail(f"{path}: not an evaluation report ({error})")
     return {t["tool"]: (t["class"], t["judges"][predictor]["category"], t["judges"]["simulator"]["category"],
                         t["rating"])
             for t in tools if predictor in t["judges"] and "simulator" in t["judges"]}
@@ -55,7 +61,7 @@ def main() -> None:
     a, b = (categories(path, args.predictor) for path in args.reports)
     names = sorted(set(a) & set(b))
     if not names or any(a[n][2:] != b[n][2:] for n in names):
-        raise SystemExit("error: the reports must judge the same tools with the same simulator and ratings")
+        fail("the reports must judge the same tools with the same simulator and ratings")
     classes = np.array([a[n][0] for n in names])
     ways = [np.array([r[n][1] for n in names]) for r in (a, b)]
     print(f"{len(names)} tools of {len(set(classes))} families; A = {args.reports[0]}, B = {args.reports[1]}\n")
@@ -69,4 +75,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
