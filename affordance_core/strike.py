@@ -142,6 +142,22 @@ def nominal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> Blow:
     return Blow(elbow_m=elbow, contact_angle_rad=angle, strike_from_elbow_m=posed[np.argmin(posed[:, 2])])
 
 
+def box_clearance_m(model: ToolModel, params: SceneParams = SceneParams()) -> float:
+    """How far the positioned tool, posed at its nominal blow (:func:`nominal_blow`) with the nail under its
+    striking point, can move straight down before the nail's head meets the box or a part of the tool meets
+    the box's top or the table, m: at most :func:`nail_travel_m`, 0 or less where a part already reaches
+    into the box or below the table (the blow lands on them, not on the nail). Collision-mesh vertices of
+    every part, as the simulator meshes them."""
+    blow = nominal_blow(model, params)
+    rotation = axis_rotation(1, blow.contact_angle_rad)
+    vertices = np.concatenate([sq.mesh(params.mesh_n_eta, params.mesh_n_omega)[0] for sq in model.parts.values()])
+    below = (vertices - blow.elbow_m) @ rotation.T - blow.strike_from_elbow_m  # from the striking point, m
+    over_box = np.all(np.abs(below[:, :2]) <= np.asarray(params.box_half_size_m), axis=1)
+    to_box = params.nail_protrusion_m + below[over_box, 2]  # the box's top lies nail_protrusion below the head
+    to_table = params.nail_protrusion_m + params.box_height_m + below[:, 2]
+    return float(min(nail_travel_m(params), to_box.min(initial=np.inf), to_table.min()))
+
+
 @dataclass(frozen=True)
 class IdealBlow:
     """The nominal blow worked out by hand (:func:`ideal_blow`): the elbow's speed at contact (rad/s), the

@@ -10,7 +10,8 @@ Spearman correlations, the elbow's speed at contact against the trials'
 median, the CPU time of one ideal blow, and the tools where the two disagree
 with their trials' outcomes (a miss or a glance is what the ideal blow leaves
 out). The ideal depth is graded as the simulator grades its blows: stopped
-by the box, rounded to whole millimetres.
+by the box, rounded to whole millimetres; beside it, the same stopped where
+another part of the tool meets the box (``strike.box_clearance_m``).
 
     PYTHONPATH=. python benchmarks/ideal_blow.py --workers 2 --out benchmarks/ideal_blow.json
 """
@@ -39,8 +40,8 @@ from affordance_core.evaluation import LabelledTool, read_labels, tool_class  # 
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.scoring import simulate_pairs  # noqa: E402
-from affordance_core.strike import (SceneParams, ideal_blow, nail_depth_m, nail_mass_kg, nail_travel_m,  # noqa: E402
-                                    scored_depth_m)
+from affordance_core.strike import (SceneParams, box_clearance_m, ideal_blow, nail_depth_m,  # noqa: E402
+                                    nail_mass_kg, nail_travel_m, scored_depth_m)
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 LIGHT_KG = 0.03
@@ -79,7 +80,7 @@ def judge(tool: LabelledTool) -> dict:
             "ideal_speed_rad_s": blow.elbow_speed_rad_s, "effective_mass_kg": blow.effective_mass_kg,
             "energy_j": blow.energy_j, "inelastic_depth_m": inelastic_depth_m(blow.effective_mass_kg,
                                                                                blow.strike_speed_m_s),
-            "ideal_cpu_s": ideal_s}
+            "ideal_cpu_s": ideal_s, "clearance_m": box_clearance_m(model)}
 
 
 def table(rows: list[dict]) -> str:
@@ -96,6 +97,8 @@ def table(rows: list[dict]) -> str:
     square = np.array([all(s == "ok" for s in r["statuses"]) and max(r["outcomes_m"]) - min(r["outcomes_m"]) <= 0.003
                        for r in rows])
     speed = [abs(r["ideal_speed_rad_s"] / r["sim_speed_rad_s"] - 1) for r in rows if r["sim_speed_rad_s"]]
+    clearance = np.array([r["clearance_m"] for r in rows])
+    stopped = np.array([scored_category(min(d, max(c, 0.0))) for d, c in zip(ideal_d, clearance)])
     lines = ["| judge | tools | category = simulator's | within one | Spearman depth~simulator | exact vs people "
              "| Spearman depth~rating |", "|---|---:|---:|---:|---:|---:|---:|",
              f"| ideal blow | {len(rows)} | {np.mean(ideal == sim):.0%} | {np.mean(abs(ideal - sim) <= 1):.0%} "
@@ -115,6 +118,9 @@ def table(rows: list[dict]) -> str:
              f"{1000 * LIGHT_KG:.0f} g at their striking point, the ideal depth is a median "
              f"{np.median(ideal_d[light] / np.maximum(sim_d[light], 1e-4)):.2f} of the simulated mode without it "
              f"and {np.median(inelastic_d[light] / np.maximum(sim_d[light], 1e-4)):.2f} with it.",
+             f"Stopped where a part of the tool meets the box or the table (`strike.box_clearance_m`; a miss "
+             f"where one already reaches into them): the category is the simulator's on {np.mean(stopped == sim):.0%}"
+             f"; {np.sum(clearance < nail_travel_m() - 1e-9)} tools have a part that stops the nail short of the box.",
              f"CPU per ideal blow: median {1000 * statistics.median(r['ideal_cpu_s'] for r in rows):.1f} ms.",
              "", "Where the categories differ (simulated mode, ideal depth, each trial's depth, mm):", ""]
     for r in rows:

@@ -26,7 +26,9 @@ the simulator's there: whether the predictor follows its simulator off the
 clouds it was trained beside; beside it, how often the ideal blow's does
 (``strike.ideal_blow``, scored as the simulator scores a blow: nothing
 learnt, so no family is held out). ``--out`` keeps, per copy, the
-simulator's depth and trial statuses beside the ideal depth.
+simulator's depth and trial statuses beside the ideal depth and how far
+the tool can move down before a part of it meets the box
+(``strike.box_clearance_m``).
 
 ``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
 baseline the scans lose against). ``sl_2v_mesh`` is ``sl_2v`` as a scanner's
@@ -72,7 +74,7 @@ from affordance_core.scanners import ScanSpec  # noqa: E402
 from affordance_core.scans import save_scan_mesh, scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
-from affordance_core.strike import ideal_score_m  # noqa: E402
+from affordance_core.strike import box_clearance_m, ideal_score_m  # noqa: E402
 from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
 
@@ -157,7 +159,8 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
         if simulate:
             trials = simulate_pairs(pairs)[pair]
             out.update(sim_category=trials.category, sim_depth_m=trials.score, sim_statuses=list(trials.statuses),
-                       ideal_depth_m=ideal_score_m(pairs.models[pair]))
+                       ideal_depth_m=ideal_score_m(pairs.models[pair]),
+                       clearance_m=box_clearance_m(pairs.models[pair]))
             out["ideal_category"] = task_spec(DEFAULT_TASK).category(out["ideal_depth_m"])
     return out
 
@@ -199,6 +202,7 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                 if "sim_category" in verdict:
                     result.update(sim_category=verdict["sim_category"], sim_depth_m=verdict["sim_depth_m"],
                                   sim_statuses=verdict["sim_statuses"], ideal_depth_m=verdict["ideal_depth_m"],
+                                  clearance_m=verdict["clearance_m"],
                                   follows_simulator=verdict["category"] == verdict["sim_category"],
                                   ideal_follows_simulator=verdict["ideal_category"] == verdict["sim_category"])
             except ValueError as err:  # a copy the fit cannot model counts as a disagreement, and says why

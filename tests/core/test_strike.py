@@ -84,3 +84,30 @@ def test_scoring_reads_the_ideal_blow_without_importing_a_simulator_or_torch():
             "predict_pairs; print(sorted(m for m in ('mujoco', 'torch', 'open3d') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize("drop_m, depth_m", [(0.01, 0.014), (0.04, 0.0)])
+def test_a_part_below_the_striking_point_stops_the_blow_where_it_meets_the_box(drop_m, depth_m):
+    # a 6 mm ball beside the hammer's face, 3 cm to the side and drop_m lower: the trials stop where it meets
+    # the box's top (30 mm below the nail head), or land on the box and miss the nail
+    from affordance_core.arm import axis_rotation
+    from affordance_core.model import build_tool_model
+    from affordance_core.superquadric import Superquadric
+    from affordance_core.tools import BUILTIN_TOOLS
+
+    tool = BUILTIN_TOOLS["hammer"]
+    parts = {p.label: p.superquadric for p in tool.parts}
+    cloud = tool.cloud(n_points=20_000)
+    hammer = build_tool_model(cloud, parts, tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
+    assert strike.box_clearance_m(hammer) == pytest.approx(strike.nail_travel_m())  # its face meets the nail first
+    blow = strike.nominal_blow(hammer)
+    beside = blow.strike_from_elbow_m + np.array([0.0, 0.03, -drop_m])  # world axes, from the elbow
+    centre = blow.elbow_m + axis_rotation(1, blow.contact_angle_rad).T @ beside
+    ball = Superquadric(a1=0.006, a2=0.006, a3=0.006, e1=1.0, e2=1.0, translation=list(centre))
+    blocked = build_tool_model(cloud, parts | {4: ball}, tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
+    clearance = strike.box_clearance_m(blocked)
+    assert clearance == pytest.approx(0.03 - drop_m - 0.006, abs=2e-4)
+    result = get_task("hammering").simulate(blocked, 10, seed="strike-blocked")
+    assert result.score == pytest.approx(depth_m, abs=1e-3)
+    assert (set(result.statuses) == {"miss"}) == (clearance <= 0.0)
+    assert strike.ideal_score_m(blocked) > 0.015  # the ideal blow alone does not see the ball
