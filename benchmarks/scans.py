@@ -28,7 +28,9 @@ clouds it was trained beside; beside it, how often the ideal blow's does
 learnt, so no family is held out). ``--out`` keeps, per copy, the
 simulator's depth and trial statuses beside the ideal depth and how far
 the tool can move down before a part of it meets the box
-(``strike.box_clearance_m``).
+(``strike.box_clearance_m``); the table also says how often the ideal
+blow stopped there (a miss where a part reaches into the box) follows the
+simulator.
 
 ``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
 baseline the scans lose against). ``sl_2v_mesh`` is ``sl_2v`` as a scanner's
@@ -74,7 +76,7 @@ from affordance_core.scanners import ScanSpec  # noqa: E402
 from affordance_core.scans import save_scan_mesh, scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
-from affordance_core.strike import box_clearance_m, ideal_score_m  # noqa: E402
+from affordance_core.strike import box_clearance_m, ideal_score_m, scored_depth_m  # noqa: E402
 from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
 
@@ -162,6 +164,8 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
                        ideal_depth_m=ideal_score_m(pairs.models[pair]),
                        clearance_m=box_clearance_m(pairs.models[pair]))
             out["ideal_category"] = task_spec(DEFAULT_TASK).category(out["ideal_depth_m"])
+            stopped = scored_depth_m(min(out["ideal_depth_m"], max(out["clearance_m"], 0.0)))
+            out["stopped_category"] = task_spec(DEFAULT_TASK).category(stopped)
     return out
 
 
@@ -204,13 +208,15 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                                   sim_statuses=verdict["sim_statuses"], ideal_depth_m=verdict["ideal_depth_m"],
                                   clearance_m=verdict["clearance_m"],
                                   follows_simulator=verdict["category"] == verdict["sim_category"],
-                                  ideal_follows_simulator=verdict["ideal_category"] == verdict["sim_category"])
+                                  ideal_follows_simulator=verdict["ideal_category"] == verdict["sim_category"],
+                                  stopped_follows_simulator=verdict["stopped_category"] == verdict["sim_category"])
             except ValueError as err:  # a copy the fit cannot model counts as a disagreement, and says why
                 result.update(error=str(err), pair_agrees=False)
                 if mass is not None and predictor is not None:
                     result["category_agrees"] = False
                     if simulate:
                         result["follows_simulator"] = result["ideal_follows_simulator"] = False
+                        result["stopped_follows_simulator"] = False
             row["presets"][preset] = result
     return row
 
@@ -218,8 +224,8 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
 def table(rows: list[dict], presets: list[str]) -> str:
     lines = ["| preset | clouds | points (median) | true parts seen | Rand auto | segments | pair agrees | "
              "MB+IM category agrees (rated) | mean abs category change | MB+IM = simulator (rated) | "
-             "ideal blow = simulator | scan s | segment s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "ideal blow = simulator | the same stopped where the tool meets the box | scan s | segment s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for preset in presets:
         results = [r["presets"][preset] for r in rows]
         rated = [(res, r) for res, r in zip(results, rows) if "category_agrees" in res]
@@ -230,6 +236,8 @@ def table(rows: list[dict], presets: list[str]) -> str:
         follows = f"{100 * np.mean(simulated):.0f}% ({len(simulated)})" if simulated else "-"
         ideal = [res["ideal_follows_simulator"] for res in results if "ideal_follows_simulator" in res]
         follows += f" | {100 * np.mean(ideal):.0f}%" if ideal else " | -"
+        stopped = [res["stopped_follows_simulator"] for res in results if "stopped_follows_simulator" in res]
+        follows += f" | {100 * np.mean(stopped):.0f}%" if stopped else " | -"
         lines.append(_row(preset, results, rated, change, agree, follows))
     return "\n".join(lines)
 
