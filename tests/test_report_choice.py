@@ -1,6 +1,5 @@
 """benchmarks/report_choice.py: a way of training chosen per family on the others, then judged on that family."""
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -9,16 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import benchmark_module
+
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks" / "report_choice.py"
 
 
 @pytest.fixture(scope="module")
 def choice():
-    spec = importlib.util.spec_from_file_location("report_choice", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("report_choice")
 
 
 def test_each_family_is_judged_by_the_way_the_other_families_chose(choice):

@@ -1,21 +1,16 @@
 """benchmarks/task_calibration.py's judging: edges, and an outcome's or a world's own constant, chosen on the other
 families."""
 
-import importlib.util
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "task_calibration.py"
+from tests.conftest import benchmark_module
 
 
 @pytest.fixture(scope="module")
 def calibration():
-    spec = importlib.util.spec_from_file_location("task_calibration", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("task_calibration")
 
 
 def rows(high_for_good: dict[str, float]) -> list[dict]:
