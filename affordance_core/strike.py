@@ -146,8 +146,10 @@ def box_clearance_m(model: ToolModel, params: SceneParams = SceneParams()) -> fl
     """How far the positioned tool, posed at its nominal blow (:func:`nominal_blow`) with the nail under its
     striking point, can move straight down before the nail's head meets the box or a part of the tool meets
     the box's top or the table, m: at most :func:`nail_travel_m`, 0 or less where a part already reaches
-    into the box or below the table (the blow lands on them, not on the nail). Collision-mesh vertices of
-    every part, as the simulator meshes them."""
+    into the box or below the table (the tool meets them before the nail). Approximate: the trials swing
+    rather than drop and the tool, let go at contact, may pivot on past the box and still drive the nail
+    (``benchmarks/ideal_blow.py``); and only the collision meshes' vertices are tested, not their hulls'
+    faces, so a face spanning the box between vertices outside it is missed."""
     blow = nominal_blow(model, params)
     rotation = axis_rotation(1, blow.contact_angle_rad)
     vertices = np.concatenate([sq.mesh(params.mesh_n_eta, params.mesh_n_omega)[0] for sq in model.parts.values()])

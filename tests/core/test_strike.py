@@ -91,7 +91,7 @@ def test_a_part_below_the_striking_point_stops_the_blow_where_it_meets_the_box(d
     # a 6 mm ball beside the hammer's face, 3 cm to the side and drop_m lower: the trials stop where it meets
     # the box's top (30 mm below the nail head), or land on the box and miss the nail
     from affordance_core.arm import axis_rotation
-    from affordance_core.model import build_tool_model
+    from affordance_core.model import build_tool_model, positioning_transform
     from affordance_core.superquadric import Superquadric
     from affordance_core.tools import BUILTIN_TOOLS
 
@@ -102,12 +102,14 @@ def test_a_part_below_the_striking_point_stops_the_blow_where_it_meets_the_box(d
     assert strike.box_clearance_m(hammer) == pytest.approx(strike.nail_travel_m())  # its face meets the nail first
     blow = strike.nominal_blow(hammer)
     beside = blow.strike_from_elbow_m + np.array([0.0, 0.03, -drop_m])  # world axes, from the elbow
-    centre = blow.elbow_m + axis_rotation(1, blow.contact_angle_rad).T @ beside
+    centre = blow.elbow_m + axis_rotation(1, blow.contact_angle_rad).T @ beside  # the positioned tool's frame
+    rotation, translation = positioning_transform(parts[tool.grasp_label], parts[tool.action_label], cloud.points)
+    centre = rotation.T @ (centre - translation)  # the parts' own frame, which build_tool_model positions
     ball = Superquadric(a1=0.006, a2=0.006, a3=0.006, e1=1.0, e2=1.0, translation=list(centre))
     blocked = build_tool_model(cloud, parts | {4: ball}, tool.grasp_label, tool.action_label, mass_kg=tool.mass_kg)
     clearance = strike.box_clearance_m(blocked)
     assert clearance == pytest.approx(0.03 - drop_m - 0.006, abs=2e-4)
     result = get_task("hammering").simulate(blocked, 10, seed="strike-blocked")
-    assert result.score == pytest.approx(depth_m, abs=1e-3)
+    assert result.score == pytest.approx(depth_m, abs=1.5e-3)  # a mode on whole-millimetre bins
     assert (set(result.statuses) == {"miss"}) == (clearance <= 0.0)
     assert strike.ideal_score_m(blocked) > 0.015  # the ideal blow alone does not see the ball
