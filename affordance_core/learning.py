@@ -193,8 +193,9 @@ class Predictor:
                     and isinstance(offset.get("bounds", False), bool)):
                 raise ValueError("offset must name an input and a positive ceiling, on log depths (bounds: "
                                  "true or false)")
-        offset_bounds = bool(offset.get("bounds", False)) if offset is not None else False
+        offset_bounds = False
         if offset is not None:
+            offset_bounds = bool(offset.get("bounds", False))
             offset = (str(offset["input"]), float(offset["ceiling"]))
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
                    np.asarray([scaler["y_mean"], scaler["y_scale"]], float)]

@@ -249,10 +249,12 @@ def nail_depth_m(mass_kg: float, speed_m_s: float, params: SceneParams = ScenePa
     return mass_kg * speed_m_s**2 / (2.0 * friction)
 
 
-def scored_depth_m(depth_m: float, params: SceneParams = SceneParams()) -> float:
-    """A blow's depth scored as the trials score theirs: stopped by the box, on whole-millimetre bins
+def scored_depth_m(depth_m: float, params: SceneParams = SceneParams(), stop_m: float | None = None) -> float:
+    """A blow's depth scored as the trials score theirs: stopped by the box (or sooner, at ``stop_m`` where a
+    part of the tool meets it first: :func:`box_clearance_m`, taken as 0 at least), on whole-millimetre bins
     (``TaskSpec.bin_width``), m."""
-    return binned_mode([min(depth_m, nail_travel_m(params))], task_spec(DEFAULT_TASK).bin_width)
+    stop = nail_travel_m(params) if stop_m is None else min(max(stop_m, 0.0), nail_travel_m(params))
+    return binned_mode([min(depth_m, stop)], task_spec(DEFAULT_TASK).bin_width)
 
 
 def ideal_score_m(model: ToolModel, params: SceneParams = SceneParams()) -> float:

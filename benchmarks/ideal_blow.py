@@ -55,9 +55,9 @@ def inelastic_depth_m(effective_mass_kg: float, strike_speed_m_s: float, params:
     return nail_depth_m(mass_kg, effective_mass_kg * strike_speed_m_s / mass_kg, params)
 
 
-def scored_category(depth_m: float) -> int:
-    """A depth's category as the simulator scores a blow (``strike.scored_depth_m``)."""
-    return depth_category(scored_depth_m(depth_m))
+def scored_category(depth_m: float, stop_m: float | None = None) -> int:
+    """A depth's category as the simulator scores a blow (``strike.scored_depth_m``), stopped at ``stop_m``."""
+    return depth_category(scored_depth_m(depth_m, stop_m=stop_m))
 
 
 def judge(tool: LabelledTool) -> dict:
@@ -98,7 +98,7 @@ def table(rows: list[dict]) -> str:
                        for r in rows])
     speed = [abs(r["ideal_speed_rad_s"] / r["sim_speed_rad_s"] - 1) for r in rows if r["sim_speed_rad_s"]]
     clearance = np.array([r["clearance_m"] for r in rows])
-    stopped = np.array([scored_category(min(d, max(c, 0.0))) for d, c in zip(ideal_d, clearance)])
+    stopped = np.array([scored_category(d, c) for d, c in zip(ideal_d, clearance)])
     lines = ["| judge | tools | category = simulator's | within one | Spearman depth~simulator | exact vs people "
              "| Spearman depth~rating |", "|---|---:|---:|---:|---:|---:|---:|",
              f"| ideal blow | {len(rows)} | {np.mean(ideal == sim):.0%} | {np.mean(abs(ideal - sim) <= 1):.0%} "

@@ -164,7 +164,7 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
                        ideal_depth_m=ideal_score_m(pairs.models[pair]),
                        clearance_m=box_clearance_m(pairs.models[pair]))
             out["ideal_category"] = task_spec(DEFAULT_TASK).category(out["ideal_depth_m"])
-            stopped = scored_depth_m(min(out["ideal_depth_m"], max(out["clearance_m"], 0.0)))
+            stopped = scored_depth_m(out["ideal_depth_m"], stop_m=out["clearance_m"])
             out["stopped_category"] = task_spec(DEFAULT_TASK).category(stopped)
     return out
 

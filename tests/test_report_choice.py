@@ -3,15 +3,13 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.conftest import benchmark_module
+from tests.conftest import REPO_ROOT, benchmark_module
 
-REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "benchmarks" / "report_choice.py"
+SCRIPT = REPO_ROOT / "benchmarks" / "report_choice.py"
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +32,7 @@ def test_each_family_is_judged_by_the_way_the_other_families_chose(choice):
 
 
 def test_the_shipped_toolweb_report_against_itself_keeps_the_first_and_its_own_figures(tmp_path):
-    report = REPO / "reports" / "toolweb" / "report.json"
+    report = REPO_ROOT / "reports" / "toolweb" / "report.json"
     done = subprocess.run([sys.executable, str(SCRIPT), str(report), str(report)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     tools = [t for t in json.loads(report.read_text())["tools"] if "MB+IM" in t["judges"]]
