@@ -4,17 +4,19 @@ dataset rows are written (``rows.variant_row``) and tools are scored (``scoring.
 from __future__ import annotations
 
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES, ToolModel, x_offset_m
-from affordance_core.strike import ideal_blow
+from affordance_core.strike import box_clearance_m, ideal_blow
 
-FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m", "blow_depth_m")
+FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m", "blow_depth_m",
+                                                                     "box_clearance_m")
 """Every input a predictor may read (:func:`feature_row`)."""
 
 
 def feature_row(model: ToolModel) -> dict[str, float]:
     """The inputs of a positioned tool, keyed by ``FEATURE_NAMES``: the 10-vector, the three principal moments
     (kg*m^2), mass (kg), centre of mass (m), the pivot's X-offset (m) and the depth its ideal blow in the
-    striking arm drives the nail (``strike.ideal_blow``, m: the physics a shape's family does not change).
-    Every task's rows carry the blow, for one row builder; only hammering's predictors read it."""
+    striking arm drives the nail (``strike.ideal_blow``, m: the physics a shape's family does not change) and
+    how far the tool can move down at that blow before a part of it meets the box (``strike.box_clearance_m``,
+    m). Every task's rows carry both, for one row builder; only hammering's predictors read them."""
     values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
-              x_offset_m(model), ideal_blow(model).depth_m)
+              x_offset_m(model), ideal_blow(model).depth_m, box_clearance_m(model))
     return {name: float(value) for name, value in zip(FEATURE_NAMES, values, strict=True)}

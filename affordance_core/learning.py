@@ -31,7 +31,7 @@ MASS_INPUTS = INERTIA_INPUTS + ("mass_kg",)
 SWING_INPUTS = MASS_INPUTS + COM_NAMES + ("x_offset_m",)
 """Ours also reads where the mass sits and where the tool pivots: with the moments about the centre of mass
 they fix the moment about the pivot, which sets how fast the arm swings the tool."""
-BLOW_INPUTS = SWING_INPUTS + ("blow_depth_m",)
+BLOW_INPUTS = SWING_INPUTS + ("blow_depth_m", "box_clearance_m")
 """Hammering's ours also reads the depth of the tool's ideal blow (``strike.ideal_blow``) and learns on top of
 it: the swing's physics worked out by hand, the same for every family, so the nets mostly learn what the shape
 costs a real blow (a miss, a glance, the box's stop) rather than relearn the arm's mechanics from each
@@ -39,7 +39,9 @@ family's shapes. The ideal blow leaves out only losses (a glance, a miss, the bo
 taken as a bound and the nets learn only a cost (``offset_bounds``). It is not a strict one: a trial's arc and
 effort vary about the ideal blow's means. Free to add depth, the nets added it to families they had not seen
 (bottles, rolling pins) where the trials gave none; bounded was chosen by family folds
-(``benchmarks/report_choice.py``)."""
+(``benchmarks/report_choice.py``). The ideal blow is stopped where a part of the tool meets the box
+(``strike.box_clearance_m``, ``offset_stop``): the part that reaches into it ends the blow before the nail does,
+which the nets, shown only the grasp and action parts, cannot see."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,7 @@ class PredictorSpec:
     sorted_axes: bool = False  # a1..a3 taken thinnest first (``TaskSpec.sorted_action_axes``)
     offset: tuple[str, float] | None = None  # log_depth only: learn it less this input's depth (up to a ceiling, m)
     offset_bounds: bool = False  # with offset: its depth taken as a bound, so the nets learn only a cost
+    offset_stop: str | None = None  # with offset: the input (m) its depth stops at, taken as 0 at least
 
 
 OURS = "MB+IM"
@@ -75,11 +78,12 @@ PREDICTOR_SPECS: dict[str, PredictorSpec] = {
     "HP-I": PredictorSpec("HP-I", VECTOR_INPUTS, ("hammer", "pencil"),
                           description="thesis: hammer and pencil variants, the 10-vector"),
     OURS: replace(_OURS_SWING, inputs=BLOW_INPUTS, log_inputs=_OURS_SWING.log_inputs + ("blow_depth_m",),
-                  offset=("blow_depth_m", nail_travel_m()), offset_bounds=True,
+                  offset=("blow_depth_m", nail_travel_m()), offset_bounds=True, offset_stop="box_clearance_m",
                   description="ours: every base tool (built-ins and ToolWeb), Sobol variants; 10-vector, "
-                              "inertia, mass, centre of mass, pivot X-offset and the ideal blow's depth; "
-                              "sizes, masses and that depth as logs; learns what the shape costs the ideal "
-                              "blow (the log depth less the ideal one's, stopped by the box, at most 0)"),
+                              "inertia, mass, centre of mass, pivot X-offset, the ideal blow's depth and the "
+                              "tool's clearance over the box; sizes, masses and that depth as logs; learns what "
+                              "the shape costs the ideal blow (the log depth less the ideal one's, stopped by "
+                              "the box or where a part meets it, at most 0)"),
 }
 """The thesis' three predictors and ours (multi-base, inertia and mass: MB+IM)."""
 
@@ -112,10 +116,11 @@ class Predictor:
     offset_bounds: bool = False
     """With ``offset``: the offset's depth is taken as a bound, so each net's difference is taken as at most 0
     (the ensemble's mean and spread are then those of the bounded members)."""
+    offset_stop: str | None = None
+    """With ``offset``: the input (m, taken as 0 at least) at which the offset's depth stops."""
 
     def __post_init__(self) -> None:
-        if self.offset_bounds and self.offset is None:
-            raise ValueError(f"{self.name}: offset_bounds needs an offset")
+        _check_offset(self.name, self.inputs, self.log_depth, self.offset, self.offset_bounds, self.offset_stop)
 
     @property
     def task(self) -> str:
@@ -131,7 +136,8 @@ class Predictor:
         z = (_transformed(x, self.inputs, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
         if self.offset is not None:
-            out = (np.minimum(out, 0.0) if self.offset_bounds else out) + _offset_target(x, self.inputs, self.offset)
+            out = (np.minimum(out, 0.0) if self.offset_bounds else out) + \
+                _offset_target(x, self.inputs, self.offset, self.offset_stop)
         if self.category_knots is not None:
             return from_category_scale(out, self.category_knots)
         return _depth_from_target(out) if self.log_depth else out
@@ -148,9 +154,10 @@ class Predictor:
     def to_dict(self) -> dict:
         knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
         axes = {"sorted_axes": True} if self.sorted_axes else {}
-        bounds = {"bounds": True} if self.offset_bounds else {}
+        extras = ({"bounds": True} if self.offset_bounds else {}) | \
+            ({"stop": self.offset_stop} if self.offset_stop else {})
         offset = {} if self.offset is None else {"offset": {"input": self.offset[0], "ceiling": self.offset[1],
-                                                            **bounds}}
+                                                            **extras}}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
                 "log_depth": self.log_depth, **knots, **axes, **offset,
                 "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
@@ -190,12 +197,12 @@ class Predictor:
             if not (isinstance(offset, Mapping) and offset.get("input") in inputs and data.get("log_depth", False)
                     and not isinstance(ceiling, bool)
                     and isinstance(ceiling, (int, float)) and 0 < ceiling < float("inf")
-                    and isinstance(offset.get("bounds", False), bool)):
+                    and isinstance(offset.get("bounds", False), bool) and offset.get("stop", inputs[0]) in inputs):
                 raise ValueError("offset must name an input and a positive ceiling, on log depths (bounds: "
-                                 "true or false)")
-        offset_bounds = False
+                                 "true or false; stop: an input)")
+        offset_bounds, offset_stop = False, None
         if offset is not None:
-            offset_bounds = bool(offset.get("bounds", False))
+            offset_bounds, offset_stop = bool(offset.get("bounds", False)), offset.get("stop")
             offset = (str(offset["input"]), float(offset["ceiling"]))
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
                    np.asarray([scaler["y_mean"], scaler["y_scale"]], float)]
@@ -211,7 +218,7 @@ class Predictor:
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
                    log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes,
-                   offset=offset, offset_bounds=offset_bounds)
+                   offset=offset, offset_bounds=offset_bounds, offset_stop=offset_stop)
 
 
 _LOG_FLOOR = 1e-12
@@ -226,10 +233,26 @@ def _depth_from_target(target: np.ndarray) -> np.ndarray:
     return np.expm1(target) / 1e3
 
 
-def _offset_target(x: np.ndarray, inputs: Sequence[str], offset: tuple[str, float]) -> np.ndarray:
-    """The log-depth target of the offset input's depth (m), up to its ceiling, per row of ``x``."""
+def _offset_target(x: np.ndarray, inputs: Sequence[str], offset: tuple[str, float],
+                   stop: str | None = None) -> np.ndarray:
+    """The log-depth target of the offset input's depth (m), up to its ceiling and, with ``stop``, up to that
+    input's value (m), per row of ``x``."""
+    x = np.asarray(x, float)
     name, ceiling = offset
-    return _target_from_depth(np.minimum(np.asarray(x, float)[:, list(inputs).index(name)], ceiling))
+    depth = np.minimum(x[:, list(inputs).index(name)], ceiling)
+    if stop is not None:
+        depth = np.minimum(depth, x[:, list(inputs).index(stop)])
+    return _target_from_depth(depth)
+
+
+def _check_offset(name: str, inputs: Sequence[str], log_depth: bool, offset: tuple[str, float] | None,
+                  bounds: bool, stop: str | None) -> None:
+    if offset is not None and (not log_depth or offset[0] not in inputs):
+        raise ValueError(f"{name}: an offset is an input's depth, learnt on log depths")
+    if (bounds or stop is not None) and offset is None:
+        raise ValueError(f"{name}: offset_bounds and offset_stop need an offset")
+    if stop is not None and stop not in inputs:
+        raise ValueError(f"{name}: the offset's stop {stop} is not an input")
 
 
 CATEGORY_SCALE = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
@@ -306,7 +329,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                     log_inputs: Sequence[str] = (), hidden: int = HIDDEN, log_depth: bool = False,
                     category: Callable[[float], int] = depth_category, unit: str = "m",
                     category_knots: Sequence[float] | None = None, sorted_axes: bool = False,
-                    offset: tuple[str, float] | None = None, offset_bounds: bool = False) -> Predictor:
+                    offset: tuple[str, float] | None = None, offset_bounds: bool = False,
+                    offset_stop: str | None = None) -> Predictor:
     """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, outcome): a
     nail's depth in m by default, else a task's outcome in ``unit``, graded by ``category``.
 
@@ -315,7 +339,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     ``log_depth``, log(1 + depth in mm), or with ``category_knots`` the outcome on the category scale
     (:func:`to_category_scale`); with ``offset`` (an input and a ceiling, m; log depths only) the log depth less
     that input's, so the nets learn the difference from a depth worked out by hand (``strike.ideal_blow``),
-    and with ``offset_bounds`` only a cost (differences above 0 taken as 0, in training and prediction);
+    and with ``offset_bounds`` only a cost (differences above 0 taken as 0, in training and prediction),
+    with ``offset_stop`` that depth stopped at another input's value (m: ``strike.box_clearance_m``);
     with ``sorted_axes`` the semi-axes a1..a3 are taken thinnest first. Metrics:
     the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
@@ -339,13 +364,10 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     knots = None if category_knots is None else _checked_knots(tuple(category_knots))
     if knots is not None and log_depth:
         raise ValueError(f"{name}: learn on the category scale or log depths, not both")
-    if offset is not None and (not log_depth or offset[0] not in inputs):
-        raise ValueError(f"{name}: an offset is an input's depth, learnt on log depths")
+    _check_offset(name, inputs, log_depth, offset, offset_bounds, offset_stop)
     target = to_category_scale(y, knots) if knots is not None else _target_from_depth(y) if log_depth else y
-    if offset_bounds and offset is None:
-        raise ValueError(f"{name}: offset_bounds needs an offset")
     if offset is not None:
-        target = target - _offset_target(x, inputs, offset)
+        target = target - _offset_target(x, inputs, offset, offset_stop)
         if offset_bounds:
             target = np.minimum(target, 0.0)
     y_mean, y_scale = float(target[train].mean()), float(target[train].std()) or 1.0
@@ -360,7 +382,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
         runs.append(run)
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
                           log_depth=log_depth, category_knots=knots, sorted_axes=sorted_axes, offset=offset,
-                          offset_bounds=offset_bounds)
+                          offset_bounds=offset_bounds, offset_stop=offset_stop)
     members_pred = predictor.predict_members(x[test])
     member_metrics = [regression_metrics(y[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
@@ -369,7 +391,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
     return Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}),
-                     log_inputs, log_depth, knots, sorted_axes, offset, offset_bounds)
+                     log_inputs, log_depth, knots, sorted_axes, offset, offset_bounds, offset_stop)
 
 
 def table_hash(columns: Mapping[str, Sequence]) -> str:
@@ -473,4 +495,5 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
     return train_predictor(registered, spec.inputs, x, y, members=members or spec.members, meta=meta,
                            log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth,
                            category=task.category, unit=task.unit, category_knots=spec.category_knots,
-                           sorted_axes=spec.sorted_axes, offset=spec.offset, offset_bounds=spec.offset_bounds)
+                           sorted_axes=spec.sorted_axes, offset=spec.offset, offset_bounds=spec.offset_bounds,
+                           offset_stop=spec.offset_stop)

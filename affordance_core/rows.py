@@ -25,7 +25,7 @@ N_TRIALS = 10
 lifting's mean)."""
 
 
-KEYED_FEATURES = {DEFAULT_TASK: ("blow_depth_m",)}
+KEYED_FEATURES = {DEFAULT_TASK: ("blow_depth_m", "box_clearance_m")}
 """Feature columns a task's predictors read that its rows of before them lack (null, read from older files):
 its base keys name them, so those rows are of an older base version and ``generate`` writes the rows anew."""
 

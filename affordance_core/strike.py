@@ -258,6 +258,7 @@ def scored_depth_m(depth_m: float, params: SceneParams = SceneParams(), stop_m: 
 
 
 def ideal_score_m(model: ToolModel, params: SceneParams = SceneParams()) -> float:
-    """The ideal blow's depth scored as the trials score theirs (:func:`scored_depth_m`), m: a judge beside
-    the simulator that needs no simulator."""
-    return scored_depth_m(ideal_blow(model, params).depth_m, params)
+    """The ideal blow's depth stopped where a part of the tool meets the box (:func:`box_clearance_m`) and
+    scored as the trials score theirs (:func:`scored_depth_m`), m: a judge beside the simulator that needs no
+    simulator."""
+    return scored_depth_m(ideal_blow(model, params).depth_m, params, stop_m=box_clearance_m(model, params))

@@ -3,7 +3,8 @@
 MB+IM (every family) and its family folds are trained as ``affordance train
 --dataset D --predictor MB+IM --folds K`` trains them, on the same rows, but
 with the named inputs left out (``--without``; the offset too, when it is one
-of them: the nets then learn the depth itself) or with the ideal blow's depth
+of them: the nets then learn the depth itself; its stop, when that is: the
+ideal blow then runs to the box) or with the ideal blow's depth
 taken as a bound (``--offset-bounds`` on or off: the nets learn only what the
 shape costs it). ``benchmarks/scans.py --simulate --store OUT`` or
 ``affordance evaluate`` in OUT then judge them beside the shipped ones
@@ -62,6 +63,7 @@ def main() -> None:
         spec, inputs=tuple(n for n in spec.inputs if n not in dropped),
         log_inputs=tuple(n for n in spec.log_inputs if n not in dropped),
         offset=offset, offset_bounds=bounds and offset is not None,
+        offset_stop=spec.offset_stop if offset is not None and spec.offset_stop not in dropped else None,
         description=f"{spec.description} (ablation: {'; '.join(changes)})")
     from flows.train import train_predictors
 

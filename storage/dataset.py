@@ -82,6 +82,7 @@ DATASET_SCHEMA = pa.schema(
     + [pa.field(name, pa.float64()) for name in COM_NAMES]
     + [pa.field("x_offset_m", pa.float64()),
        pa.field("blow_depth_m", pa.float64()),                  # affordance_core.strike.ideal_blow's depth
+       pa.field("box_clearance_m", pa.float64()),               # affordance_core.strike.box_clearance_m
        pa.field("trial_outcomes", pa.list_(pa.float64())),     # in the task's unit (hammering: depth, m)
        pa.field("trial_statuses", pa.list_(pa.string())),      # affordance_core.trials.TRIAL_STATUSES
        pa.field("outcome", pa.float64()),                        # the trials' score: Task.aggregate
@@ -273,8 +274,9 @@ def _failed_files(name: str, store) -> list[Path]:
 
 def _legacy_upgraded(table: pa.Table) -> pa.Table:
     """A table of an older schema in the current one: no ``base_key``, the legacy key; no ``task``,
-    hammering's (its depth columns renamed); ``mode_outcome`` renamed ``outcome``; no ``blow_depth_m``, null
-    (hammering's base keys name the column since, so such rows are of an older base version there)."""
+    hammering's (its depth columns renamed); ``mode_outcome`` renamed ``outcome``; no ``blow_depth_m`` or
+    ``box_clearance_m``, null (hammering's base keys name the columns since, so such rows are of an older base
+    version there)."""
     names = table.schema.names
     if "base_key" not in names and "base" in names:
         column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
@@ -290,6 +292,10 @@ def _legacy_upgraded(table: pa.Table) -> pa.Table:
     if "blow_depth_m" not in names and "x_offset_m" in names:
         column = pa.nulls(table.num_rows, pa.float64())
         table = table.add_column(names.index("x_offset_m") + 1, DATASET_SCHEMA.field("blow_depth_m"), column)
+    names = table.schema.names
+    if "box_clearance_m" not in names and "blow_depth_m" in names:
+        column = pa.nulls(table.num_rows, pa.float64())
+        table = table.add_column(names.index("blow_depth_m") + 1, DATASET_SCHEMA.field("box_clearance_m"), column)
     return table
 
 
@@ -580,7 +586,7 @@ def _old_schema_files(name: str, store) -> list[Path]:
                 names = pq.read_schema(path).names
             except (pa.ArrowInvalid, OSError) as err:
                 raise ToolInputError(path, f"not a readable Parquet file ({err})") from None
-            if "task" not in names or "blow_depth_m" not in names or not set(names).isdisjoint(LEGACY_COLUMNS):
+            if "task" not in names or "box_clearance_m" not in names or not set(names).isdisjoint(LEGACY_COLUMNS):
                 found.append(path)
     return found
 

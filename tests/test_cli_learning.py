@@ -27,8 +27,11 @@ def test_score_built_ins_with_the_shipped_predictors(tmp_path):
     pan = score("fryingpan", store=tmp_path)
     assert pan["predictions"]["MB+IM"]["category"] >= 3
     # beside the predictors, the blow worked out by hand, scored as the simulator scores one
-    assert hammer["ideal_blow"]["category"] == 4 and pencil["ideal_blow"] == {"depth_m": 0.0, "category": 1}
+    assert hammer["ideal_blow"]["category"] == 4 and pencil["ideal_blow"]["depth_m"] == 0.0 \
+        and pencil["ideal_blow"]["category"] == 1
     assert pan["ideal_blow"]["depth_m"] == pytest.approx(0.028)  # the box stops the nail
+    assert hammer["ideal_blow"]["box_clearance_m"] == pytest.approx(0.028)  # no part hangs below its face
+
 
 def test_score_a_toolweb_tool_with_its_mass_and_one_predictor(tmp_path, toolweb):
     result = score(str(toolweb / "hammer_1_3dwh.ply"), "--mass", "0.5", "--predictor", "MB+IM", store=tmp_path)

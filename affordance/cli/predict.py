@@ -139,7 +139,8 @@ def _print_scored(spec, result: dict, primary: str) -> None:
     if "ideal_blow" in result:
         blow = result["ideal_blow"]
         click.echo(f"  {'ideal':<6} {spec.shown(blow[spec.key], 1):>9}         category {blow['category']} "
-                   f"({CATEGORY_NAMES[blow['category']]}), the blow worked out by hand at the pair held")
+                   f"({CATEGORY_NAMES[blow['category']]}), the blow worked out by hand at the pair held"
+                   f"{'' if blow['box_clearance_m'] > 0 else ', a part meeting the box first'}")
     click.echo(f"  {result['seconds']:.2f} s")
 
 
@@ -174,10 +175,12 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
                        max_pairs=n_pairs or None, task=task_name)
     result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
     if task_name == DEFAULT_TASK:  # beside the predictors, the blow worked out by hand at the pair held
-        from affordance_core.strike import ideal_score_m
+        from affordance_core.strike import box_clearance_m, ideal_score_m
 
-        depth_m = ideal_score_m(pairs.models[(result["grasp_part"], result["action_part"])])
-        result["ideal_blow"] = {"depth_m": depth_m, "category": spec.category(depth_m)}
+        held = pairs.models[(result["grasp_part"], result["action_part"])]
+        depth_m = ideal_score_m(held)
+        result["ideal_blow"] = {"depth_m": depth_m, "category": spec.category(depth_m),
+                                "box_clearance_m": box_clearance_m(held)}
     else:  # hammering's output is as it was before there were other tasks
         result = {"tool": result["tool"], "task": task_name, **result}
     emit(result | {"seconds": time.perf_counter() - started}, as_json, lambda r: _print_scored(spec, r, primary))

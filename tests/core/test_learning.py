@@ -222,7 +222,30 @@ def test_a_bounding_offset_lets_the_nets_learn_only_a_cost():
         Predictor.from_dict(bounded.to_dict() | {"offset": {"input": "ideal", "ceiling": 0.028, "bounds": "yes"}})
     with pytest.raises(ValueError, match="offset must name"):
         Predictor.from_dict(bounded.to_dict() | {"offset": "ideal"})
-    with pytest.raises(ValueError, match="needs an offset"):
+    with pytest.raises(ValueError, match="need an offset"):
         train_predictor("t", ("glance", "ideal"), x, y, log_depth=True, offset_bounds=True)
-    with pytest.raises(ValueError, match="needs an offset"):
+    with pytest.raises(ValueError, match="need an offset"):
         replace(bounded, offset=None)
+
+
+def test_a_stopped_offset_ends_the_ideal_depth_where_another_input_says():
+    # a part that meets the box first (the clearance, m; 0 or less: it already reaches into it) ends the blow
+    rng = np.random.default_rng(5)
+    ideal = rng.uniform(1e-3, 0.02, 400)
+    clearance = np.where(rng.uniform(size=400) < 0.3, rng.uniform(-0.01, 0.01, 400), 0.028)
+    x = np.column_stack([ideal, clearance])
+    y = np.minimum(ideal, np.maximum(clearance, 0.0))
+    stopped = train_predictor("t", ("ideal", "clearance"), x, y, members=2, log_depth=True,
+                              offset=("ideal", 0.028), offset_bounds=True, offset_stop="clearance")
+    members = stopped.predict_members(x)
+    assert (members <= y * (1 + 1e-9) + 1e-12).all() and (members[:, clearance <= 0] <= 1e-12).all()
+    assert stopped.to_dict()["offset"]["stop"] == "clearance"
+    again = Predictor.from_dict(stopped.to_dict())
+    assert again.offset_stop == "clearance" and np.array_equal(again.predict(x)[0], stopped.predict(x)[0])
+    with pytest.raises(ValueError, match="stop"):
+        Predictor.from_dict(stopped.to_dict() | {"offset": {"input": "ideal", "ceiling": 0.028, "stop": "other"}})
+    with pytest.raises(ValueError, match="not an input"):
+        train_predictor("t", ("ideal", "clearance"), x, y, log_depth=True, offset=("ideal", 0.028),
+                        offset_stop="other")
+    assert PREDICTOR_SPECS["MB+IM"].offset_stop == "box_clearance_m"
+    assert "box_clearance_m" in PREDICTOR_SPECS["MB+IM"].inputs

@@ -112,4 +112,5 @@ def test_a_part_below_the_striking_point_stops_the_blow_where_it_meets_the_box(d
     result = get_task("hammering").simulate(blocked, 10, seed="strike-blocked")
     assert result.score == pytest.approx(depth_m, abs=1.5e-3)  # a mode on whole-millimetre bins
     assert (set(result.statuses) == {"miss"}) == (clearance <= 0.0)
-    assert strike.ideal_score_m(blocked) > 0.015  # the ideal blow alone does not see the ball
+    assert strike.ideal_blow(blocked).depth_m > 0.015  # the ideal blow alone does not see the ball
+    assert strike.ideal_score_m(blocked) == pytest.approx(depth_m, abs=1.5e-3)  # its score stops where it meets it

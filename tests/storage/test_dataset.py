@@ -30,7 +30,8 @@ def row(vid: str, base: str = "hammer", *, error: str | None = None, depth_m: fl
         return design
     return {**design, **{n: 0.1 for n in VECTOR_NAMES}, "inertia_1_kg_m2": 1e-4, "inertia_2_kg_m2": 2e-3,
             "inertia_3_kg_m2": 2e-3, "mass_kg": 0.7, "density_kg_m3": 2000.0, "com_x_m": 0.01, "com_y_m": 0.0,
-            "com_z_m": 0.2, "x_offset_m": 0.05, "blow_depth_m": 0.01, "trial_outcomes": [depth_m] * 10,
+            "com_z_m": 0.2, "x_offset_m": 0.05, "blow_depth_m": 0.01, "box_clearance_m": 0.028,
+            "trial_outcomes": [depth_m] * 10,
             "trial_statuses": ["ok"] * 10, "outcome": depth_m, "category": 4, "mjcf_sha256": "ab" * 32}
 
 
@@ -145,16 +146,20 @@ def test_files_whose_score_was_the_mode_read_as_outcomes(tmp_path):
     assert sorted(pd.read_parquet(dataset_path("demo", tmp_path))["outcome"]) == [0.002, 0.004, 0.006]
 
 
-def test_files_from_before_the_ideal_blow_read_with_it_null_and_are_not_learnt_from(tmp_path):
+@pytest.mark.parametrize("missing", [("blow_depth_m", "box_clearance_m"), ("box_clearance_m",)])
+def test_files_from_before_the_ideal_blow_or_the_clearance_read_with_them_null_and_are_not_learnt_from(
+        tmp_path, missing):
     from affordance_core.learning import OURS, PREDICTOR_SPECS, training_rows
 
     write_batch([row("a1")], "demo", tmp_path)
     path = dataset_path("demo", tmp_path) / "pencil" / "old.parquet"
     path.parent.mkdir()
-    old = pa.Table.from_pylist([row("p1", "pencil")], schema=DATASET_SCHEMA).drop_columns(["blow_depth_m"])
+    old = pa.Table.from_pylist([row("p1", "pencil")], schema=DATASET_SCHEMA).drop_columns(list(missing))
     pq.write_table(old, path)
     table = read_dataset("demo", tmp_path)
-    assert table.column("blow_depth_m").to_pylist() == [0.01, None]
+    assert table.schema.equals(DATASET_SCHEMA, check_metadata=False)
+    assert table.column("box_clearance_m").to_pylist() == [0.028, None]
+    assert table.column("blow_depth_m").to_pylist() == [0.01, None if "blow_depth_m" in missing else 0.01]
     _, _, _, bases = training_rows(table, PREDICTOR_SPECS[OURS])  # MB+IM reads the column: the old row is left out
     assert bases == ["hammer"]
 
