@@ -60,7 +60,7 @@ class PredictorSpec:
     sorted_axes: bool = False  # a1..a3 taken thinnest first (``TaskSpec.sorted_action_axes``)
     offset: tuple[str, float] | None = None  # log_depth only: learn it less this input's depth (up to a ceiling, m)
     offset_bounds: bool = False  # with offset: its depth taken as a bound, so the nets learn only a cost
-    offset_stop: str | None = None  # with offset: the input (m) its depth stops at, taken as 0 at least
+    offset_stop: str | None = None  # with offset: the input (m) its depth stops at (0 at least); nets don't read it
 
 
 OURS = "MB+IM"
@@ -83,7 +83,7 @@ PREDICTOR_SPECS: dict[str, PredictorSpec] = {
                               "inertia, mass, centre of mass, pivot X-offset, the ideal blow's depth and the "
                               "tool's clearance over the box; sizes, masses and that depth as logs; learns what "
                               "the shape costs the ideal blow (the log depth less the ideal one's, stopped by "
-                              "the box or where a part meets it, at most 0)"),
+                              "the box or where a part meets it, at most 0; the nets do not read the clearance)"),
 }
 """The thesis' three predictors and ours (multi-base, inertia and mass: MB+IM)."""
 
@@ -117,7 +117,8 @@ class Predictor:
     """With ``offset``: the offset's depth is taken as a bound, so each net's difference is taken as at most 0
     (the ensemble's mean and spread are then those of the bounded members)."""
     offset_stop: str | None = None
-    """With ``offset``: the input (m, taken as 0 at least) at which the offset's depth stops."""
+    """With ``offset``: the input (m, taken as 0 at least) at which the offset's depth stops; the nets do not
+    read it (``x_mean``, ``x_scale`` and the nets' first layer span the other inputs)."""
 
     def __post_init__(self) -> None:
         _check_offset(self.name, self.inputs, self.log_depth, self.offset, self.offset_bounds, self.offset_stop)
@@ -133,7 +134,8 @@ class Predictor:
         if x.shape[1] != len(self.inputs):
             raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
                              f"got {x.shape[1]}")
-        z = (_transformed(x, self.inputs, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
+        seen, names = _net_view(x, self.inputs, self.offset_stop)
+        z = (_transformed(seen, names, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
         if self.offset is not None:
             out = (np.minimum(out, 0.0) if self.offset_bounds else out) + \
@@ -171,7 +173,11 @@ class Predictor:
         """The inverse of ``to_dict``; a malformed mapping raises ``KeyError``/``ValueError``."""
         scaler = data["scaler"]
         inputs = tuple(data["inputs"])
-        nets = tuple(Net(np.array(n["w1"], dtype=float).reshape(-1, len(inputs)),
+        stop = data.get("offset", {}).get("stop") if isinstance(data.get("offset"), Mapping) else None
+        if stop is not None and stop not in inputs:
+            raise ValueError("the offset's stop must name an input")
+        read = len(inputs) - (stop is not None)  # the nets do not read the offset's stop
+        nets = tuple(Net(np.array(n["w1"], dtype=float).reshape(-1, read),
                          np.array(n["b1"], dtype=float).reshape(-1),
                          np.array(n["w2"], dtype=float).reshape(-1), float(n["b2"])) for n in data["nets"])
         if any(not (len(n.b1) == len(n.w2) == len(n.w1)) for n in nets):
@@ -213,8 +219,8 @@ class Predictor:
         if not nets:
             raise ValueError("a predictor needs at least one net")
         return cls(name=str(data["name"]), inputs=inputs,
-                   x_mean=np.array(scaler["x_mean"], dtype=float).reshape(len(inputs)),
-                   x_scale=np.array(scaler["x_scale"], dtype=float).reshape(len(inputs)),
+                   x_mean=np.array(scaler["x_mean"], dtype=float).reshape(read),
+                   x_scale=np.array(scaler["x_scale"], dtype=float).reshape(read),
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
                    log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes,
@@ -245,14 +251,23 @@ def _offset_target(x: np.ndarray, inputs: Sequence[str], offset: tuple[str, floa
     return _target_from_depth(depth)
 
 
+def _net_view(x: np.ndarray, inputs: Sequence[str], stop: str | None) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The columns of ``x`` the nets read, and their names: every input but the offset's stop, which only
+    stops the offset's depth (the nets, bounded, could only take depth away with it)."""
+    if stop is None:
+        return x, tuple(inputs)
+    keep = [i for i, name in enumerate(inputs) if name != stop]
+    return np.asarray(x, float)[:, keep], tuple(inputs[i] for i in keep)
+
+
 def _check_offset(name: str, inputs: Sequence[str], log_depth: bool, offset: tuple[str, float] | None,
                   bounds: bool, stop: str | None) -> None:
     if offset is not None and (not log_depth or offset[0] not in inputs):
         raise ValueError(f"{name}: an offset is an input's depth, learnt on log depths")
     if (bounds or stop is not None) and offset is None:
         raise ValueError(f"{name}: offset_bounds and offset_stop need an offset")
-    if stop is not None and stop not in inputs:
-        raise ValueError(f"{name}: the offset's stop {stop} is not an input")
+    if stop is not None and (stop not in inputs or stop == offset[0]):
+        raise ValueError(f"{name}: the offset's stop {stop} is not an input other than its depth")
 
 
 CATEGORY_SCALE = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
@@ -340,7 +355,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     (:func:`to_category_scale`); with ``offset`` (an input and a ceiling, m; log depths only) the log depth less
     that input's, so the nets learn the difference from a depth worked out by hand (``strike.ideal_blow``),
     and with ``offset_bounds`` only a cost (differences above 0 taken as 0, in training and prediction),
-    with ``offset_stop`` that depth stopped at another input's value (m: ``strike.box_clearance_m``);
+    with ``offset_stop`` that depth stopped at another input's value (m: ``strike.box_clearance_m``), which the
+    nets do not read;
     with ``sorted_axes`` the semi-axes a1..a3 are taken thinnest first. Metrics:
     the ensemble's and each member's RMSE, R^2 and category
     agreement on the test rows, none of which any member saw.
@@ -353,18 +369,20 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
         raise ValueError(f"{name}: the training rows hold NaN or infinite values")
     inputs, log_inputs = tuple(inputs), tuple(log_inputs)
-    if set(log_inputs) - set(inputs):
-        raise ValueError(f"{name}: log inputs {sorted(set(log_inputs) - set(inputs))} are not inputs")
+    if set(log_inputs) - set(inputs) or offset_stop in log_inputs:
+        raise ValueError(f"{name}: log inputs {sorted(set(log_inputs) - set(inputs))} are not inputs, or "
+                         f"hold the offset's stop")
     if sorted_axes and not set(AXES) <= set(inputs):
         raise ValueError(f"{name}: sorted_axes needs the inputs {', '.join(AXES)}")
     train, val, test = split_indices(len(x), split_seed)
-    xl = _transformed(x, inputs, log_inputs, sorted_axes)
+    seen, names = _net_view(x, inputs, offset_stop)
+    _check_offset(name, inputs, log_depth, offset, offset_bounds, offset_stop)
+    xl = _transformed(seen, names, log_inputs, sorted_axes)
     x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
     knots = None if category_knots is None else _checked_knots(tuple(category_knots))
     if knots is not None and log_depth:
         raise ValueError(f"{name}: learn on the category scale or log depths, not both")
-    _check_offset(name, inputs, log_depth, offset, offset_bounds, offset_stop)
     target = to_category_scale(y, knots) if knots is not None else _target_from_depth(y) if log_depth else y
     if offset is not None:
         target = target - _offset_target(x, inputs, offset, offset_stop)

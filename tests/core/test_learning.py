@@ -240,6 +240,7 @@ def test_a_stopped_offset_ends_the_ideal_depth_where_another_input_says():
     members = stopped.predict_members(x)
     assert (members <= y * (1 + 1e-9) + 1e-12).all() and (members[:, clearance <= 0] <= 1e-12).all()
     assert stopped.to_dict()["offset"]["stop"] == "clearance"
+    assert len(stopped.x_mean) == 1 and stopped.nets[0].w1.shape[1] == 1  # the nets do not read the stop
     again = Predictor.from_dict(stopped.to_dict())
     assert again.offset_stop == "clearance" and np.array_equal(again.predict(x)[0], stopped.predict(x)[0])
     with pytest.raises(ValueError, match="stop"):
