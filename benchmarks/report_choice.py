@@ -9,7 +9,13 @@ figure is the share of tools agreeing so, against the simulator's category
 and against people's rating. A way chosen for every family is chosen
 without looking at any family it is judged on.
 
+With ``--preset P`` the two files are ``benchmarks/scans.py --simulate
+--out`` results instead, and the tools are their rated scan copies of
+preset P, judged against the simulator at the pair held (scan copies have
+no ratings of their own).
+
     PYTHONPATH=. python benchmarks/report_choice.py /tmp/free/report/report.json reports/toolweb/report.json
+    PYTHONPATH=. python benchmarks/report_choice.py --preset sl_2v_mesh A.json B.json
 """
 
 from __future__ import annotations
@@ -40,6 +46,22 @@ def categories(path: Path, predictor: str) -> dict[str, tuple[str, int, int, int
             for t in tools if predictor in t["judges"] and "simulator" in t["judges"]}
 
 
+def scan_categories(path: Path, preset: str) -> dict[str, tuple[str, int, int, None]]:
+    """Per rated scan copy of ``preset`` simulated (``benchmarks/scans.py --simulate --out``): its class, MB+IM's
+    and the simulator's category, and no rating."""
+    from affordance_core.evaluation import tool_class
+
+    try:
+        rows = json.loads(path.read_text())["rows"]
+        judged = {r["name"]: r["presets"][preset] for r in rows if preset in r["presets"]}
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        fail(f"{path}: not a benchmarks/scans.py result ({error})")
+    if not judged:
+        fail(f"{path}: holds no copies of preset {preset}")
+    return {name: (tool_class(name), q["category"], q["sim_category"], None)
+            for name, q in judged.items() if q.get("sim_category") is not None and q.get("category") is not None}
+
+
 def held_out_choice(classes: np.ndarray, ways: list[np.ndarray], target: np.ndarray) -> tuple[float, list[int]]:
     """The share of tools agreeing with ``target`` when each family is judged by the way (an index into
     ``ways``, categories per tool) agreeing most on the other families (ties: the first), and the choices."""
@@ -57,8 +79,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("reports", nargs=2, type=Path, help="report.json of way A, then of way B")
     parser.add_argument("--predictor", default="MB+IM")
+    parser.add_argument("--preset", help="the files are benchmarks/scans.py results: judge this preset's copies")
     args = parser.parse_args()
-    a, b = (categories(path, args.predictor) for path in args.reports)
+    a, b = ((scan_categories(path, args.preset) if args.preset else categories(path, args.predictor))
+            for path in args.reports)
     names = sorted(set(a) & set(b))
     if not names or any(a[n][2:] != b[n][2:] for n in names):
         fail("the reports must judge the same tools with the same simulator and ratings")
@@ -67,7 +91,7 @@ def main() -> None:
     print(f"{len(names)} tools of {len(set(classes))} families; A = {args.reports[0]}, B = {args.reports[1]}\n")
     print("| target | A | B | chosen by family folds | B chosen for |")
     print("|---|---:|---:|---:|---:|")
-    for label, column in (("the simulator's category", 2), ("people's rating", 3)):
+    for label, column in (("the simulator's category", 2), ("people's rating", 3))[:1 if args.preset else 2]:
         target = np.array([a[n][column] for n in names])
         share, chosen = held_out_choice(classes, ways, target)
         print(f"| {label} | {np.mean(ways[0] == target):.1%} | {np.mean(ways[1] == target):.1%} | {share:.1%} "

@@ -42,3 +42,20 @@ def test_the_shipped_toolweb_report_against_itself_keeps_the_first_and_its_own_f
     broken.write_text("{}")
     done = subprocess.run([sys.executable, str(SCRIPT), str(broken), str(report)], capture_output=True, text=True)
     assert done.returncode == 2 and "not an evaluation report" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_scan_copies_of_a_preset_are_judged_against_the_simulator_alone(tmp_path):
+    scans = REPO_ROOT / "benchmarks" / "scans_mbim_folds_mesh_cost.json"
+    done = subprocess.run([sys.executable, str(SCRIPT), "--preset", "sl_2v_mesh", str(scans), str(scans)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    copies = [r["presets"]["sl_2v_mesh"] for r in json.loads(scans.read_text())["rows"]]
+    judged = [q for q in copies if q.get("sim_category") is not None and q.get("category") is not None]
+    follows = np.mean([q["category"] == q["sim_category"] for q in judged])
+    assert f"{len(judged)} tools of" in done.stdout and "people's rating" not in done.stdout
+    assert f"| the simulator's category | {follows:.1%} | {follows:.1%} | {follows:.1%} | 0 of" in done.stdout
+    report = REPO_ROOT / "reports" / "toolweb" / "report.json"
+    done = subprocess.run([sys.executable, str(SCRIPT), "--preset", "sl_2v_mesh", str(report), str(scans)],
+                          capture_output=True, text=True)
+    assert done.returncode == 2 and "not a benchmarks/scans.py result" in done.stderr
+    assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
