@@ -98,6 +98,17 @@ BENCHMARKS = (
               "--labels ../shared/data/toolweb/groundtruth_hammering_nail.csv --out {out}/free_report "
               f"--predictor MB+IM && {PY} benchmarks/report_choice.py {{out}}/free_report/report.json "
               "{out}/toolweb/report.json", 8),
+    Benchmark("mbim_stop", "The ideal blow stops where the tool meets the box: chosen by family folds",
+              f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/nostop_store --without "
+              f"box_clearance_m && AFFORDANCE_HOME={{out}}/nostop_store .venv/bin/affordance evaluate --tools "
+              "../shared/data/toolweb --labels ../shared/data/toolweb/groundtruth_hammering_nail.csv --out "
+              f"{{out}}/nostop_report --predictor MB+IM && {PY} benchmarks/report_choice.py "
+              "{out}/toolweb/report.json {out}/nostop_report/report.json && "
+              f"{PY} benchmarks/scans.py --presets sl_2v_mesh --simulate --store {{store}} "
+              f"--out {{out}}/scans_mbim_folds_mesh.json && {PY} benchmarks/scans.py --presets sl_2v_mesh --simulate "
+              f"--store {{out}}/nostop_store --out {{out}}/scans_mbim_folds_mesh_nostop.json && {PY} "
+              "benchmarks/report_choice.py --preset sl_2v_mesh {out}/scans_mbim_folds_mesh.json "
+              "{out}/scans_mbim_folds_mesh_nostop.json", 45),
     Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
               "--out {out}/scans_mbim_folds.json", 30),
