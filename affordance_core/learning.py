@@ -121,7 +121,12 @@ class Predictor:
     read it (``x_mean``, ``x_scale`` and the nets' first layer span the other inputs)."""
 
     def __post_init__(self) -> None:
-        _check_offset(self.name, self.inputs, self.log_depth, self.offset, self.offset_bounds, self.offset_stop)
+        _check_offset(self.name, self.inputs, self.log_depth, self.offset, self.offset_bounds, self.offset_stop,
+                      self.log_inputs, self.sorted_axes)
+        read = len(self.inputs) - (self.offset_stop is not None)
+        if len(self.x_mean) != read or len(self.x_scale) != read or any(n.w1.shape[1] != read for n in self.nets):
+            raise ValueError(f"{self.name}: the scaler and the nets' first layer must span the {read} inputs the "
+                             f"nets read (every input but the offset's stop)")
 
     @property
     def task(self) -> str:
@@ -157,7 +162,7 @@ class Predictor:
         knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
         axes = {"sorted_axes": True} if self.sorted_axes else {}
         extras = ({"bounds": True} if self.offset_bounds else {}) | \
-            ({"stop": self.offset_stop} if self.offset_stop else {})
+            ({"stop": self.offset_stop} if self.offset_stop is not None else {})
         offset = {} if self.offset is None else {"offset": {"input": self.offset[0], "ceiling": self.offset[1],
                                                             **extras}}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
@@ -173,10 +178,13 @@ class Predictor:
         """The inverse of ``to_dict``; a malformed mapping raises ``KeyError``/``ValueError``."""
         scaler = data["scaler"]
         inputs = tuple(data["inputs"])
-        stop = data.get("offset", {}).get("stop") if isinstance(data.get("offset"), Mapping) else None
+        stop = data["offset"].get("stop") if isinstance(data.get("offset"), Mapping) else None
         if stop is not None and stop not in inputs:
             raise ValueError("the offset's stop must name an input")
         read = len(inputs) - (stop is not None)  # the nets do not read the offset's stop
+        if any(np.size(n["w1"]) % max(read, 1) for n in data["nets"]) or np.size(scaler["x_mean"]) != read:
+            raise ValueError(f"the scaler and the nets' first layer must span the {read} inputs the nets read "
+                             f"(every input but the offset's stop)")
         nets = tuple(Net(np.array(n["w1"], dtype=float).reshape(-1, read),
                          np.array(n["b1"], dtype=float).reshape(-1),
                          np.array(n["w2"], dtype=float).reshape(-1), float(n["b2"])) for n in data["nets"])
@@ -203,9 +211,9 @@ class Predictor:
             if not (isinstance(offset, Mapping) and offset.get("input") in inputs and data.get("log_depth", False)
                     and not isinstance(ceiling, bool)
                     and isinstance(ceiling, (int, float)) and 0 < ceiling < float("inf")
-                    and isinstance(offset.get("bounds", False), bool) and offset.get("stop", inputs[0]) in inputs):
+                    and isinstance(offset.get("bounds", False), bool)):
                 raise ValueError("offset must name an input and a positive ceiling, on log depths (bounds: "
-                                 "true or false; stop: an input)")
+                                 "true or false)")
         offset_bounds, offset_stop = False, None
         if offset is not None:
             offset_bounds, offset_stop = bool(offset.get("bounds", False)), offset.get("stop")
@@ -261,13 +269,16 @@ def _net_view(x: np.ndarray, inputs: Sequence[str], stop: str | None) -> tuple[n
 
 
 def _check_offset(name: str, inputs: Sequence[str], log_depth: bool, offset: tuple[str, float] | None,
-                  bounds: bool, stop: str | None) -> None:
+                  bounds: bool, stop: str | None, log_inputs: Sequence[str] = (), sorted_axes: bool = False) -> None:
     if offset is not None and (not log_depth or offset[0] not in inputs):
         raise ValueError(f"{name}: an offset is an input's depth, learnt on log depths")
     if (bounds or stop is not None) and offset is None:
         raise ValueError(f"{name}: offset_bounds and offset_stop need an offset")
     if stop is not None and (stop not in inputs or stop == offset[0]):
         raise ValueError(f"{name}: the offset's stop {stop} is not an input other than its depth")
+    if stop is not None and (stop in log_inputs or (sorted_axes and stop in AXES)):
+        raise ValueError(f"{name}: the offset's stop {stop} is read by no net, so it is neither a log input "
+                         f"nor a sorted axis")
 
 
 CATEGORY_SCALE = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
@@ -369,14 +380,13 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
         raise ValueError(f"{name}: the training rows hold NaN or infinite values")
     inputs, log_inputs = tuple(inputs), tuple(log_inputs)
-    if set(log_inputs) - set(inputs) or offset_stop in log_inputs:
-        raise ValueError(f"{name}: log inputs {sorted(set(log_inputs) - set(inputs))} are not inputs, or "
-                         f"hold the offset's stop")
+    if set(log_inputs) - set(inputs):
+        raise ValueError(f"{name}: log inputs {sorted(set(log_inputs) - set(inputs))} are not inputs")
     if sorted_axes and not set(AXES) <= set(inputs):
         raise ValueError(f"{name}: sorted_axes needs the inputs {', '.join(AXES)}")
     train, val, test = split_indices(len(x), split_seed)
+    _check_offset(name, inputs, log_depth, offset, offset_bounds, offset_stop, log_inputs, sorted_axes)
     seen, names = _net_view(x, inputs, offset_stop)
-    _check_offset(name, inputs, log_depth, offset, offset_bounds, offset_stop)
     xl = _transformed(seen, names, log_inputs, sorted_axes)
     x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)

@@ -2,9 +2,9 @@
 
 MB+IM (every family) and its family folds are trained as ``affordance train
 --dataset D --predictor MB+IM --folds K`` trains them, on the same rows, but
-with the named inputs left out (``--without``; the offset too, when it is one
-of them: the nets then learn the depth itself; its stop, when that is: the
-ideal blow then runs to the box) or with the ideal blow's depth
+with the named inputs left out (``--without``; the offset and its stop too,
+when the offset is one of them: the nets then learn the depth itself; the
+stop alone, when it is: the ideal blow then runs to the box) or with the ideal blow's depth
 taken as a bound (``--offset-bounds`` on or off: the nets learn only what the
 shape costs it). ``benchmarks/scans.py --simulate --store OUT`` or
 ``affordance evaluate`` in OUT then judge them beside the shipped ones
@@ -54,6 +54,8 @@ def main() -> None:
         if not link.exists():
             link.symlink_to((args.store / folder).resolve(), target_is_directory=True)
     offset = None if spec.offset and spec.offset[0] in dropped else spec.offset
+    if offset is None and spec.offset_stop and spec.offset_stop not in dropped:
+        dropped.append(spec.offset_stop)  # the stop is read by no net: without the offset it goes too
     if offset is None and args.offset_bounds == "on":
         parser.error(f"--offset-bounds on needs the offset, and --without drops it ({spec.offset[0]})")
     bounds = spec.offset_bounds if args.offset_bounds is None else args.offset_bounds == "on"

@@ -81,6 +81,8 @@ def main() -> None:
     parser.add_argument("--predictor", default="MB+IM")
     parser.add_argument("--preset", help="the files are benchmarks/scans.py results: judge this preset's copies")
     args = parser.parse_args()
+    if args.preset and args.predictor != "MB+IM":
+        parser.error("--preset judges scans.py's MB+IM fold ensembles: --predictor does not apply")
     a, b = ((scan_categories(path, args.preset) if args.preset else categories(path, args.predictor))
             for path in args.reports)
     names = sorted(set(a) & set(b))

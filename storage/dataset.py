@@ -573,9 +573,9 @@ def write_batch(rows: Sequence[dict], name: str, store: str | os.PathLike[str] |
 
 
 def _old_schema_files(name: str, store) -> list[Path]:
-    """Files of the current layout (rows, failures, versions set aside) written before rows carried a task
-    or with a column of an older name (``LEGACY_COLUMNS``); the old layout's and ``legacy/`` are not among
-    them."""
+    """Files of the current layout (rows, failures, versions set aside) written before rows carried a task or
+    the box clearance, or with a column of an older name (``LEGACY_COLUMNS``); the old layout's and ``legacy/``
+    are not among them."""
     found = []
     for folder in (dataset_path(name, store), aside_path(name, store)):
         for path in sorted(folder.rglob("*.parquet")) if folder.is_dir() else []:
@@ -594,7 +594,7 @@ def _old_schema_files(name: str, store) -> list[Path]:
 def _upgrade_locked(name: str, store) -> bool:
     """Rewrite an old-layout dataset (``base=`` folders) in the new one, the old files moved to ``legacy/``,
     and files of an older schema in the current one, in place (rows from before tasks are hammering's; old
-    column names renamed: the same values; no ideal blow, null), so plain readers see one schema. Whether anything was
+    column names renamed: the same values; no ideal blow or clearance, null), so plain readers see one schema. Whether anything was
     rewritten."""
     old_schema = _old_schema_files(name, store)
     for path in old_schema:

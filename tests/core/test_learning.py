@@ -248,5 +248,25 @@ def test_a_stopped_offset_ends_the_ideal_depth_where_another_input_says():
     with pytest.raises(ValueError, match="not an input"):
         train_predictor("t", ("ideal", "clearance"), x, y, log_depth=True, offset=("ideal", 0.028),
                         offset_stop="other")
+    with pytest.raises(ValueError, match="neither a log input"):
+        train_predictor("t", ("ideal", "clearance"), x, y, log_depth=True, log_inputs=("clearance",),
+                        offset=("ideal", 0.028), offset_stop="clearance")
+    with pytest.raises(ValueError, match="other than its depth"):
+        Predictor.from_dict(stopped.to_dict() | {"offset": {"input": "ideal", "ceiling": 0.028, "stop": "ideal"}})
+    # nets that span every input (as a build that let them read the stop saved them) are refused, not misread
+    spanning = stopped.to_dict()
+    spanning["scaler"] = spanning["scaler"] | {"x_mean": [0.0, 0.0], "x_scale": [1.0, 1.0]}
+    spanning["nets"] = [n | {"w1": [row * 2 for row in n["w1"]]} for n in spanning["nets"]]
+    with pytest.raises(ValueError, match="span the 1 inputs"):
+        Predictor.from_dict(spanning)
     assert PREDICTOR_SPECS["MB+IM"].offset_stop == "box_clearance_m"
     assert "box_clearance_m" in PREDICTOR_SPECS["MB+IM"].inputs
+
+
+def test_the_shipped_mbim_stops_its_ideal_blow_at_the_clearance_and_its_nets_do_not_read_it():
+    from storage.registry import load_predictor
+
+    shipped = load_predictor("MB+IM", shipped=True)
+    assert shipped.offset == PREDICTOR_SPECS["MB+IM"].offset and shipped.offset_bounds
+    assert shipped.offset_stop == "box_clearance_m" and shipped.inputs == PREDICTOR_SPECS["MB+IM"].inputs
+    assert len(shipped.x_mean) == len(shipped.inputs) - 1 and shipped.nets[0].w1.shape[1] == len(shipped.inputs) - 1

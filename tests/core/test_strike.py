@@ -70,10 +70,12 @@ def test_the_blows_energy_and_mass_obey_the_mechanics(models):
     assert strike.ideal_blow(models["hammer"], stronger).depth_m > strike.ideal_blow(models["hammer"]).depth_m
 
 
-def test_hammering_rows_from_before_the_ideal_blow_are_of_an_older_base_version(models, monkeypatch):
+def test_hammering_rows_from_before_the_ideal_blow_or_the_clearance_are_of_an_older_base_version(models, monkeypatch):
     from affordance_core import rows
 
     keys = {task: rows.base_key(models["spatula"], task) for task in ("hammering", "lifting_pancake")}
+    monkeypatch.setattr(rows, "KEYED_FEATURES", {"hammering": ("blow_depth_m",)})
+    assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # rows from before the clearance
     monkeypatch.setattr(rows, "KEYED_FEATURES", {})
     assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # generate writes them anew
     assert rows.base_key(models["spatula"], "lifting_pancake") == keys["lifting_pancake"]  # its MB+IM reads no blow
