@@ -178,14 +178,8 @@ class Predictor:
         """The inverse of ``to_dict``; a malformed mapping raises ``KeyError``/``ValueError``."""
         scaler = data["scaler"]
         inputs = tuple(data["inputs"])
-        stop = data["offset"].get("stop") if isinstance(data.get("offset"), Mapping) else None
-        if stop is not None and stop not in inputs:
-            raise ValueError("the offset's stop must name an input")
-        read = len(inputs) - (stop is not None)  # the nets do not read the offset's stop
-        if any(np.size(n["w1"]) % max(read, 1) for n in data["nets"]) or np.size(scaler["x_mean"]) != read:
-            raise ValueError(f"the scaler and the nets' first layer must span the {read} inputs the nets read "
-                             f"(every input but the offset's stop)")
-        nets = tuple(Net(np.array(n["w1"], dtype=float).reshape(-1, read),
+        # widths are checked against the inputs the nets read (every input but the offset's stop) on construction
+        nets = tuple(Net(np.atleast_2d(np.array(n["w1"], dtype=float)),
                          np.array(n["b1"], dtype=float).reshape(-1),
                          np.array(n["w2"], dtype=float).reshape(-1), float(n["b2"])) for n in data["nets"])
         if any(not (len(n.b1) == len(n.w2) == len(n.w1)) for n in nets):
@@ -227,8 +221,8 @@ class Predictor:
         if not nets:
             raise ValueError("a predictor needs at least one net")
         return cls(name=str(data["name"]), inputs=inputs,
-                   x_mean=np.array(scaler["x_mean"], dtype=float).reshape(read),
-                   x_scale=np.array(scaler["x_scale"], dtype=float).reshape(read),
+                   x_mean=np.array(scaler["x_mean"], dtype=float).reshape(-1),
+                   x_scale=np.array(scaler["x_scale"], dtype=float).reshape(-1),
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
                    log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes,

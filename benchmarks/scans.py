@@ -76,7 +76,7 @@ from affordance_core.scanners import ScanSpec  # noqa: E402
 from affordance_core.scans import save_scan_mesh, scan  # noqa: E402
 from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
-from affordance_core.strike import box_clearance_m, ideal_blow, scored_depth_m  # noqa: E402
+from affordance_core.strike import box_clearance_m, ideal_blow, ideal_score_m, scored_depth_m  # noqa: E402
 from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
 
@@ -164,8 +164,7 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
                        ideal_depth_m=scored_depth_m(ideal_blow(pairs.models[pair]).depth_m),
                        clearance_m=box_clearance_m(pairs.models[pair]))
             out["ideal_category"] = task_spec(DEFAULT_TASK).category(out["ideal_depth_m"])
-            stopped = scored_depth_m(out["ideal_depth_m"], stop_m=out["clearance_m"])  # strike.ideal_score_m
-            out["stopped_category"] = task_spec(DEFAULT_TASK).category(stopped)
+            out["stopped_category"] = task_spec(DEFAULT_TASK).category(ideal_score_m(pairs.models[pair]))
     return out
 
 

@@ -288,14 +288,11 @@ def _legacy_upgraded(table: pa.Table) -> pa.Table:
     if "task" not in names and "base_key" in names:
         column = pa.array([DEFAULT_TASK] * table.num_rows, pa.string())
         table = table.add_column(names.index("base_key") + 1, DATASET_SCHEMA.field("task"), column)
-    names = table.schema.names
-    if "blow_depth_m" not in names and "x_offset_m" in names:
-        column = pa.nulls(table.num_rows, pa.float64())
-        table = table.add_column(names.index("x_offset_m") + 1, DATASET_SCHEMA.field("blow_depth_m"), column)
-    names = table.schema.names
-    if "box_clearance_m" not in names and "blow_depth_m" in names:
-        column = pa.nulls(table.num_rows, pa.float64())
-        table = table.add_column(names.index("blow_depth_m") + 1, DATASET_SCHEMA.field("box_clearance_m"), column)
+    for after, added in (("x_offset_m", "blow_depth_m"), ("blow_depth_m", "box_clearance_m")):
+        names = table.schema.names
+        if added not in names and after in names:
+            table = table.add_column(names.index(after) + 1, DATASET_SCHEMA.field(added),
+                                     pa.nulls(table.num_rows, pa.float64()))
     return table
 
 
@@ -594,8 +591,8 @@ def _old_schema_files(name: str, store) -> list[Path]:
 def _upgrade_locked(name: str, store) -> bool:
     """Rewrite an old-layout dataset (``base=`` folders) in the new one, the old files moved to ``legacy/``,
     and files of an older schema in the current one, in place (rows from before tasks are hammering's; old
-    column names renamed: the same values; no ideal blow or clearance, null), so plain readers see one schema. Whether anything was
-    rewritten."""
+    column names renamed: the same values; no ideal blow or clearance, null), so plain readers see one schema.
+    Whether anything was rewritten."""
     old_schema = _old_schema_files(name, store)
     for path in old_schema:
         table = _schema_checked(path)
