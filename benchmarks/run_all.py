@@ -1,15 +1,17 @@
 """Every benchmark behind docs/benchmarks.md, in one run: each documented command, its output kept.
 
-Runs the commands below one after another (so timings do not compete), in a
-store of its own (``AFFORDANCE_HOME=<out>/store``: the ToolWeb study's
-datasets and fold ensembles, which the MB+IM benchmark reads), writing each
-command's output to ``<out>/<name>.txt`` and a manifest (date, machine,
-commit, seconds and exit status per benchmark) to ``<out>/manifest.json``;
-then a report, ``<out>/benchmarks.md``: the machine and date once, and per
-benchmark its command and its own markdown output. A rerun skips the
-benchmarks the manifest already has (``--again`` runs them anew), so an
-interrupted run resumes. About 5 hours on this project's 2-core machine;
-``--list`` gives each benchmark's estimate, ``--only`` a subset.
+Runs the commands below in a store of its own (``AFFORDANCE_HOME=<out>/store``:
+the ToolWeb study's datasets and fold ensembles, which the MB+IM benchmarks
+read), writing each command's output to ``<out>/<name>.txt`` and a manifest
+(date, machine, commit, seconds, exit status and what ran beside it, per
+benchmark) to ``<out>/manifest.json``; then a report, ``<out>/benchmarks.md``:
+the machine and date once, and per benchmark its command and its own markdown
+output. A timed benchmark (its figures are seconds) runs alone; the others
+that keep one core busy run two side by side on 2 cores (``--jobs 1``: one
+after another). A rerun skips the benchmarks the manifest already has
+(``--again`` runs them anew), so an interrupted run resumes. About 8 hours one
+after another on this project's 2-core machine; ``--list`` gives each
+benchmark's estimate, ``--only`` a subset.
 
     PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --out benchmarks/runs/2026-12-19
     PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --list
@@ -43,23 +45,27 @@ class Benchmark:
     title: str
     command: str
     minutes: float
+    cores: int = 2  # the processes it keeps busy: 1 may run beside another 1 (``--jobs``)
+    timed: bool = False  # its figures are seconds: it runs with nothing beside it
+    needs: tuple[str, ...] = ()  # benchmarks whose outputs it reads (the study's store, earlier JSON)
 
 
 BENCHMARKS = (
-    Benchmark("simulate", "Simulation", f"{PY} benchmarks/simulate.py --trials 40 --repeats 3 --workers 2", 3),
+    Benchmark("simulate", "Simulation", f"{PY} benchmarks/simulate.py --trials 40 --repeats 3 --workers 2", 3,
+              timed=True),
     Benchmark("simulate_scooping", "Simulation: scooping grains",
-              f"{PY} benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2", 6),
+              f"{PY} benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2", 6, timed=True),
     Benchmark("simulate_lifting", "Simulation: lifting a pancake",
               f"{PY} benchmarks/simulate.py --task lifting_pancake --tools spatula,pencil,fryingpan --trials 6 "
-              "--repeats 3 --workers 2", 4),
-    Benchmark("factory", "The data factory", f"{PY} benchmarks/factory.py --repeats 1", 4),
+              "--repeats 3 --workers 2", 4, timed=True),
+    Benchmark("factory", "The data factory", f"{PY} benchmarks/factory.py --repeats 1", 4, timed=True),
     Benchmark("runners", "Task runners: threads and Dask",
-              f"{PY} benchmarks/factory.py --runners threads,dask1,dask2 --limit 40 --repeats 2", 5),
-    Benchmark("fitting", "Superquadric recovery", f"OMP_NUM_THREADS=1 {PY} benchmarks/fit_superquadrics.py --n-shapes 60 --seed 0",
-              5),
-    Benchmark("mass", "A mass to trust", f"{PY} benchmarks/mass.py --old --out {{out}}/mass.json", 5),
+              f"{PY} benchmarks/factory.py --runners threads,dask1,dask2 --limit 40 --repeats 2", 5, timed=True),
+    Benchmark("fitting", "Superquadric recovery",
+              f"OMP_NUM_THREADS=1 {PY} benchmarks/fit_superquadrics.py --n-shapes 60 --seed 0", 5, cores=1, timed=True),
+    Benchmark("mass", "A mass to trust", f"{PY} benchmarks/mass.py --old --out {{out}}/mass.json", 5, cores=1),
     Benchmark("openings", "Variants that keep their openings",
-              f"{PY} benchmarks/openings.py --out {{out}}/openings.json", 1),
+              f"{PY} benchmarks/openings.py --out {{out}}/openings.json", 1, cores=1),
     Benchmark("calibration", "Calibration of the simulator (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/calibration.py --frictions 300,450,650,900 --torques 49 --speeds 15,20,27,36 "
               "--out {out}/calibration.md", 15),
@@ -79,25 +85,27 @@ BENCHMARKS = (
               "{out}/lifting_local_store --generate --method local --out {out}/lifting_mbim_folds_local.json", 35),
     Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
               f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
-              "--out {out}/segmentation_clean.json", 6),
+              "--out {out}/segmentation_clean.json", 6, cores=1),
     Benchmark("segmentation_scan", "Segmentation by family folds: scan-like copies (sl_2v_30k)",
               f"{PY} benchmarks/segmentation.py --scan sl_2v_30k --part-costs 0.02,0.03,0.04,0.06,0.08 "
-              "--out {out}/segmentation_sl_2v_30k.json", 25),
+              "--out {out}/segmentation_sl_2v_30k.json", 25, cores=1),
     Benchmark("segmentation_folds", "Segmentation: one cost chosen on clean and scan-like clouds together",
               f"{PY} benchmarks/segmentation.py --joint-folds "
-              "{out}/segmentation_clean.json,{out}/segmentation_sl_2v_30k.json", 0.2),
+              "{out}/segmentation_clean.json,{out}/segmentation_sl_2v_30k.json", 0.2, cores=1,
+              needs=("segmentation_clean", "segmentation_scan")),
     Benchmark("segmentation_noise", "Segmentation under 1% noise",
-              f"{PY} benchmarks/segmentation.py --noise 0.01 --noise-draws 2", 25),
+              f"{PY} benchmarks/segmentation.py --noise 0.01 --noise-draws 2", 25, cores=1),
     Benchmark("segmentation_builtins", "Segmentation of the built-ins under noise",
-              f"{PY} benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075,0.01", 8),
-    Benchmark("study", "The ToolWeb evaluation", "scripts/toolweb_study.sh {out}/toolweb && cat {out}/toolweb/report.md",
-              40),
+              f"{PY} benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075,0.01", 8,
+              cores=1),
+    Benchmark("study", "The ToolWeb evaluation",
+              "scripts/toolweb_study.sh {out}/toolweb && cat {out}/toolweb/report.md", 40),
     Benchmark("mbim_cost", "MB+IM learns only a cost: chosen by family folds",
               f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/free_store --offset-bounds off "
               f"&& AFFORDANCE_HOME={{out}}/free_store .venv/bin/affordance evaluate --tools ../shared/data/toolweb "
               "--labels ../shared/data/toolweb/groundtruth_hammering_nail.csv --out {out}/free_report "
               f"--predictor MB+IM && {PY} benchmarks/report_choice.py {{out}}/free_report/report.json "
-              "{out}/toolweb/report.json", 8),
+              "{out}/toolweb/report.json", 8, needs=("study",)),
     Benchmark("mbim_stop", "The ideal blow stops where the tool meets the box: chosen by family folds",
               f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/nostop_store --without "
               f"box_clearance_m && AFFORDANCE_HOME={{out}}/nostop_store .venv/bin/affordance evaluate --tools "
@@ -108,24 +116,25 @@ BENCHMARKS = (
               f"--out {{out}}/scans_mbim_folds_mesh.json && {PY} benchmarks/scans.py --presets sl_2v_mesh --simulate "
               f"--store {{out}}/nostop_store --out {{out}}/scans_mbim_folds_mesh_nostop.json && {PY} "
               "benchmarks/report_choice.py --preset sl_2v_mesh {out}/scans_mbim_folds_mesh.json "
-              "{out}/scans_mbim_folds_mesh_nostop.json", 45),
+              "{out}/scans_mbim_folds_mesh_nostop.json", 45, cores=1, needs=("study",)),
     Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
-              "--out {out}/scans_mbim_folds.json", 30),
+              "--out {out}/scans_mbim_folds.json", 30, cores=1, needs=("study",)),
     Benchmark("mbim_scans_noblow", "MB+IM against its simulator, held out by family (without the ideal blow)",
               f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/noblow_store "
               f"--without blow_depth_m && {PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate "
-              "--store {out}/noblow_store --out {out}/scans_mbim_folds_noblow.json", 35),
+              "--store {out}/noblow_store --out {out}/scans_mbim_folds_noblow.json", 35, cores=1, needs=("study",)),
     Benchmark("ideal_blow", "The ideal blow against the simulator",
               f"{PY} benchmarks/ideal_blow.py --workers 2 --out {{out}}/ideal_blow.json", 3),
     Benchmark("scans", "Scan-like copies",
               f"{PY} benchmarks/scans.py --shard 0/8 --out {{out}}/scans_s0.json && "
               f"{PY} benchmarks/scans.py --shard 4/8 --out {{out}}/scans_s4.json && "
-              f"{PY} benchmarks/scans.py --merge {{out}}/scans_s0.json,{{out}}/scans_s4.json", 60),
+              f"{PY} benchmarks/scans.py --merge {{out}}/scans_s0.json,{{out}}/scans_s4.json", 60, cores=1),
     Benchmark("startup", "Start-up and scoring a scan",
-              f"{PY} benchmarks/predictors.py --no-training --scan sl_2v_30k --tools 12 --repeats 3", 2),
+              f"{PY} benchmarks/predictors.py --no-training --scan sl_2v_30k --tools 12 --repeats 3", 2, timed=True),
     Benchmark("training", "Training the predictors",
-              f"AFFORDANCE_HOME={{store}} {PY} benchmarks/predictors.py --dataset broad --repeats 3 --tools 12", 10),
+              f"AFFORDANCE_HOME={{store}} {PY} benchmarks/predictors.py --dataset broad --repeats 3 --tools 12", 10,
+              timed=True, needs=("study",)),
 )
 """In the order they run: the study builds the store that MB+IM's benchmark and the training times read."""
 
@@ -154,32 +163,64 @@ def command_of(benchmark: Benchmark, out: Path) -> str:
     return benchmark.command.format(out=out, store=out / "store")
 
 
-def run(benchmarks: list[Benchmark], out: Path, again: bool) -> dict:
-    """Each benchmark's command, its output to ``out/<name>.txt``; the manifest, written after each one."""
+def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> dict:
+    """Each benchmark's command, its output to ``out/<name>.txt``; the manifest, written after each one.
+
+    Benchmarks start in the order given once what they need has passed: one alone, or with ``jobs`` cores
+    several of one core each side by side, never beside a timed one. Each has a Prefect home of its own, so
+    flows side by side do not share a database. A benchmark whose need failed is not run."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "manifest.json"
     manifest = json.loads(path.read_text()) if path.exists() else {}
     manifest.setdefault("started", datetime.now(timezone.utc).isoformat(timespec="seconds"))
     manifest["machine"] = machine()
     done = manifest.setdefault("benchmarks", {})
-    env = dict(os.environ, PYTHONPATH=str(REPO), AFFORDANCE_HOME=str(out / "store"))
+    pending = []
     for b in benchmarks:
         if b.name in done and done[b.name]["rc"] == 0 and not again:
             print(f"{b.name}: in the manifest already, skipped", flush=True)
-            continue
-        command = command_of(b, out)
-        print(f"{b.name}: {command}", flush=True)
-        started = time.perf_counter()
-        with open(out / f"{b.name}.txt", "w") as log:
-            rc = subprocess.run(command, shell=True, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT).returncode
-        done[b.name] = {"command": command, "rc": rc, "seconds": round(time.perf_counter() - started, 1),
-                        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                        "commit": manifest["machine"]["commit"]}
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(manifest, indent=1) + "\n")
-        tmp.replace(path)
-        print(f"{b.name}: rc {rc} in {done[b.name]['seconds']:.0f} s", flush=True)
+        else:
+            pending.append(b)
+    running: dict[str, tuple[Benchmark, subprocess.Popen, float, set[str]]] = {}
+    while pending or running:
+        for b in list(pending):
+            waiting = [n for n in b.needs if n in running or any(p.name == n for p in pending)]
+            failed = [n for n in b.needs if n not in waiting and done.get(n, {}).get("rc") != 0]
+            if failed:
+                pending.remove(b)
+                print(f"{b.name}: not run, it needs {', '.join(failed)}, which did not pass", flush=True)
+            elif not waiting and _fits(b, [r[0] for r in running.values()], jobs):
+                pending.remove(b)
+                command = command_of(b, out)
+                print(f"{b.name}: {command}", flush=True)
+                env = dict(os.environ, PYTHONPATH=str(REPO), AFFORDANCE_HOME=str(out / "store"),
+                           PREFECT_HOME=str(out / "prefect" / b.name))
+                with open(out / f"{b.name}.txt", "w") as log:
+                    process = subprocess.Popen(command, shell=True, cwd=REPO, env=env, stdout=log,
+                                               stderr=subprocess.STDOUT)
+                for _, _, _, beside in running.values():
+                    beside.add(b.name)
+                running[b.name] = (b, process, time.perf_counter(), set(running))
+        time.sleep(0.5)
+        for name, (b, process, started, beside) in list(running.items()):
+            if process.poll() is None:
+                continue
+            del running[name]
+            done[name] = {"command": command_of(b, out), "rc": process.returncode,
+                          "seconds": round(time.perf_counter() - started, 1),
+                          "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                          "commit": manifest["machine"]["commit"], "beside": sorted(beside)}
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(manifest, indent=1) + "\n")
+            tmp.replace(path)
+            print(f"{name}: rc {process.returncode} in {done[name]['seconds']:.0f} s", flush=True)
     return manifest
+
+
+def _fits(b: Benchmark, running: list[Benchmark], jobs: int) -> bool:
+    """Whether ``b`` may start beside ``running``: alone always; else neither timed, within ``jobs`` cores."""
+    return not running or (not b.timed and not any(r.timed for r in running)
+                           and b.cores + sum(r.cores for r in running) <= jobs)
 
 
 def _results(text: str) -> list[str]:
@@ -204,12 +245,14 @@ def report(manifest: dict, out: Path) -> str:
     if any(entry.get("commit", "unknown") != m["commit"] for entry in manifest["benchmarks"].values()):
         lines[-2] += " A resumed run: the benchmarks that ran at another commit say which."
     by_name = {b.name: b for b in BENCHMARKS}
-    for name, entry in manifest["benchmarks"].items():
-        b = by_name.get(name)
+    order = {b.name: i for i, b in enumerate(BENCHMARKS)}
+    for name in sorted(manifest["benchmarks"], key=lambda n: order.get(n, len(order))):
+        entry, b = manifest["benchmarks"][name], by_name.get(name)
         commit = entry.get("commit", "unknown")
         at = "" if commit == m["commit"] else f", at commit {commit}"
+        beside = f", beside {', '.join(entry['beside'])} (a core each)" if entry.get("beside") else ""
         lines += [f"## {b.title if b else name}", "", f"    {entry['command']}", "",
-                  f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes{at}.", ""]
+                  f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes{at}{beside}.", ""]
         text = (out / f"{name}.txt").read_text() if (out / f"{name}.txt").exists() else ""
         lines += _results(text)
     return "\n".join(lines).rstrip() + "\n"
@@ -218,15 +261,18 @@ def report(manifest: dict, out: Path) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, help="folder of this run (outputs, manifest, report)")
-    parser.add_argument("--only", default="", help="comma-separated benchmark names (see --list)")
+    parser.add_argument("--only", default="", help="comma-separated benchmark names (see --list), run in this "
+                        "order (the report keeps the list's)")
     parser.add_argument("--again", action="store_true", help="rerun benchmarks the manifest already has")
     parser.add_argument("--list", action="store_true", help="list the benchmarks and their estimated minutes")
     parser.add_argument("--report-only", action="store_true", help="write the report of an existing run")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="cores to fill: one-core benchmarks that are not timed run side by side (default: all)")
     args = parser.parse_args()
     if args.list:
         for b in BENCHMARKS:
             print(f"{b.name:<22} ~{b.minutes:>4.0f} min  {b.title}")
-        print(f"{'total':<22} ~{sum(b.minutes for b in BENCHMARKS):>4.0f} min")
+        print(f"{'total':<22} ~{sum(b.minutes for b in BENCHMARKS):>4.0f} min, one after another")
         return
     if args.out is None:
         parser.error("--out is required (except with --list)")
@@ -234,17 +280,20 @@ def main() -> None:
     unknown = sorted(set(names) - {b.name for b in BENCHMARKS})
     if unknown:
         parser.error(f"unknown benchmarks: {', '.join(unknown)} (see --list)")
-    chosen = [b for b in BENCHMARKS if not names or b.name in names]
+    by_name = {b.name: b for b in BENCHMARKS}
+    chosen = [by_name[n] for n in names] if names else list(BENCHMARKS)  # run in --only's order
     if args.report_only:
         path = args.out / "manifest.json"
         if not path.exists():
             parser.error(f"{path}: no manifest; run the benchmarks first")
         manifest = json.loads(path.read_text())
     else:
-        manifest = run(chosen, args.out, args.again)
+        manifest = run(chosen, args.out, args.again, args.jobs)
     (args.out / "benchmarks.md").write_text(report(manifest, args.out))
     print(f"wrote {args.out / 'benchmarks.md'}")
     failed = [n for n, e in manifest["benchmarks"].items() if e["rc"] != 0]
+    if not args.report_only:  # those not run: a need of theirs failed
+        failed += [b.name for b in chosen if b.name not in manifest["benchmarks"]]
     if failed:
         print(f"error: {len(failed)} benchmarks failed: {', '.join(failed)} (their output: {args.out}/<name>.txt)",
               file=sys.stderr)

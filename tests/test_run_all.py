@@ -59,3 +59,27 @@ def test_a_failed_benchmark_makes_the_run_exit_1(tmp_path):
     done = run_all("--out", str(tmp_path), "--report-only")
     assert done.returncode == 1 and "1 benchmarks failed: mass" in done.stderr
     assert run_all("--out", str(tmp_path), "--only", "nonsense").returncode == 2
+
+
+def test_one_core_benchmarks_run_side_by_side_timed_ones_alone_and_a_failed_need_stops_its_dependents(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_all", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("run_all", module)  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    bench = module.Benchmark
+    benchmarks = [bench("a", "A", "sleep 1; echo a", 0.1, cores=1),
+                  bench("b", "B", "sleep 1; echo b", 0.1, cores=1),
+                  bench("timed", "T", "echo t", 0.1, timed=True),
+                  bench("broken", "X", "exit 3", 0.1, cores=1),
+                  bench("after_broken", "Y", "echo y", 0.1, cores=1, needs=("broken",)),
+                  bench("after_a", "Z", "echo z", 0.1, cores=1, needs=("a",))]
+    done = module.run(benchmarks, tmp_path, again=False, jobs=2)["benchmarks"]
+    assert done["a"]["beside"] == ["b"] and done["b"]["beside"] == ["a"] and done["timed"]["beside"] == []
+    assert done["broken"]["rc"] == 3 and "after_broken" not in done and done["after_a"]["rc"] == 0
+    assert (tmp_path / "a.txt").read_text() == "a\n"
+    assert set(json.loads((tmp_path / "manifest.json").read_text())["benchmarks"]) == set(done)
+    # one after another, nothing is beside anything
+    again = module.run(benchmarks[:2], tmp_path / "serial", again=False, jobs=1)["benchmarks"]
+    assert again["a"]["beside"] == [] and again["b"]["beside"] == []
