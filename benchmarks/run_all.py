@@ -193,8 +193,10 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> d
                 pending.remove(b)
                 command = command_of(b, out)
                 print(f"{b.name}: {command}", flush=True)
+                prefect_home = (out / "prefect" / b.name).resolve()
+                prefect_home.mkdir(parents=True, exist_ok=True)
                 env = dict(os.environ, PYTHONPATH=str(REPO), AFFORDANCE_HOME=str(out / "store"),
-                           PREFECT_HOME=str(out / "prefect" / b.name))
+                           PREFECT_HOME=str(prefect_home))
                 with open(out / f"{b.name}.txt", "w") as log:
                     process = subprocess.Popen(command, shell=True, cwd=REPO, env=env, stdout=log,
                                                stderr=subprocess.STDOUT)
