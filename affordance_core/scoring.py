@@ -38,20 +38,27 @@ class Prediction:
 
 
 def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tuple[int, int], dict[str, Prediction]]:
-    """Every predictor's prediction for every pair, clipped to what its task's trials can give
-    (``TaskSpec.outcome_bounds``: no negative share of a pancake) and graded by its categories."""
+    """Every predictor's prediction for every pair (:func:`predict_rows` on each pair's ``feature_row``)."""
     keys = list(pairs.models)
     rows = [feature_row(pairs.models[key]) for key in keys]
     out: dict[tuple[int, int], dict[str, Prediction]] = {key: {} for key in keys}
     for predictor in predictors:
-        unknown = sorted(set(predictor.inputs) - set(rows[0]))
-        if unknown:
-            raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
-        spec = task_spec(predictor.task)  # no world (MuJoCo) imported: scoring starts quickly
-        outcome, std = predictor.predict_named(rows)
-        for key, d, s in zip(keys, np.clip(outcome, *spec.outcome_bounds), std):
-            out[key][predictor.name] = Prediction(float(d), spec.category(float(d)), float(s), predictor.task)
+        for key, prediction in zip(keys, predict_rows(rows, predictor)):
+            out[key][predictor.name] = prediction
     return out
+
+
+def predict_rows(rows: Sequence[Mapping[str, float]], predictor: Predictor) -> list[Prediction]:
+    """The predictor's prediction per feature row (``features.feature_row``), clipped to what its task's
+    trials can give (``TaskSpec.outcome_bounds``: no negative share of a pancake) and graded by its
+    categories."""
+    unknown = sorted(set(predictor.inputs) - set(rows[0]))
+    if unknown:
+        raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
+    spec = task_spec(predictor.task)  # no world (MuJoCo) imported: scoring starts quickly
+    outcome, std = predictor.predict_named(rows)
+    return [Prediction(float(d), spec.category(float(d)), float(s), predictor.task)
+            for d, s in zip(np.clip(outcome, *spec.outcome_bounds), std)]
 
 
 def best_pair(predictions: Mapping[tuple[int, int], Mapping[str, Prediction]], predictor: str) -> tuple[int, int]:

@@ -113,17 +113,19 @@ BENCHMARKS = (
               f"{{out}}/nostop_report --predictor MB+IM && {PY} benchmarks/report_choice.py "
               "{out}/toolweb/report.json {out}/nostop_report/report.json && "
               f"{PY} benchmarks/scans.py --presets sl_2v_mesh --simulate --store {{store}} "
-              f"--out {{out}}/scans_mbim_folds_mesh.json && {PY} benchmarks/scans.py --presets sl_2v_mesh --simulate "
-              f"--store {{out}}/nostop_store --out {{out}}/scans_mbim_folds_mesh_nostop.json && {PY} "
-              "benchmarks/report_choice.py --preset sl_2v_mesh {out}/scans_mbim_folds_mesh.json "
-              "{out}/scans_mbim_folds_mesh_nostop.json", 45, cores=1, needs=("study",)),
+              f"--out {{out}}/scans_mbim_folds_mesh.json && {PY} benchmarks/scans.py --rescore "
+              f"{{out}}/scans_mbim_folds_mesh.json --store {{out}}/nostop_store "
+              f"--out {{out}}/scans_mbim_folds_mesh_nostop.json && {PY} benchmarks/report_choice.py --preset "
+              "sl_2v_mesh {out}/scans_mbim_folds_mesh.json {out}/scans_mbim_folds_mesh_nostop.json", 25, cores=1,
+              needs=("study",)),
     Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
               "--out {out}/scans_mbim_folds.json", 30, cores=1, needs=("study",)),
     Benchmark("mbim_scans_noblow", "MB+IM against its simulator, held out by family (without the ideal blow)",
               f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/noblow_store "
-              f"--without blow_depth_m && {PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate "
-              "--store {out}/noblow_store --out {out}/scans_mbim_folds_noblow.json", 35, cores=1, needs=("study",)),
+              f"--without blow_depth_m && {PY} benchmarks/scans.py --rescore {{out}}/scans_mbim_folds.json "
+              "--store {out}/noblow_store --out {out}/scans_mbim_folds_noblow.json", 5,
+              needs=("study", "mbim_scans")),
     Benchmark("ideal_blow", "The ideal blow against the simulator",
               f"{PY} benchmarks/ideal_blow.py --workers 2 --out {{out}}/ideal_blow.json", 3),
     Benchmark("scans", "Scan-like copies",

@@ -30,7 +30,9 @@ simulator's depth and trial statuses beside the ideal depth and how far
 the tool can move down before a part of it meets the box
 (``strike.box_clearance_m``); the table also says how often the ideal
 blow stopped there (a miss where a part reaches into the box) follows the
-simulator.
+simulator. It also keeps each copy's features at its pair (what a predictor
+reads), so ``--rescore`` judges a saved run by another MB+IM in seconds:
+the segmentation, pair and trials do not depend on the predictor.
 
 ``clean`` is the ToolWeb cloud itself (segmented anew, so its row is the
 baseline the scans lose against). ``sl_2v_mesh`` is ``sl_2v`` as a scanner's
@@ -45,6 +47,7 @@ software delivers it, a mesh of the range images, loaded as any mesh is
     PYTHONPATH=. python benchmarks/scans.py --shard 0/2 --out /tmp/s0.json &   # two processes ...
     PYTHONPATH=. python benchmarks/scans.py --shard 1/2 --out /tmp/s1.json
     PYTHONPATH=. python benchmarks/scans.py --merge /tmp/s0.json,/tmp/s1.json   # ... one table
+    PYTHONPATH=. python benchmarks/scans.py --rescore RUN.json --store OTHER   # another MB+IM, same copies
 """
 
 from __future__ import annotations
@@ -68,13 +71,14 @@ from scipy.spatial import cKDTree  # noqa: E402
 from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.cloud import ToolCloud  # noqa: E402
 from affordance_core.evaluation import rand_index, read_labels, tool_class  # noqa: E402
+from affordance_core.features import feature_row  # noqa: E402
 from affordance_core.io import load_tool  # noqa: E402
 from affordance_core.learning import OURS  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scanners import ScanSpec  # noqa: E402
 from affordance_core.scans import save_scan_mesh, scan  # noqa: E402
-from affordance_core.scoring import predict_pairs, simulate_pairs  # noqa: E402
+from affordance_core.scoring import predict_pairs, predict_rows, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
 from affordance_core.strike import box_clearance_m, ideal_blow, ideal_score_m, scored_depth_m  # noqa: E402
 from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
@@ -154,7 +158,7 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
     pairs = (tool_pairs(cloud, tool_mass(cloud, mass_kg=mass_kg)) if mass_kg
              else tool_pairs(cloud, density_kg_m3=7900.0))
     pair = next(iter(pairs.models))
-    out = {"pair": pair, "pairs": pairs}
+    out = {"pair": pair, "pairs": pairs, "features": feature_row(pairs.models[pair])}
     if predictor is not None and mass_kg is not None:
         p = predict_pairs(pairs, [predictor])[pair][predictor.name]
         out.update(category=p.category, depth_m=p.outcome)
@@ -183,7 +187,7 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
         row = {"name": name, "points": len(clean), "true_segments": int(len(clean.part_labels)),
                "mass_kg": mass, "predictor": None if predictor is None else predictor.name,
                "family_held_out": held_out, "clean_pair": list(reference["pair"]),
-               "clean_category": reference.get("category"),
+               "clean_category": reference.get("category"), "clean_features": reference["features"],
                "presets": {}}
         for preset in presets:
             start = time.process_time()
@@ -199,6 +203,7 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                 verdict = judge(scanned.replace(labels=labels + 1), mass, predictor, simulate)
                 result["pair"] = list(true_pair(verdict["pairs"], pair_truth(clean, scanned)))
                 result["pair_agrees"] = result["pair"] == row["clean_pair"]
+                result["features"] = verdict["features"]  # what a predictor reads there: rescored without a rerun
                 if "category" in verdict:
                     result.update(category=verdict["category"], depth_m=verdict["depth_m"],
                                   category_agrees=verdict["category"] == row["clean_category"])
@@ -218,6 +223,25 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                         result["stopped_follows_simulator"] = False
             row["presets"][preset] = result
     return row
+
+
+def rescored(row: dict, predictors) -> dict:
+    """A saved row judged by another MB+IM (the fold that never saw the row's family, as ``run_one``
+    chooses) from the features saved at each copy's pair: its segmentation, pair and trials are the saved
+    run's, which are the same for any predictor, so only MB+IM's verdicts change."""
+    predictor, held_out = choose_predictor(predictors, tool_class(row["name"]))
+    out = dict(row, predictor=predictor.name, family_held_out=held_out, presets={})
+    if row["mass_kg"] is not None:
+        out["clean_category"] = predict_rows([row["clean_features"]], predictor)[0].category
+    for preset, result in row["presets"].items():
+        result = dict(result)
+        if row["mass_kg"] is not None and "features" in result:
+            p = predict_rows([result["features"]], predictor)[0]
+            result.update(category=p.category, depth_m=p.outcome, category_agrees=p.category == out["clean_category"])
+            if "sim_category" in result:
+                result["follows_simulator"] = p.category == result["sim_category"]
+        out["presets"][preset] = result
+    return out
 
 
 def table(rows: list[dict], presets: list[str]) -> str:
@@ -264,6 +288,8 @@ def main() -> None:
                                                       "by family) instead of the shipped MB+IM")
     parser.add_argument("--shard", default="0/1", metavar="I/N", help="only every N-th labelled file from the I-th")
     parser.add_argument("--merge", default="", metavar="A.json,B.json", help="instead: the table of saved runs")
+    parser.add_argument("--rescore", type=Path, default=None, metavar="RUN.json",
+                        help="instead: a saved run's copies judged by --store's MB+IM, from their saved features")
     parser.add_argument("--out", type=Path, default=None, help="write per-cloud results as JSON")
     args = parser.parse_args()
     if args.merge:
@@ -291,6 +317,20 @@ def main() -> None:
         predictors = fold_groups([OURS], args.store)[OURS]
         if args.store and len(predictors) == 1:
             parser.error(f"--store {args.store}: its {OURS} has no fold ensembles (train it with --folds)")
+    if args.rescore:
+        saved = json.loads(args.rescore.read_text())
+        if predictors is None or any("clean_features" not in r for r in saved["rows"]):
+            parser.error(f"--rescore {args.rescore}: needs a predictor and a run saved with its features "
+                         "(scans.py since 2026-12-24)")
+        rows = [rescored(r, predictors) for r in saved["rows"]]
+        presets = list(saved["presets"])
+        print(table(rows, presets))
+        print(f"\n{len(rows)} clouds x {len(presets)} presets of {args.rescore}, judged by "
+              f"{args.store or 'the shipped'} {OURS}")
+        if args.out:
+            args.out.write_text(json.dumps(dict(saved, rows=rows), indent=1))
+        return
+    if not args.no_predictor:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the CSV's eight misnamed rows: left out, as the evaluation does
             tools, _ = read_labels(args.data / "groundtruth_hammering_nail.csv", args.data)
