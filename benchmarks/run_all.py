@@ -9,9 +9,12 @@ the machine and date once, and per benchmark its command and its own markdown
 output. A timed benchmark (its figures are seconds) runs alone; the others
 that keep one core busy run two side by side on 2 cores (``--jobs 1``: one
 after another). A rerun skips the benchmarks the manifest already has
-(``--again`` runs them anew), so an interrupted run resumes. About 8 hours one
-after another on this project's 2-core machine; ``--list`` gives each
-benchmark's estimate, ``--only`` a subset.
+(``--again`` runs them anew), so an interrupted run resumes. The stores are
+not kept with the outputs (``.gitignore``): resume a benchmark that reads the
+study's store in the session that ran the study, or run the study ``--again``.
+About 11 hours one after another on this project's 2-core machine, 9 with
+two side by side; ``--list`` gives each benchmark's estimate, ``--only`` a
+subset.
 
     PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --out benchmarks/runs/2026-12-19
     PYTHONPATH=. .venv/bin/python benchmarks/run_all.py --list
@@ -69,6 +72,9 @@ BENCHMARKS = (
     Benchmark("calibration", "Calibration of the simulator (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/calibration.py --frictions 300,450,650,900 --torques 49 --speeds 15,20,27,36 "
               "--out {out}/calibration.md", 15),
+    Benchmark("calibration_pairs4", "Calibration of the simulator, the deepest of 4 pairs",
+              f"{PY} benchmarks/calibration.py --pairs 4 --frictions 300,450,650 --torques 49 --speeds 20,27,36 "
+              "--out {out}/calibration_pairs4.md", 8),
     Benchmark("calibration_scooping", "Calibration of scooping grains (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task scooping_grains --out {{out}}/scooping_calibration.json",
               40),
@@ -83,6 +89,13 @@ BENCHMARKS = (
     Benchmark("mbim_lifting_local", "Lifting: MB+IM against its simulator, held out by family (variants around "
               "each tool)", f"{PY} benchmarks/task_predictor.py --task lifting_pancake --store "
               "{out}/lifting_local_store --generate --method local --out {out}/lifting_mbim_folds_local.json", 35),
+    Benchmark("study_lifting", "Lifting: the ToolWeb evaluation",
+              "AFFORDANCE_HOME={out}/lifting_store scripts/task_study.sh lifting_pancake {out}/lifting_report && cat "
+              "{out}/lifting_report/report.md", 55, needs=("mbim_lifting",)),
+    Benchmark("study_scooping", "Scooping: the ToolWeb evaluation",
+              "AFFORDANCE_HOME={out}/scooping_store METHOD=local N=1 TRIALS=3 EVAL_TRIALS=5 STEPS=4 "
+              "scripts/task_study.sh scooping_grains {out}/scooping_report && cat {out}/scooping_report/report.md",
+              115),
     Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
               f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
               "--out {out}/segmentation_clean.json", 6, cores=1),
@@ -93,6 +106,21 @@ BENCHMARKS = (
               f"{PY} benchmarks/segmentation.py --joint-folds "
               "{out}/segmentation_clean.json,{out}/segmentation_sl_2v_30k.json", 0.2, cores=1,
               needs=("segmentation_clean", "segmentation_scan")),
+    Benchmark("segmentation_sl_2v", "Segmentation by family folds: scans at the camera's own density (sl_2v)",
+              f"{PY} benchmarks/segmentation.py --scan sl_2v --part-costs 0.02,0.03,0.04,0.06,0.08 "
+              "--out {out}/segmentation_sl_2v.json", 35, cores=1),
+    Benchmark("segmentation_folds_sl_2v", "Segmentation: one cost chosen on sl_2v scans, alone and with clean clouds",
+              f"{PY} benchmarks/segmentation.py --joint-folds {{out}}/segmentation_sl_2v.json && {PY} "
+              "benchmarks/segmentation.py --joint-folds {out}/segmentation_clean.json,{out}/segmentation_sl_2v.json",
+              0.2, cores=1, needs=("segmentation_clean", "segmentation_sl_2v")),
+    Benchmark("segmentation_mesh", "Segmentation by family folds: scan meshes (sl_2v_mesh)",
+              f"{PY} benchmarks/segmentation.py --scan sl_2v_mesh --part-costs 0.02,0.03,0.04,0.06,0.08 "
+              "--out {out}/segmentation_sl_2v_mesh.json", 25, cores=1),
+    Benchmark("segmentation_folds_mesh", "Segmentation: one cost chosen on scan meshes, alone and with clean clouds",
+              f"{PY} benchmarks/segmentation.py --joint-folds {{out}}/segmentation_sl_2v_mesh.json && {PY} "
+              "benchmarks/segmentation.py --joint-folds "
+              "{out}/segmentation_clean.json,{out}/segmentation_sl_2v_mesh.json", 0.2, cores=1,
+              needs=("segmentation_clean", "segmentation_mesh")),
     Benchmark("segmentation_noise", "Segmentation under 1% noise",
               f"{PY} benchmarks/segmentation.py --noise 0.01 --noise-draws 2", 25, cores=1),
     Benchmark("segmentation_builtins", "Segmentation of the built-ins under noise",
@@ -275,8 +303,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.list:
         for b in BENCHMARKS:
-            print(f"{b.name:<22} ~{b.minutes:>4.0f} min  {b.title}")
-        print(f"{'total':<22} ~{sum(b.minutes for b in BENCHMARKS):>4.0f} min, one after another")
+            print(f"{b.name:<26} ~{b.minutes:>4.0f} min  {b.title}")
+        print(f"{'total':<26} ~{sum(b.minutes for b in BENCHMARKS):>4.0f} min, one after another")
         return
     if args.out is None:
         parser.error("--out is required (except with --list)")

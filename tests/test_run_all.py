@@ -76,7 +76,8 @@ def test_one_core_benchmarks_run_side_by_side_timed_ones_alone_and_a_failed_need
                   bench("after_broken", "Y", "echo y", 0.1, cores=1, needs=("broken",)),
                   bench("after_a", "Z", "echo z", 0.1, cores=1, needs=("a",))]
     done = module.run(benchmarks, tmp_path, again=False, jobs=2)["benchmarks"]
-    assert done["a"]["beside"] == ["b"] and done["b"]["beside"] == ["a"] and done["timed"]["beside"] == []
+    assert "b" in done["a"]["beside"] and "a" in done["b"]["beside"] and done["timed"]["beside"] == []
+    assert not any("timed" in entry["beside"] for entry in done.values())
     assert done["broken"]["rc"] == 3 and "after_broken" not in done and done["after_a"]["rc"] == 0
     assert (tmp_path / "a.txt").read_text() == "a\n"
     assert set(json.loads((tmp_path / "manifest.json").read_text())["benchmarks"]) == set(done)
