@@ -149,6 +149,10 @@ BENCHMARKS = (
     Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
               "--out {out}/scans_mbim_folds.json", 30, cores=1, needs=("study",)),
+    Benchmark("mbim_share", "A share of MB+IM's learnt cost, chosen by family folds",
+              f"{PY} benchmarks/mbim_cost_share.py --store {{store}} {{out}}/scans_mbim_folds.json "
+              "{out}/scans_mbim_folds_mesh.json --out {out}/mbim_cost_share.json", 1, cores=1,
+              needs=("study", "mbim_scans", "mbim_stop")),
     Benchmark("mbim_scans_noblow", "MB+IM against its simulator, held out by family (without the ideal blow)",
               f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/noblow_store "
               f"--without blow_depth_m && {PY} benchmarks/scans.py --rescore {{out}}/scans_mbim_folds.json "

@@ -189,6 +189,8 @@ def run_one(path: Path, presets: list[str], masses: dict[str, float], predictors
                "family_held_out": held_out, "clean_pair": list(reference["pair"]),
                "clean_category": reference.get("category"), "clean_features": reference["features"],
                "presets": {}}
+        if "sim_category" in reference:  # the simulator at the file's own labels' pair (mbim_cost_share.py)
+            row.update(clean_sim_category=reference["sim_category"], clean_sim_depth_m=reference["sim_depth_m"])
         for preset in presets:
             start = time.process_time()
             scanned = scan_copy(clean, preset, name)

@@ -1,0 +1,36 @@
+"""benchmarks/mbim_cost_share.py: a share of MB+IM's learnt cost, from none (the stopped ideal blow) to all."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from affordance_core.features import feature_row
+from affordance_core.learning import OURS
+from affordance_core.strike import nail_travel_m
+from storage.registry import load_predictor
+from tests.conftest import REPO_ROOT, benchmark_module, builtin_model
+
+
+@pytest.fixture(scope="module")
+def share():
+    return benchmark_module("mbim_cost_share")
+
+
+def test_all_of_the_cost_is_mbim_and_none_of_it_the_stopped_ideal_blow(share):
+    predictor = load_predictor(OURS)
+    rows = [feature_row(builtin_model(name)) for name in ("hammer", "pencil", "ladle")]
+    x = np.array([[row[n] for n in predictor.inputs] for row in rows])
+    assert share.shared_depths_m(predictor, x, 1.0) == pytest.approx(predictor.predict(x)[0], rel=1e-9, abs=1e-12)
+    stopped = [min(r["blow_depth_m"], nail_travel_m(), r["box_clearance_m"]) for r in rows]
+    assert share.shared_depths_m(predictor, x, 0.0) == pytest.approx(stopped, rel=1e-9, abs=1e-12)
+    half = share.shared_depths_m(predictor, x, 0.5)
+    assert np.all(half >= predictor.predict(x)[0] - 1e-12) and np.all(half <= np.array(stopped) + 1e-12)
+
+
+def test_a_store_without_fold_ensembles_is_refused_in_one_line(tmp_path):
+    run = REPO_ROOT / "benchmarks" / "scans_mbim_folds_mesh_cost.json"
+    done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "mbim_cost_share.py"), "--store",
+                           str(tmp_path), str(run)], cwd=REPO_ROOT, capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "has no fold ensembles" in done.stderr
