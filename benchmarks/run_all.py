@@ -174,7 +174,8 @@ BENCHMARKS = (
 
 
 def machine() -> dict:
-    """What ran it: host, CPU model and cores, memory, Python, the commit and whether the tree was clean."""
+    """What ran it: host, CPU model and cores, memory, Python, the commit and whether its tracked files were
+    as committed (the run's own outputs are untracked until committed)."""
     def first(path: str, key: str) -> str:
         try:
             for line in Path(path).read_text().splitlines():
@@ -190,7 +191,7 @@ def machine() -> dict:
 
     return {"host": platform.node(), "cpu": first("/proc/cpuinfo", "model name"), "cores": os.cpu_count(),
             "memory": first("/proc/meminfo", "MemTotal"), "python": platform.python_version(),
-            "commit": git("rev-parse", "--short", "HEAD"), "clean_tree": git("status", "--porcelain") == ""}
+            "commit": git("rev-parse", "--short", "HEAD"), "clean_tree": git("status", "--porcelain", "--untracked-files=no") == ""}
 
 
 def command_of(benchmark: Benchmark, out: Path) -> str:
