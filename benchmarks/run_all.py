@@ -201,8 +201,8 @@ def command_of(benchmark: Benchmark, out: Path) -> str:
 def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> dict:
     """Each benchmark's command, its output to ``out/<name>.txt``; the manifest, written after each one.
 
-    Benchmarks start in the order given once what they need has passed: one alone, or with ``jobs`` cores
-    several of one core each side by side, never beside a timed one. Each has a Prefect home of its own, so
+    Benchmarks start in the order given once what they need has passed, none before an earlier one that is
+    ready: one alone, or with ``jobs`` cores several of one core each side by side, never beside a timed one. Each has a Prefect home of its own, so
     flows side by side do not share a database. A benchmark whose need failed is not run."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "manifest.json"
@@ -224,7 +224,9 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> d
             if failed:
                 pending.remove(b)
                 print(f"{b.name}: not run, it needs {', '.join(failed)}, which did not pass", flush=True)
-            elif not waiting and _fits(b, [r[0] for r in running.values()], jobs):
+            elif not waiting:
+                if not _fits(b, [r[0] for r in running.values()], jobs):
+                    break  # its turn: none after it starts first, or a timed one would wait for good
                 pending.remove(b)
                 command = command_of(b, out)
                 print(f"{b.name}: {command}", flush=True)

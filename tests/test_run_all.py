@@ -78,6 +78,7 @@ def test_one_core_benchmarks_run_side_by_side_timed_ones_alone_and_a_failed_need
     done = module.run(benchmarks, tmp_path, again=False, jobs=2)["benchmarks"]
     assert "b" in done["a"]["beside"] and "a" in done["b"]["beside"] and done["timed"]["beside"] == []
     assert not any("timed" in entry["beside"] for entry in done.values())
+    assert done["broken"]["beside"] in ([], ["after_a"])  # none jumped ahead of the timed one that waited
     assert done["broken"]["rc"] == 3 and "after_broken" not in done and done["after_a"]["rc"] == 0
     assert (tmp_path / "a.txt").read_text() == "a\n"
     assert set(json.loads((tmp_path / "manifest.json").read_text())["benchmarks"]) == set(done)
