@@ -6,7 +6,7 @@ member a log-depth difference of at most 0 (``offset_bounds``). This takes
 a share of that cost, from 0 (the stopped ideal blow alone) to 1 (MB+IM as
 shipped), on saved ``benchmarks/scans.py --simulate --out`` runs, which keep
 each copy's features at its pair: every copy judged by the fold ensemble
-that never saw its family, against the simulator's category at that pair,
+that never saw its family (the output counts them), against the simulator's category at that pair,
 and the files' own labels too where the run simulated them. For each family
 in turn the share agreeing most often on the other families (every kind of
 copy pooled; among equals the larger) is chosen and the family judged with
@@ -22,6 +22,7 @@ import json
 import sys
 from collections import Counter, defaultdict
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -36,7 +37,7 @@ SHARES = (0.0, 0.25, 0.5, 0.75, 1.0)
 OWN = "own labels"
 
 
-def fail(message: str) -> None:
+def fail(message: str) -> NoReturn:
     """Bad input: one line on stderr, exit status 2."""
     print(f"error: {message}", file=sys.stderr)
     raise SystemExit(2)
@@ -51,7 +52,7 @@ def shared_depths_m(predictor: Predictor, x: np.ndarray, share: float) -> np.nda
     if predictor.offset_stop is not None:
         ideal = np.minimum(ideal, x[:, predictor.inputs.index(predictor.offset_stop)])
     offset = np.log1p(1e3 * np.maximum(ideal, 0.0))
-    cost = np.minimum(np.log1p(1e3 * members) - offset, 0.0)
+    cost = np.clip(np.log1p(1e3 * members) - offset, -50.0, 0.0)  # a member's depth of -1 mm would be -inf
     return (np.expm1(offset + share * cost) / 1e3).mean(axis=0)
 
 
@@ -65,13 +66,17 @@ def copies(paths: list[Path]) -> list[dict]:
         except (OSError, ValueError, KeyError, TypeError) as error:
             fail(f"{path}: not a benchmarks/scans.py result ({error})")
         for row in rows:
-            if row.get("mass_kg") is None:
-                continue
-            if "clean_features" not in row:
-                fail(f"{path}: saved without features (scans.py since 2026-12-24 keeps them)")
-            judged = [(preset, res) for preset, res in row["presets"].items() if "follows_simulator" in res]
-            if "clean_sim_category" in row:
-                judged.append((OWN, {"features": row["clean_features"], "sim_category": row["clean_sim_category"]}))
+            try:
+                if row.get("mass_kg") is None:
+                    continue
+                if "clean_features" not in row:
+                    fail(f"{path}: saved without features (a scans.py run since 2026-12-24 keeps them)")
+                judged = [(preset, res) for preset, res in row["presets"].items() if "follows_simulator" in res]
+                if "clean_sim_category" in row:
+                    judged.append((OWN, {"features": row["clean_features"],
+                                         "sim_category": row["clean_sim_category"]}))
+            except (KeyError, AttributeError, TypeError) as error:
+                fail(f"{path}: a row without {error} (a scans.py --simulate run since 2026-12-24 keeps features)")
             for kind, res in judged:
                 if (kind, row["name"]) in seen:
                     continue
@@ -83,20 +88,27 @@ def copies(paths: list[Path]) -> list[dict]:
     return out
 
 
-def judged(items: list[dict], predictors: list[Predictor]) -> np.ndarray:
-    """(copies, shares): whether each copy's category at each share is the simulator's; a copy the fit could
-    not model (no features) disagrees at every share, as ``scans.py`` counts it."""
+def judged(items: list[dict], predictors: list[Predictor]) -> tuple[np.ndarray, int]:
+    """(copies, shares): whether each copy's category at each share is the simulator's (a copy the fit could
+    not model, without features, disagrees at every share, as ``scans.py`` counts it); and how many copies a
+    fold that never saw their family judged."""
     spec = task_spec(predictors[0].task)
     agree = np.zeros((len(items), len(SHARES)), bool)
+    held_out = 0
     for i, item in enumerate(items):
         if item["features"] is None:
             continue
-        predictor, _ = choose_predictor(predictors, tool_class(item["tool"]))
+        predictor, unseen = choose_predictor(predictors, tool_class(item["tool"]))
+        held_out += unseen
+        missing = sorted(set(predictor.inputs) - set(item["features"]))
+        if missing:
+            fail(f"{item['tool']} ({item['kind']}): its saved features lack {', '.join(missing)}, which "
+                 f"{predictor.name} reads")
         x = np.array([[float(item["features"][n]) for n in predictor.inputs]])
         for j, share in enumerate(SHARES):
             depth = float(np.clip(shared_depths_m(predictor, x, share)[0], *spec.outcome_bounds))
             agree[i, j] = spec.category(depth) == item["sim_category"]
-    return agree
+    return agree, held_out
 
 
 def family_folds(items: list[dict], agree: np.ndarray) -> tuple[np.ndarray, Counter]:
@@ -139,10 +151,11 @@ def main() -> None:
     if predictors[0].offset is None or not predictors[0].offset_bounds:
         fail(f"--store {args.store}: its {OURS} learns no bounded cost on an offset")
     items = copies(args.runs)
-    agree = judged(items, predictors)
+    agree, held_out = judged(items, predictors)
     held, chosen = family_folds(items, agree)
     print(f"MB+IM's category = the simulator's, with a share of its learnt cost taken ({len(items)} copies of "
-          f"{len({i['tool'] for i in items})} tools, {len({i['family'] for i in items})} families):\n")
+          f"{len({i['tool'] for i in items})} tools, {len({i['family'] for i in items})} families; "
+          f"{held_out} judged by a fold that never saw their family):\n")
     print(table(items, agree, held))
     print("\nshares chosen by family folds: " + ", ".join(f"{s:g} for {n}" for s, n in sorted(chosen.items())))
     if args.out:

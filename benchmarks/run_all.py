@@ -24,10 +24,12 @@ subset.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -144,7 +146,7 @@ BENCHMARKS = (
               f"--out {{out}}/scans_mbim_folds_mesh.json && {PY} benchmarks/scans.py --rescore "
               f"{{out}}/scans_mbim_folds_mesh.json --store {{out}}/nostop_store "
               f"--out {{out}}/scans_mbim_folds_mesh_nostop.json && {PY} benchmarks/report_choice.py --preset "
-              "sl_2v_mesh {out}/scans_mbim_folds_mesh.json {out}/scans_mbim_folds_mesh_nostop.json", 25, cores=1,
+              "sl_2v_mesh {out}/scans_mbim_folds_mesh.json {out}/scans_mbim_folds_mesh_nostop.json", 25,
               needs=("study",)),
     Benchmark("mbim_scans", "MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/scans.py --presets clean,sl_2v_30k --simulate --store {{store}} "
@@ -163,19 +165,22 @@ BENCHMARKS = (
     Benchmark("scans", "Scan-like copies",
               f"{PY} benchmarks/scans.py --shard 0/8 --out {{out}}/scans_s0.json && "
               f"{PY} benchmarks/scans.py --shard 4/8 --out {{out}}/scans_s4.json && "
-              f"{PY} benchmarks/scans.py --merge {{out}}/scans_s0.json,{{out}}/scans_s4.json", 60, cores=1),
+              f"{PY} benchmarks/scans.py --merge {{out}}/scans_s0.json,{{out}}/scans_s4.json", 60, cores=1,
+              needs=("study",)),
     Benchmark("startup", "Start-up and scoring a scan",
-              f"{PY} benchmarks/predictors.py --no-training --scan sl_2v_30k --tools 12 --repeats 3", 2, timed=True),
+              f"{PY} benchmarks/predictors.py --no-training --scan sl_2v_30k --tools 12 --repeats 3", 2, timed=True,
+              needs=("study",)),
     Benchmark("training", "Training the predictors",
               f"AFFORDANCE_HOME={{store}} {PY} benchmarks/predictors.py --dataset broad --repeats 3 --tools 12", 10,
               timed=True, needs=("study",)),
 )
-"""In the order they run: the study builds the store that MB+IM's benchmark and the training times read."""
+"""In the order they run unless ``--only`` says another: the study builds the store the MB+IM benchmarks, the
+scan copies' and the start-up and training times read (``needs``)."""
 
 
-def machine() -> dict:
-    """What ran it: host, CPU model and cores, memory, Python, the commit and whether its tracked files were
-    as committed (the run's own outputs are untracked until committed)."""
+def machine(out: Path | None = None) -> dict:
+    """What ran it: host, CPU model and cores, memory, Python, the commit and whether the tree was as
+    committed, the run's own folder (``out``) and the venv aside."""
     def first(path: str, key: str) -> str:
         try:
             for line in Path(path).read_text().splitlines():
@@ -185,13 +190,21 @@ def machine() -> dict:
             pass
         return "unknown"
 
+    return {"host": platform.node(), "cpu": first("/proc/cpuinfo", "model name"), "cores": os.cpu_count(),
+            "memory": first("/proc/meminfo", "MemTotal"), "python": platform.python_version(), **_commit(out)}
+
+
+def _commit(out: Path | None) -> dict:
+    """The checkout's commit and whether its tree is as committed, ``out`` and ``.venv`` aside."""
     def git(*args: str) -> str:
         done = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
         return done.stdout.strip() if done.returncode == 0 else "unknown"
 
-    return {"host": platform.node(), "cpu": first("/proc/cpuinfo", "model name"), "cores": os.cpu_count(),
-            "memory": first("/proc/meminfo", "MemTotal"), "python": platform.python_version(),
-            "commit": git("rev-parse", "--short", "HEAD"), "clean_tree": git("status", "--porcelain", "--untracked-files=no") == ""}
+    aside = [":(exclude).venv"]
+    if out is not None and out.resolve().is_relative_to(REPO):
+        aside.append(f":(exclude){out.resolve().relative_to(REPO)}")
+    return {"commit": git("rev-parse", "--short", "HEAD"),
+            "clean_tree": git("status", "--porcelain", "--", ".", *aside) == ""}
 
 
 def command_of(benchmark: Benchmark, out: Path) -> str:
@@ -202,64 +215,85 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> d
     """Each benchmark's command, its output to ``out/<name>.txt``; the manifest, written after each one.
 
     Benchmarks start in the order given once what they need has passed, none before an earlier one that is
-    ready: one alone, or with ``jobs`` cores several of one core each side by side, never beside a timed one. Each has a Prefect home of its own, so
-    flows side by side do not share a database. A benchmark whose need failed is not run."""
+    ready: one at a time, or up to ``jobs`` of one core each side by side, never beside a timed one. Each
+    has a Prefect home of its own, so flows side by side share no database, and records the commit it ran
+    at. One whose need did not pass is recorded as not run (exit status None). Interrupted, the run stops
+    the benchmarks it started."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "manifest.json"
     manifest = json.loads(path.read_text()) if path.exists() else {}
     manifest.setdefault("started", datetime.now(timezone.utc).isoformat(timespec="seconds"))
-    manifest["machine"] = machine()
+    manifest["machine"] = machine(out)
     done = manifest.setdefault("benchmarks", {})
+
+    def save() -> None:
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(manifest, indent=1) + "\n")
+        tmp.replace(path)
+
     pending = []
     for b in benchmarks:
         if b.name in done and done[b.name]["rc"] == 0 and not again:
             print(f"{b.name}: in the manifest already, skipped", flush=True)
         else:
             pending.append(b)
-    running: dict[str, tuple[Benchmark, subprocess.Popen, float, set[str]]] = {}
-    while pending or running:
-        for b in list(pending):
-            waiting = [n for n in b.needs if n in running or any(p.name == n for p in pending)]
-            failed = [n for n in b.needs if n not in waiting and done.get(n, {}).get("rc") != 0]
-            if failed:
-                pending.remove(b)
-                print(f"{b.name}: not run, it needs {', '.join(failed)}, which did not pass", flush=True)
-            elif not waiting:
-                if not _fits(b, [r[0] for r in running.values()], jobs):
-                    break  # its turn: none after it starts first, or a timed one would wait for good
-                pending.remove(b)
-                command = command_of(b, out)
-                print(f"{b.name}: {command}", flush=True)
-                prefect_home = (out / "prefect" / b.name).resolve()
-                prefect_home.mkdir(parents=True, exist_ok=True)
-                env = dict(os.environ, PYTHONPATH=str(REPO), AFFORDANCE_HOME=str(out / "store"),
-                           PREFECT_HOME=str(prefect_home))
-                with open(out / f"{b.name}.txt", "w") as log:
-                    process = subprocess.Popen(command, shell=True, cwd=REPO, env=env, stdout=log,
-                                               stderr=subprocess.STDOUT)
-                for _, _, _, beside in running.values():
-                    beside.add(b.name)
-                running[b.name] = (b, process, time.perf_counter(), set(running))
-        time.sleep(0.5)
-        for name, (b, process, started, beside) in list(running.items()):
-            if process.poll() is None:
-                continue
-            del running[name]
-            done[name] = {"command": command_of(b, out), "rc": process.returncode,
-                          "seconds": round(time.perf_counter() - started, 1),
-                          "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                          "commit": manifest["machine"]["commit"], "beside": sorted(beside)}
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(manifest, indent=1) + "\n")
-            tmp.replace(path)
-            print(f"{name}: rc {process.returncode} in {done[name]['seconds']:.0f} s", flush=True)
+    running: dict[str, tuple[Benchmark, subprocess.Popen, float, set[str], dict]] = {}
+    try:
+        while pending or running:
+            for b in list(pending):
+                waiting = [n for n in b.needs if n in running or any(p.name == n for p in pending)]
+                failed = [n for n in b.needs if n not in waiting and done.get(n, {}).get("rc") != 0]
+                if failed:
+                    pending.remove(b)
+                    done[b.name] = {"command": command_of(b, out), "rc": None, "seconds": 0.0,
+                                    "not_run": f"needs {', '.join(failed)}, which has not passed in this folder",
+                                    **_commit(out)}
+                    save()
+                    print(f"{b.name}: not run, it {done[b.name]['not_run']} (run it too: --only)", flush=True)
+                elif not waiting:
+                    if not _fits(b, [r[0] for r in running.values()], jobs):
+                        break  # its turn: none after it starts first, or a timed one would wait for good
+                    pending.remove(b)
+                    running[b.name] = _start(b, out, running)
+            time.sleep(0.5)
+            for name, (b, process, started, beside, commit) in list(running.items()):
+                if process.poll() is None:
+                    continue
+                del running[name]
+                done[name] = {"command": command_of(b, out), "rc": process.returncode,
+                              "seconds": round(time.perf_counter() - started, 1),
+                              "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                              **commit, "beside": sorted(beside)}
+                save()
+                print(f"{name}: rc {process.returncode} in {done[name]['seconds']:.0f} s", flush=True)
+    finally:
+        for _, process, _, _, _ in running.values():  # interrupted: none left running to be started twice
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGTERM)
     return manifest
 
 
+def _start(b: Benchmark, out: Path, running: dict) -> tuple[Benchmark, subprocess.Popen, float, set[str], dict]:
+    """``b`` started in a process group of its own, its output to ``out/<name>.txt``, beside ``running``."""
+    command = command_of(b, out)
+    print(f"{b.name}: {command}", flush=True)
+    prefect_home = (out / "prefect" / b.name).resolve()
+    prefect_home.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, PYTHONPATH=str(REPO), AFFORDANCE_HOME=str(out / "store"), PREFECT_HOME=str(prefect_home))
+    commit = _commit(out)
+    with open(out / f"{b.name}.txt", "w") as log:
+        process = subprocess.Popen(command, shell=True, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                   start_new_session=True)
+    for entry in running.values():
+        entry[3].add(b.name)
+    return b, process, time.perf_counter(), set(running), commit
+
+
 def _fits(b: Benchmark, running: list[Benchmark], jobs: int) -> bool:
-    """Whether ``b`` may start beside ``running``: alone always; else neither timed, within ``jobs`` cores."""
-    return not running or (not b.timed and not any(r.timed for r in running)
-                           and b.cores + sum(r.cores for r in running) <= jobs)
+    """Whether ``b`` may start beside ``running``: alone always; else all of one core and none timed, at
+    most ``jobs`` of them."""
+    return not running or (b.cores == 1 and not b.timed and all(r.cores == 1 and not r.timed for r in running)
+                           and len(running) < jobs)
 
 
 def _results(text: str) -> list[str]:
@@ -290,8 +324,9 @@ def report(manifest: dict, out: Path) -> str:
         commit = entry.get("commit", "unknown")
         at = "" if commit == m["commit"] else f", at commit {commit}"
         beside = f", beside {', '.join(entry['beside'])} (a core each)" if entry.get("beside") else ""
-        lines += [f"## {b.title if b else name}", "", f"    {entry['command']}", "",
-                  f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes{at}{beside}.", ""]
+        status = (f"Not run: it {entry['not_run']}" if entry["rc"] is None
+                  else f"Exit status {entry['rc']}, {entry['seconds'] / 60:.1f} minutes{at}{beside}")
+        lines += [f"## {b.title if b else name}", "", f"    {entry['command']}", "", f"{status}.", ""]
         text = (out / f"{name}.txt").read_text() if (out / f"{name}.txt").exists() else ""
         lines += _results(text)
     return "\n".join(lines).rstrip() + "\n"
@@ -319,6 +354,10 @@ def main() -> None:
     unknown = sorted(set(names) - {b.name for b in BENCHMARKS})
     if unknown:
         parser.error(f"unknown benchmarks: {', '.join(unknown)} (see --list)")
+    if len(set(names)) < len(names):
+        parser.error(f"--only names a benchmark twice: {args.only}")
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     by_name = {b.name: b for b in BENCHMARKS}
     chosen = [by_name[n] for n in names] if names else list(BENCHMARKS)  # run in --only's order
     if args.report_only:
@@ -327,12 +366,11 @@ def main() -> None:
             parser.error(f"{path}: no manifest; run the benchmarks first")
         manifest = json.loads(path.read_text())
     else:
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so the run stops what it started
         manifest = run(chosen, args.out, args.again, args.jobs)
     (args.out / "benchmarks.md").write_text(report(manifest, args.out))
     print(f"wrote {args.out / 'benchmarks.md'}")
     failed = [n for n, e in manifest["benchmarks"].items() if e["rc"] != 0]
-    if not args.report_only:  # those not run: a need of theirs failed
-        failed += [b.name for b in chosen if b.name not in manifest["benchmarks"]]
     if failed:
         print(f"error: {len(failed)} benchmarks failed: {', '.join(failed)} (their output: {args.out}/<name>.txt)",
               file=sys.stderr)

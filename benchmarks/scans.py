@@ -78,7 +78,7 @@ from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.parts import split_single_part  # noqa: E402
 from affordance_core.scanners import ScanSpec  # noqa: E402
 from affordance_core.scans import save_scan_mesh, scan  # noqa: E402
-from affordance_core.scoring import predict_pairs, predict_rows, simulate_pairs  # noqa: E402
+from affordance_core.scoring import predict_rows, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
 from affordance_core.strike import box_clearance_m, ideal_blow, ideal_score_m, scored_depth_m  # noqa: E402
 from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
@@ -160,7 +160,7 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
     pair = next(iter(pairs.models))
     out = {"pair": pair, "pairs": pairs, "features": feature_row(pairs.models[pair])}
     if predictor is not None and mass_kg is not None:
-        p = predict_pairs(pairs, [predictor])[pair][predictor.name]
+        p = predict_rows([out["features"]], predictor)[0]
         out.update(category=p.category, depth_m=p.outcome)
         if simulate:
             trials = simulate_pairs(pairs)[pair]
@@ -246,6 +246,13 @@ def rescored(row: dict, predictors) -> dict:
     return out
 
 
+def held_out_line(rows: list[dict]) -> None:
+    rated = [r for r in rows if r["mass_kg"] is not None and r["predictor"] is not None]
+    if rated:
+        print(f"{OURS} judged {sum(r['family_held_out'] for r in rated)} of {len(rated)} rated clouds with a "
+              f"predictor that never saw their family ({', '.join(sorted({r['predictor'] for r in rated}))})")
+
+
 def table(rows: list[dict], presets: list[str]) -> str:
     lines = ["| preset | clouds | points (median) | true parts seen | Rand auto | segments | pair agrees | "
              "MB+IM category agrees (rated) | mean abs category change | MB+IM = simulator (rated) | "
@@ -320,15 +327,23 @@ def main() -> None:
         if args.store and len(predictors) == 1:
             parser.error(f"--store {args.store}: its {OURS} has no fold ensembles (train it with --folds)")
     if args.rescore:
-        saved = json.loads(args.rescore.read_text())
-        if predictors is None or any("clean_features" not in r for r in saved["rows"]):
-            parser.error(f"--rescore {args.rescore}: needs a predictor and a run saved with its features "
-                         "(scans.py since 2026-12-24)")
-        rows = [rescored(r, predictors) for r in saved["rows"]]
-        presets = list(saved["presets"])
+        try:
+            saved = json.loads(args.rescore.read_text())
+            rows, presets = saved["rows"], list(saved["presets"])
+            features = [r["clean_features"] for r in rows] + [res["features"] for r in rows
+                                                              for res in r["presets"].values() if "features" in res]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+            parser.error(f"--rescore {args.rescore}: not a scans.py run saved with its features (scans.py since "
+                         f"2026-12-24 keeps them): {error!r}")
+        missing = sorted({n for p in predictors or [] for n in p.inputs} - set.intersection(*map(set, features)))
+        if predictors is None or missing:
+            parser.error(f"--rescore {args.rescore}: needs a predictor whose inputs the run saved"
+                         f"{' (missing: ' + ', '.join(missing) + ')' if missing else ''}")
+        rows = [rescored(r, predictors) for r in rows]
         print(table(rows, presets))
-        print(f"\n{len(rows)} clouds x {len(presets)} presets of {args.rescore}, judged by "
-              f"{args.store or 'the shipped'} {OURS}")
+        judge = args.store or "the default store's (AFFORDANCE_HOME), else the shipped,"
+        print(f"\n{len(rows)} clouds x {len(presets)} presets of {args.rescore}, judged by {judge} {OURS}")
+        held_out_line(rows)
         if args.out:
             args.out.write_text(json.dumps(dict(saved, rows=rows), indent=1))
         return
@@ -360,10 +375,7 @@ def main() -> None:
     print()
     print(table(rows, presets))
     print(f"\n{len(rows)} clouds x {len(presets)} presets in {time.perf_counter() - started:.0f} s wall")
-    rated = [r for r in rows if r["mass_kg"] is not None and r["predictor"] is not None]
-    if rated:
-        print(f"{OURS} judged {sum(r['family_held_out'] for r in rated)} of {len(rated)} rated clouds with a "
-              f"predictor that never saw their family ({', '.join(sorted({r['predictor'] for r in rated}))})")
+    held_out_line(rows)
     if args.out:
         args.out.write_text(json.dumps({"presets": {p: PRESETS[p] for p in presets}, "distance_m": DISTANCE_M,
                                         "rows": rows}, indent=1))

@@ -77,11 +77,27 @@ def test_one_core_benchmarks_run_side_by_side_timed_ones_alone_and_a_failed_need
                   bench("after_a", "Z", "echo z", 0.1, cores=1, needs=("a",))]
     done = module.run(benchmarks, tmp_path, again=False, jobs=2)["benchmarks"]
     assert "b" in done["a"]["beside"] and "a" in done["b"]["beside"] and done["timed"]["beside"] == []
-    assert not any("timed" in entry["beside"] for entry in done.values())
+    assert not any("timed" in entry.get("beside", []) for entry in done.values())
     assert done["broken"]["beside"] in ([], ["after_a"])  # none jumped ahead of the timed one that waited
-    assert done["broken"]["rc"] == 3 and "after_broken" not in done and done["after_a"]["rc"] == 0
+    assert done["broken"]["rc"] == 3 and done["after_a"]["rc"] == 0
+    assert done["after_broken"]["rc"] is None and "needs broken" in done["after_broken"]["not_run"]
     assert (tmp_path / "a.txt").read_text() == "a\n"
     assert set(json.loads((tmp_path / "manifest.json").read_text())["benchmarks"]) == set(done)
     # one after another, nothing is beside anything
     again = module.run(benchmarks[:2], tmp_path / "serial", again=False, jobs=1)["benchmarks"]
     assert again["a"]["beside"] == [] and again["b"]["beside"] == []
+
+
+def test_every_need_names_a_benchmark_listed_before_it_and_the_store_readers_need_the_study():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_all", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("run_all", module)
+    spec.loader.exec_module(module)
+    order = [b.name for b in module.BENCHMARKS]
+    for i, b in enumerate(module.BENCHMARKS):
+        assert set(b.needs) <= set(order[:i]), b.name
+        if "{store}" in b.command or b.name in ("scans", "startup"):  # they read the run's store
+            assert "study" in b.needs, b.name
+    assert run_all("--out", "/tmp/x", "--only", "mass,mass").returncode == 2

@@ -28,11 +28,11 @@ def test_a_rescored_run_is_the_run_itself_when_judged_by_the_same_predictor(tool
     again = tmp_path / "again.json"
     done = scans("--rescore", str(run), "--out", str(again))
     assert done.returncode == 0, done.stderr
-    assert json.loads(again.read_text()) == saved and "judged by the shipped MB+IM" in done.stdout
+    assert json.loads(again.read_text()) == saved and "MB+IM judged 0 of 2 rated clouds" in done.stdout
 
 
 def test_a_run_saved_without_features_is_refused_by_name():
     old = REPO_ROOT / "benchmarks" / "scans_mbim_folds_mesh_cost.json"
     done = scans("--rescore", str(old))
-    assert done.returncode == 2 and f"--rescore {old}: needs a predictor and a run saved with its features" \
+    assert done.returncode == 2 and f"--rescore {old}: not a scans.py run saved with its features" \
         in done.stderr
