@@ -10,8 +10,8 @@ output. A timed benchmark (its figures are seconds) runs alone; the others
 that keep one core busy run two side by side on 2 cores (``--jobs 1``: one
 after another). A rerun skips the benchmarks the manifest already has
 (``--again`` runs them anew), so an interrupted run resumes. The stores are
-not kept with the outputs (``.gitignore``): resume a benchmark that reads the
-study's store in the session that ran the study, or run the study ``--again``.
+not kept with the outputs (``.gitignore``): a benchmark that reads the
+study's store is not run where the store is gone (run the study ``--again``).
 About 11 hours one after another on this project's 2-core machine, 9 with
 two side by side; ``--list`` gives each benchmark's estimate, ``--only`` a
 subset.
@@ -53,6 +53,7 @@ class Benchmark:
     cores: int = 2  # the processes it keeps busy: 1 may run beside another 1 (``--jobs``)
     timed: bool = False  # its figures are seconds: it runs with nothing beside it
     needs: tuple[str, ...] = ()  # benchmarks whose outputs it reads (the study's store, earlier JSON)
+    keeps: str | None = None  # a folder under the run's, not committed, that benchmarks needing this one read
 
 
 BENCHMARKS = (
@@ -129,7 +130,7 @@ BENCHMARKS = (
               f"{PY} benchmarks/segmentation.py --builtin-noise 6 --builtin-shares 0.0025,0.005,0.0075,0.01", 8,
               cores=1),
     Benchmark("study", "The ToolWeb evaluation",
-              "scripts/toolweb_study.sh {out}/toolweb && cat {out}/toolweb/report.md", 40),
+              "scripts/toolweb_study.sh {out}/toolweb && cat {out}/toolweb/report.md", 40, keeps="store"),
     Benchmark("mbim_cost", "MB+IM learns only a cost: chosen by family folds",
               f"{PY} benchmarks/mbim_inputs.py --store {{store}} --out-store {{out}}/free_store --offset-bounds off "
               f"&& AFFORDANCE_HOME={{out}}/free_store .venv/bin/affordance evaluate --tools ../shared/data/toolweb "
@@ -242,12 +243,12 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> d
         while pending or running:
             for b in list(pending):
                 waiting = [n for n in b.needs if n in running or any(p.name == n for p in pending)]
-                failed = [n for n in b.needs if n not in waiting and done.get(n, {}).get("rc") != 0]
+                failed = [n for n in b.needs if n not in waiting and not _passed(n, done, out)]
                 if failed:
                     pending.remove(b)
                     done[b.name] = {"command": command_of(b, out), "rc": None, "seconds": 0.0,
-                                    "not_run": f"needs {', '.join(failed)}, which has not passed in this folder",
-                                    **_commit(out)}
+                                    "not_run": f"needs {', '.join(failed)}, which has not passed in this folder "
+                                               "or whose store is gone", **_commit(out)}
                     save()
                     print(f"{b.name}: not run, it {done[b.name]['not_run']} (run it too: --only)", flush=True)
                 elif not waiting:
@@ -271,6 +272,13 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> d
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(process.pid, signal.SIGTERM)
     return manifest
+
+
+def _passed(name: str, done: dict, out: Path) -> bool:
+    """Whether benchmark ``name`` passed in this run and what it keeps for others is still there (a store
+    is not committed: a resumed run in a fresh checkout must run it again)."""
+    keeps = next((b.keeps for b in BENCHMARKS if b.name == name), None)
+    return done.get(name, {}).get("rc") == 0 and (keeps is None or (out / keeps).is_dir())
 
 
 def _start(b: Benchmark, out: Path, running: dict) -> tuple[Benchmark, subprocess.Popen, float, set[str], dict]:

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tests.conftest import benchmark_module
+
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks" / "run_all.py"
 
@@ -62,12 +64,7 @@ def test_a_failed_benchmark_makes_the_run_exit_1(tmp_path):
 
 
 def test_one_core_benchmarks_run_side_by_side_timed_ones_alone_and_a_failed_need_stops_its_dependents(tmp_path):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("run_all", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("run_all", module)  # dataclasses look their module up there
-    spec.loader.exec_module(module)
+    module = benchmark_module("run_all")
     bench = module.Benchmark
     benchmarks = [bench("a", "A", "sleep 1; echo a", 0.1, cores=1),
                   bench("b", "B", "sleep 1; echo b", 0.1, cores=1),
@@ -89,15 +86,18 @@ def test_one_core_benchmarks_run_side_by_side_timed_ones_alone_and_a_failed_need
 
 
 def test_every_need_names_a_benchmark_listed_before_it_and_the_store_readers_need_the_study():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("run_all", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("run_all", module)
-    spec.loader.exec_module(module)
+    module = benchmark_module("run_all")
     order = [b.name for b in module.BENCHMARKS]
     for i, b in enumerate(module.BENCHMARKS):
         assert set(b.needs) <= set(order[:i]), b.name
         if "{store}" in b.command or b.name in ("scans", "startup"):  # they read the run's store
             assert "study" in b.needs, b.name
     assert run_all("--out", "/tmp/x", "--only", "mass,mass").returncode == 2
+
+
+def test_a_need_whose_store_is_gone_counts_as_not_passed(tmp_path):
+    module = benchmark_module("run_all")
+    done = {"study": {"rc": 0}, "mass": {"rc": 0}}
+    assert not module._passed("study", done, tmp_path) and module._passed("mass", done, tmp_path)
+    (tmp_path / "store").mkdir()
+    assert module._passed("study", done, tmp_path) and not module._passed("openings", done, tmp_path)
