@@ -143,11 +143,17 @@ class Predictor:
         z = (_transformed(seen, names, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
         if self.offset is not None:
-            out = (np.minimum(out, 0.0) if self.offset_bounds else out) + \
-                _offset_target(x, self.inputs, self.offset, self.offset_stop)
+            out = (np.minimum(out, 0.0) if self.offset_bounds else out) + self.offset_target(x)
         if self.category_knots is not None:
             return from_category_scale(out, self.category_knots)
         return _depth_from_target(out) if self.log_depth else out
+
+    def offset_target(self, x: np.ndarray) -> np.ndarray:
+        """The log-depth target each member's difference is added to, per row of raw inputs (n,): the offset
+        input's depth up to its ceiling and its stop (``offset``, ``offset_stop``)."""
+        if self.offset is None:
+            raise ValueError(f"{self.name} learns on no offset")
+        return _offset_target(np.atleast_2d(np.asarray(x, dtype=float)), self.inputs, self.offset, self.offset_stop)
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean outcome (its task's unit) and the ensemble's standard deviation per row."""

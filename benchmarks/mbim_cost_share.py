@@ -21,6 +21,7 @@ import argparse
 import json
 import sys
 from collections import Counter, defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -43,17 +44,12 @@ def fail(message: str) -> NoReturn:
     raise SystemExit(2)
 
 
-def shared_depths_m(predictor: Predictor, x: np.ndarray, share: float) -> np.ndarray:
-    """The ensemble's mean depth (m) per row of ``x`` with ``share`` of each member's cost taken: from the
-    members' bounded depths, their log depth less the stopped ideal blow's."""
-    members = predictor.predict_members(x)
-    name, ceiling = predictor.offset
-    ideal = np.minimum(x[:, predictor.inputs.index(name)], ceiling)
-    if predictor.offset_stop is not None:
-        ideal = np.minimum(ideal, x[:, predictor.inputs.index(predictor.offset_stop)])
-    offset = np.log1p(1e3 * np.maximum(ideal, 0.0))
-    cost = np.clip(np.log1p(1e3 * members) - offset, -50.0, 0.0)  # a member's depth of -1 mm would be -inf
-    return (np.expm1(offset + share * cost) / 1e3).mean(axis=0)
+def shared_depths_m(predictor: Predictor, x: np.ndarray, shares: Sequence[float]) -> np.ndarray:
+    """The ensemble's mean depth (m) per share and row of ``x``, (shares, n), with that share of each
+    member's cost taken: from the members' bounded depths, their log depth less the offset's."""
+    offset = predictor.offset_target(x)
+    cost = np.clip(np.log1p(1e3 * predictor.predict_members(x)) - offset, -50.0, 0.0)  # -1 mm would be -inf
+    return np.stack([(np.expm1(offset + share * cost) / 1e3).mean(axis=0) for share in shares])
 
 
 def copies(paths: list[Path]) -> list[dict]:
@@ -105,9 +101,8 @@ def judged(items: list[dict], predictors: list[Predictor]) -> tuple[np.ndarray, 
             fail(f"{item['tool']} ({item['kind']}): its saved features lack {', '.join(missing)}, which "
                  f"{predictor.name} reads")
         x = np.array([[float(item["features"][n]) for n in predictor.inputs]])
-        for j, share in enumerate(SHARES):
-            depth = float(np.clip(shared_depths_m(predictor, x, share)[0], *spec.outcome_bounds))
-            agree[i, j] = spec.category(depth) == item["sim_category"]
+        for j, depth in enumerate(np.clip(shared_depths_m(predictor, x, SHARES)[:, 0], *spec.outcome_bounds)):
+            agree[i, j] = spec.category(float(depth)) == item["sim_category"]
     return agree, held_out
 
 

@@ -22,10 +22,10 @@ def test_all_of_the_cost_is_mbim_and_none_of_it_the_stopped_ideal_blow(share):
     predictor = load_predictor(OURS)
     rows = [feature_row(builtin_model(name)) for name in ("hammer", "pencil", "ladle")]
     x = np.array([[row[n] for n in predictor.inputs] for row in rows])
-    assert share.shared_depths_m(predictor, x, 1.0) == pytest.approx(predictor.predict(x)[0], rel=1e-9, abs=1e-12)
+    none, half, whole = share.shared_depths_m(predictor, x, (0.0, 0.5, 1.0))
+    assert whole == pytest.approx(predictor.predict(x)[0], rel=1e-9, abs=1e-12)
     stopped = [min(r["blow_depth_m"], nail_travel_m(), r["box_clearance_m"]) for r in rows]
-    assert share.shared_depths_m(predictor, x, 0.0) == pytest.approx(stopped, rel=1e-9, abs=1e-12)
-    half = share.shared_depths_m(predictor, x, 0.5)
+    assert none == pytest.approx(stopped, rel=1e-9, abs=1e-12)
     assert np.all(half >= predictor.predict(x)[0] - 1e-12) and np.all(half <= np.array(stopped) + 1e-12)
 
 
