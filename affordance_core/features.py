@@ -9,6 +9,9 @@ from affordance_core.strike import box_clearance_m, ideal_blow
 FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m", "blow_depth_m",
                                                                      "box_clearance_m")
 """Every input a predictor may read (:func:`feature_row`)."""
+FEATURES_VERSION = 1
+"""How :func:`feature_row` works its columns out; a task's base keys that name its features
+(``rows.KEYED_FEATURES``) name this too, so rows of another formula are of another base version."""
 
 
 def feature_row(model: ToolModel) -> dict[str, float]:

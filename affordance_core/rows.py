@@ -14,7 +14,7 @@ import json
 import time
 from datetime import datetime, timezone
 
-from affordance_core.features import feature_row
+from affordance_core.features import FEATURES_VERSION, feature_row
 from affordance_core.model import ToolModel
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.alteration import JOINED_REALISATION, OPEN_REALISATION, apply_vector
@@ -27,12 +27,14 @@ lifting's mean)."""
 
 KEYED_FEATURES = {DEFAULT_TASK: ("blow_depth_m", "box_clearance_m")}
 """Feature columns a task's predictors read that its rows of before them lack (null, read from older files):
-its base keys name them, so those rows are of an older base version and ``generate`` writes the rows anew."""
+its base keys name them and ``features.FEATURES_VERSION``, so rows without them or of another formula are of
+an older base version, which ``generate`` brings up to date (:func:`carried_row`) or simulates anew."""
 
 
 def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
-    as before there were others), its simulator version, its ``KEYED_FEATURES`` and, for an open action part
+    as before there were others), its simulator version, its ``KEYED_FEATURES`` (with the version of their
+    formulas after the first, ``features.FEATURES_VERSION``) and, for an open action part
     or one with parts joined to it, how its variants are realised (``alteration.OPEN_REALISATION``,
     ``JOINED_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
@@ -40,6 +42,8 @@ def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
                        f"{named}sim={sim_version(task)}".encode())
     if task in KEYED_FEATURES:
         h.update(f"features={','.join(KEYED_FEATURES[task])}".encode())
+        if FEATURES_VERSION > 1:  # the first version's keys, as they were written, name none
+            h.update(f"|features_version={FEATURES_VERSION}".encode())
     for label in sorted(model.parts):
         sq = model.parts[label]
         h.update(repr((label, *sq.parameters().values())).encode())
@@ -81,6 +85,28 @@ def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params:
             "outcome": float(result.score), "category": int(result.category),
             "mjcf_sha256": hashlib.sha256(scene.xml().encode()).hexdigest(),
             "wall_time_s": time.perf_counter() - started, "created_at": _now(), "error": None}
+
+
+def carried_row(base: ToolModel, base_key: str, row: dict, n_trials: int = N_TRIALS) -> dict | None:
+    """A stored row of another version of the base tool (its key: :func:`base_key`), brought up to this one
+    without simulating it again, else None.
+
+    The variant is rebuilt from the row's requested vector and its features worked out anew; its trials stand
+    when they are what simulating it would give: a success of the same simulator version and trial count
+    whose rebuilt scene is the stored one (``mjcf_sha256``; the trials' seed is the variant's id, which the
+    vector and simulator version make). A base version that changed only how features are worked out
+    (``KEYED_FEATURES``) keeps every row this way."""
+    if row.get("error") is not None or row["sim_version"] != sim_version(row["task"]) \
+            or len(row["trial_outcomes"] or ()) != n_trials:
+        return None
+    try:
+        model = apply_vector(base, row["requested_vector"])
+    except ValueError:  # a shape this version cannot realise: simulating it records why
+        return None
+    if hashlib.sha256(get_task(row["task"]).build_scene(model).xml().encode()).hexdigest() != row["mjcf_sha256"]:
+        return None
+    return {**row, "base_key": base_key, **feature_row(model), "density_kg_m3": float(model.density_kg_m3),
+            "created_at": _now()}
 
 
 def failed_row(variant: Variant, base_key: str, method_params: str, error: str, wall_time_s: float = 0.0) -> dict:

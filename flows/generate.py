@@ -40,9 +40,9 @@ from affordance_core.tools import BUILTIN_TOOLS
 from affordance_core.variants import design_variants
 from flows.configure import configure
 from storage.dataset import (aside_path, claim_bases, dataset_path, default_dataset, failed_path, read_dataset,
-                             require_task, require_trials, stored_variants_of, upgrade_layout, use_version,
-                             write_batch)
-from tasks.simulate import SLOW_TASK_VARIANT_TIMEOUT_S, build_base, simulate_variant
+                             require_task, require_trials, set_aside_rows, stored_variants_of, upgrade_layout,
+                             use_version, write_batch)
+from tasks.simulate import SLOW_TASK_VARIANT_TIMEOUT_S, build_base, carry_over, simulate_variant
 
 configure()  # before a server starts: task-run events in batches (see flows.configure)
 
@@ -54,7 +54,8 @@ BATCH_S = 20.0
 @dataclass(frozen=True)
 class GenerateSummary:
     """What a generate run did, into which dataset and for which task: variants designed, skipped as already
-    stored, simulated, served from the task cache, failed after their retries; trials simulated per second
+    stored, carried over from an earlier version of their base with their trials (``rows.carried_row``),
+    simulated, served from the task cache, failed after their retries; trials simulated per second
     of wall time; the dataset's folder and the folder that keeps failed variants with their errors."""
 
     dataset: str
@@ -62,6 +63,7 @@ class GenerateSummary:
     path: str
     designed: int
     stored: int
+    carried: int
     done: int
     cached: int
     failed: int
@@ -151,8 +153,8 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
     stored = stored_variants_of(held)
     simulate = simulate_variant if task == DEFAULT_TASK else simulate_variant.with_options(
         timeout_seconds=SLOW_TASK_VARIANT_TIMEOUT_S)
-    jobs = {}  # future -> (variant, base key)
     designed = skipped = 0
+    todos, carries = [], []
     for spec, base in zip(base_tools, bases):
         variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed, task=task)
         designed += len(variants)
@@ -160,9 +162,25 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
         skipped += len(variants) - len(todo)
         logger.info("%s: %d %s variants for %s, %d already stored", spec, len(variants), method, task,
                     len(variants) - len(todo))
+        ids = {v.variant_id for v in todo}
+        older = [row for row in set_aside_rows(dataset, base.model.name, store).to_pylist()
+                 if row["variant_id"] in ids]
         model_pickle = base.model_pickle  # pickled once per base; each task is sent the same bytes
+        todos.append((spec, base, model_pickle, todo))
+        if older:
+            carries.append((spec, carry_over.submit(model_pickle, base.key, base.model.name, older, n_trials)))
+    carried_ids = set()
+    for spec, future in carries:  # before any simulation: a row carried over is not simulated again
+        carried = future.result()
+        write_batch(carried, dataset, store)
+        carried_ids |= {row["variant_id"] for row in carried}
+        logger.info("%s: %d rows of an earlier version of it carried over with their trials (the scene the same, "
+                    "the features worked out anew)", spec, len(carried))
+    jobs = {}  # future -> (variant, base key)
+    for spec, base, model_pickle, todo in todos:
         for v in todo:
-            jobs[simulate.submit(model_pickle, base.key, v, params, n_trials)] = (v, base.key)
+            if v.variant_id not in carried_ids:
+                jobs[simulate.submit(model_pickle, base.key, v, params, n_trials)] = (v, base.key)
     progress = create_progress_artifact(0.0, key=_artifact_key(dataset) + "-progress",
                                         description=f"variants of dataset {dataset} simulated")
     done = cached = failed = 0
@@ -204,8 +222,8 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
         flush()
     seconds = time.perf_counter() - started
     summary = GenerateSummary(dataset=dataset, task=task, path=str(dataset_path(dataset, store)), designed=designed,
-                              stored=skipped, done=done, cached=cached, failed=failed, seconds=seconds,
-                              trials_per_s=(done - cached) * n_trials / seconds,
+                              stored=skipped, carried=len(carried_ids), done=done, cached=cached, failed=failed,
+                              seconds=seconds, trials_per_s=(done - cached) * n_trials / seconds,
                               failed_path=str(failed_path(dataset, store)))
     create_table_artifact([summary.to_dict()], key=_artifact_key(dataset),
                           description=f"generate {method} of {', '.join(base_tools)} for {task}")

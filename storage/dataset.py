@@ -437,6 +437,16 @@ def version_ids(name: str, base: str, key: str, store: str | os.PathLike[str] | 
     return {vid for path in _parquet_files(rows) for vid in _read_file(path, base).column("variant_id").to_pylist()}
 
 
+def set_aside_rows(name: str, base: str, store: str | os.PathLike[str] | None = None) -> pa.Table:
+    """``base``'s rows with results of every version set aside (not the one the dataset holds), one per
+    variant id, the newest: what ``rows.carried_row`` may bring up to the current version."""
+    with _read_lock(name, store):
+        folder = aside_path(name, store) / "versions" / base
+        files = [path for version in sorted(folder.iterdir()) for path in _parquet_files(version / "rows")] \
+            if folder.is_dir() else []
+        return _one_per_id(_concat([_read_file(path, base) for path in files]))
+
+
 # --- writes ------------------------------------------------------------------------------------------------
 
 def _move_files(source: Path, target: Path) -> None:

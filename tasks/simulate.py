@@ -88,3 +88,12 @@ def simulate_variant(base_pickle: bytes, base_key: str, variant: Variant, method
     """One variant end to end (``rows.variant_row``) of the base tool pickled in ``base_pickle``
     (``BaseTool.model_pickle``); cached on everything but the base, which ``base_key`` stands for."""
     return rows.variant_row(pickle.loads(base_pickle), base_key, variant, method_params, n_trials)
+
+
+@task(cache_policy=NO_CACHE, task_run_name="carry-over-{base_name}")
+def carry_over(base_pickle: bytes, base_key: str, base_name: str, stored: list[dict],
+               n_trials: int = N_TRIALS) -> list[dict]:
+    """``base_name``'s stored rows of another version brought up to this one (``rows.carried_row``) without
+    simulating them again; those whose trials would not stand are left out."""
+    base = pickle.loads(base_pickle)
+    return [row for row in (rows.carried_row(base, base_key, old, n_trials) for old in stored) if row is not None]

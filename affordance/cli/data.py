@@ -73,7 +73,8 @@ def variants(base: str, method: str, n: int, steps: int, seed: int, task_name: s
 def _print_generated(summary: dict) -> None:
     s = summary
     click.echo(f"dataset {s['dataset']} ({s['task']}) at {s['path']}: {s['designed']} variants designed, "
-               f"{s['stored']} already stored, {s['done']} done ({s['cached']} from cache), {s['failed']} failed; "
+               f"{s['stored']} already stored, {s['carried']} carried over, {s['done']} done ({s['cached']} from "
+               f"cache), {s['failed']} failed; "
                f"{s['trials_per_s']:.0f} trials/s, {s['seconds']:.1f} s")
 
 

@@ -142,6 +142,29 @@ def test_a_changed_base_replaces_its_rows(prefect_server, tmp_path, first_varian
     assert table.num_rows == 2 and not set(table.column("base_key").to_pylist()) & old_keys
 
 
+def test_rows_of_a_base_whose_features_changed_keep_their_trials(prefect_server, tmp_path, first_variants,
+                                                                 monkeypatch):
+    first_variants(3)
+    first = generate_dataset(["hammer"], steps=1, dataset="kept", store=str(tmp_path))
+    before = {r["variant_id"]: r for r in rows("kept", tmp_path)}
+    real = dataset_rows.feature_row
+    # a feature worked out anew, its version bumped: the base's key changes, its scenes do not
+    monkeypatch.setattr(dataset_rows, "FEATURES_VERSION", dataset_rows.FEATURES_VERSION + 1)
+    monkeypatch.setattr(dataset_rows, "feature_row",
+                        lambda model: {**real(model), "blow_depth_m": real(model)["blow_depth_m"] + 1.0})
+    monkeypatch.setattr(dataset_rows, "variant_row", lambda *a, **kw: pytest.fail("a carried row was simulated"))
+    again = generate_dataset(["hammer"], steps=1, dataset="kept", store=str(tmp_path))
+    assert (first.done, again.carried, again.done, again.stored, again.failed) == (3, 3, 0, 0, 0)
+    after = {r["variant_id"]: r for r in rows("kept", tmp_path)}
+    assert after.keys() == before.keys()
+    kept = ("trial_outcomes", "trial_statuses", "outcome", "category", "mjcf_sha256", "mass_kg")
+    for vid, row in after.items():
+        old = before[vid]
+        assert row["base_key"] != old["base_key"] and row["blow_depth_m"] == pytest.approx(old["blow_depth_m"] + 1)
+        assert {k: row[k] for k in kept} == {k: old[k] for k in kept}
+    assert generate_dataset(["hammer"], steps=1, dataset="kept", store=str(tmp_path)).stored == 3
+
+
 def test_a_timeout_stops_a_running_variant(prefect_server, tmp_path, first_variants, monkeypatch):
     first_variants(1)
     monkeypatch.setattr(generate, "simulate_variant", simulate.simulate_variant.with_options(
