@@ -9,9 +9,10 @@ from affordance_core.strike import box_clearance_m, ideal_blow
 FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m", "blow_depth_m",
                                                                      "box_clearance_m")
 """Every input a predictor may read (:func:`feature_row`)."""
-FEATURES_VERSION = 1
+FEATURES_VERSION = 2
 """How :func:`feature_row` works its columns out; a task's base keys that name its features
-(``rows.KEYED_FEATURES``) name this too, so rows of another formula are of another base version."""
+(``rows.KEYED_FEATURES``) name this too, so rows of another formula are of another base version. 1: the ideal
+blow's effective mass without the nail head's friction; 2: with it."""
 
 
 def feature_row(model: ToolModel) -> dict[str, float]:

@@ -27,6 +27,8 @@ from affordance_core.trials import binned_mode
 GRAVITY_M_S2 = 9.81
 SWING_STEPS = 100
 """Steps of the swing's integration (midpoint rule in the elbow angle): the ideal depth to well under 0.1%."""
+IMPACT_STEPS = 200
+"""Steps of normal impulse in which the blow's impact is followed (:func:`strike_impulse_n_s`)."""
 
 
 @dataclass(frozen=True)
@@ -196,15 +198,17 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     and the tool's moments about the elbow and ``T`` Hill's torque at the
     peak effort. At contact the grip lets go (as in the trials), so the tool
     meets the nail as a free body: its effective mass at the striking point
-    along the nail, ``1 / (1/m + k' I_c^-1 k)`` with ``k = r x z``, moving at
+    along the nail (:func:`strike_mass_kg`: the impact followed through, the
+    nail head's friction holding or braking the point along it), moving at
     the point's downward speed ``v``, is slowed by the wood's friction ``F``
     and damping ``c``: depth ``(m_e / c) (v - (F / c) ln(1 + c v / F))``.
 
-    Left out: the striking point's horizontal speed (``w`` times its depth
-    below the elbow: 8% of ``v`` for the built-in hammer), the tool's
-    friction on the nail head, and the nail's own 4.8 g: the simulated nail,
-    held by the wood's friction, does not take a free body's share of a
-    light blow's momentum (``benchmarks/ideal_blow.py`` measures both ways).
+    The point's speed along the head (``w`` times its depth below the elbow:
+    8% of ``v`` for the built-in hammer) drives no nail, but the head's
+    friction on it changes the effective mass. Left out: the nail's own
+    4.8 g: the simulated nail, held by the wood's friction, does not take a
+    free body's share of a light blow's momentum (``benchmarks/ideal_blow.py``
+    measures both ways).
     """
     arm = params.arm
     blow = nominal_blow(model, params)
@@ -230,13 +234,64 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
 
     rotation = axis_rotation(1, blow.contact_angle_rad)
     lever = blow.strike_from_elbow_m - rotation @ com  # striking point from the centre of mass, world axes
-    k = np.array([lever[1], -lever[0], 0.0])  # lever x z
-    effective = 1.0 / (1.0 / mass + k @ np.linalg.solve(rotation @ inertia @ rotation.T, k))
-    # about Y, a point ahead of the elbow moves down
-    strike_speed_m_s = max(speed * float(blow.strike_from_elbow_m[0]), 0.0)
-    return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=float(effective),
-                     energy_j=0.5 * float(effective) * strike_speed_m_s**2,
-                     depth_m=nail_depth_m(float(effective), strike_speed_m_s, params))
+    velocity = np.cross([0.0, speed, 0.0], blow.strike_from_elbow_m)  # about Y, a point ahead of the elbow falls
+    strike_speed_m_s = max(-float(velocity[2]), 0.0)
+    effective = strike_mass_kg(mass, rotation @ inertia @ rotation.T, lever, velocity, params.tool_nail_friction)
+    return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=effective,
+                     energy_j=0.5 * effective * strike_speed_m_s**2,
+                     depth_m=nail_depth_m(effective, strike_speed_m_s, params))
+
+
+def strike_mass_kg(mass_kg: float, inertia_kg_m2: np.ndarray, lever_m: np.ndarray, velocity_m_s: np.ndarray,
+                   friction: float) -> float:
+    """A free body's effective mass along the nail (+Z up) where it strikes the nail head, kg: the normal
+    impulse that stops the striking point's fall (:func:`strike_impulse_n_s`) per unit of its downward speed.
+    Without friction ``1 / (1/m + k' I^-1 k)``, ``k = r x z``. The friction matters where the point, far from
+    under the centre of mass, swings along the head as it falls (a mug's body held by its handle): the
+    impulse along the head turns the tool onto the nail."""
+    falling = -float(velocity_m_s[2])
+    if falling <= 0.0:  # no blow: the frictionless mass, which a depth at zero speed does not read
+        return float(1.0 / _per_impulse(mass_kg, inertia_kg_m2, lever_m)[2, 2])
+    return float(strike_impulse_n_s(mass_kg, inertia_kg_m2, lever_m, velocity_m_s, friction)[2]) / falling
+
+
+def _per_impulse(mass_kg: float, inertia_kg_m2: np.ndarray, lever_m: np.ndarray) -> np.ndarray:
+    cross = np.array([[0.0, -lever_m[2], lever_m[1]], [lever_m[2], 0.0, -lever_m[0]],
+                      [-lever_m[1], lever_m[0], 0.0]])
+    return np.eye(3) / mass_kg - cross @ np.linalg.solve(inertia_kg_m2, cross)
+
+
+def strike_impulse_n_s(mass_kg: float, inertia_kg_m2: np.ndarray, lever_m: np.ndarray,
+                       velocity_m_s: np.ndarray, friction: float) -> np.ndarray:
+    """The impulse (N*s, (3,), world axes, +Z up the nail) the nail head gives a free body striking it at a
+    point until the point's fall stops (an inelastic impact, as the trials' contact is).
+
+    ``inertia_kg_m2`` about the centre of mass and ``lever_m`` (the point from it) in world axes,
+    ``velocity_m_s`` the point's (3,), ``friction`` Coulomb's coefficient on the head. The point's change
+    of velocity per unit impulse is ``K = E / m - [r]x I^-1 [r]x``; the impact is followed in
+    ``IMPACT_STEPS`` steps of normal impulse (Routh, Darboux-Keller): in each, the head holds the point where
+    the impulse along the head that holds it is within ``friction`` of the step's, else the point slides
+    and the friction opposes its motion along the head."""
+    per = _per_impulse(mass_kg, inertia_kg_m2, lever_m)
+    velocity = np.array(velocity_m_s, float)
+    step = max(-velocity[2], 0.0) / per[2, 2] / IMPACT_STEPS  # N*s: the frictionless impulse's share
+    impulse = np.zeros(3)
+    for _ in range(100 * IMPACT_STEPS):
+        if velocity[2] >= 0.0:
+            break
+        along = np.linalg.solve(per[:2, :2], -velocity[:2] - per[:2, 2] * step)  # holds the point this step
+        limit = friction * step
+        if math.hypot(*along) > limit:
+            sliding = math.hypot(*velocity[:2])
+            along = limit * (-velocity[:2] / sliding if sliding > 0.0 else along / math.hypot(*along))
+        change = np.array([along[0], along[1], step])
+        gain = per @ change
+        if velocity[2] + gain[2] >= 0.0:  # the fall stops within this step
+            change *= -velocity[2] / gain[2]
+            gain = per @ change
+        impulse += change
+        velocity += gain
+    return impulse
 
 
 def nail_depth_m(mass_kg: float, speed_m_s: float, params: SceneParams = SceneParams()) -> float:

@@ -78,7 +78,34 @@ def test_hammering_rows_from_before_the_ideal_blow_or_the_clearance_are_of_an_ol
     assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # rows from before the clearance
     monkeypatch.setattr(rows, "KEYED_FEATURES", {})
     assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # generate writes them anew
+    monkeypatch.undo()
+    monkeypatch.setattr(rows, "FEATURES_VERSION", 1)  # rows whose ideal blow had no friction on the nail head
+    assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]
     assert rows.base_key(models["spatula"], "lifting_pancake") == keys["lifting_pancake"]  # its MB+IM reads no blow
+
+
+def test_the_nail_heads_friction_holds_or_brakes_the_striking_point():
+    mass_kg, inertia = 0.3, np.diag([2e-3, 3e-3, 1e-3])  # kg, kg*m^2 about the centre of mass
+    lever = np.array([0.12, 0.01, -0.02])  # m: the striking point, well ahead of the centre of mass
+    cross = np.array([[0, -lever[2], lever[1]], [lever[2], 0, -lever[0]], [-lever[1], lever[0], 0]])
+    per_impulse = np.eye(3) / mass_kg - cross @ np.linalg.solve(inertia, cross)  # the point's dv per impulse
+    k = np.cross(lever, [0, 0, 1])
+    frictionless = 1.0 / (1.0 / mass_kg + k @ np.linalg.solve(inertia, k))
+    for velocity in (np.array([0.0, 0.0, -3.0]), np.array([-1.0, 0.3, -3.0]), np.array([2.5, 0.0, -1.0]),
+                     np.array([0.2, -1.5, -2.0])):
+        assert strike.strike_mass_kg(mass_kg, inertia, lever, velocity, 0.0) == pytest.approx(frictionless)
+        held = strike.strike_impulse_n_s(mass_kg, inertia, lever, velocity, 1e6)  # a head that holds the point
+        assert held == pytest.approx(np.linalg.solve(per_impulse, -velocity), rel=1e-6)  # stops all its motion
+        impulse = strike.strike_impulse_n_s(mass_kg, inertia, lever, velocity, 0.57)
+        after = velocity + per_impulse @ impulse
+        assert after[2] == pytest.approx(0.0, abs=1e-9)  # the fall is stopped
+        assert np.hypot(*impulse[:2]) <= 0.57 * impulse[2] * (1 + 1e-9)  # within the friction cone
+        assert impulse @ (velocity + after) / 2 < 0.0  # the impact takes energy, never gives it
+        assert strike.strike_mass_kg(mass_kg, inertia, lever, velocity, 0.57) == pytest.approx(
+            impulse[2] / -velocity[2])
+    # a point mass (no lever) has its mass at any friction
+    assert strike.strike_mass_kg(mass_kg, inertia, np.zeros(3), np.array([1.0, 0.0, -3.0]), 0.57) == \
+        pytest.approx(mass_kg)
 
 
 def test_scoring_reads_the_ideal_blow_without_importing_a_simulator_or_torch():
