@@ -10,9 +10,9 @@ FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_of
                                                                      "box_clearance_m")
 """Every input a predictor may read (:func:`feature_row`)."""
 FEATURES_VERSION = 2
-"""How :func:`feature_row` works its columns out; a task's base keys that name its features
-(``rows.KEYED_FEATURES``) name this too, so rows of another formula are of another base version. 1: the ideal
-blow's effective mass without the nail head's friction; 2: with it."""
+"""How :func:`feature_row` works its columns out; hammering's base keys (the task whose predictors read the
+keyed features, ``rows.KEYED_FEATURES``) name it too, so its rows of another formula are of another base
+version. 1: the ideal blow's effective mass without the nail head's friction; 2: with it."""
 
 
 def feature_row(model: ToolModel) -> dict[str, float]:

@@ -18,6 +18,7 @@ from affordance_core.features import FEATURES_VERSION, feature_row
 from affordance_core.model import ToolModel
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.alteration import JOINED_REALISATION, OPEN_REALISATION, apply_vector
+from affordance_core.trials import AGGREGATES
 from affordance_core.variants import Variant
 
 N_TRIALS = 10
@@ -28,22 +29,24 @@ lifting's mean)."""
 KEYED_FEATURES = {DEFAULT_TASK: ("blow_depth_m", "box_clearance_m")}
 """Feature columns a task's predictors read that its rows of before them lack (null, read from older files):
 its base keys name them and ``features.FEATURES_VERSION``, so rows without them or of another formula are of
-an older base version, which ``generate`` brings up to date (:func:`carried_row`) or simulates anew."""
+an older base version: ``generate`` brings those of an earlier formula up to date (:func:`carried_row`) and
+simulates the others anew."""
 
 
-def base_key(model: ToolModel, task: str = DEFAULT_TASK) -> str:
+def base_key(model: ToolModel, task: str = DEFAULT_TASK, features_version: int | None = None) -> str:
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
-    as before there were others), its simulator version, its ``KEYED_FEATURES`` (with the version of their
-    formulas after the first, ``features.FEATURES_VERSION``) and, for an open action part
-    or one with parts joined to it, how its variants are realised (``alteration.OPEN_REALISATION``,
+    as before there were others), its simulator version, its ``KEYED_FEATURES`` (and the version of their
+    formulas after the first: ``features_version``, default ``features.FEATURES_VERSION``) and, for an open
+    action part or one with parts joined to it, how its variants are realised (``alteration.OPEN_REALISATION``,
     ``JOINED_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
                        f"{named}sim={sim_version(task)}".encode())
     if task in KEYED_FEATURES:
         h.update(f"features={','.join(KEYED_FEATURES[task])}".encode())
-        if FEATURES_VERSION > 1:  # the first version's keys, as they were written, name none
-            h.update(f"|features_version={FEATURES_VERSION}".encode())
+        version = FEATURES_VERSION if features_version is None else features_version
+        if version > 1:  # the first version's keys, as they were written, name none
+            h.update(f"|features_version={version}".encode())
     for label in sorted(model.parts):
         sq = model.parts[label]
         h.update(repr((label, *sq.parameters().values())).encode())
@@ -87,26 +90,32 @@ def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params:
             "wall_time_s": time.perf_counter() - started, "created_at": _now(), "error": None}
 
 
-def carried_row(base: ToolModel, base_key: str, row: dict, n_trials: int = N_TRIALS) -> dict | None:
-    """A stored row of another version of the base tool (its key: :func:`base_key`), brought up to this one
-    without simulating it again, else None.
+def earlier_base_keys(model: ToolModel, task: str = DEFAULT_TASK) -> set[str]:
+    """The keys (:func:`base_key`) the base tool had under the earlier versions of its task's feature formulas
+    (``features.FEATURES_VERSION``): its geometry, density, task and simulator the same."""
+    if task not in KEYED_FEATURES:
+        return set()
+    return {base_key(model, task, version) for version in range(1, FEATURES_VERSION)}
 
-    The variant is rebuilt from the row's requested vector and its features worked out anew; its trials stand
-    when they are what simulating it would give: a success of the same simulator version and trial count
-    whose rebuilt scene is the stored one (``mjcf_sha256``; the trials' seed is the variant's id, which the
-    vector and simulator version make). A base version that changed only how features are worked out
-    (``KEYED_FEATURES``) keeps every row this way."""
-    if row.get("error") is not None or row["sim_version"] != sim_version(row["task"]) \
+
+def carried_row(base: ToolModel, base_key: str, row: dict, earlier_keys: set[str],
+                n_trials: int = N_TRIALS) -> dict | None:
+    """A stored row of the base tool (its key now: :func:`base_key`) brought up to date without simulating
+    it again, else None.
+
+    Only the feature formulas may differ: the row is a success of one of ``earlier_keys``
+    (:func:`earlier_base_keys`: the same geometry, density, task and simulator version, so the same scene and,
+    seeded by the variant's id, the same trials) and of the same trial count. Its variant is rebuilt from
+    the requested vector, its features worked out anew and its score and category taken again from its
+    trials."""
+    if row.get("error") is not None or row["base_key"] not in earlier_keys \
             or len(row["trial_outcomes"] or ()) != n_trials:
         return None
-    try:
-        model = apply_vector(base, row["requested_vector"])
-    except ValueError:  # a shape this version cannot realise: simulating it records why
-        return None
-    if hashlib.sha256(get_task(row["task"]).build_scene(model).xml().encode()).hexdigest() != row["mjcf_sha256"]:
-        return None
+    task = get_task(row["task"])
+    model = apply_vector(base, row["requested_vector"])
+    score = AGGREGATES[task.aggregate](tuple(row["trial_outcomes"]), task.bin_width, n_trials)
     return {**row, "base_key": base_key, **feature_row(model), "density_kg_m3": float(model.density_kg_m3),
-            "created_at": _now()}
+            "outcome": float(score), "category": int(task.category(score)), "created_at": _now()}
 
 
 def failed_row(variant: Variant, base_key: str, method_params: str, error: str, wall_time_s: float = 0.0) -> dict:

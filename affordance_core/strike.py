@@ -28,7 +28,11 @@ GRAVITY_M_S2 = 9.81
 SWING_STEPS = 100
 """Steps of the swing's integration (midpoint rule in the elbow angle): the ideal depth to well under 0.1%."""
 IMPACT_STEPS = 200
-"""Steps of normal impulse in which the blow's impact is followed (:func:`strike_impulse_n_s`)."""
+"""Steps of normal impulse in which the blow's impact is followed (:func:`strike_impulse_n_s`), per
+frictionless impulse: the effective mass to well under 0.1%."""
+MOST_IMPACTS = 100
+"""Frictionless impulses an impact may take (while the head's friction stops the point's slide, its fall may
+speed up)."""
 
 
 @dataclass(frozen=True)
@@ -256,6 +260,7 @@ def strike_mass_kg(mass_kg: float, inertia_kg_m2: np.ndarray, lever_m: np.ndarra
 
 
 def _per_impulse(mass_kg: float, inertia_kg_m2: np.ndarray, lever_m: np.ndarray) -> np.ndarray:
+    """The point's change of velocity per unit impulse there, (3, 3), s/kg: ``E / m - [r]x I^-1 [r]x``."""
     cross = np.array([[0.0, -lever_m[2], lever_m[1]], [lever_m[2], 0.0, -lever_m[0]],
                       [-lever_m[1], lever_m[0], 0.0]])
     return np.eye(3) / mass_kg - cross @ np.linalg.solve(inertia_kg_m2, cross)
@@ -267,31 +272,46 @@ def strike_impulse_n_s(mass_kg: float, inertia_kg_m2: np.ndarray, lever_m: np.nd
     point until the point's fall stops (an inelastic impact, as the trials' contact is).
 
     ``inertia_kg_m2`` about the centre of mass and ``lever_m`` (the point from it) in world axes,
-    ``velocity_m_s`` the point's (3,), ``friction`` Coulomb's coefficient on the head. The point's change
-    of velocity per unit impulse is ``K = E / m - [r]x I^-1 [r]x``; the impact is followed in
-    ``IMPACT_STEPS`` steps of normal impulse (Routh, Darboux-Keller): in each, the head holds the point where
-    the impulse along the head that holds it is within ``friction`` of the step's, else the point slides
-    and the friction opposes its motion along the head."""
+    ``velocity_m_s`` the point's (3,), ``friction`` Coulomb's coefficient on the head. The impact is
+    followed in steps of normal impulse, ``IMPACT_STEPS`` to the frictionless impulse (Routh,
+    Darboux-Keller): in each, the head holds the point where the impulse along the head that holds it lies
+    within ``friction`` of the step's, else the point slides and the friction opposes its motion along the
+    head (from rest, the direction in which the slide it drives starts). Where the fall does not stop
+    within ``MOST_IMPACTS`` frictionless impulses (the friction drives the point into the head), the
+    frictionless impulse."""
     per = _per_impulse(mass_kg, inertia_kg_m2, lever_m)
     velocity = np.array(velocity_m_s, float)
-    step = max(-velocity[2], 0.0) / per[2, 2] / IMPACT_STEPS  # N*s: the frictionless impulse's share
+    falling_m_s = max(-velocity[2], 0.0)
+    step_n_s = falling_m_s / per[2, 2] / IMPACT_STEPS
     impulse = np.zeros(3)
-    for _ in range(100 * IMPACT_STEPS):
-        if velocity[2] >= 0.0:
-            break
-        along = np.linalg.solve(per[:2, :2], -velocity[:2] - per[:2, 2] * step)  # holds the point this step
-        limit = friction * step
+    if step_n_s == 0.0:
+        return impulse
+    for _ in range(IMPACT_STEPS * MOST_IMPACTS):
+        along = np.linalg.solve(per[:2, :2], -velocity[:2] - per[:2, 2] * step_n_s)  # holds the point this step
+        limit = friction * step_n_s
         if math.hypot(*along) > limit:
             sliding = math.hypot(*velocity[:2])
-            along = limit * (-velocity[:2] / sliding if sliding > 0.0 else along / math.hypot(*along))
-        change = np.array([along[0], along[1], step])
+            slide = velocity[:2] / sliding if sliding > 1e-9 * falling_m_s else _slide_from_rest(per, friction)
+            along = -limit * slide
+        change = np.array([along[0], along[1], step_n_s])
         gain = per @ change
         if velocity[2] + gain[2] >= 0.0:  # the fall stops within this step
-            change *= -velocity[2] / gain[2]
-            gain = per @ change
+            return impulse + change * (-velocity[2] / gain[2])
         impulse += change
         velocity += gain
-    return impulse
+    # the friction drives the point into the head (Painlevé's paradox): no rigid answer, so the frictionless one
+    return np.array([0.0, 0.0, falling_m_s / per[2, 2]])
+
+
+def _slide_from_rest(per_impulse: np.ndarray, friction: float, iterations: int = 20) -> np.ndarray:
+    """The unit direction along the head in which a held point that the friction can no longer hold starts to
+    slide: ``u`` along ``K_tz - friction K_tt u``, the slide the normal impulse drives against the friction."""
+    drive = per_impulse[:2, 2]
+    slide = drive / (np.linalg.norm(drive) or 1.0)
+    for _ in range(iterations):
+        towards = drive - friction * per_impulse[:2, :2] @ slide
+        slide = towards / (np.linalg.norm(towards) or 1.0)
+    return slide
 
 
 def nail_depth_m(mass_kg: float, speed_m_s: float, params: SceneParams = SceneParams()) -> float:

@@ -33,6 +33,7 @@ from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from affordance_core.assembly import BASE_POINTS
+from affordance_core.errors import ToolInputError
 from affordance_core.materials import DEFAULT_MATERIAL
 from affordance_core.rows import N_TRIALS, failed_row, method_params
 from affordance_core.task import DEFAULT_TASK, get_task
@@ -106,6 +107,17 @@ def base_mass(spec: str, masses: dict[str, float]) -> float | None:
     return masses.get(Path(spec).stem.lower())
 
 
+def _set_aside_of(spec: str, dataset: str, base: str, store: str | None, ids: set[str]) -> list[dict]:
+    """The set-aside rows of ``base`` among ``ids``, which ``carry_over`` may bring up to date; none, with a
+    warning, where a set-aside file cannot be read (those variants are simulated)."""
+    try:
+        table = set_aside_rows(dataset, base, store)
+    except ToolInputError as err:
+        get_run_logger().warning("%s: its rows of earlier versions are not carried over: %s", spec, err)
+        return []
+    return [row for row in table.to_pylist() if row["variant_id"] in ids]
+
+
 def _artifact_key(dataset: str) -> str:
     return "dataset-" + re.sub(r"[^a-z0-9-]+", "-", dataset.lower()).strip("-")
 
@@ -162,20 +174,22 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
         skipped += len(variants) - len(todo)
         logger.info("%s: %d %s variants for %s, %d already stored", spec, len(variants), method, task,
                     len(variants) - len(todo))
-        ids = {v.variant_id for v in todo}
-        older = [row for row in set_aside_rows(dataset, base.model.name, store).to_pylist()
-                 if row["variant_id"] in ids]
         model_pickle = base.model_pickle  # pickled once per base; each task is sent the same bytes
         todos.append((spec, base, model_pickle, todo))
+        older = _set_aside_of(spec, dataset, base.model.name, store, {v.variant_id for v in todo}) if todo else []
         if older:
-            carries.append((spec, carry_over.submit(model_pickle, base.key, base.model.name, older, n_trials)))
+            carries.append((spec, carry_over.submit(model_pickle, base.key, base.model.name, older, task, n_trials)))
     carried_ids = set()
-    for spec, future in carries:  # before any simulation: a row carried over is not simulated again
-        carried = future.result()
-        write_batch(carried, dataset, store)
-        carried_ids |= {row["variant_id"] for row in carried}
-        logger.info("%s: %d rows of an earlier version of it carried over with their trials (the scene the same, "
-                    "the features worked out anew)", spec, len(carried))
+    try:
+        for spec, future in carries:  # before any simulation: a row carried over is not simulated again
+            carried = future.result()
+            write_batch(carried, dataset, store)
+            carried_ids |= {row["variant_id"] for row in carried}
+            logger.info("%s: %d rows of an earlier version of its features carried over with their trials",
+                        spec, len(carried))
+    except (KeyboardInterrupt, TerminationSignal):  # what was carried is written; nothing was simulated
+        _cancel([future for _, future in carries])
+        raise
     jobs = {}  # future -> (variant, base key)
     for spec, base, model_pickle, todo in todos:
         for v in todo:

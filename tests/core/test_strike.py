@@ -58,7 +58,8 @@ def test_the_swing_integration_has_converged(models, monkeypatch):
 def test_the_blows_energy_and_mass_obey_the_mechanics(models):
     for model in models.values():
         blow = strike.ideal_blow(model)
-        assert 0.0 < blow.effective_mass_kg <= model.mass_kg  # a lever only lightens the blow
+        # the built-ins' levers lighten their blows (speed along the head, turned onto the nail, may not)
+        assert 0.0 < blow.effective_mass_kg <= model.mass_kg
         assert blow.energy_j == pytest.approx(0.5 * blow.effective_mass_kg * blow.strike_speed_m_s**2)
     # without damping the wood takes the whole energy through its friction: depth = energy / force
     undamped = strike.SceneParams(nail_damping_n_s_m=0.0)
@@ -106,6 +107,27 @@ def test_the_nail_heads_friction_holds_or_brakes_the_striking_point():
     # a point mass (no lever) has its mass at any friction
     assert strike.strike_mass_kg(mass_kg, inertia, np.zeros(3), np.array([1.0, 0.0, -3.0]), 0.57) == \
         pytest.approx(mass_kg)
+
+
+def test_a_point_that_slides_throughout_the_impact_has_rouths_mass():
+    # in the plane of the swing (lever (a, 0, b), turning about Y) a point sliding forward the whole impact
+    # gets, per unit of normal impulse, -friction of it forward: dv_z = 1/m + a^2/I + friction * a * b / I
+    mass_kg, moment_kg_m2, a_m, b_m = 0.3, 3e-3, 0.12, -0.05
+    inertia = np.diag([2e-3, moment_kg_m2, 1e-3])
+    lever, velocity = np.array([a_m, 0.0, b_m]), np.array([1.0, 0.0, -3.0])
+    per_unit = 1 / mass_kg + a_m**2 / moment_kg_m2 + 0.57 * a_m * b_m / moment_kg_m2
+    assert strike.strike_mass_kg(mass_kg, inertia, lever, velocity, 0.57) == pytest.approx(1 / per_unit, rel=1e-9)
+    assert strike.strike_mass_kg(mass_kg, inertia, lever, velocity, 0.0) == pytest.approx(
+        1 / (1 / mass_kg + a_m**2 / moment_kg_m2), rel=1e-9)
+
+
+def test_the_impact_integration_has_converged(models, monkeypatch):
+    # held at first, then sliding from rest: the steps' count changes the mass by well under 1%
+    inertia, lever, velocity = np.diag([2e-3, 3e-3, 1e-3]), np.array([0.1, 0.0, 0.05]), np.array([0.5, 0.0, -1.0])
+    coarse = strike.strike_mass_kg(0.3, inertia, lever, velocity, 0.57), strike.ideal_blow(models["hammer"]).depth_m
+    monkeypatch.setattr(strike, "IMPACT_STEPS", 20_000)
+    fine = strike.strike_mass_kg(0.3, inertia, lever, velocity, 0.57), strike.ideal_blow(models["hammer"]).depth_m
+    assert coarse == pytest.approx(fine, rel=1e-3)
 
 
 def test_scoring_reads_the_ideal_blow_without_importing_a_simulator_or_torch():
