@@ -268,10 +268,32 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> d
                 save()
                 print(f"{name}: rc {process.returncode} in {done[name]['seconds']:.0f} s", flush=True)
     finally:
-        for _, process, _, _, _ in running.values():  # interrupted: none left running to be started twice
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(process.pid, signal.SIGTERM)
+        _stop([process for _, process, _, _, _ in running.values()])
     return manifest
+
+
+def _stop(processes: list[subprocess.Popen], grace_s: float = 10.0) -> None:
+    """Stop interrupted benchmarks' process groups, none left running to be started twice: SIGTERM, then
+    SIGKILL for a group still there after ``grace_s`` (a Prefect flow may take SIGTERM and go on)."""
+    for signum in (signal.SIGTERM, signal.SIGKILL):
+        for process in processes:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signum)
+        deadline = time.monotonic() + grace_s
+        while any(_group_alive(p) for p in processes) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        if not any(_group_alive(p) for p in processes):
+            return
+
+
+def _group_alive(process: subprocess.Popen) -> bool:
+    """Whether any process of the group ``process`` leads is left (the leader reaped first: a zombie counts)."""
+    process.poll()
+    try:
+        os.killpg(process.pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 def _passed(name: str, done: dict, out: Path) -> bool:

@@ -101,3 +101,10 @@ def test_a_need_whose_store_is_gone_counts_as_not_passed(tmp_path):
     assert not module._passed("study", done, tmp_path) and module._passed("mass", done, tmp_path)
     (tmp_path / "store").mkdir()
     assert module._passed("study", done, tmp_path) and not module._passed("openings", done, tmp_path)
+
+
+def test_an_interrupted_benchmark_that_takes_sigterm_and_goes_on_is_killed():
+    module = benchmark_module("run_all")
+    stubborn = subprocess.Popen(["sh", "-c", "trap '' TERM; sleep 60 & wait"], start_new_session=True)
+    module._stop([stubborn], grace_s=0.5)
+    assert not module._group_alive(stubborn) and stubborn.returncode is not None
