@@ -119,10 +119,15 @@ class Predictor:
     offset_stop: str | None = None
     """With ``offset``: the input (m, taken as 0 at least) at which the offset's depth stops; the nets do not
     read it (``x_mean``, ``x_scale`` and the nets' first layer span the other inputs)."""
+    cost_share: float = 1.0
+    """With ``offset``: the share of each net's difference taken (0: the offset's depth alone), chosen by
+    family folds (:func:`choose_cost_shares`)."""
 
     def __post_init__(self) -> None:
         _check_offset(self.name, self.inputs, self.log_depth, self.offset, self.offset_bounds, self.offset_stop,
                       self.log_inputs, self.sorted_axes)
+        if not 0.0 <= self.cost_share <= 1.0 or (self.offset is None and self.cost_share != 1.0):
+            raise ValueError(f"{self.name}: a cost share is between 0 and 1, and only with an offset")
         read = len(self.inputs) - (self.offset_stop is not None)
         if len(self.x_mean) != read or len(self.x_scale) != read or any(n.w1.shape[1] != read for n in self.nets):
             raise ValueError(f"{self.name}: the scaler and the nets' first layer must span the {read} inputs the "
@@ -143,7 +148,7 @@ class Predictor:
         z = (_transformed(seen, names, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
         if self.offset is not None:
-            out = (np.minimum(out, 0.0) if self.offset_bounds else out) + self.offset_target(x)
+            out = self.cost_share * (np.minimum(out, 0.0) if self.offset_bounds else out) + self.offset_target(x)
         if self.category_knots is not None:
             return from_category_scale(out, self.category_knots)
         return _depth_from_target(out) if self.log_depth else out
@@ -168,7 +173,8 @@ class Predictor:
         knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
         axes = {"sorted_axes": True} if self.sorted_axes else {}
         extras = ({"bounds": True} if self.offset_bounds else {}) | \
-            ({"stop": self.offset_stop} if self.offset_stop is not None else {})
+            ({"stop": self.offset_stop} if self.offset_stop is not None else {}) | \
+            ({"share": self.cost_share} if self.cost_share != 1.0 else {})
         offset = {} if self.offset is None else {"offset": {"input": self.offset[0], "ceiling": self.offset[1],
                                                             **extras}}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
@@ -214,9 +220,12 @@ class Predictor:
                     and isinstance(offset.get("bounds", False), bool)):
                 raise ValueError("offset must name an input and a positive ceiling, on log depths (bounds: "
                                  "true or false)")
-        offset_bounds, offset_stop = False, None
+        offset_bounds, offset_stop, cost_share = False, None, 1.0
         if offset is not None:
             offset_bounds, offset_stop = bool(offset.get("bounds", False)), offset.get("stop")
+            cost_share = offset.get("share", 1.0)
+            if isinstance(cost_share, bool) or not isinstance(cost_share, (int, float)):
+                raise ValueError("an offset's share must be a number from 0 to 1")
             offset = (str(offset["input"]), float(offset["ceiling"]))
         numbers = [np.asarray(scaler["x_mean"], float), np.asarray(scaler["x_scale"], float),
                    np.asarray([scaler["y_mean"], scaler["y_scale"]], float)]
@@ -232,7 +241,8 @@ class Predictor:
                    y_mean=float(scaler["y_mean"]), y_scale=float(scaler["y_scale"]), nets=nets,
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
                    log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes,
-                   offset=offset, offset_bounds=offset_bounds, offset_stop=offset_stop)
+                   offset=offset, offset_bounds=offset_bounds, offset_stop=offset_stop,
+                   cost_share=float(cost_share))
 
 
 _LOG_FLOOR = 1e-12
@@ -525,3 +535,48 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
                            category=task.category, unit=task.unit, category_knots=spec.category_knots,
                            sorted_axes=spec.sorted_axes, offset=spec.offset, offset_bounds=spec.offset_bounds,
                            offset_stop=spec.offset_stop)
+
+
+COST_SHARES = (0.0, 0.25, 0.5, 0.75, 1.0)
+"""The shares of the nets' learnt cost :func:`choose_cost_shares` chooses among."""
+
+
+def held_out_agreement(fold: Predictor, table, where: str = "dataset") -> np.ndarray:
+    """Per share in ``COST_SHARES``: how many of the rows of a fold ensemble's held-out families (its meta's
+    ``held_out_classes``; built-ins are in every fold, so never held out) it puts in their category, and of
+    how many rows; (shares, 2)."""
+    from affordance_core.task import get_task
+
+    classes = set(fold.meta.get("held_out_classes", ()))
+    bases = table.column("base").to_pylist()
+    keep = np.array([base not in BUILTIN_TOOLS and tool_class(base) in classes for base in bases], dtype=bool)
+    rows = table.filter(keep) if len(bases) else table
+    x = np.column_stack([rows.column(name).to_numpy(zero_copy_only=False) for name in fold.inputs]) \
+        if rows.num_rows else np.zeros((0, len(fold.inputs)))
+    y = rows.column("outcome").to_numpy(zero_copy_only=False) if rows.num_rows else np.zeros(0)
+    usable = np.isfinite(x).all(axis=1) & np.isfinite(y)
+    x, y = x[usable], y[usable]
+    category = get_task(table_task(table, where)).category
+    truth = np.array([category(float(v)) for v in y])
+    counts = np.zeros((len(COST_SHARES), 2))
+    for i, share in enumerate(COST_SHARES):
+        depth = replace(fold, cost_share=share).predict(x)[0] if len(x) else np.zeros(0)
+        counts[i] = (np.sum(np.array([category(float(d)) for d in depth]) == truth), len(truth))
+    return counts
+
+
+def choose_cost_shares(folds: Sequence[Predictor], table,
+                       where: str = "dataset") -> tuple[float, list[float], dict[str, float]]:
+    """The share of the nets' learnt cost (``Predictor.cost_share``) that puts most held-out rows in their
+    category, summed over the fold ensembles (:func:`held_out_agreement`; among equals the larger); per
+    fold the share chosen on the other folds' held-out rows alone, so a fold judges its families with a
+    share they did not choose; and per share, the held-out rows' agreement."""
+    counts = [held_out_agreement(fold, table, where) for fold in folds]
+    total = np.sum(counts, axis=0)
+
+    def best(c: np.ndarray) -> float:
+        rate = c[:, 0] / np.maximum(c[:, 1], 1.0)
+        return COST_SHARES[max(range(len(COST_SHARES)), key=lambda i: (round(float(rate[i]), 12), i))]
+
+    rates = {f"{share:g}": float(c[0] / max(c[1], 1.0)) for share, c in zip(COST_SHARES, total)}
+    return best(total), [best(total - c) for c in counts], rates

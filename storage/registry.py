@@ -94,6 +94,16 @@ def save_predictor(predictor: Predictor, store: str | os.PathLike[str] | None = 
     return _write(predictor, models_path(store) / _checked(predictor.name) / f"{model_id(predictor)}.json")
 
 
+def replace_predictor(path: str | os.PathLike[str], predictor: Predictor,
+                      store: str | os.PathLike[str] | None = None) -> Path:
+    """Store ``predictor`` in place of the stored file ``path`` (the same ensemble made otherwise, e.g. its
+    cost share chosen): the new file written first, then the old one removed; the new file."""
+    new = save_predictor(predictor, store)
+    if Path(path).resolve() != new.resolve():
+        Path(path).unlink(missing_ok=True)
+    return new
+
+
 def ship_predictor(predictor: Predictor, folder: Path = SHIPPED_DIR) -> Path:
     """Write a predictor as the package's shipped default of its name (used to refresh the shipped ones)."""
     return _write(predictor, folder / f"{_checked(predictor.name)}.json")

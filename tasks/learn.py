@@ -5,9 +5,11 @@ from __future__ import annotations
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from affordance_core.learning import table_task, task_specs, train_from_table
+from dataclasses import replace
+
+from affordance_core.learning import choose_cost_shares, table_task, task_specs, train_from_table
 from storage.dataset import dataset_path, read_dataset
-from storage.registry import fold_name, save_predictor, task_model_name
+from storage.registry import fold_name, read_predictor, replace_predictor, save_predictor, task_model_name
 
 
 @task(cache_policy=NO_CACHE, task_run_name="train-{name}")
@@ -24,3 +26,21 @@ def train_one(name: str, dataset: str, store: str | None, members: int = 10,
     path = save_predictor(predictor, store)
     return {"predictor": predictor.name, "task": task_name, "path": str(path), "rows": predictor.meta["rows"],
             **predictor.metrics["test"], "members": len(predictor.nets)}
+
+
+@task(cache_policy=NO_CACHE, task_run_name="cost-share-{dataset}")
+def take_cost_shares(path: str, fold_paths: list[str], dataset: str, store: str | None) -> dict:
+    """Choose the share of the nets' learnt cost by family folds (``learning.choose_cost_shares``) for the
+    predictor at ``path`` and, each on the others' families, for its fold ensembles; store them with it in
+    their place. The shares chosen and the files now."""
+    table = read_dataset(dataset, store)
+    where = str(dataset_path(dataset, store))
+    folds = [read_predictor(p) for p in fold_paths]
+    share, fold_shares, rates = choose_cost_shares(folds, table, where)
+    chosen = {"cost_share_chosen_by": f"{len(folds)} family folds of dataset {dataset}",
+              "cost_share_held_out_category_exact": rates}  # the metrics are the nets' own, at the whole cost
+    paths = {}
+    for old, predictor, value in zip([path, *fold_paths], [read_predictor(path), *folds], [share, *fold_shares]):
+        paths[predictor.name] = str(replace_predictor(
+            old, replace(predictor, cost_share=value, meta={**predictor.meta, **chosen}), store))
+    return {"cost_share": share, "fold_cost_shares": fold_shares, "paths": paths}

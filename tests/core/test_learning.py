@@ -270,3 +270,40 @@ def test_the_shipped_mbim_stops_its_ideal_blow_at_the_clearance_and_its_nets_do_
     assert shipped.offset == PREDICTOR_SPECS["MB+IM"].offset and shipped.offset_bounds
     assert shipped.offset_stop == "box_clearance_m" and shipped.inputs == PREDICTOR_SPECS["MB+IM"].inputs
     assert len(shipped.x_mean) == len(shipped.inputs) - 1 and shipped.nets[0].w1.shape[1] == len(shipped.inputs) - 1
+
+
+def test_a_cost_share_takes_part_of_the_learnt_cost_and_family_folds_choose_it():
+    import pyarrow as pa
+
+    from affordance_core.learning import COST_SHARES, choose_cost_shares
+
+    # the nets learn that a glance halves the hand-worked depth
+    rng = np.random.default_rng(6)
+    x = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(2e-3, 0.02, 400)])
+    y = x[:, 1] * np.where(x[:, 0] > 0.0, 0.5, 1.0)
+    whole = train_predictor("t", ("glance", "ideal"), x, y, members=2, log_inputs=("ideal",), log_depth=True,
+                            offset=("ideal", 0.028), offset_bounds=True)
+    none = replace(whole, cost_share=0.0)
+    assert np.allclose(none.predict(x)[0], x[:, 1])  # the hand-worked depth alone
+    assert np.array_equal(replace(whole, cost_share=1.0).predict(x)[0], whole.predict(x)[0])
+    half = replace(whole, cost_share=0.5)
+    again = Predictor.from_dict(half.to_dict())
+    assert again.cost_share == 0.5 and np.array_equal(again.predict(x)[0], half.predict(x)[0])
+    assert "share" not in whole.to_dict()["offset"]  # files of before read and write as before
+    with pytest.raises(ValueError, match="share"):
+        Predictor.from_dict(whole.to_dict() | {"offset": whole.to_dict()["offset"] | {"share": 1.5}})
+    with pytest.raises(ValueError, match="share"):
+        Predictor.from_dict(whole.to_dict() | {"offset": whole.to_dict()["offset"] | {"share": True}})
+    # two families, each held out by one fold: where the held-out rows pay the cost the folds take all of it,
+    # where they do not, none
+    bases = ["spoon_1_3dwh"] * 200 + ["mug_1_3dwh"] * 200
+    folds = [replace(whole, meta={"held_out_classes": [family]}) for family in ("spoon", "mug")]
+
+    def table(outcome):
+        return pa.table({"base": bases, "task": ["hammering"] * 400, "glance": x[:, 0], "ideal": x[:, 1],
+                         "outcome": outcome})
+
+    share, fold_shares, rates = choose_cost_shares(folds, table(y))
+    assert (share, fold_shares) == (1.0, [1.0, 1.0]) and set(rates) == {f"{s:g}" for s in COST_SHARES}
+    assert rates["1"] > rates["0"]
+    assert choose_cost_shares(folds, table(x[:, 1]))[:2] == (0.0, [0.0, 0.0])
