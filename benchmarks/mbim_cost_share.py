@@ -3,11 +3,12 @@
 Hammering's MB+IM predicts the ideal blow's log depth (stopped where the tool
 meets the box) less what its nets learnt a shape costs that blow: per
 member a log-depth difference of at most 0 (``offset_bounds``). This takes
-a share of that cost, from 0 (the stopped ideal blow alone) to 1 (MB+IM as
-shipped), on saved ``benchmarks/scans.py --simulate --out`` runs, which keep
-each copy's features at its pair: every copy judged by the fold ensemble
-that never saw its family (the output counts them), against the simulator's category at that pair,
-and the files' own labels too where the run simulated them. For each family
+a share of that cost, from 0 (the stopped ideal blow alone) to 1 (the nets'
+whole cost, whatever share ``train --folds`` chose), on saved
+``benchmarks/scans.py --simulate --out`` runs, which keep each copy's features
+at its pair: every copy judged by the fold ensemble that never saw its family
+(the output counts them), against the simulator's category at that pair, and
+the files' own labels too where the run simulated them. For each family
 in turn the share agreeing most often on the other families (every kind of
 copy pooled; among equals the larger) is chosen and the family judged with
 it. Nothing is simulated or trained: seconds.
@@ -22,6 +23,7 @@ import json
 import sys
 from collections import Counter, defaultdict
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import NoReturn
 
@@ -48,7 +50,8 @@ def shared_depths_m(predictor: Predictor, x: np.ndarray, shares: Sequence[float]
     """The ensemble's mean depth (m) per share and row of ``x``, (shares, n), with that share of each
     member's cost taken: from the members' bounded depths, their log depth less the offset's."""
     offset = predictor.offset_target(x)
-    cost = np.clip(np.log1p(1e3 * predictor.predict_members(x)) - offset, -50.0, 0.0)  # -1 mm would be -inf
+    whole = replace(predictor, cost_share=1.0)  # the nets' whole cost, whatever share the folds chose in training
+    cost = np.clip(np.log1p(1e3 * whole.predict_members(x)) - offset, -50.0, 0.0)  # -1 mm would be -inf
     return np.stack([(np.expm1(offset + share * cost) / 1e3).mean(axis=0) for share in shares])
 
 
