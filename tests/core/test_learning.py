@@ -9,8 +9,8 @@ import pytest
 
 from affordance_core import scooping
 from affordance_core.categories import GRAINS_EDGES, SHARE_EDGES, share_category
-from affordance_core.learning import (PREDICTOR_SPECS, Predictor, from_category_scale, regression_metrics, task_specs,
-                                      to_category_scale, train_predictor)
+from affordance_core.learning import (COST_SHARES, PREDICTOR_SPECS, Predictor, from_category_scale,
+                                      regression_metrics, task_specs, to_category_scale, train_predictor)
 from affordance_core.nets import HIDDEN, split_indices
 from affordance_core.task import task_spec
 
@@ -270,12 +270,14 @@ def test_the_shipped_mbim_stops_its_ideal_blow_at_the_clearance_and_its_nets_do_
     assert shipped.offset == PREDICTOR_SPECS["MB+IM"].offset and shipped.offset_bounds
     assert shipped.offset_stop == "box_clearance_m" and shipped.inputs == PREDICTOR_SPECS["MB+IM"].inputs
     assert len(shipped.x_mean) == len(shipped.inputs) - 1 and shipped.nets[0].w1.shape[1] == len(shipped.inputs) - 1
+    # the share of its learnt cost it takes was chosen by family folds of its training rows
+    assert shipped.cost_share in COST_SHARES and "family folds" in shipped.meta["cost_share_chosen_by"]
 
 
 def test_a_cost_share_takes_part_of_the_learnt_cost_and_family_folds_choose_it():
     import pyarrow as pa
 
-    from affordance_core.learning import COST_SHARES, choose_cost_shares
+    from affordance_core.learning import choose_cost_shares
 
     # the nets learn that a glance halves the hand-worked depth
     rng = np.random.default_rng(6)
