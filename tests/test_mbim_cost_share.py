@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,15 +19,17 @@ def share():
     return benchmark_module("mbim_cost_share")
 
 
-def test_all_of_the_cost_is_mbim_and_none_of_it_the_stopped_ideal_blow(share):
+def test_all_of_the_cost_is_the_nets_and_none_of_it_the_stopped_ideal_blow(share):
     predictor = load_predictor(OURS)
     rows = [feature_row(builtin_model(name)) for name in ("hammer", "pencil", "ladle")]
     x = np.array([[row[n] for n in predictor.inputs] for row in rows])
-    none, half, whole = share.shared_depths_m(predictor, x, (0.0, 0.5, 1.0))
-    assert whole == pytest.approx(predictor.predict(x)[0], rel=1e-9, abs=1e-12)
+    none, half, whole, shipped = share.shared_depths_m(predictor, x, (0.0, 0.5, 1.0, predictor.cost_share))
+    # share 1 is the nets' whole cost, whatever share the shipped predictor takes; its own share, its depths
+    assert whole == pytest.approx(replace(predictor, cost_share=1.0).predict(x)[0], rel=1e-9, abs=1e-12)
+    assert shipped == pytest.approx(predictor.predict(x)[0], rel=1e-9, abs=1e-12)
     stopped = [min(r["blow_depth_m"], nail_travel_m(), r["box_clearance_m"]) for r in rows]
     assert none == pytest.approx(stopped, rel=1e-9, abs=1e-12)
-    assert np.all(half >= predictor.predict(x)[0] - 1e-12) and np.all(half <= np.array(stopped) + 1e-12)
+    assert np.all(half >= whole - 1e-12) and np.all(half <= np.array(stopped) + 1e-12)
 
 
 def test_a_store_without_fold_ensembles_is_refused_in_one_line(tmp_path):
