@@ -566,11 +566,11 @@ def held_out_agreement(fold: Predictor, table, where: str = "dataset") -> np.nda
 
 
 def choose_cost_shares(folds: Sequence[Predictor], table,
-                       where: str = "dataset") -> tuple[float, list[float], dict[str, float]]:
+                       where: str = "dataset") -> tuple[float, list[float], dict[str, float | None]]:
     """The share of the nets' learnt cost (``Predictor.cost_share``) that puts most held-out rows in their
     category, summed over the fold ensembles (:func:`held_out_agreement`; among equals the larger); per
     fold the share chosen on the other folds' held-out rows alone, so a fold judges its families with a
-    share they did not choose; and per share, the held-out rows' agreement."""
+    share they did not choose; and per share, the held-out rows' agreement (None without any)."""
     counts = [held_out_agreement(fold, table, where) for fold in folds]
     total = np.sum(counts, axis=0)
 
@@ -578,5 +578,5 @@ def choose_cost_shares(folds: Sequence[Predictor], table,
         rate = c[:, 0] / np.maximum(c[:, 1], 1.0)
         return COST_SHARES[max(range(len(COST_SHARES)), key=lambda i: (round(float(rate[i]), 12), i))]
 
-    rates = {f"{share:g}": float(c[0] / max(c[1], 1.0)) for share, c in zip(COST_SHARES, total)}
+    rates = {f"{share:g}": float(c[0] / c[1]) if c[1] else None for share, c in zip(COST_SHARES, total)}
     return best(total), [best(total - c) for c in counts], rates

@@ -23,7 +23,7 @@ from affordance_core.learning import OURS, task_specs
 from affordance_core.task import DEFAULT_TASK, get_task
 from flows.configure import configure
 from storage.dataset import DEFAULT_DATASET, dataset_path, dataset_task, read_dataset
-from storage.registry import fold_name, task_model_name
+from storage.registry import task_model_name
 from tasks.learn import take_cost_shares, train_one
 
 configure()  # the environment before a server starts (see flows.configure)
@@ -58,16 +58,12 @@ def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | Non
     summaries = [job.result() for job in jobs]
     for name in names if folds else ():
         if specs[name].offset is not None and specs[name].bases is None:
-            registered = task_model_name(name, task_name)
-            paths = {s["predictor"]: s["path"] for s in summaries}
-            fold_paths = [paths[fold_name(registered, k)] for k in range(folds) if fold_name(registered, k) in paths]
-            shares = take_cost_shares(paths[registered], fold_paths, dataset, store)
-            for s in summaries:
-                s["path"] = shares["paths"].get(s["predictor"], s["path"])
+            shares = take_cost_shares(task_model_name(name, task_name), summaries, dataset, store)
             logger.info("%s: %.2f of the nets' learnt cost taken, chosen by family folds (the folds': %s)",
-                        registered, shares["cost_share"], ", ".join(f"{v:.2f}" for v in shares["fold_cost_shares"]))
+                        task_model_name(name, task_name), shares["cost_share"],
+                        ", ".join(f"{v:.2f}" for v in shares["fold_cost_shares"]))
     task = get_task(task_name)
-    for s in summaries:
+    for s in summaries:  # the nets' own test metrics, at the whole learnt cost
         logger.info("%s: %d rows, test RMSE %s, R^2 %.3f, category exact %.0f%%", s["predictor"], s["rows"],
                     task.shown(s[f"rmse_{task.unit}"], 2), s["r2"], 100 * s["category_exact"])
     create_table_artifact(summaries, key="train-" + dataset.lower().replace("_", "-").replace(".", "-"),

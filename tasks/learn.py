@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from prefect import task
 from prefect.cache_policies import NO_CACHE
-
-from dataclasses import replace
 
 from affordance_core.learning import choose_cost_shares, table_task, task_specs, train_from_table
 from storage.dataset import dataset_path, read_dataset
@@ -28,19 +28,21 @@ def train_one(name: str, dataset: str, store: str | None, members: int = 10,
             **predictor.metrics["test"], "members": len(predictor.nets)}
 
 
-@task(cache_policy=NO_CACHE, task_run_name="cost-share-{dataset}")
-def take_cost_shares(path: str, fold_paths: list[str], dataset: str, store: str | None) -> dict:
+@task(cache_policy=NO_CACHE, task_run_name="cost-share-{registered}")
+def take_cost_shares(registered: str, summaries: list[dict], dataset: str, store: str | None) -> dict:
     """Choose the share of the nets' learnt cost by family folds (``learning.choose_cost_shares``) for the
-    predictor at ``path`` and, each on the others' families, for its fold ensembles; store them with it in
-    their place. The shares chosen and the files now."""
+    predictor ``registered`` and, each on the others' families, for its fold ensembles (``summaries`` of one
+    training run: their files); store them in place of those files, and point ``summaries`` at the new
+    ones. The shares chosen."""
+    paths = {s["predictor"]: s["path"] for s in summaries}
+    marked = fold_name(registered, 0).removesuffix("0")  # "MB+IM@fold"
+    folds = [read_predictor(paths[name]) for name in sorted(paths) if name.startswith(marked)]
     table = read_dataset(dataset, store)
-    where = str(dataset_path(dataset, store))
-    folds = [read_predictor(p) for p in fold_paths]
-    share, fold_shares, rates = choose_cost_shares(folds, table, where)
+    share, fold_shares, rates = choose_cost_shares(folds, table, str(dataset_path(dataset, store)))
     chosen = {"cost_share_chosen_by": f"{len(folds)} family folds of dataset {dataset}",
               "cost_share_held_out_category_exact": rates}  # the metrics are the nets' own, at the whole cost
-    paths = {}
-    for old, predictor, value in zip([path, *fold_paths], [read_predictor(path), *folds], [share, *fold_shares]):
-        paths[predictor.name] = str(replace_predictor(
-            old, replace(predictor, cost_share=value, meta={**predictor.meta, **chosen}), store))
-    return {"cost_share": share, "fold_cost_shares": fold_shares, "paths": paths}
+    for predictor, value in zip([read_predictor(paths[registered]), *folds], [share, *fold_shares]):
+        new = replace_predictor(paths[predictor.name], replace(predictor, cost_share=value,
+                                                               meta={**predictor.meta, **chosen}), store)
+        next(s for s in summaries if s["predictor"] == predictor.name)["path"] = str(new)
+    return {"cost_share": share, "fold_cost_shares": fold_shares}

@@ -106,6 +106,7 @@ def test_fold_ensembles_are_registered_with_their_held_out_classes(prefect_serve
     for s in summaries:
         stored = read_predictor(s["path"])
         assert stored.cost_share == 1.0 and stored.meta["cost_share_chosen_by"] == "2 family folds of dataset default"
+        assert set(stored.meta["cost_share_held_out_category_exact"].values()) == {None}  # no row to judge by
         assert len(list((default_store / "models" / s["predictor"]).glob("*.json"))) == 1
 
 
