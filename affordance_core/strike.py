@@ -286,8 +286,9 @@ def strike_impulse_n_s(mass_kg: float, inertia_kg_m2: np.ndarray, lever_m: np.nd
     impulse = np.zeros(3)
     if step_n_s == 0.0:
         return impulse
+    holding = np.linalg.inv(per[:2, :2])  # kg/s: the impulse along the head per unit of its velocity there
     for _ in range(IMPACT_STEPS * MOST_IMPACTS):
-        along = np.linalg.solve(per[:2, :2], -velocity[:2] - per[:2, 2] * step_n_s)  # holds the point this step
+        along = holding @ (-velocity[:2] - per[:2, 2] * step_n_s)  # holds the point this step
         limit = friction * step_n_s
         if math.hypot(*along) > limit:
             sliding = math.hypot(*velocity[:2])
