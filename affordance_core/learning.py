@@ -140,6 +140,19 @@ class Predictor:
 
     def predict_members(self, x: np.ndarray) -> np.ndarray:
         """The outcome (its task's unit: a nail's depth in m) per member and row: (members, n)."""
+        if self.offset is None:
+            return self._outcome(self._nets_out(x))
+        return self._outcome(self.cost_share * self._nets_out(x) + self.offset_target(x))
+
+    def predict_shares(self, x: np.ndarray, shares: Sequence[float]) -> np.ndarray:
+        """The ensemble's mean outcome per share of the nets' learnt cost (``cost_share``) and row, (shares,
+        n), the nets run once."""
+        out, offset = self._nets_out(x), self.offset_target(x)
+        return np.stack([self._outcome(share * out + offset).mean(axis=0) for share in shares])
+
+    def _nets_out(self, x: np.ndarray) -> np.ndarray:
+        """The members' targets, (members, n): with ``offset``, their differences from its (bounded at 0 with
+        ``offset_bounds``)."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if x.shape[1] != len(self.inputs):
             raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
@@ -147,11 +160,12 @@ class Predictor:
         seen, names = _net_view(x, self.inputs, self.offset_stop)
         z = (_transformed(seen, names, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
-        if self.offset is not None:
-            out = self.cost_share * (np.minimum(out, 0.0) if self.offset_bounds else out) + self.offset_target(x)
+        return np.minimum(out, 0.0) if self.offset is not None and self.offset_bounds else out
+
+    def _outcome(self, target: np.ndarray) -> np.ndarray:
         if self.category_knots is not None:
-            return from_category_scale(out, self.category_knots)
-        return _depth_from_target(out) if self.log_depth else out
+            return from_category_scale(target, self.category_knots)
+        return _depth_from_target(target) if self.log_depth else target
 
     def offset_target(self, x: np.ndarray) -> np.ndarray:
         """The log-depth target each member's difference is added to, per row of raw inputs (n,): the offset
@@ -559,8 +573,7 @@ def held_out_agreement(fold: Predictor, table, where: str = "dataset") -> np.nda
     category = get_task(table_task(table, where)).category
     truth = np.array([category(float(v)) for v in y])
     counts = np.zeros((len(COST_SHARES), 2))
-    for i, share in enumerate(COST_SHARES):
-        depth = replace(fold, cost_share=share).predict(x)[0] if len(x) else np.zeros(0)
+    for i, depth in enumerate(fold.predict_shares(x, COST_SHARES) if len(x) else np.zeros((len(COST_SHARES), 0))):
         counts[i] = (np.sum(np.array([category(float(d)) for d in depth]) == truth), len(truth))
     return counts
 

@@ -22,8 +22,6 @@ import argparse
 import json
 import sys
 from collections import Counter, defaultdict
-from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import NoReturn
 
@@ -44,15 +42,6 @@ def fail(message: str) -> NoReturn:
     """Bad input: one line on stderr, exit status 2."""
     print(f"error: {message}", file=sys.stderr)
     raise SystemExit(2)
-
-
-def shared_depths_m(predictor: Predictor, x: np.ndarray, shares: Sequence[float]) -> np.ndarray:
-    """The ensemble's mean depth (m) per share and row of ``x``, (shares, n), with that share of each
-    member's cost taken: from the members' bounded depths, their log depth less the offset's."""
-    offset = predictor.offset_target(x)
-    whole = replace(predictor, cost_share=1.0)  # the nets' whole cost, whatever share the folds chose in training
-    cost = np.clip(np.log1p(1e3 * whole.predict_members(x)) - offset, -50.0, 0.0)  # -1 mm would be -inf
-    return np.stack([(np.expm1(offset + share * cost) / 1e3).mean(axis=0) for share in shares])
 
 
 def copies(paths: list[Path]) -> list[dict]:
@@ -104,7 +93,7 @@ def judged(items: list[dict], predictors: list[Predictor]) -> tuple[np.ndarray, 
             fail(f"{item['tool']} ({item['kind']}): its saved features lack {', '.join(missing)}, which "
                  f"{predictor.name} reads")
         x = np.array([[float(item["features"][n]) for n in predictor.inputs]])
-        for j, depth in enumerate(np.clip(shared_depths_m(predictor, x, SHARES)[:, 0], *spec.outcome_bounds)):
+        for j, depth in enumerate(np.clip(predictor.predict_shares(x, SHARES)[:, 0], *spec.outcome_bounds)):
             agree[i, j] = spec.category(float(depth)) == item["sim_category"]
     return agree, held_out
 

@@ -11,19 +11,14 @@ from affordance_core.features import feature_row
 from affordance_core.learning import OURS
 from affordance_core.strike import nail_travel_m
 from storage.registry import load_predictor
-from tests.conftest import REPO_ROOT, benchmark_module, builtin_model
+from tests.conftest import REPO_ROOT, builtin_model
 
 
-@pytest.fixture(scope="module")
-def share():
-    return benchmark_module("mbim_cost_share")
-
-
-def test_all_of_the_cost_is_the_nets_and_none_of_it_the_stopped_ideal_blow(share):
+def test_all_of_the_cost_is_the_nets_and_none_of_it_the_stopped_ideal_blow():
     predictor = load_predictor(OURS)
     rows = [feature_row(builtin_model(name)) for name in ("hammer", "pencil", "ladle")]
     x = np.array([[row[n] for n in predictor.inputs] for row in rows])
-    none, half, whole, shipped = share.shared_depths_m(predictor, x, (0.0, 0.5, 1.0, predictor.cost_share))
+    none, half, whole, shipped = predictor.predict_shares(x, (0.0, 0.5, 1.0, predictor.cost_share))
     # share 1 is the nets' whole cost, whatever share the shipped predictor takes; its own share, its depths
     assert whole == pytest.approx(replace(predictor, cost_share=1.0).predict(x)[0], rel=1e-9, abs=1e-12)
     assert shipped == pytest.approx(predictor.predict(x)[0], rel=1e-9, abs=1e-12)
