@@ -9,7 +9,7 @@ import warnings
 from affordance_core.assembly import NATURAL_PAIRS, tool_pairs
 from affordance_core.evaluation import IDEAL_BLOW, LabelledTool, mass_category, tool_class, tool_family
 from affordance_core.io import load_tool
-from affordance_core.learning import Predictor
+from affordance_core.predictor import Predictor
 from affordance_core.mass import tool_mass
 from affordance_core.scoring import best_pair, deepest, predict_pairs, simulate_pairs
 from affordance_core.strike import ideal_score_m

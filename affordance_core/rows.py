@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Sequence
 from datetime import datetime, timezone
 
 from affordance_core.features import FEATURES_VERSION, feature_row
@@ -116,6 +117,22 @@ def carried_row(base: ToolModel, base_key: str, row: dict, earlier_keys: set[str
     score = AGGREGATES[task.aggregate](tuple(row["trial_outcomes"]), task.bin_width, n_trials)
     return {**row, "base_key": base_key, **feature_row(model), "density_kg_m3": float(model.density_kg_m3),
             "outcome": float(score), "category": int(task.category(score)), "created_at": _now()}
+
+
+def carried_rows(base: ToolModel, base_key: str, stored: Sequence[dict], task: str = DEFAULT_TASK,
+                 n_trials: int = N_TRIALS) -> list[dict]:
+    """The stored rows of the base tool of an earlier version that :func:`carried_row` brings up to date for
+    ``task``; those it cannot (or that fail to rebuild) are left out, to be simulated, which records why."""
+    earlier = earlier_base_keys(base, task)
+    carried = []
+    for row in stored:
+        try:
+            new = carried_row(base, base_key, row, earlier, n_trials)
+        except Exception:  # noqa: BLE001 - any row that cannot be rebuilt is simulated instead
+            new = None
+        if new is not None:
+            carried.append(new)
+    return carried
 
 
 def failed_row(variant: Variant, base_key: str, method_params: str, error: str, wall_time_s: float = 0.0) -> dict:

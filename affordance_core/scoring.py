@@ -14,7 +14,8 @@ import numpy as np
 
 from affordance_core.assembly import ToolPairs
 from affordance_core.errors import ToolInputError
-from affordance_core.learning import OURS, Predictor
+from affordance_core.learning import OURS
+from affordance_core.predictor import Predictor
 from affordance_core.features import feature_row
 from affordance_core.task import DEFAULT_TASK, Task, get_task, task_spec
 from affordance_core.trials import TrialsResult

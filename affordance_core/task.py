@@ -62,12 +62,12 @@ class TaskSpec:
     category_knots: tuple[float, ...] | None = None
     """The outcome at the foot of category 1, at the three edges and at the top of category 4 (the most a trial
     can give): ours learns the outcome mapped piecewise linearly through them onto one unit per category, so
-    that each category weighs alike however its edges lie (``learning.to_category_scale``); None: the outcome
+    that each category weighs alike however its edges lie (``predictor.to_category_scale``); None: the outcome
     as it is."""
 
     sorted_action_axes: bool = False
     """Whether the world lays the action part by its principal axes whatever their labels (lifting: its thinnest
-    axis upright), so that ours learns the action part's semi-axes thinnest first (``learning.AXES``): the same
+    axis upright), so that ours learns the action part's semi-axes thinnest first (``predictor.AXES``): the same
     blade is fitted as (2, 50, 100) mm in one tool and (100, 50, 2) mm in another. Only the lengths are sorted:
     e1, e2, kx and ky still describe the fitted z axis, wherever it lands among them."""
 

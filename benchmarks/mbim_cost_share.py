@@ -31,7 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from affordance_core.evaluation import tool_class, tool_family  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
-from affordance_core.learning import COST_SHARES, OURS, Predictor  # noqa: E402
+from affordance_core.learning import COST_SHARES, OURS  # noqa: E402
+from affordance_core.predictor import Predictor  # noqa: E402
 from affordance_core.task import task_spec  # noqa: E402
 
 SHARES = COST_SHARES

@@ -163,38 +163,59 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
     held = read_dataset(dataset, store)  # read once: what is done
     require_trials(held, n_trials, dataset_path(dataset, store))
     stored = stored_variants_of(held)
-    simulate = simulate_variant if task == DEFAULT_TASK else simulate_variant.with_options(
-        timeout_seconds=SLOW_TASK_VARIANT_TIMEOUT_S)
     designed = skipped = 0
-    todos, carries = [], []
+    todos = []  # (spec, base, its pickle, its variants not stored)
     for spec, base in zip(base_tools, bases):
         variants = design_variants(base.model, base.model.name, method, n=n, steps=steps, seed=seed, task=task)
-        designed += len(variants)
         todo = [v for v in variants if stored.get(v.variant_id) != base.key]
-        skipped += len(variants) - len(todo)
+        designed, skipped = designed + len(variants), skipped + len(variants) - len(todo)
         logger.info("%s: %d %s variants for %s, %d already stored", spec, len(variants), method, task,
                     len(variants) - len(todo))
-        model_pickle = base.model_pickle  # pickled once per base; each task is sent the same bytes
-        todos.append((spec, base, model_pickle, todo))
+        todos.append((spec, base, base.model_pickle, todo))  # pickled once per base; each task gets the same bytes
+    carried_ids = _carry_over(todos, dataset, store, task, n_trials)
+    simulate = simulate_variant if task == DEFAULT_TASK else simulate_variant.with_options(
+        timeout_seconds=SLOW_TASK_VARIANT_TIMEOUT_S)
+    jobs = {simulate.submit(model_pickle, base.key, v, params, n_trials): (v, base.key)
+            for _, base, model_pickle, todo in todos for v in todo if v.variant_id not in carried_ids}
+    done, cached, failed = _collect(jobs, dataset, store, params, batch_rows, started)
+    seconds = time.perf_counter() - started
+    summary = GenerateSummary(dataset=dataset, task=task, path=str(dataset_path(dataset, store)), designed=designed,
+                              stored=skipped, carried=len(carried_ids), done=done, cached=cached, failed=failed,
+                              seconds=seconds, trials_per_s=(done - cached) * n_trials / seconds,
+                              failed_path=str(failed_path(dataset, store)))
+    create_table_artifact([summary.to_dict()], key=_artifact_key(dataset),
+                          description=f"generate {method} of {', '.join(base_tools)} for {task}")
+    logger.info("summary: %s", summary.to_dict())
+    return summary
+
+
+def _carry_over(todos: list, dataset: str, store: str | None, task: str, n_trials: int) -> set[str]:
+    """Before any simulation, the variants to do whose set-aside rows of an earlier version are carried
+    over (``carry_over``) and written: their ids, not to be simulated again."""
+    carries = []
+    for spec, base, model_pickle, todo in todos:
         older = _set_aside_of(spec, dataset, base.model.name, store, {v.variant_id for v in todo}) if todo else []
         if older:
             carries.append((spec, carry_over.submit(model_pickle, base.key, base.model.name, older, task, n_trials)))
     carried_ids = set()
     try:
-        for spec, future in carries:  # before any simulation: a row carried over is not simulated again
+        for spec, future in carries:
             carried = future.result()
             write_batch(carried, dataset, store)
             carried_ids |= {row["variant_id"] for row in carried}
-            logger.info("%s: %d rows of an earlier version of its features carried over with their trials",
-                        spec, len(carried))
+            get_run_logger().info("%s: %d rows of an earlier version of its features carried over with their "
+                                  "trials", spec, len(carried))
     except (KeyboardInterrupt, TerminationSignal):  # what was carried is written; nothing was simulated
         _cancel([future for _, future in carries])
         raise
-    jobs = {}  # future -> (variant, base key)
-    for spec, base, model_pickle, todo in todos:
-        for v in todo:
-            if v.variant_id not in carried_ids:
-                jobs[simulate.submit(model_pickle, base.key, v, params, n_trials)] = (v, base.key)
+    return carried_ids
+
+
+def _collect(jobs: dict, dataset: str, store: str | None, params: str, batch_rows: int,
+             started: float) -> tuple[int, int, int]:
+    """The simulations ``jobs`` (future -> (variant, base key)) written in batches as they finish, a failed
+    one as its failed row; how many were done, taken from the task cache, and failed."""
+    logger = get_run_logger()
     progress = create_progress_artifact(0.0, key=_artifact_key(dataset) + "-progress",
                                         description=f"variants of dataset {dataset} simulated")
     done = cached = failed = 0
@@ -234,15 +255,7 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
         raise
     if batch or not jobs:
         flush()
-    seconds = time.perf_counter() - started
-    summary = GenerateSummary(dataset=dataset, task=task, path=str(dataset_path(dataset, store)), designed=designed,
-                              stored=skipped, carried=len(carried_ids), done=done, cached=cached, failed=failed,
-                              seconds=seconds, trials_per_s=(done - cached) * n_trials / seconds,
-                              failed_path=str(failed_path(dataset, store)))
-    create_table_artifact([summary.to_dict()], key=_artifact_key(dataset),
-                          description=f"generate {method} of {', '.join(base_tools)} for {task}")
-    logger.info("summary: %s", summary.to_dict())
-    return summary
+    return done, cached, failed
 
 
 @flow(name="generate-dataset", log_prints=False)

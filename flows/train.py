@@ -23,8 +23,7 @@ from affordance_core.learning import OURS, task_specs
 from affordance_core.task import DEFAULT_TASK, get_task
 from flows.configure import configure
 from storage.dataset import DEFAULT_DATASET, dataset_path, dataset_task, read_dataset
-from storage.registry import task_model_name
-from tasks.learn import take_cost_shares, train_one
+from tasks.learn import save_trained, take_cost_shares, train_one
 
 configure()  # the environment before a server starts (see flows.configure)
 
@@ -48,20 +47,19 @@ def train_predictors(dataset: str = DEFAULT_DATASET, predictors: list[str] | Non
         raise ToolInputError(dataset_path(dataset, store), f"--folds applies to predictors that learn from every "
                                                            f"base (MB+IM), not {', '.join(names)}")
     run_id = uuid.uuid4().hex[:12]  # ties a predictor to the fold ensembles trained with it
-    jobs = [train_one.submit(name, dataset, store, members, run_id=run_id) for name in names]
-    if folds:
-        bases = sorted(set(read_dataset(dataset, store).column("base").to_pylist()))
-        for name in names:
-            if specs[name].bases is None:
-                for fold, classes in enumerate(class_folds(bases, folds)):
-                    jobs.append(train_one.submit(name, dataset, store, members, tuple(classes), fold, run_id))
-    summaries = [job.result() for job in jobs]
-    for name in names if folds else ():
-        if specs[name].offset is not None and specs[name].bases is None:
-            shares = take_cost_shares(task_model_name(name, task_name), summaries, dataset, store)
+    bases = sorted(set(read_dataset(dataset, store).column("base").to_pylist())) if folds else []
+    groups = {name: [train_one.submit(name, dataset, store, members, run_id=run_id)]
+              + ([train_one.submit(name, dataset, store, members, tuple(classes), fold, run_id)
+                  for fold, classes in enumerate(class_folds(bases, folds))] if specs[name].bases is None else [])
+              for name in names}  # name -> its ensemble and, with folds, its fold ensembles
+    summaries = []
+    for name, futures in groups.items():
+        group = [future.result() for future in futures]
+        if len(group) > 1 and specs[name].offset is not None:  # saved once, with the share chosen
+            group = take_cost_shares(group, dataset, store)
             logger.info("%s: %.2f of the nets' learnt cost taken, chosen by family folds (the folds': %s)",
-                        task_model_name(name, task_name), shares["cost_share"],
-                        ", ".join(f"{v:.2f}" for v in shares["fold_cost_shares"]))
+                        group[0].name, group[0].cost_share, ", ".join(f"{p.cost_share:.2f}" for p in group[1:]))
+        summaries += [save_trained(predictor, store) for predictor in group]
     task = get_task(task_name)
     for s in summaries:  # the nets' own test metrics, at the whole learnt cost
         logger.info("%s: %d rows, test RMSE %s, R^2 %.3f, category exact %.0f%%", s["predictor"], s["rows"],

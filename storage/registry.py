@@ -32,7 +32,7 @@ from pathlib import Path
 import affordance_core
 from affordance_core.errors import ToolInputError
 from affordance_core.io import atomic_path
-from affordance_core.learning import Predictor
+from affordance_core.predictor import Predictor
 from affordance_core.task import DEFAULT_TASK, known_task
 from storage.dataset import store_root
 
@@ -92,16 +92,6 @@ def save_predictor(predictor: Predictor, store: str | os.PathLike[str] | None = 
     """Store a trained predictor; returns its file. The same predictor again (weights, metrics, metadata but
     its time and run) rewrites the same file."""
     return _write(predictor, models_path(store) / _checked(predictor.name) / f"{model_id(predictor)}.json")
-
-
-def replace_predictor(path: str | os.PathLike[str], predictor: Predictor,
-                      store: str | os.PathLike[str] | None = None) -> Path:
-    """Store ``predictor`` in place of the stored file ``path`` (the same ensemble made otherwise, e.g. its
-    cost share chosen): the new file written first, then the old one removed; the new file."""
-    new = save_predictor(predictor, store)
-    if Path(path).resolve() != new.resolve():
-        Path(path).unlink(missing_ok=True)
-    return new
 
 
 def ship_predictor(predictor: Predictor, folder: Path = SHIPPED_DIR) -> Path:

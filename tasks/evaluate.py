@@ -8,7 +8,7 @@ from prefect.cache_policies import NO_CACHE
 from affordance_core import judging
 from affordance_core.assembly import NATURAL_PAIRS
 from affordance_core.evaluation import LabelledTool
-from affordance_core.learning import Predictor
+from affordance_core.predictor import Predictor
 from affordance_core.task import DEFAULT_TASK
 
 

@@ -93,17 +93,6 @@ def simulate_variant(base_pickle: bytes, base_key: str, variant: Variant, method
 @task(cache_policy=NO_CACHE, task_run_name="carry-over-{base_name}")
 def carry_over(base_pickle: bytes, base_key: str, base_name: str, stored: list[dict], task_name: str = DEFAULT_TASK,
                n_trials: int = N_TRIALS) -> list[dict]:
-    """``base_name``'s stored rows of an earlier version brought up to this one for ``task_name``
-    (``rows.carried_row``) without simulating them again; those that cannot be are left out, to be
-    simulated."""
-    base = pickle.loads(base_pickle)
-    earlier = rows.earlier_base_keys(base, task_name)
-    carried = []
-    for old in stored:
-        try:
-            row = rows.carried_row(base, base_key, old, earlier, n_trials)
-        except Exception:  # noqa: BLE001 - a row that cannot be rebuilt is simulated, which records why
-            row = None
-        if row is not None:
-            carried.append(row)
-    return carried
+    """``base_name``'s stored rows of an earlier version brought up to this one for ``task_name`` without
+    simulating them again (``rows.carried_rows``)."""
+    return rows.carried_rows(pickle.loads(base_pickle), base_key, stored, task_name, n_trials)

@@ -9,9 +9,9 @@ import pytest
 
 from affordance_core import scooping
 from affordance_core.categories import GRAINS_EDGES, SHARE_EDGES, share_category
-from affordance_core.learning import (COST_SHARES, PREDICTOR_SPECS, Predictor, from_category_scale,
-                                      regression_metrics, task_specs, to_category_scale, train_predictor)
+from affordance_core.learning import COST_SHARES, PREDICTOR_SPECS, regression_metrics, task_specs, train_predictor
 from affordance_core.nets import HIDDEN, split_indices
+from affordance_core.predictor import Predictor, from_category_scale, to_category_scale
 from affordance_core.task import task_spec
 
 

@@ -48,3 +48,10 @@ def test_a_heavier_base_is_another_version_whose_rows_are_simulated_again(stored
                                tool.grasp_label, tool.action_label, mass_kg=1.5 * tool.mass_kg)
     assert rows.carried_row(heavier, rows.base_key(heavier), row, rows.earlier_base_keys(heavier)) is None
     assert rows.earlier_base_keys(heavier, "lifting_pancake") == set()  # its keys name no feature formula
+
+
+def test_rows_that_cannot_be_rebuilt_are_left_to_be_simulated(stored):
+    hammer, _, row = stored
+    broken = {**row, "requested_vector": [0.1, 0.2]}  # not a model vector: apply_vector raises
+    carried = rows.carried_rows(hammer, rows.base_key(hammer), [broken, row, {**row, "error": "stuck"}])
+    assert [r["variant_id"] for r in carried] == [row["variant_id"]]

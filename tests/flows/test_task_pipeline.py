@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from affordance_core.categories import share_category
-from affordance_core.learning import CATEGORY_SCALE, from_category_scale
+from affordance_core.predictor import CATEGORY_SCALE, from_category_scale
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
 from affordance_core.task import task_spec
 from storage.dataset import read_dataset, write_batch

@@ -101,8 +101,8 @@ def test_fold_ensembles_are_registered_with_their_held_out_classes(prefect_serve
     # built-in bases are the product's own canonical tools: a fold keeps them
     assert read_predictor(next(e.path for e in list_predictors(default_store, shipped=False)
                                if e.name == "MB+IM@fold0")).meta["rows"] == 601
-    # the folds choose the share of the nets' learnt cost, stored in place of the files trained: with no
-    # held-out rows (built-ins only) they keep all of it
+    # the folds choose the share of the nets' learnt cost before any is saved, so each is saved once: with
+    # no held-out rows (built-ins only) they keep all of it
     for s in summaries:
         stored = read_predictor(s["path"])
         assert stored.cost_share == 1.0 and stored.meta["cost_share_chosen_by"] == "2 family folds of dataset default"
