@@ -20,7 +20,7 @@ Sources of the numbers (docs/strike.md has the reasoning):
   body mass (Lategan & Krueger 2003, Afr J Phys Health Educ Recreat Dance,
   199 subjects): 49 N*m at 73 kg.
 - Top speed: calibrated by leave-one-family-out cross-validation on ToolWeb
-  (benchmarks/calibration.md), 27 rad/s; single-joint unloaded elbow
+  (docs/benchmarks.md, the calibration of 2026-12-17), 27 rad/s; single-joint unloaded elbow
   extension reaches 10-17 rad/s (600-1000 deg/s), and the swing here has no
   wrist of its own, so its top speed stands for elbow and wrist together.
 """
@@ -90,8 +90,9 @@ class Arm:
     peak_torque_n_m: float = 49.0
     """Peak of the elbow extensors: 0.67 N*m per kg of body mass (Lategan & Krueger 2003) at 73 kg."""
     max_speed_rad_s: float = 27.0
-    """Top speed of the unloaded swing, calibrated (benchmarks/calibration.md): the elbow alone extends at
-    10-17 rad/s, and the held wrist stands for the speed a flick of the wrist adds."""
+    """Top speed of the unloaded swing, calibrated (docs/benchmarks.md; chosen by the calibration of
+    2026-12-17): the elbow alone extends at 10-17 rad/s, and the held wrist stands for the speed a flick of the
+    wrist adds."""
     hill_curvature: float = 0.25
     """Hill's a/F0."""
 

@@ -27,7 +27,7 @@ from affordance_core.tools import BUILTIN_TOOLS, BuiltinTool, resolve_tool
 NATURAL_PAIRS = 1
 """Pairs judged per tool by default: the most plausible one (``parts.propose_pairs``), as a person holds it
 (thesis 7.1, "intuitive grasping"). More (``max_pairs``) judge by the deepest of the N most plausible, an
-optimistic judge (benchmarks/calibration.md measures both)."""
+optimistic judge (docs/benchmarks.md measures both)."""
 BASE_POINTS = 8000
 """Cloud samples of a base tool for variants: enough for positioning and the X-offset, cheap to resample."""
 

@@ -56,7 +56,7 @@ SIM_VERSION = "5"
 """Bumped whenever a change here can change a trial's count."""
 BOX_WIDTHS_GRAINS = (7, 5)
 """The world's box was 5 x 7 grains: which side lies across the swing is the task's second calibrated constant
-(``WORLD_CHOICES``), the shipped one first: chosen on all families, 7 (benchmarks/scooping_calibration.md; in
+(``WORLD_CHOICES``), the shipped one first: chosen on all families, 7 (docs/benchmarks.md; in
 version 4, with every bowl closed, 5)."""
 
 

@@ -158,8 +158,8 @@ def _simulate_claimed(base_tools: list[str], bases: list, method: str, n: int, s
     for spec, base in zip(base_tools, bases):
         if use_version(dataset, base.model.name, base.key, store):
             logger.warning("%s: the dataset held rows of another version of this base tool (its file, labels, "
-                           "mass or the simulator changed): they are set aside, and this version's rows are "
-                           "the dataset's", spec)
+                           "mass, the simulator or the feature formulas changed): they are set aside, and this "
+                           "version's rows are the dataset's", spec)
     held = read_dataset(dataset, store)  # read once: what is done
     require_trials(held, n_trials, dataset_path(dataset, store))
     stored = stored_variants_of(held)

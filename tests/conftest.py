@@ -11,6 +11,8 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
+BENCHMARK_RUN = REPO_ROOT / "benchmarks" / "runs" / "2026-12-24"
+"""The run of ``benchmarks/run_all.py`` behind docs/benchmarks.md, whose outputs some tests read."""
 TOOLWEB = SHARED / "data" / "toolweb"
 
 

@@ -373,3 +373,15 @@ def test_degenerate_clouds_are_one_line_and_exit_2(tmp_path, kind, message):
     assert result.returncode == 2 and "Traceback" not in result.stderr
     errors = [line for line in result.stderr.splitlines() if not line.startswith("warning: ")]
     assert len(errors) == 1 and errors[0].startswith(f"error: {cloud}: ") and message in errors[0]
+
+
+def test_a_generate_run_that_only_carried_rows_over_did_its_job():
+    from affordance.cli.app import Failed
+    from affordance.cli.data import _check_generated
+    from flows.generate import GenerateSummary
+
+    summary = GenerateSummary(dataset="default", task="hammering", path="d", designed=601, stored=0, carried=601,
+                              done=0, cached=0, failed=0, seconds=50.0, trials_per_s=0.0, failed_path="f")
+    _check_generated(summary)  # every variant's row is in the dataset: exit 0
+    with pytest.raises(Failed, match="nothing was produced"):
+        _check_generated(replace(summary, carried=0))

@@ -11,7 +11,7 @@ from affordance_core.features import feature_row
 from affordance_core.learning import OURS
 from affordance_core.strike import nail_travel_m
 from storage.registry import load_predictor
-from tests.conftest import REPO_ROOT, builtin_model
+from tests.conftest import BENCHMARK_RUN, REPO_ROOT, builtin_model
 
 
 def test_all_of_the_cost_is_the_nets_and_none_of_it_the_stopped_ideal_blow():
@@ -28,7 +28,7 @@ def test_all_of_the_cost_is_the_nets_and_none_of_it_the_stopped_ideal_blow():
 
 
 def test_a_store_without_fold_ensembles_is_refused_in_one_line(tmp_path):
-    run = REPO_ROOT / "benchmarks" / "scans_mbim_folds_mesh_cost.json"
+    run = BENCHMARK_RUN / "scans_mbim_folds_mesh.json"
     done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "mbim_cost_share.py"), "--store",
                            str(tmp_path), str(run)], cwd=REPO_ROOT, capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "has no fold ensembles" in done.stderr

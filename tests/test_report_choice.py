@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from tests.conftest import REPO_ROOT, benchmark_module
+from tests.conftest import BENCHMARK_RUN, REPO_ROOT, benchmark_module
 
 SCRIPT = REPO_ROOT / "benchmarks" / "report_choice.py"
 
@@ -45,7 +45,7 @@ def test_the_shipped_toolweb_report_against_itself_keeps_the_first_and_its_own_f
 
 
 def test_scan_copies_of_a_preset_are_judged_against_the_simulator_alone(tmp_path):
-    scans = REPO_ROOT / "benchmarks" / "scans_mbim_folds_mesh_cost.json"
+    scans = BENCHMARK_RUN / "scans_mbim_folds_mesh.json"
     done = subprocess.run([sys.executable, str(SCRIPT), "--preset", "sl_2v_mesh", str(scans), str(scans)],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

@@ -84,7 +84,7 @@ def _check_generated(summary) -> None:
         raise Failed(f"{summary.failed} of {summary.designed} variants failed after their retries; their rows, "
                      f"with the error, are kept in {summary.failed_path} (affordance dataset info {summary.dataset} "
                      f"--failed lists them); a rerun tries them again")
-    if not summary.done + summary.stored:
+    if not summary.done + summary.stored + summary.carried:
         raise Failed(f"dataset {summary.dataset}: nothing was produced ({summary.designed} variants designed)")
 
 
