@@ -1,13 +1,14 @@
 """A hammer blow worked out by hand: the hammering world's constants, where a person aims, and the ideal blow.
 
-numpy only: the simulator (``hammering``, MuJoCo) builds its world from these,
-and scoring reads :func:`ideal_blow` without importing MuJoCo. The ideal blow
-is the simulated one without its contacts: the arm's swing integrated about
-the elbow (``arm``: the forearm, hand and tool's moment, Hill's torque and
-gravity) over the mean arc, then the tool let go at the nominal striking
-point, whose effective mass drives the nail against the wood's friction and
-damping. No aim error, no glancing, no stop at the box: what the shape costs
-a blow beyond its mass and reach is left to the trials (docs/strike.md).
+numpy and scipy's hull only: the simulator (``hammering``, MuJoCo) builds its
+world from these, and scoring reads :func:`ideal_blow` without importing
+MuJoCo. The ideal blow is the simulated one without its contacts: the arm's
+swing integrated about the elbow (``arm``: the forearm, hand and tool's
+moment, Hill's torque and gravity) over the mean arc, then the tool let go
+where it first meets the nail head (:func:`first_contact_m`), whose effective
+mass drives the nail against the wood's friction and damping. No aim error,
+no glancing, no stop at the box: what the shape costs a blow beyond its mass
+and reach is left to the trials (docs/strike.md).
 SI units: kg, m, rad, s, N, J.
 """
 
@@ -17,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from affordance_core.arm import Arm, axis_rotation, elbow_m, hill_torque_n_m
 from affordance_core.materials import density_kg_m3
@@ -43,7 +45,7 @@ class SceneParams:
     2 s contact window and the 0.5 s read-out. From the literature: the arm
     (``arm``), the nail's size and mass, steel's friction, the aim error. Two
     constants are calibrated by leave-one-family-out cross-validation on
-    ToolWeb's ratings (benchmarks/calibration.md): the nail's friction and the
+    ToolWeb's ratings (docs/benchmarks.md): the nail's friction and the
     swing's top speed (``Arm.max_speed_rad_s``). Numerical: the timestep, the
     contact stiffness, the chunking and the rest tests.
     """
@@ -58,8 +60,8 @@ class SceneParams:
     box_height_m: float = NAIL_HEIGHT_M
     box_half_size_m: tuple[float, float] = (0.06, 0.06)
     nail_friction_n: float = 450.0
-    """Calibrated (benchmarks/calibration.md): the wood's Coulomb resistance to the nail sliding in; the
-    Gazebo world's nominal total is 1200 N."""
+    """Calibrated (docs/benchmarks.md; chosen by the calibration of 2026-12-17): the wood's Coulomb resistance
+    to the nail sliding in; the Gazebo world's nominal total is 1200 N."""
     nail_damping_n_s_m: float = 40.0
     nail_protrusion_m: float = 0.03
     """Nail standing out of the box, head included, before the blow (a nail started by a tap)."""
@@ -148,18 +150,65 @@ def nominal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> Blow:
     return Blow(elbow_m=elbow, contact_angle_rad=angle, strike_from_elbow_m=posed[np.argmin(posed[:, 2])])
 
 
+HEAD_RIM_POINTS = 8
+"""Points of the nail head's rim tested, beside its centre, for the tool's first contact (:func:`first_contact_m`)."""
+
+
+def first_contact_m(model: ToolModel, blow: Blow, params: SceneParams = SceneParams()) -> np.ndarray:
+    """Where the tool, posed at its nominal blow (:func:`nominal_blow`), first meets the nail head as it moves
+    straight down: the lowest point of any part's collision hull (the convex hull of its mesh, as MuJoCo
+    collides it) over the head's top, its centre or rim; relative to the elbow in world axes, (3,) m. The
+    nominal striking point where no part reaches lower: the aim is the action part's, but a part hanging
+    below it over the nail (a claw under a hammer's face) strikes first."""
+    rotation = axis_rotation(1, blow.contact_angle_rad)
+    strike = blow.strike_from_elbow_m
+    rim = np.linspace(0.0, 2.0 * math.pi, HEAD_RIM_POINTS, endpoint=False)
+    lines = strike[:2] + np.vstack([np.zeros((1, 2)),
+                                    params.nail_head_radius_m * np.column_stack([np.cos(rim), np.sin(rim)])])
+    lowest = strike
+    for sq in model.parts.values():
+        posed = (sq.mesh(params.mesh_n_eta, params.mesh_n_omega)[0] - blow.elbow_m) @ rotation.T
+        # a hull reaches below the point only where a vertex does, and over the head only where it spans it
+        if posed[:, 2].min() >= lowest[2] or np.any(posed[:, :2].min(axis=0) > lines.max(axis=0)) \
+                or np.any(posed[:, :2].max(axis=0) < lines.min(axis=0)):
+            continue
+        floors = hull_floor_m(posed, lines)
+        if floors.min() < lowest[2]:
+            lowest = np.array([*lines[np.argmin(floors)], floors.min()])
+    return lowest
+
+
+def hull_floor_m(vertices: np.ndarray, lines_xy: np.ndarray) -> np.ndarray:
+    """The lowest Z of the convex hull of ``vertices`` (n, 3) on each vertical line through ``lines_xy`` (k, 2),
+    (k,) m; infinite where a line misses the hull (or the vertices span no volume)."""
+    try:
+        facets = ConvexHull(vertices).equations  # normal . p + offset <= 0 inside, normals outward
+    except QhullError:
+        return np.full(len(lines_xy), np.inf)
+    normal_z = facets[:, 2]
+    bound = -(facets[:, 3] + lines_xy @ facets[:, :2].T)  # normal_z * z <= bound, per line and facet
+    tilted = np.abs(normal_z) > 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = bound / np.where(tilted, normal_z, 1.0)
+    lowest = np.where(normal_z < -1e-12, z, -np.inf).max(axis=1)  # facets facing down bound Z from below
+    highest = np.where(normal_z > 1e-12, z, np.inf).min(axis=1)
+    inside = (lowest <= highest + 1e-12) & np.all(tilted | (bound >= -1e-12), axis=1)
+    return np.where(inside, lowest, np.inf)
+
+
 def box_clearance_m(model: ToolModel, params: SceneParams = SceneParams()) -> float:
     """How far the positioned tool, posed at its nominal blow (:func:`nominal_blow`) with the nail under its
-    striking point, can move straight down before the nail's head meets the box or a part of the tool meets
-    the box's top or the table, m: at most :func:`nail_travel_m`, 0 or less where a part already reaches
-    into the box or below the table (the tool meets them before the nail). Approximate: the trials swing
+    striking point, can move straight down from where it first meets the nail head (:func:`first_contact_m`)
+    before the nail's head meets the box or a part of the tool meets the box's top or the table, m: at most
+    :func:`nail_travel_m`, 0 or less where a part already reaches into the box or below the table (the tool
+    meets them before the nail). Approximate: the trials swing
     rather than drop and the tool, let go at contact, may pivot on past the box and still drive the nail
     (``benchmarks/ideal_blow.py``); and only the collision meshes' vertices are tested, not their hulls'
     faces, so a face spanning the box between vertices outside it is missed."""
     blow = nominal_blow(model, params)
     rotation = axis_rotation(1, blow.contact_angle_rad)
     vertices = np.concatenate([sq.mesh(params.mesh_n_eta, params.mesh_n_omega)[0] for sq in model.parts.values()])
-    below = (vertices - blow.elbow_m) @ rotation.T - blow.strike_from_elbow_m  # from the striking point, m
+    below = (vertices - blow.elbow_m) @ rotation.T - first_contact_m(model, blow, params)  # from the nail head, m
     over_box = np.all(np.abs(below[:, :2]) <= np.asarray(params.box_half_size_m), axis=1)
     to_box = params.nail_protrusion_m + below[over_box, 2]  # the box's top lies nail_protrusion below the head
     to_table = params.nail_protrusion_m + params.box_height_m + below[:, 2]
@@ -237,8 +286,9 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     speed = math.sqrt(2.0 * energy / moment)
 
     rotation = axis_rotation(1, blow.contact_angle_rad)
-    lever = blow.strike_from_elbow_m - rotation @ com  # striking point from the centre of mass, world axes
-    velocity = np.cross([0.0, speed, 0.0], blow.strike_from_elbow_m)  # about Y, a point ahead of the elbow falls
+    strike = first_contact_m(model, blow, params)
+    lever = strike - rotation @ com  # striking point from the centre of mass, world axes
+    velocity = np.cross([0.0, speed, 0.0], strike)  # about Y, a point ahead of the elbow falls
     strike_speed_m_s = max(-float(velocity[2]), 0.0)
     effective = strike_mass_kg(mass, rotation @ inertia @ rotation.T, lever, velocity, params.tool_nail_friction)
     return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=effective,

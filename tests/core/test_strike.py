@@ -8,7 +8,7 @@ import pytest
 
 from affordance_core import strike
 from affordance_core.task import get_task
-from tests.conftest import builtin_model
+from tests.conftest import builtin_model, toolweb_model
 
 LANDING = ("hammer", "fryingpan", "spatula", "ladle")
 """The built-ins whose ten simulated blows all land on the nail (the pencil's point misses it)."""
@@ -165,3 +165,31 @@ def test_a_part_below_the_striking_point_stops_the_blow_where_it_meets_the_box(d
     assert (set(result.statuses) == {"miss"}) == (clearance <= 0.0)
     assert strike.ideal_blow(blocked).depth_m > 0.015  # the ideal blow alone does not see the ball
     assert strike.ideal_score_m(blocked) == pytest.approx(depth_m, abs=1.5e-3)  # its score stops where it meets it
+
+
+def test_the_hulls_floor_is_the_lowest_point_of_the_convex_hull_on_each_line():
+    corners = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (0.5, 2.0)])
+    wedge = np.vstack([corners[corners[:, 2] > 1.0], [[-1.0, -1.0, 0.5], [-1.0, 1.0, 0.5]]])  # bottom rises in X
+    floors = strike.hull_floor_m(wedge, np.array([[-1.0, 0.0], [0.0, 0.0], [0.5, 0.5], [1.5, 0.0]]))
+    np.testing.assert_allclose(floors[:3], [0.5, 1.25, 1.625])  # on the slope from (-1, 0.5) to (1, 2)
+    assert floors[3] == np.inf  # a line beside the hull misses it
+    assert np.all(strike.hull_floor_m(corners[:4], np.zeros((1, 2))) == np.inf)  # a flat set spans no hull
+
+
+def test_a_claw_hanging_below_the_face_meets_the_nail_first(toolweb):
+    # ToolWeb's hammer_4 swings its claw 3 cm below its face: the trials drive the nail with the claw
+    hammer = toolweb_model("hammer_4", 0.9846)
+    blow = strike.nominal_blow(hammer)
+    contact = strike.first_contact_m(hammer, blow)
+    assert contact[2] < blow.strike_from_elbow_m[2] - 0.02
+    assert np.hypot(*(contact[:2] - blow.strike_from_elbow_m[:2])) <= strike.SceneParams().nail_head_radius_m + 1e-9
+    assert strike.box_clearance_m(hammer) > 0.01  # measured from the claw, which reaches no box before the nail
+    hammering = get_task("hammering")
+    trials = hammering.simulate(hammer, 10, seed="strike-claw")
+    assert hammering.category(strike.ideal_score_m(hammer)) == hammering.category(trials.score) == 4
+
+
+def test_the_built_ins_meet_the_nail_where_they_are_aimed(models):
+    for name in ("hammer", "fryingpan", "spatula", "ladle"):
+        blow = strike.nominal_blow(models[name])
+        assert np.allclose(strike.first_contact_m(models[name], blow), blow.strike_from_elbow_m, atol=2e-4)
