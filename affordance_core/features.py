@@ -9,11 +9,12 @@ from affordance_core.strike import box_clearance_m, ideal_blow
 FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m", "blow_depth_m",
                                                                      "box_clearance_m")
 """Every input a predictor may read (:func:`feature_row`)."""
-FEATURES_VERSION = 3
+FEATURES_VERSION = 4
 """How :func:`feature_row` works its columns out; hammering's base keys (the task whose predictors read the
 keyed features, ``rows.KEYED_FEATURES``) name it too, so its rows of another formula are of another base
 version. 1: the ideal blow's effective mass without the nail head's friction; 2: with it; 3: the blow struck where
-the tool first meets the nail head, by whichever part (``strike.first_contact_m``)."""
+the tool first meets the nail head, by whichever part (``strike.first_contact_m``), sought on 8 points of the rim;
+4: over the whole head, and the box's clearance about the nail's axis."""
 
 
 def feature_row(model: ToolModel) -> dict[str, float]:

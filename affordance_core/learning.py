@@ -15,6 +15,7 @@ import numpy as np
 from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
+from affordance_core.features import FEATURES_VERSION
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
 from affordance_core.nets import HIDDEN, split_indices, train_net
 from affordance_core.predictor import (AXES, Predictor, check_offset, checked_knots, depth_target, net_view,
@@ -271,7 +272,8 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
         raise ToolInputError(where, f"{len(x)} usable rows for {spec.name} (bases "
                              f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
     columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"outcome": y}
-    meta = {"task": task.name, "unit": task.unit, "dataset": dataset, "dataset_hash": table_hash(columns),
+    meta = {"task": task.name, "unit": task.unit, "features_version": FEATURES_VERSION, "dataset": dataset,
+            "dataset_hash": table_hash(columns),
             "rows": int(len(x)), "bases": bases, "held_out_classes": list(held_out_classes), **(meta or {}),
             "description": spec.description, "baselines": baselines(y, mass, task.category),
             "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
@@ -330,6 +332,8 @@ def with_cost_shares(group: Sequence[Predictor], table, where: str, chosen_by: s
     """An ensemble (``group[0]``) and its fold ensembles (the rest) with their shares of the nets' learnt cost
     chosen by :func:`choose_cost_shares` on ``table``, and how they were chosen (``chosen_by``) and each share's
     held-out agreement in their meta; their ``metrics`` stay the nets' own, at the whole cost."""
+    if len(group) < 2 or group[0].meta.get("fold") is not None or any(p.meta.get("fold") is None for p in group[1:]):
+        raise ValueError("a cost share is chosen for an ensemble followed by its fold ensembles")
     share, fold_shares, rates = choose_cost_shares(group[1:], table, where)
     chosen = {"cost_share_chosen_by": chosen_by, "cost_share_held_out_category_exact": rates}
     return [replace(p, cost_share=s, meta={**p.meta, **chosen}) for p, s in zip(group, [share, *fold_shares])]

@@ -7,6 +7,7 @@ the best pair wins.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -16,7 +17,8 @@ from affordance_core.assembly import ToolPairs
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS
 from affordance_core.predictor import Predictor
-from affordance_core.features import feature_row
+from affordance_core.features import FEATURES_VERSION, feature_row
+from affordance_core.rows import KEYED_FEATURES
 from affordance_core.task import DEFAULT_TASK, Task, get_task, task_spec
 from affordance_core.trials import TrialsResult
 
@@ -57,9 +59,22 @@ def predict_rows(rows: Sequence[Mapping[str, float]], predictor: Predictor) -> l
     if unknown:
         raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
     spec = task_spec(predictor.task)  # no world (MuJoCo) imported: scoring starts quickly
+    warn_stale_features(predictor)
     outcome, std = predictor.predict_named(rows)
     return [Prediction(float(d), spec.category(float(d)), float(s), predictor.task)
             for d, s in zip(np.clip(outcome, *spec.outcome_bounds), std)]
+
+
+def warn_stale_features(predictor: Predictor) -> None:
+    """Warn where a predictor reads features whose formula changed since it was trained (its meta's
+    ``features_version``, none before it was recorded): its inputs are no longer what it learnt from."""
+    keyed = set(KEYED_FEATURES.get(predictor.task, ())) & set(predictor.inputs)
+    trained = predictor.meta.get("features_version")
+    if keyed and trained != FEATURES_VERSION:
+        version = "an unrecorded version" if trained is None else f"version {trained}"
+        warnings.warn(f"{predictor.name}: trained on {version} of the formulas of {', '.join(sorted(keyed))}, "
+                      f"which are version {FEATURES_VERSION} now; retrain it on a dataset generated again (its rows "
+                      f"are carried over)", stacklevel=2)
 
 
 def best_pair(predictions: Mapping[tuple[int, int], Mapping[str, Prediction]], predictor: str) -> tuple[int, int]:

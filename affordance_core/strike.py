@@ -150,31 +150,39 @@ def nominal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> Blow:
     return Blow(elbow_m=elbow, contact_angle_rad=angle, strike_from_elbow_m=posed[np.argmin(posed[:, 2])])
 
 
-HEAD_RIM_POINTS = 8
-"""Points of the nail head's rim tested, beside its centre, for the tool's first contact (:func:`first_contact_m`)."""
+HEAD_RIM_POINTS = 64
+"""Points of the nail head's rim on which the tool's first contact is sought (:func:`first_contact_m`): 0.35 mm
+apart."""
 
 
 def first_contact_m(model: ToolModel, blow: Blow, params: SceneParams = SceneParams()) -> np.ndarray:
     """Where the tool, posed at its nominal blow (:func:`nominal_blow`), first meets the nail head as it moves
     straight down: the lowest point of any part's collision hull (the convex hull of its mesh, as MuJoCo
-    collides it) over the head's top, its centre or rim; relative to the elbow in world axes, (3,) m. The
-    nominal striking point where no part reaches lower: the aim is the action part's, but a part hanging
-    below it over the nail (a claw under a hammer's face) strikes first."""
+    collides it) over the head's top; relative to the elbow in world axes, (3,) m. The nominal striking point
+    where no part reaches lower: the aim is the action part's, but a part hanging below it over the nail (a
+    claw under a hammer's face) strikes first.
+
+    A hull's underside is convex, so over the head its lowest point is the hull's own lowest vertex where that
+    lies over the head, else on the head's rim or at a corner of the hull's outline over the head: every
+    vertex over the head and the rim (:data:`HEAD_RIM_POINTS`) are tried."""
     rotation = axis_rotation(1, blow.contact_angle_rad)
     strike = blow.strike_from_elbow_m
+    radius = params.nail_head_radius_m
     rim = np.linspace(0.0, 2.0 * math.pi, HEAD_RIM_POINTS, endpoint=False)
-    lines = strike[:2] + np.vstack([np.zeros((1, 2)),
-                                    params.nail_head_radius_m * np.column_stack([np.cos(rim), np.sin(rim)])])
+    lines = strike[:2] + np.vstack([np.zeros((1, 2)), radius * np.column_stack([np.cos(rim), np.sin(rim)])])
     lowest = strike
     for sq in model.parts.values():
         posed = (sq.mesh(params.mesh_n_eta, params.mesh_n_omega)[0] - blow.elbow_m) @ rotation.T
         # a hull reaches below the point only where a vertex does, and over the head only where it spans it
-        if posed[:, 2].min() >= lowest[2] or np.any(posed[:, :2].min(axis=0) > lines.max(axis=0)) \
-                or np.any(posed[:, :2].max(axis=0) < lines.min(axis=0)):
+        if posed[:, 2].min() >= lowest[2] or np.any(posed[:, :2].min(axis=0) > strike[:2] + radius) \
+                or np.any(posed[:, :2].max(axis=0) < strike[:2] - radius):
             continue
         floors = hull_floor_m(posed, lines)
-        if floors.min() < lowest[2]:
-            lowest = np.array([*lines[np.argmin(floors)], floors.min()])
+        over = posed[np.hypot(*(posed[:, :2] - strike[:2]).T) <= radius]  # inside the hull or on it: never lower
+        candidates = np.vstack([np.column_stack([lines, floors]), over])
+        best = candidates[np.argmin(candidates[:, 2])]
+        if best[2] < lowest[2]:
+            lowest = best
     return lowest
 
 
@@ -198,17 +206,18 @@ def hull_floor_m(vertices: np.ndarray, lines_xy: np.ndarray) -> np.ndarray:
 
 def box_clearance_m(model: ToolModel, params: SceneParams = SceneParams()) -> float:
     """How far the positioned tool, posed at its nominal blow (:func:`nominal_blow`) with the nail under its
-    striking point, can move straight down from where it first meets the nail head (:func:`first_contact_m`)
-    before the nail's head meets the box or a part of the tool meets the box's top or the table, m: at most
-    :func:`nail_travel_m`, 0 or less where a part already reaches into the box or below the table (the tool
-    meets them before the nail). Approximate: the trials swing
-    rather than drop and the tool, let go at contact, may pivot on past the box and still drive the nail
+    striking point, can move straight down from where it first meets the nail head (:func:`first_contact_m`;
+    the box lies about the nail's axis) before the nail's head meets the box or a part of the tool meets the
+    box's top or the table, m: at most :func:`nail_travel_m`, 0 or less where a part already reaches into the
+    box or below the table (the tool meets them before the nail). Approximate: the trials swing rather than
+    drop and the tool, let go at contact, may pivot on past the box and still drive the nail
     (``benchmarks/ideal_blow.py``); and only the collision meshes' vertices are tested, not their hulls'
     faces, so a face spanning the box between vertices outside it is missed."""
     blow = nominal_blow(model, params)
     rotation = axis_rotation(1, blow.contact_angle_rad)
     vertices = np.concatenate([sq.mesh(params.mesh_n_eta, params.mesh_n_omega)[0] for sq in model.parts.values()])
-    below = (vertices - blow.elbow_m) @ rotation.T - first_contact_m(model, blow, params)  # from the nail head, m
+    head_top = np.array([*blow.strike_from_elbow_m[:2], first_contact_m(model, blow, params)[2]])  # the nail's axis
+    below = (vertices - blow.elbow_m) @ rotation.T - head_top  # from the nail head's top where the tool meets it, m
     over_box = np.all(np.abs(below[:, :2]) <= np.asarray(params.box_half_size_m), axis=1)
     to_box = params.nail_protrusion_m + below[over_box, 2]  # the box's top lies nail_protrusion below the head
     to_table = params.nail_protrusion_m + params.box_height_m + below[:, 2]

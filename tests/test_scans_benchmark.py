@@ -31,8 +31,9 @@ def test_a_rescored_run_is_the_run_itself_when_judged_by_the_same_predictor(tool
     assert json.loads(again.read_text()) == saved and "MB+IM judged 0 of 2 rated clouds" in done.stdout
 
 
-def test_a_run_saved_without_features_is_refused_by_name():
-    old = REPO_ROOT / "benchmarks" / "scans_mbim_folds_mesh_cost.json"
+def test_a_run_saved_without_features_is_refused_by_name(tmp_path):
+    old = tmp_path / "old.json"  # a run of scans.py from before it saved each cloud's features
+    old.write_text(json.dumps({"presets": {"sl_2v_5k": {}}, "rows": [{"name": "hammer_1", "presets": {}}]}))
     done = scans("--rescore", str(old))
     assert done.returncode == 2 and f"--rescore {old}: not a scans.py run saved with its features" \
         in done.stderr

@@ -309,3 +309,21 @@ def test_a_cost_share_takes_part_of_the_learnt_cost_and_family_folds_choose_it()
     assert (share, fold_shares) == (1.0, [1.0, 1.0]) and set(rates) == {f"{s:g}" for s in COST_SHARES}
     assert rates["1"] > rates["0"]
     assert choose_cost_shares(folds, table(x[:, 1]))[:2] == (0.0, [0.0, 0.0])
+
+
+def test_the_ensemble_and_each_fold_take_the_share_chosen_for_them(monkeypatch):
+    from affordance_core import learning
+
+    rng = np.random.default_rng(7)
+    x = np.column_stack([rng.uniform(-1, 1, 100), rng.uniform(2e-3, 0.02, 100)])
+    whole = train_predictor("t", ("glance", "ideal"), x, x[:, 1], members=1, log_inputs=("ideal",),
+                            log_depth=True, offset=("ideal", 0.028), offset_bounds=True, meta={"fold": None})
+    group = [whole] + [replace(whole, name=f"t@fold{k}", meta={"fold": k}) for k in range(2)]
+    monkeypatch.setattr(learning, "choose_cost_shares", lambda folds, table, where: (0.5, [0.25, 0.75], {"0.5": 0.9}))
+    chosen = learning.with_cost_shares(group, None, "d", "2 family folds of dataset d")
+    assert [p.cost_share for p in chosen] == [0.5, 0.25, 0.75] and [p.name for p in chosen] == [p.name for p in group]
+    assert all(p.meta["cost_share_chosen_by"] == "2 family folds of dataset d" for p in chosen)
+    with pytest.raises(ValueError, match="fold ensembles"):
+        learning.with_cost_shares(group[:1], None, "d", "")  # no folds to choose on
+    with pytest.raises(ValueError, match="fold ensembles"):
+        learning.with_cost_shares(group[1:], None, "d", "")  # no ensemble first

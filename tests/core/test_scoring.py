@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -118,3 +120,22 @@ def test_a_prediction_is_clipped_to_what_its_task_s_trials_can_give(hammer_pairs
     assert (predictions["over"].outcome, predictions["over"].category) == (1.0, 4)
     assert task_spec("lifting_pancake").outcome_bounds == (0.0, 1.0)
     assert task_spec("hammering").outcome_bounds[0] == task_spec("scooping_grains").outcome_bounds[0] == 0.0
+
+
+def test_a_predictor_trained_on_other_feature_formulas_is_warned_of(hammer_pairs):
+    from dataclasses import replace
+
+    from affordance_core.features import FEATURES_VERSION
+    from affordance_core.scoring import predict_rows
+
+    rows = [feature_row(hammer_pairs.first_model)]
+    ours = load_predictor("MB+IM")
+    current = replace(ours, meta={**ours.meta, "features_version": FEATURES_VERSION})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        predict_rows(rows, current)
+        predict_rows(rows, load_predictor("HO"))  # reads no feature whose formula changed
+    older = replace(ours, meta={**ours.meta, "features_version": FEATURES_VERSION - 1})
+    with pytest.warns(UserWarning, match=f"MB\\+IM: trained on version {FEATURES_VERSION - 1} of the formulas of "
+                                         f"blow_depth_m, box_clearance_m, which are version {FEATURES_VERSION} now"):
+        predict_rows(rows, older)
