@@ -287,13 +287,20 @@ def _stop(processes: list[subprocess.Popen], grace_s: float = 10.0) -> None:
 
 
 def _group_alive(process: subprocess.Popen) -> bool:
-    """Whether any process of the group ``process`` leads is left (the leader reaped first: a zombie counts)."""
+    """Whether any process of the group ``process`` leads is still running (the leader reaped first). A killed
+    child left a zombie until whoever adopted it reaps it does not count: it runs nothing."""
     process.poll()
     try:
         os.killpg(process.pid, 0)
     except ProcessLookupError:
         return False
-    return True
+    states = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError, IndexError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()  # after "pid (comm)": state, ppid, pgrp, ...
+            if int(fields[2]) == process.pid:
+                states.append(fields[0])
+    return any(state != "Z" for state in states) if Path("/proc/self/stat").exists() else True
 
 
 def _passed(name: str, done: dict, out: Path) -> bool:
