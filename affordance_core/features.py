@@ -4,7 +4,7 @@ dataset rows are written (``rows.variant_row``) and tools are scored (``scoring.
 from __future__ import annotations
 
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES, ToolModel, x_offset_m
-from affordance_core.strike import box_clearance_m, ideal_blow
+from affordance_core.strike import blow_and_clearance
 
 FEATURE_NAMES = VECTOR_NAMES + INERTIA_NAMES + ("mass_kg",) + COM_NAMES + ("x_offset_m", "blow_depth_m",
                                                                      "box_clearance_m")
@@ -23,6 +23,7 @@ def feature_row(model: ToolModel) -> dict[str, float]:
     striking arm drives the nail (``strike.ideal_blow``, m: the physics a shape's family does not change) and
     how far the tool can move down at that blow before a part of it meets the box (``strike.box_clearance_m``,
     m). Every task's rows carry both, for one row builder; only hammering's predictors read them."""
+    ideal, clearance_m = blow_and_clearance(model)
     values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
-              x_offset_m(model), ideal_blow(model).depth_m, box_clearance_m(model))
+              x_offset_m(model), ideal.depth_m, clearance_m)
     return {name: float(value) for name, value in zip(FEATURE_NAMES, values, strict=True)}

@@ -214,9 +214,13 @@ def box_clearance_m(model: ToolModel, params: SceneParams = SceneParams()) -> fl
     (``benchmarks/ideal_blow.py``); and only the collision meshes' vertices are tested, not their hulls'
     faces, so a face spanning the box between vertices outside it is missed."""
     blow = nominal_blow(model, params)
+    return _box_clearance_m(model, params, blow, first_contact_m(model, blow, params))
+
+
+def _box_clearance_m(model: ToolModel, params: SceneParams, blow: Blow, contact_m: np.ndarray) -> float:
     rotation = axis_rotation(1, blow.contact_angle_rad)
     vertices = np.concatenate([sq.mesh(params.mesh_n_eta, params.mesh_n_omega)[0] for sq in model.parts.values()])
-    head_top = np.array([*blow.strike_from_elbow_m[:2], first_contact_m(model, blow, params)[2]])  # the nail's axis
+    head_top = np.array([*blow.strike_from_elbow_m[:2], contact_m[2]])  # on the nail's axis
     below = (vertices - blow.elbow_m) @ rotation.T - head_top  # from the nail head's top where the tool meets it, m
     over_box = np.all(np.abs(below[:, :2]) <= np.asarray(params.box_half_size_m), axis=1)
     to_box = params.nail_protrusion_m + below[over_box, 2]  # the box's top lies nail_protrusion below the head
@@ -272,8 +276,20 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     free body's share of a light blow's momentum (``benchmarks/ideal_blow.py``
     measures both ways).
     """
-    arm = params.arm
     blow = nominal_blow(model, params)
+    return _ideal_blow(model, params, blow, first_contact_m(model, blow, params))
+
+
+def blow_and_clearance(model: ToolModel, params: SceneParams = SceneParams()) -> tuple[IdealBlow, float]:
+    """The tool's :func:`ideal_blow` and :func:`box_clearance_m`, its nominal blow and first contact with the
+    nail worked out once for both."""
+    blow = nominal_blow(model, params)
+    contact_m = first_contact_m(model, blow, params)
+    return _ideal_blow(model, params, blow, contact_m), _box_clearance_m(model, params, blow, contact_m)
+
+
+def _ideal_blow(model: ToolModel, params: SceneParams, blow: Blow, contact_m: np.ndarray) -> IdealBlow:
+    arm = params.arm
     com = model.center_of_mass_m - blow.elbow_m  # tool frame, from the elbow
     mass, inertia = model.mass_kg, model.inertia_kg_m2
     arm_moment, arm_first = arm_moments(arm)
@@ -295,9 +311,8 @@ def ideal_blow(model: ToolModel, params: SceneParams = SceneParams()) -> IdealBl
     speed = math.sqrt(2.0 * energy / moment)
 
     rotation = axis_rotation(1, blow.contact_angle_rad)
-    strike = first_contact_m(model, blow, params)
-    lever = strike - rotation @ com  # striking point from the centre of mass, world axes
-    velocity = np.cross([0.0, speed, 0.0], strike)  # about Y, a point ahead of the elbow falls
+    lever = contact_m - rotation @ com  # striking point from the centre of mass, world axes
+    velocity = np.cross([0.0, speed, 0.0], contact_m)  # about Y, a point ahead of the elbow falls
     strike_speed_m_s = max(-float(velocity[2]), 0.0)
     effective = strike_mass_kg(mass, rotation @ inertia @ rotation.T, lever, velocity, params.tool_nail_friction)
     return IdealBlow(elbow_speed_rad_s=speed, strike_speed_m_s=strike_speed_m_s, effective_mass_kg=effective,
@@ -396,4 +411,5 @@ def ideal_score_m(model: ToolModel, params: SceneParams = SceneParams()) -> floa
     """The ideal blow's depth stopped where a part of the tool meets the box (:func:`box_clearance_m`) and
     scored as the trials score theirs (:func:`scored_depth_m`), m: a judge beside the simulator that needs no
     simulator."""
-    return scored_depth_m(ideal_blow(model, params).depth_m, params, stop_m=box_clearance_m(model, params))
+    ideal, clearance_m = blow_and_clearance(model, params)
+    return scored_depth_m(ideal.depth_m, params, stop_m=clearance_m)
