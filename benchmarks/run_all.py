@@ -294,13 +294,15 @@ def _group_alive(process: subprocess.Popen) -> bool:
         os.killpg(process.pid, 0)
     except ProcessLookupError:
         return False
+    if not Path("/proc/self/stat").exists():  # no process table to tell a zombie by
+        return True
     states = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
         with contextlib.suppress(OSError, IndexError):
             fields = stat.read_text().rsplit(")", 1)[1].split()  # after "pid (comm)": state, ppid, pgrp, ...
             if int(fields[2]) == process.pid:
                 states.append(fields[0])
-    return any(state != "Z" for state in states) if Path("/proc/self/stat").exists() else True
+    return any(state != "Z" for state in states)
 
 
 def _passed(name: str, done: dict, out: Path) -> bool:
