@@ -35,7 +35,6 @@ from affordance_core.learning import COST_SHARES, OURS  # noqa: E402
 from affordance_core.predictor import Predictor  # noqa: E402
 from affordance_core.task import task_spec  # noqa: E402
 
-SHARES = COST_SHARES
 OWN = "own labels"
 
 
@@ -82,7 +81,7 @@ def judged(items: list[dict], predictors: list[Predictor]) -> tuple[np.ndarray, 
     not model, without features, disagrees at every share, as ``scans.py`` counts it); and how many copies a
     fold that never saw their family judged."""
     spec = task_spec(predictors[0].task)
-    agree = np.zeros((len(items), len(SHARES)), bool)
+    agree = np.zeros((len(items), len(COST_SHARES)), bool)
     held_out = 0
     for i, item in enumerate(items):
         if item["features"] is None:
@@ -94,7 +93,7 @@ def judged(items: list[dict], predictors: list[Predictor]) -> tuple[np.ndarray, 
             fail(f"{item['tool']} ({item['kind']}): its saved features lack {', '.join(missing)}, which "
                  f"{predictor.name} reads")
         x = np.array([[float(item["features"][n]) for n in predictor.inputs]])
-        for j, depth in enumerate(np.clip(predictor.predict_shares(x, SHARES)[:, 0], *spec.outcome_bounds)):
+        for j, depth in enumerate(np.clip(predictor.predict_shares(x, COST_SHARES)[:, 0], *spec.outcome_bounds)):
             agree[i, j] = spec.category(float(depth)) == item["sim_category"]
     return agree, held_out
 
@@ -106,8 +105,8 @@ def family_folds(items: list[dict], agree: np.ndarray) -> tuple[np.ndarray, Coun
     chosen: Counter = Counter()
     for family in sorted(set(families)):
         others = agree[families != family].mean(axis=0)
-        best = max(range(len(SHARES)), key=lambda j: (others[j], SHARES[j]))
-        chosen[SHARES[best]] += 1
+        best = max(range(len(COST_SHARES)), key=lambda j: (others[j], COST_SHARES[j]))
+        chosen[COST_SHARES[best]] += 1
         held[families == family] = agree[families == family, best]
     return held, chosen
 
@@ -117,10 +116,10 @@ def table(items: list[dict], agree: np.ndarray, held: np.ndarray) -> str:
     for i, item in enumerate(items):
         kinds[item["kind"]].append(i)
     kinds["all"] = list(range(len(items)))
-    lines = ["| copies | n | " + " | ".join(f"share {s:g}" for s in SHARES) + " | chosen by family folds |",
-             "|---|---:|" + "---:|" * (len(SHARES) + 1)]
+    lines = ["| copies | n | " + " | ".join(f"share {s:g}" for s in COST_SHARES) + " | chosen by family folds |",
+             "|---|---:|" + "---:|" * (len(COST_SHARES) + 1)]
     for kind, index in kinds.items():
-        cells = " | ".join(f"{100 * agree[index, j].mean():.0f}%" for j in range(len(SHARES)))
+        cells = " | ".join(f"{100 * agree[index, j].mean():.0f}%" for j in range(len(COST_SHARES)))
         lines.append(f"| {kind} | {len(index)} | {cells} | **{100 * held[index].mean():.0f}%** |")
     return "\n".join(lines)
 
@@ -147,7 +146,7 @@ def main() -> None:
     print(table(items, agree, held))
     print("\nshares chosen by family folds: " + ", ".join(f"{s:g} for {n}" for s, n in sorted(chosen.items())))
     if args.out:
-        args.out.write_text(json.dumps({"shares": SHARES, "chosen": {str(s): n for s, n in chosen.items()},
+        args.out.write_text(json.dumps({"shares": COST_SHARES, "chosen": {str(s): n for s, n in chosen.items()},
                                         "copies": [{k: v for k, v in item.items() if k != "features"}
                                                    | {"agrees": agree[i].tolist(), "held_out_agrees": bool(held[i])}
                                                    for i, item in enumerate(items)]}, indent=1))
