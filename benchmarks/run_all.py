@@ -86,6 +86,14 @@ BENCHMARKS = (
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
               15),
+    Benchmark("task_scans_lifting", "Lifting on scan meshes: the simulator's category held out by family",
+              f"{PY} benchmarks/task_scans.py --task lifting_pancake --presets sl_2v_mesh "
+              "--calibration {out}/lifting_calibration.json --out {out}/lifting_scans.json", 10,
+              needs=("calibration_lifting",)),
+    Benchmark("task_scans_scooping", "Scooping on scan meshes: the simulator's category held out by family",
+              f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh "
+              "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 25,
+              needs=("calibration_scooping",)),
     Benchmark("mbim_lifting", "Lifting: MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/task_predictor.py --task lifting_pancake --store {{out}}/lifting_store --generate "
               "--out {out}/lifting_mbim_folds.json", 35),

@@ -1,0 +1,197 @@
+"""Lifting and scooping on scan-like copies of ToolWeb: does a task's simulator judge a scan as it judges the cloud?
+
+Every ToolWeb tool rated for the task is scanned under each preset of
+``benchmarks/scans.py`` asked for (seeded by the tool's name, as there), its
+labels dropped, and goes through what ``affordance simulate FILE --task TASK
+--mass M`` does: segmented anew (``auto``), fitted, held by its most
+plausible (grasp, action) pair, given ToolWeb's measured mass and simulated
+(as many trials as the calibration's). Each tool is judged as the
+calibration judged its clean cloud with its family held out
+(``benchmarks/task_calibration.py``'s JSON, ``--calibration``): the world or
+outcome and the category edges chosen on the other families. Nothing is
+chosen here. The table gives, per preset, agreement with people and with
+the clean cloud's own category (the calibration's), and per family where
+they part.
+
+    PYTHONPATH=. python benchmarks/task_scans.py --task lifting_pancake \\
+        --calibration benchmarks/runs/2026-12-24/lifting_calibration.json --out /tmp/lifting_scans.json
+    PYTHONPATH=. python benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh \\
+        --calibration benchmarks/runs/2026-12-24/scooping_calibration.json --out /tmp/scooping_scans.json
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import multiprocessing  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from affordance_core.assembly import tool_pairs  # noqa: E402
+from affordance_core.evaluation import read_labels, tool_family  # noqa: E402
+from affordance_core.io import atomic_path, load_tool  # noqa: E402
+from affordance_core.mass import tool_mass  # noqa: E402
+from affordance_core.scoring import trial_seed  # noqa: E402
+from affordance_core.task import get_task  # noqa: E402
+from affordance_core.trials import AGGREGATES  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scans import PRESETS, scan_copy  # noqa: E402  (benchmarks/scans.py)
+from task_calibration import _spearman, categories, scores  # noqa: E402  (benchmarks/task_calibration.py)
+
+TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
+
+
+def judge_copy(job: tuple) -> dict:
+    """One tool's scan-like copy, segmented anew, simulated in its family's held-out world and scored by its
+    family's held-out outcome and edges."""
+    task_name, path, preset, mass_kg, rating, n_trials, choice, edges = job
+    task = get_task(task_name)
+    started = time.process_time()
+    name = path.name.removesuffix("_3dwh.ply")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            cloud = scan_copy(load_tool(path), preset, name).replace(labels=None)
+            pairs = tool_pairs(cloud, tool_mass(cloud, mass_kg=mass_kg), max_pairs=1, task=task_name)
+        except ValueError as err:
+            return {"tool": path.stem, "preset": preset, "error": str(err)}
+    (pair, model), = pairs.models.items()
+    seed = trial_seed(pairs.cloud.name, pair, task)
+    params = task.world_choices[choice] if task.world_choices else None
+    result = task.simulate(model, n_trials, seed=seed, params=params)
+    if task.outcome_choices:
+        values = [float(task.outcome_choices[choice](t)) for t in result.trials]
+    else:
+        values = list(result.outcomes)
+    score = float(AGGREGATES[task.aggregate](values, task.bin_width, n_trials))
+    return {"tool": path.stem, "family": tool_family(path.name), "preset": preset, "rating": rating,
+            "segments": len(pairs.cloud.part_labels), "pair": list(pair), "score": score,
+            "category": int(categories(np.array([score]), edges)[0]), "statuses": list(result.statuses),
+            "cpu_s": time.process_time() - started}
+
+
+def summarise(rows: list[dict], own: dict[str, dict]) -> dict:
+    """Per preset: agreement with people and with the clean cloud's held-out category, overall and per family."""
+    out = {}
+    for preset in dict.fromkeys(r["preset"] for r in rows):
+        these = [r for r in rows if r["preset"] == preset]
+        cats = np.array([r["category"] for r in these])
+        ratings = np.array([r["rating"] for r in these])
+        clean = np.array([own[r["tool"]]["held_out_category"] for r in these])
+        families = {}
+        for family in sorted({r["family"] for r in these}):
+            inside = np.array([r["family"] == family for r in these])
+            families[family] = {"tools": int(inside.sum()), "exact": float(np.mean(cats[inside] == ratings[inside])),
+                                "clean_exact": float(np.mean(clean[inside] == ratings[inside])),
+                                "same_as_clean": float(np.mean(cats[inside] == clean[inside])),
+                                "categories": "".join(map(str, cats[inside])),
+                                "clean_categories": "".join(map(str, clean[inside])),
+                                "ratings": "".join(map(str, ratings[inside]))}
+        out[preset] = {**scores(cats, ratings), "tools": len(these),
+                       "spearman": _spearman(np.array([r["score"] for r in these]), ratings),
+                       "same_as_clean": float(np.mean(cats == clean)),
+                       "clean": {**scores(clean, ratings),
+                                 "spearman": _spearman(np.array([own[r["tool"]]["held_out_score"] for r in these]),
+                                                       ratings)},
+                       "median_cpu_s": float(np.median([r["cpu_s"] for r in these])), "families": families}
+    return out
+
+
+def markdown(summary: dict) -> str:
+    unit = summary["unit"]
+    lines = [f"# {summary['task']} on scan-like copies of ToolWeb", "",
+             f"Command: `{summary['command']}` ({summary['date']}, simulator version {summary['sim_version']}, "
+             f"{summary['trials']} trials a copy, {summary['wall_s'] / 60:.1f} minutes)", "",
+             "Each copy segmented anew, held by its natural pair, judged with its family held out as the "
+             f"calibration judged the clean cloud (`{summary['calibration']}`).", "",
+             "| preset | tools | exact vs people | within one | mean abs diff | Spearman | = clean cloud's category "
+             "| clean cloud: exact / Spearman | median CPU s a copy |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for preset, s in summary["presets"].items():
+        lines.append(f"| {preset} | {s['tools']} | {s['exact']:.0%} | {s['within_one']:.0%} | "
+                     f"{s['mean_abs_diff']:.2f} | {s['spearman']:.2f} | {s['same_as_clean']:.0%} | "
+                     f"{s['clean']['exact']:.0%} / {s['clean']['spearman']:.2f} | {s['median_cpu_s']:.1f} |")
+    for preset, s in summary["presets"].items():
+        lines += ["", f"## {preset}: per family", "",
+                  "| family | tools | exact | clean exact | = clean | categories | clean's | ratings |",
+                  "|---|---:|---:|---:|---:|---|---|---|"]
+        lines += [f"| {f} | {v['tools']} | {v['exact']:.0%} | {v['clean_exact']:.0%} | {v['same_as_clean']:.0%} | "
+                  f"{v['categories']} | {v['clean_categories']} | {v['ratings']} |" for f, v in s["families"].items()]
+    lines += ["", "## Per copy", "", f"| tool | preset | segments | {summary['aggregate']} {unit} | category | "
+              f"clean's {unit} | clean's category | rating |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    own = summary["clean_per_tool"]
+    lines += [f"| {r['tool']} | {r['preset']} | {r['segments']} | {r['score']:g} | {r['category']} | "
+              f"{own[r['tool']]['held_out_score']:g} | {own[r['tool']]['held_out_category']} | {r['rating']} |"
+              for r in summary["per_copy"]]
+    if summary["failed"]:
+        lines += ["", "Not judged: " + "; ".join(f"{r['tool']} {r['preset']} ({r['error']})"
+                                               for r in summary["failed"])]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", required=True, choices=("lifting_pancake", "scooping_grains"))
+    parser.add_argument("--calibration", type=Path, required=True, help="task_calibration.py's JSON for the task")
+    parser.add_argument("--presets", default="sl_2v_mesh",
+                        help=f"comma-separated, of {', '.join(p for p in PRESETS if PRESETS[p])}")
+    parser.add_argument("--toolweb", type=Path, default=TOOLWEB)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--limit", type=int, default=None, help="only the first N tools (for a quick look)")
+    args = parser.parse_args()
+    task = get_task(args.task)
+    calibration = json.loads(args.calibration.read_text())
+    presets = args.presets.split(",")
+    if calibration.get("task") != task.name or any(PRESETS.get(p) is None for p in presets):
+        parser.error(f"{args.calibration}: not {task.name}'s calibration, or a preset is not a scan: {args.presets}")
+    own = {r["tool"]: r for r in calibration["per_tool"]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        labelled = read_labels(args.toolweb / task.ratings_csv, args.toolweb)[0]
+    labelled = [t for t in labelled if t.path.stem in own][: args.limit]
+    choice_of = calibration["chosen_outcome_per_family"]
+    edges_of = calibration["chosen_per_family"]
+    jobs = [(task.name, t.path, preset, t.mass_kg, t.rating, calibration["trials"],
+             choice_of[tool_family(t.path.name)] or None, tuple(edges_of[tool_family(t.path.name)]))
+            for preset in presets for t in labelled]
+    started = time.perf_counter()
+    rows, failed = [], []
+    with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+        for row in pool.imap_unordered(judge_copy, jobs, chunksize=1):
+            (failed if "error" in row else rows).append(row)
+            if "error" not in row:
+                print(f"{row['tool']} {row['preset']}: {row['score']:g} {task.unit}, category {row['category']} "
+                      f"(clean {own[row['tool']]['held_out_category']}, rating {row['rating']})", flush=True)
+    rows.sort(key=lambda r: (presets.index(r["preset"]), r["tool"].lower()))
+    summary = {"task": task.name, "unit": task.unit, "aggregate": task.aggregate, "sim_version": task.sim_version,
+               "trials": calibration["trials"], "calibration": str(args.calibration),
+               "presets": summarise(rows, own), "per_copy": rows, "failed": failed,
+               "clean_per_tool": {r["tool"]: own[r["tool"]] for r in rows}, "wall_s": time.perf_counter() - started,
+               "date": time.strftime("%Y-%m-%d"),
+               "command": f"PYTHONPATH=. python benchmarks/task_scans.py --task {task.name} --presets {args.presets} "
+                          f"--calibration {args.calibration} --out {args.out}"}
+    with atomic_path(args.out) as tmp:
+        tmp.write_text(json.dumps(summary, indent=1) + "\n")
+    with atomic_path(args.out.with_suffix(".md")) as tmp:
+        tmp.write_text(markdown(summary))
+    for preset, s in summary["presets"].items():
+        print(f"{task.name} {preset}: {s['tools']} tools; exact {s['exact']:.0%} (clean {s['clean']['exact']:.0%}), "
+              f"Spearman {s['spearman']:.2f} (clean {s['clean']['spearman']:.2f}), the clean cloud's category "
+              f"{s['same_as_clean']:.0%}")
+    if failed:
+        print(f"{len(failed)} copies not judged", file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
