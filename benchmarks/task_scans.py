@@ -138,6 +138,11 @@ def markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _refuse(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", required=True, choices=("lifting_pancake", "scooping_grains"))
@@ -150,10 +155,16 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=None, help="only the first N tools (for a quick look)")
     args = parser.parse_args()
     task = get_task(args.task)
-    calibration = json.loads(args.calibration.read_text())
     presets = args.presets.split(",")
-    if calibration.get("task") != task.name or any(PRESETS.get(p) is None for p in presets):
-        parser.error(f"{args.calibration}: not {task.name}'s calibration, or a preset is not a scan: {args.presets}")
+    try:
+        calibration = json.loads(args.calibration.read_text())
+    except (OSError, ValueError) as err:
+        sys.exit(_refuse(f"{args.calibration}: cannot be read as a calibration's JSON ({err})"))
+    if calibration.get("task") != task.name:
+        sys.exit(_refuse(f"{args.calibration}: the calibration of {calibration.get('task')}, not of {task.name}"))
+    if any(PRESETS.get(p) is None for p in presets):
+        sys.exit(_refuse(f"--presets {args.presets}: each must be one of "
+                         f"{', '.join(p for p in PRESETS if PRESETS[p])}"))
     own = {r["tool"]: r for r in calibration["per_tool"]}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -1,0 +1,46 @@
+"""benchmarks/task_scans.py: a task's simulator on scan-like copies, each judged with its family held out."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from tests.conftest import BENCHMARK_RUN, REPO_ROOT, benchmark_module
+
+
+def test_a_copy_is_segmented_anew_and_graded_by_the_edges_its_family_was_given(toolweb):
+    module = benchmark_module("task_scans")
+    path = toolweb / "spatula_1_3dwh.ply"
+    job = ("lifting_pancake", path, "sl_2v_mesh", 0.1, 4, 2, "clear 50 mm", (0.025, 0.775, 0.875))
+    row = module.judge_copy(job)
+    assert row["tool"] == "spatula_1_3dwh" and row["family"] == "spatula" and row["segments"] >= 2
+    assert len(row["statuses"]) == 2 and 0.0 <= row["score"] <= 1.0
+    assert row["category"] == 1 + int(np.sum(row["score"] > np.array(job[-1])))
+
+
+def test_the_summary_compares_each_copy_with_its_clean_cloud_and_with_people():
+    module = benchmark_module("task_scans")
+    rows = [{"tool": "a", "family": "spoon", "preset": "sl_2v_mesh", "rating": 2, "score": 0.3, "category": 2,
+             "cpu_s": 1.0},
+            {"tool": "b", "family": "spoon", "preset": "sl_2v_mesh", "rating": 2, "score": 0.0, "category": 1,
+             "cpu_s": 3.0},
+            {"tool": "c", "family": "bottle", "preset": "sl_2v_mesh", "rating": 1, "score": 0.0, "category": 1,
+             "cpu_s": 2.0}]
+    own = {"a": {"held_out_category": 1, "held_out_score": 0.0}, "b": {"held_out_category": 1, "held_out_score": 0.0},
+           "c": {"held_out_category": 1, "held_out_score": 0.0}}
+    s = module.summarise(rows, own)["sl_2v_mesh"]
+    assert s["tools"] == 3 and s["median_cpu_s"] == 2.0
+    assert s["exact"] == 2 / 3 and s["same_as_clean"] == 2 / 3 and s["clean"]["exact"] == 1 / 3
+    assert s["families"]["spoon"] == {"tools": 2, "exact": 0.5, "clean_exact": 0.0, "same_as_clean": 0.5,
+                                      "categories": "21", "clean_categories": "11", "ratings": "22"}
+
+
+def test_another_tasks_calibration_is_refused_in_one_line(tmp_path):
+    calibration = BENCHMARK_RUN / "lifting_calibration.json"
+    assert json.loads(calibration.read_text())["task"] == "lifting_pancake"
+    done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "task_scans.py"), "--task",
+                           "scooping_grains", "--calibration", str(calibration), "--out", str(tmp_path / "o.json")],
+                          cwd=REPO_ROOT, capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not of scooping_grains" in done.stderr
+    assert not (tmp_path / "o.json").exists()
