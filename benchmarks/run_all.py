@@ -94,6 +94,10 @@ BENCHMARKS = (
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh "
               "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 25,
               needs=("calibration_scooping",)),
+    Benchmark("task_scans_scooping_shipped", "Scooping on scan meshes: bowls, mugs and the ladle in the shipped world",
+              f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh --shipped "
+              "--families bowl,mug,ladle --calibration {out}/scooping_calibration.json "
+              "--out {out}/scooping_scans_shipped.json", 6, needs=("calibration_scooping",)),
     Benchmark("mbim_lifting", "Lifting: MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/task_predictor.py --task lifting_pancake --store {{out}}/lifting_store --generate "
               "--out {out}/lifting_mbim_folds.json", 35),

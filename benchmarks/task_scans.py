@@ -8,15 +8,19 @@ plausible (grasp, action) pair, given ToolWeb's measured mass and simulated
 (as many trials as the calibration's). Each tool is judged as the
 calibration judged its clean cloud with its family held out
 (``benchmarks/task_calibration.py``'s JSON, ``--calibration``): the world or
-outcome and the category edges chosen on the other families. Nothing is
-chosen here. The table gives, per preset, agreement with people and with
-the clean cloud's own category (the calibration's), and per family where
-they part.
+outcome and the category edges chosen on the other families; with
+``--shipped``, as ``affordance simulate`` judges it, in the world and by the
+edges chosen on all families, against the clean cloud's in-sample category.
+Nothing is chosen here. The table gives, per preset, agreement with people
+and with the clean cloud's own category (the calibration's), and per family
+where they part.
 
     PYTHONPATH=. python benchmarks/task_scans.py --task lifting_pancake \\
         --calibration benchmarks/runs/2026-12-24/lifting_calibration.json --out /tmp/lifting_scans.json
     PYTHONPATH=. python benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh \\
         --calibration benchmarks/runs/2026-12-24/scooping_calibration.json --out /tmp/scooping_scans.json
+    PYTHONPATH=. python benchmarks/task_scans.py --task scooping_grains --shipped --families bowl,mug,ladle \
+        --calibration benchmarks/runs/2026-12-24/scooping_calibration.json --out /tmp/scooping_scans_shipped.json
 """
 
 from __future__ import annotations
@@ -87,7 +91,7 @@ def summarise(rows: list[dict], own: dict[str, dict]) -> dict:
         these = [r for r in rows if r["preset"] == preset]
         cats = np.array([r["category"] for r in these])
         ratings = np.array([r["rating"] for r in these])
-        clean = np.array([own[r["tool"]]["held_out_category"] for r in these])
+        clean = np.array([own[r["tool"]]["category"] for r in these])
         families = {}
         for family in sorted({r["family"] for r in these}):
             inside = np.array([r["family"] == family for r in these])
@@ -101,7 +105,7 @@ def summarise(rows: list[dict], own: dict[str, dict]) -> dict:
                        "spearman": _spearman(np.array([r["score"] for r in these]), ratings),
                        "same_as_clean": float(np.mean(cats == clean)),
                        "clean": {**scores(clean, ratings),
-                                 "spearman": _spearman(np.array([own[r["tool"]]["held_out_score"] for r in these]),
+                                 "spearman": _spearman(np.array([own[r["tool"]]["score"] for r in these]),
                                                        ratings)},
                        "median_cpu_s": float(np.median([r["cpu_s"] for r in these])), "families": families}
     return out
@@ -112,8 +116,11 @@ def markdown(summary: dict) -> str:
     lines = [f"# {summary['task']} on scan-like copies of ToolWeb", "",
              f"Command: `{summary['command']}` ({summary['date']}, simulator version {summary['sim_version']}, "
              f"{summary['trials']} trials a copy, {summary['wall_s'] / 60:.1f} minutes)", "",
-             "Each copy segmented anew, held by its natural pair, judged with its family held out as the "
-             f"calibration judged the clean cloud (`{summary['calibration']}`).", "",
+             "Each copy segmented anew, held by its natural pair, judged "
+             + ("in the world and by the edges chosen on all families, as `affordance simulate` does, against the "
+                "clean cloud's in-sample category" if summary["shipped"] else
+                "with its family held out as the calibration judged the clean cloud")
+             + f" (`{summary['calibration']}`).", "",
              "| preset | tools | exact vs people | within one | mean abs diff | Spearman | = clean cloud's category "
              "| clean cloud: exact / Spearman | median CPU s a copy |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for preset, s in summary["presets"].items():
@@ -130,7 +137,7 @@ def markdown(summary: dict) -> str:
               f"clean's {unit} | clean's category | rating |", "|---|---|---:|---:|---:|---:|---:|---:|"]
     own = summary["clean_per_tool"]
     lines += [f"| {r['tool']} | {r['preset']} | {r['segments']} | {r['score']:g} | {r['category']} | "
-              f"{own[r['tool']]['held_out_score']:g} | {own[r['tool']]['held_out_category']} | {r['rating']} |"
+              f"{own[r['tool']]['score']:g} | {own[r['tool']]['category']} | {r['rating']} |"
               for r in summary["per_copy"]]
     if summary["failed"]:
         lines += ["", "Not judged: " + "; ".join(f"{r['tool']} {r['preset']} ({r['error']})"
@@ -152,6 +159,9 @@ def main() -> None:
     parser.add_argument("--toolweb", type=Path, default=TOOLWEB)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--shipped", action="store_true",
+                        help="judge in the world and by the edges chosen on all families (as affordance simulate)")
+    parser.add_argument("--families", default=None, help="comma-separated: only these tool families")
     parser.add_argument("--limit", type=int, default=None, help="only the first N tools (for a quick look)")
     args = parser.parse_args()
     task = get_task(args.task)
@@ -165,13 +175,24 @@ def main() -> None:
     if any(PRESETS.get(p) is None for p in presets):
         sys.exit(_refuse(f"--presets {args.presets}: each must be one of "
                          f"{', '.join(p for p in PRESETS if PRESETS[p])}"))
-    own = {r["tool"]: r for r in calibration["per_tool"]}
+    if args.shipped:  # every family in the world and by the edges chosen on all of them, and its clean cloud too
+        on_all = tuple(calibration["chosen_on_all"])
+        own = {r["tool"]: {"score": r["score"], "category": int(categories(np.array([r["score"]]), on_all)[0])}
+               for r in calibration["per_tool"]}
+        choice_of = {f: calibration["chosen_outcome_on_all"] for f in calibration["chosen_per_family"]}
+        edges_of = {f: on_all for f in calibration["chosen_per_family"]}
+    else:
+        own = {r["tool"]: {"score": r["held_out_score"], "category": r["held_out_category"]}
+               for r in calibration["per_tool"]}
+        choice_of, edges_of = calibration["chosen_outcome_per_family"], calibration["chosen_per_family"]
+    families = None if args.families is None else set(args.families.split(","))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         labelled = read_labels(args.toolweb / task.ratings_csv, args.toolweb)[0]
-    labelled = [t for t in labelled if t.path.stem in own][: args.limit]
-    choice_of = calibration["chosen_outcome_per_family"]
-    edges_of = calibration["chosen_per_family"]
+    labelled = [t for t in labelled if t.path.stem in own
+                and (families is None or tool_family(t.path.name) in families)][: args.limit]
+    if not labelled:
+        sys.exit(_refuse(f"--families {args.families}: no tool rated for {task.name} is of these families"))
     jobs = [(task.name, t.path, preset, t.mass_kg, t.rating, calibration["trials"],
              choice_of[tool_family(t.path.name)] or None, tuple(edges_of[tool_family(t.path.name)]))
             for preset in presets for t in labelled]
@@ -182,15 +203,17 @@ def main() -> None:
             (failed if "error" in row else rows).append(row)
             if "error" not in row:
                 print(f"{row['tool']} {row['preset']}: {row['score']:g} {task.unit}, category {row['category']} "
-                      f"(clean {own[row['tool']]['held_out_category']}, rating {row['rating']})", flush=True)
+                      f"(clean {own[row['tool']]['category']}, rating {row['rating']})", flush=True)
     rows.sort(key=lambda r: (presets.index(r["preset"]), r["tool"].lower()))
     summary = {"task": task.name, "unit": task.unit, "aggregate": task.aggregate, "sim_version": task.sim_version,
-               "trials": calibration["trials"], "calibration": str(args.calibration),
+               "trials": calibration["trials"], "calibration": str(args.calibration), "shipped": args.shipped,
                "presets": summarise(rows, own), "per_copy": rows, "failed": failed,
                "clean_per_tool": {r["tool"]: own[r["tool"]] for r in rows}, "wall_s": time.perf_counter() - started,
                "date": time.strftime("%Y-%m-%d"),
                "command": f"PYTHONPATH=. python benchmarks/task_scans.py --task {task.name} --presets {args.presets} "
-                          f"--calibration {args.calibration} --out {args.out}"}
+                          + ("--shipped " if args.shipped else "")
+                          + (f"--families {args.families} " if args.families else "")
+                          + f"--calibration {args.calibration} --out {args.out}"}
     with atomic_path(args.out) as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")
     with atomic_path(args.out.with_suffix(".md")) as tmp:

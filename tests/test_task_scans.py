@@ -27,8 +27,7 @@ def test_the_summary_compares_each_copy_with_its_clean_cloud_and_with_people():
              "cpu_s": 3.0},
             {"tool": "c", "family": "bottle", "preset": "sl_2v_mesh", "rating": 1, "score": 0.0, "category": 1,
              "cpu_s": 2.0}]
-    own = {"a": {"held_out_category": 1, "held_out_score": 0.0}, "b": {"held_out_category": 1, "held_out_score": 0.0},
-           "c": {"held_out_category": 1, "held_out_score": 0.0}}
+    own = {tool: {"category": 1, "score": 0.0} for tool in "abc"}
     s = module.summarise(rows, own)["sl_2v_mesh"]
     assert s["tools"] == 3 and s["median_cpu_s"] == 2.0
     assert s["exact"] == 2 / 3 and s["same_as_clean"] == 2 / 3 and s["clean"]["exact"] == 1 / 3
@@ -36,7 +35,7 @@ def test_the_summary_compares_each_copy_with_its_clean_cloud_and_with_people():
                                       "categories": "21", "clean_categories": "11", "ratings": "22"}
 
 
-def test_another_tasks_calibration_is_refused_in_one_line(tmp_path):
+def test_another_tasks_calibration_or_families_with_no_rated_tool_are_refused_in_one_line(tmp_path):
     calibration = BENCHMARK_RUN / "lifting_calibration.json"
     assert json.loads(calibration.read_text())["task"] == "lifting_pancake"
     done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "task_scans.py"), "--task",
@@ -44,3 +43,7 @@ def test_another_tasks_calibration_is_refused_in_one_line(tmp_path):
                           cwd=REPO_ROOT, capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not of scooping_grains" in done.stderr
     assert not (tmp_path / "o.json").exists()
+    done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "task_scans.py"), "--task",
+                           "lifting_pancake", "--calibration", str(calibration), "--families", "teapot", "--out",
+                           str(tmp_path / "o.json")], cwd=REPO_ROOT, capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "no tool rated" in done.stderr
