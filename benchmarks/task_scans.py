@@ -79,9 +79,32 @@ def judge_copy(job: tuple) -> dict:
         values = list(result.outcomes)
     score = float(AGGREGATES[task.aggregate](values, task.bin_width, n_trials))
     return {"tool": path.stem, "family": tool_family(path.name), "preset": preset, "rating": rating,
-            "segments": len(pairs.cloud.part_labels), "pair": list(pair), "score": score,
+            "segmented": pairs.segmented, "segments": len(pairs.cloud.part_labels), "pair": list(pair), "score": score,
             "category": int(categories(np.array([score]), edges)[0]), "statuses": list(result.statuses),
             "cpu_s": time.process_time() - started}
+
+
+def plan(task, calibration: dict, shipped: bool) -> tuple[dict, dict, dict]:
+    """What each copy is judged by, from the task's calibration (``task_calibration.py``'s JSON): per family the
+    world or outcome's name (None: the task has no choice) and the edges, and per tool the clean cloud's score and
+    category to compare with. Held out: the family's choices made on the other families, against the clean
+    cloud's held-out category. Shipped: the choices made on all families, against its in-sample category; a
+    ValueError where those are not what the task ships (``affordance simulate``'s world and edges)."""
+    families = calibration["chosen_per_family"]
+    if not shipped:
+        own = {r["tool"]: {"score": r["held_out_score"], "category": r["held_out_category"]}
+               for r in calibration["per_tool"]}
+        return own, {f: calibration["chosen_outcome_per_family"][f] or None for f in families}, families
+    on_all = tuple(calibration["chosen_on_all"])
+    if not np.allclose(on_all, task.category_knots[1:-1]):
+        raise ValueError(f"its edges chosen on all families, {on_all}, are not the {task.name} edges shipped")
+    if task.outcome_choices or (task.world_choices and calibration["chosen_outcome_on_all"]
+                                != next(iter(task.world_choices))):
+        raise ValueError(f"its {calibration['choice_of']} chosen on all families is not known to be the one "
+                         f"{task.name} ships")
+    own = {r["tool"]: {"score": r["score"], "category": int(categories(np.array([r["score"]]), on_all)[0])}
+           for r in calibration["per_tool"]}
+    return own, {f: calibration["chosen_outcome_on_all"] or None for f in families}, {f: on_all for f in families}
 
 
 def summarise(rows: list[dict], own: dict[str, dict]) -> dict:
@@ -175,26 +198,24 @@ def main() -> None:
     if any(PRESETS.get(p) is None for p in presets):
         sys.exit(_refuse(f"--presets {args.presets}: each must be one of "
                          f"{', '.join(p for p in PRESETS if PRESETS[p])}"))
-    if args.shipped:  # every family in the world and by the edges chosen on all of them, and its clean cloud too
-        on_all = tuple(calibration["chosen_on_all"])
-        own = {r["tool"]: {"score": r["score"], "category": int(categories(np.array([r["score"]]), on_all)[0])}
-               for r in calibration["per_tool"]}
-        choice_of = {f: calibration["chosen_outcome_on_all"] for f in calibration["chosen_per_family"]}
-        edges_of = {f: on_all for f in calibration["chosen_per_family"]}
-    else:
-        own = {r["tool"]: {"score": r["held_out_score"], "category": r["held_out_category"]}
-               for r in calibration["per_tool"]}
-        choice_of, edges_of = calibration["chosen_outcome_per_family"], calibration["chosen_per_family"]
+    try:
+        own, choice_of, edges_of = plan(task, calibration, args.shipped)
+    except (KeyError, TypeError, ValueError) as err:
+        sys.exit(_refuse(f"{args.calibration}: {err}"))
     families = None if args.families is None else set(args.families.split(","))
+    ratings = args.toolweb / task.ratings_csv
+    if not ratings.is_file():
+        sys.exit(_refuse(f"{ratings}: no such file (--toolweb: ToolWeb's folder with its ratings)"))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        labelled = read_labels(args.toolweb / task.ratings_csv, args.toolweb)[0]
+        labelled = read_labels(ratings, args.toolweb)[0]
     labelled = [t for t in labelled if t.path.stem in own
                 and (families is None or tool_family(t.path.name) in families)][: args.limit]
     if not labelled:
-        sys.exit(_refuse(f"--families {args.families}: no tool rated for {task.name} is of these families"))
+        sys.exit(_refuse(f"{ratings}: no rated tool of the calibration's"
+                         + (f" of the families {args.families}" if args.families else "")))
     jobs = [(task.name, t.path, preset, t.mass_kg, t.rating, calibration["trials"],
-             choice_of[tool_family(t.path.name)] or None, tuple(edges_of[tool_family(t.path.name)]))
+             choice_of[tool_family(t.path.name)], tuple(edges_of[tool_family(t.path.name)]))
             for preset in presets for t in labelled]
     started = time.perf_counter()
     rows, failed = [], []

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from tests.conftest import BENCHMARK_RUN, REPO_ROOT, benchmark_module
 
@@ -14,9 +15,29 @@ def test_a_copy_is_segmented_anew_and_graded_by_the_edges_its_family_was_given(t
     path = toolweb / "spatula_1_3dwh.ply"
     job = ("lifting_pancake", path, "sl_2v_mesh", 0.1, 4, 2, "clear 50 mm", (0.025, 0.775, 0.875))
     row = module.judge_copy(job)
-    assert row["tool"] == "spatula_1_3dwh" and row["family"] == "spatula" and row["segments"] >= 2
+    assert row["tool"] == "spatula_1_3dwh" and row["family"] == "spatula"
+    assert row["segmented"] and row["segments"] >= 2  # its file's own labels dropped, segmented anew
     assert len(row["statuses"]) == 2 and 0.0 <= row["score"] <= 1.0
     assert row["category"] == 1 + int(np.sum(row["score"] > np.array(job[-1])))
+
+
+def test_each_family_is_judged_by_the_choices_made_without_it_or_by_those_shipped():
+    module = benchmark_module("task_scans")
+    from affordance_core.task import get_task
+
+    task = get_task("scooping_grains")
+    calibration = json.loads((BENCHMARK_RUN / "scooping_calibration.json").read_text())
+    own, world, edges = module.plan(task, calibration, shipped=False)
+    # the bowls' fold chose the narrow box and a high last edge; every other family the shipped box
+    assert world["bowl"] == "box 5 grains wide" and tuple(edges["bowl"]) == (1.5, 2.5, 16.5)
+    assert world["spoon"] == "box 7 grains wide"
+    assert own["bowl_5_3dwh"]["category"] == 1
+    own, world, edges = module.plan(task, calibration, shipped=True)
+    assert set(world.values()) == {"box 7 grains wide"} and set(edges.values()) == {(1.5, 2.5, 3.5)}
+    assert own["bowl_5_3dwh"] == {"score": 21.0, "category": 4}
+    lifting = json.loads((BENCHMARK_RUN / "lifting_calibration.json").read_text())
+    with pytest.raises(ValueError, match="not known to be the one lifting_pancake ships"):
+        module.plan(get_task("lifting_pancake"), lifting, shipped=True)
 
 
 def test_the_summary_compares_each_copy_with_its_clean_cloud_and_with_people():
@@ -35,7 +56,7 @@ def test_the_summary_compares_each_copy_with_its_clean_cloud_and_with_people():
                                       "categories": "21", "clean_categories": "11", "ratings": "22"}
 
 
-def test_another_tasks_calibration_or_families_with_no_rated_tool_are_refused_in_one_line(tmp_path):
+def test_another_tasks_calibration_or_families_with_no_rated_tool_are_refused_in_one_line(tmp_path, toolweb):
     calibration = BENCHMARK_RUN / "lifting_calibration.json"
     assert json.loads(calibration.read_text())["task"] == "lifting_pancake"
     done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "task_scans.py"), "--task",
@@ -44,6 +65,7 @@ def test_another_tasks_calibration_or_families_with_no_rated_tool_are_refused_in
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not of scooping_grains" in done.stderr
     assert not (tmp_path / "o.json").exists()
     done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "task_scans.py"), "--task",
-                           "lifting_pancake", "--calibration", str(calibration), "--families", "teapot", "--out",
-                           str(tmp_path / "o.json")], cwd=REPO_ROOT, capture_output=True, text=True)
-    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "no tool rated" in done.stderr
+                           "lifting_pancake", "--calibration", str(calibration), "--families", "teapot", "--toolweb",
+                           str(toolweb), "--out", str(tmp_path / "o.json")], cwd=REPO_ROOT, capture_output=True,
+                          text=True)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "of the families teapot" in done.stderr
