@@ -80,7 +80,7 @@ from affordance_core.scanners import ScanSpec  # noqa: E402
 from affordance_core.scans import save_scan_mesh, scan  # noqa: E402
 from affordance_core.scoring import predict_rows, simulate_pairs  # noqa: E402
 from affordance_core.segmentation import segment  # noqa: E402
-from affordance_core.strike import box_clearance_m, ideal_blow, ideal_score_m, scored_depth_m  # noqa: E402
+from affordance_core.strike import scored_depth_m  # noqa: E402
 from affordance_core.task import DEFAULT_TASK, task_spec  # noqa: E402
 from affordance_core.judging import choose_predictor  # noqa: E402
 
@@ -164,11 +164,12 @@ def judge(cloud: ToolCloud, mass_kg: float | None, predictor, simulate: bool = F
         out.update(category=p.category, depth_m=p.outcome)
         if simulate:
             trials = simulate_pairs(pairs)[pair]
+            # the feature row holds the ideal blow and the box's clearance (strike.blow_and_clearance)
+            blow_m, clearance_m = out["features"]["blow_depth_m"], out["features"]["box_clearance_m"]
             out.update(sim_category=trials.category, sim_depth_m=trials.score, sim_statuses=list(trials.statuses),
-                       ideal_depth_m=scored_depth_m(ideal_blow(pairs.models[pair]).depth_m),
-                       clearance_m=box_clearance_m(pairs.models[pair]))
+                       ideal_depth_m=scored_depth_m(blow_m), clearance_m=clearance_m)
             out["ideal_category"] = task_spec(DEFAULT_TASK).category(out["ideal_depth_m"])
-            out["stopped_category"] = task_spec(DEFAULT_TASK).category(ideal_score_m(pairs.models[pair]))
+            out["stopped_category"] = task_spec(DEFAULT_TASK).category(scored_depth_m(blow_m, stop_m=clearance_m))
     return out
 
 

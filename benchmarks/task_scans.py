@@ -56,8 +56,8 @@ TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tool
 
 
 def judge_copy(job: tuple) -> dict:
-    """One tool's scan-like copy, segmented anew, simulated in its family's held-out world and scored by its
-    family's held-out outcome and edges."""
+    """One tool's scan-like copy, segmented anew, simulated in the world and scored by the outcome and edges
+    :func:`plan` gives its family."""
     task_name, path, preset, mass_kg, rating, n_trials, choice, edges = job
     task = get_task(task_name)
     started = time.process_time()
