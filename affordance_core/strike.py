@@ -411,5 +411,10 @@ def ideal_score_m(model: ToolModel, params: SceneParams = SceneParams()) -> floa
     """The ideal blow's depth stopped where a part of the tool meets the box (:func:`box_clearance_m`) and
     scored as the trials score theirs (:func:`scored_depth_m`), m: a judge beside the simulator that needs no
     simulator."""
+    return ideal_score_and_clearance_m(model, params)[0]
+
+
+def ideal_score_and_clearance_m(model: ToolModel, params: SceneParams = SceneParams()) -> tuple[float, float]:
+    """:func:`ideal_score_m` and the :func:`box_clearance_m` it stops at, m, the blow worked out once."""
     ideal, clearance_m = blow_and_clearance(model, params)
-    return scored_depth_m(ideal.depth_m, params, stop_m=clearance_m)
+    return scored_depth_m(ideal.depth_m, params, stop_m=clearance_m), clearance_m

@@ -108,7 +108,7 @@ def plan(task, calibration: dict, shipped: bool) -> tuple[dict, dict, dict]:
 
 
 def summarise(rows: list[dict], own: dict[str, dict]) -> dict:
-    """Per preset: agreement with people and with the clean cloud's held-out category, overall and per family."""
+    """Per preset: agreement with people and with the clean cloud's category (:func:`plan`'s), overall and per family."""
     out = {}
     for preset in dict.fromkeys(r["preset"] for r in rows):
         these = [r for r in rows if r["preset"] == preset]

@@ -175,10 +175,9 @@ def score(tool: str, task_name: str, mass_kg: float | None, material: str | None
                        max_pairs=n_pairs or None, task=task_name)
     result, primary = _scored(pairs, mass, predictors, labels_given=grasp_label is not None)
     if task_name == DEFAULT_TASK:  # beside the predictors, the blow worked out by hand at the pair held
-        from affordance_core.strike import blow_and_clearance, scored_depth_m
+        from affordance_core.strike import ideal_score_and_clearance_m
 
-        ideal, clearance_m = blow_and_clearance(pairs.models[(result["grasp_part"], result["action_part"])])
-        depth_m = scored_depth_m(ideal.depth_m, stop_m=clearance_m)  # strike.ideal_score_m, the blow worked once
+        depth_m, clearance_m = ideal_score_and_clearance_m(pairs.models[(result["grasp_part"], result["action_part"])])
         result["ideal_blow"] = {"depth_m": depth_m, "category": spec.category(depth_m),
                                 "box_clearance_m": clearance_m}
     else:  # hammering's output is as it was before there were other tasks
