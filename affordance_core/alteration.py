@@ -219,9 +219,9 @@ def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new
 
     points, normals, labels = [], [], []
 
-    def add(sample: np.ndarray, sq: Superquadric, label: int) -> None:
+    def add(sample: np.ndarray, sq: Superquadric, label: int, facing: np.ndarray | None = None) -> None:
         points.append(sample)
-        normals.append(sq.surface_normals(sample))
+        normals.append(sq.surface_normals(sample) * (1.0 if facing is None else facing[:, None]))
         labels.append(np.full(len(sample), label, dtype=np.int64))
 
     # other parts' points now inside the new part go, except a joined part's, which are its own surface
@@ -243,9 +243,23 @@ def _resampled_cloud(cloud: ToolCloud, action_label: int, old: Superquadric, new
         bare_probes = shells.probes(new, *covered.shape)[:, ~covered].reshape(-1, 3)
         reach = shells.reach_m(cloud.points)
         keep &= ~np.isfinite(cKDTree(bare_probes).query(sample, distance_upper_bound=reach)[0])
-    add(sample[keep], new, action_label)
+    add(sample[keep], new, action_label, _seen_facing(cloud, is_action, old, eta[keep], omega[keep]))
     return cloud.replace(points=np.vstack(points), labels=np.concatenate(labels),
                          normals=None if cloud.normals is None else np.vstack(normals))
+
+
+def _seen_facing(cloud: ToolCloud, is_action: np.ndarray, old: Superquadric, eta: np.ndarray,
+                 omega: np.ndarray) -> np.ndarray | None:
+    """Where the cloud's normals are a mesh's faces' (``ToolCloud.normals_from_faces``): +1 or -1 for each new
+    action point at (eta, omega), the way the old action part's point nearest the same (eta, omega) on it faced
+    (out of or into it), so the side a scan saw, and the inner wall an open part shows (``shells.is_open``), map
+    with the surface; None otherwise (the new points face out)."""
+    if cloud.normals is None or not cloud.normals_from_faces or not is_action.any():
+        return None
+    own = cloud.points[is_action]
+    facing_in = np.einsum("ij,ij->i", cloud.normals[is_action], old.surface_normals(own)) < shells.FACING_IN_COS
+    nearest = cKDTree(own).query(old.surface_points(eta, omega))[1]
+    return np.where(facing_in[nearest], -1.0, 1.0)
 
 
 def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:

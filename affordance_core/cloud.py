@@ -25,6 +25,10 @@ class ToolCloud:
     points: (N, 3) float64, metres. normals: (N, 3) unit vectors or None.
     labels: (N,) int64 part labels or None (unsegmented). name: a short tool
     name (file stem or built-in name). source: where it came from, for messages.
+    normals_from_faces: the normals are a mesh's faces' (``io.load_tool`` of a
+    mesh), so each faces the side of the surface the mesh was wound to face: a
+    scanner's range image faces its camera, a closed model faces out. Estimated
+    normals and a point cloud's own may face either way.
     Arrays are stored read-only; construction validates them and raises
     ``ToolInputError`` naming ``source`` on any problem.
     """
@@ -34,6 +38,7 @@ class ToolCloud:
     labels: np.ndarray | None = None
     name: str = "tool"
     source: str | None = None
+    normals_from_faces: bool = False
 
     def __post_init__(self) -> None:
         where = self.source or self.name

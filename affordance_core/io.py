@@ -3,7 +3,8 @@
 Every reader returns a :class:`~affordance_core.cloud.ToolCloud` in metres
 (coordinates are taken as they are; see :mod:`affordance_core.preprocess`
 to rescale). Point clouds keep their points; meshes are sampled
-area-uniformly to ``n_points``. Per-point part labels are read from a
+area-uniformly to ``n_points``, each sample with its face's normal, which
+faces the way the face is wound. Per-point part labels are read from a
 ``segm`` (or ``label``/``part``) property in PLY and PCD files.
 Any problem raises one
 :class:`~affordance_core.errors.ToolInputError` naming the file.
@@ -28,6 +29,9 @@ FORMATS = POINT_CLOUD_FORMATS + MESH_FORMATS
 LABEL_FIELDS = ("segm", "label", "part")
 """Per-point integer properties read as part labels, first match wins."""
 DEFAULT_MESH_POINTS = 30_000
+FACE_NORMALS_COMMENT = "normals from mesh faces"
+"""The PLY comment ``save_ply`` writes for a cloud whose normals are a mesh's faces' (``ToolCloud.normals_from_faces``),
+so a cloud sampled from a mesh and saved keeps what its normals say when read back."""
 
 
 def load_tool(
@@ -58,17 +62,18 @@ def load_tool(
         raise ToolInputError(path, "the file is empty")
 
     if suffix == ".ply":
-        points, normals, file_labels = _read_ply(path, n_points, seed)
+        points, normals, file_labels, from_faces = _read_ply(path, n_points, seed)
     elif suffix == ".pcd":
-        points, normals, file_labels = _read_pcd(path)
+        points, normals, file_labels, from_faces = *_read_pcd(path), False
     else:
-        points, normals, file_labels = _read_mesh(path, n_points, seed)
+        points, normals, file_labels, from_faces = _read_mesh(path, n_points, seed)
 
     if labels is not None:
         file_labels = _read_labels(labels, path)
     if normals is not None:
         normals = _usable_normals(points, normals, path)
-    return ToolCloud(points=points, normals=normals, labels=file_labels, name=_tool_name(path), source=str(path))
+    return ToolCloud(points=points, normals=normals, labels=file_labels, name=_tool_name(path), source=str(path),
+                     normals_from_faces=from_faces and normals is not None)
 
 
 def save_ply(cloud: ToolCloud, path: str | os.PathLike[str]) -> Path:
@@ -90,8 +95,10 @@ def save_ply(cloud: ToolCloud, path: str | os.PathLike[str]) -> Path:
         vertex["nx"], vertex["ny"], vertex["nz"] = cloud.normals.T
     if cloud.labels is not None:
         vertex["segm"] = cloud.labels
-    data = PlyData([PlyElement.describe(vertex, "vertex")], text=False, byte_order="<",
-                   comments=[f"affordance-factory tool {cloud.name}"])
+    comments = [f"affordance-factory tool {cloud.name}"]
+    if cloud.normals is not None and cloud.normals_from_faces:
+        comments.append(FACE_NORMALS_COMMENT)
+    data = PlyData([PlyElement.describe(vertex, "vertex")], text=False, byte_order="<", comments=comments)
     with atomic_path(path) as tmp:
         data.write(str(tmp))
     return path
@@ -227,13 +234,13 @@ def _read_ply(path: Path, n_points: int, seed: int):
 
     faces = _ply_faces(ply, path) if "face" in names else None
     if faces is None or len(faces) == 0:
-        return points, normals, labels
+        return points, normals, labels, FACE_NORMALS_COMMENT in ply.comments
     if len(points) == 0:
         raise ToolInputError(path, "the cloud has no points")
     if faces.max() >= len(points) or faces.min() < 0:
         raise ToolInputError(path, "PLY faces index vertices that do not exist")
     face_labels = None if labels is None else _face_labels(labels, faces)
-    return _sample_triangles(points, faces, face_labels, n_points, seed, path)
+    return *_sample_triangles(points, faces, face_labels, n_points, seed, path), True
 
 
 def _ply_faces(ply, path: Path) -> np.ndarray | None:
@@ -371,8 +378,8 @@ def _read_mesh(path: Path, n_points: int, seed: int):
     if len(vertices) == 0:
         raise ToolInputError(path, "the mesh has no vertices")
     if len(faces) == 0:  # a bare vertex list is a point cloud
-        return vertices, None, None
-    return _sample_triangles(vertices, faces, None, n_points, seed, path)
+        return vertices, None, None, False
+    return *_sample_triangles(vertices, faces, None, n_points, seed, path), True
 
 
 def _sample_triangles(vertices: np.ndarray, faces: np.ndarray, face_labels: np.ndarray | None,

@@ -123,16 +123,19 @@ class ToolModel:
         """The action part's covered cells (read-only; ``shells.coverage`` on the ``shells.N_ETA`` x
         ``N_OMEGA`` grid, by the tool's points, other parts counting as cover, but not the parts ``joined`` to
         it: another stretch of the same surface, whose points and superquadric cover nothing, so a bowl's half
-        keeps its own half and the scenes join it to the other again) when it is open; None when closed.
+        keeps its own half and the scenes join it to the other again) when it is open (``shells.is_open``, its
+        inner wall by its own points); None when closed.
         Computed once: every variant of a base reads it."""
         partners = self.joined[1][1:]
         others = [sq for label, sq in self.parts.items() if label != self.action_label and label not in partners]
         points = self.cloud.points
         if partners:
             points = points[~np.isin(self.cloud.labels, partners)]
-        covered = shells.coverage(self.parts[self.action_label], points, others=others)
+        action = self.parts[self.action_label]
+        covered = shells.coverage(action, points, others=others)
         covered.flags.writeable = False
-        return covered if shells.is_open(covered) else None
+        opened = shells.is_open(covered, shells.inner_wall_share(action, self.cloud, (self.action_label,)))
+        return covered if opened else None
 
 
 def long_axis(sq: Superquadric) -> np.ndarray:

@@ -150,7 +150,7 @@ def estimate_normals(cloud: ToolCloud, k: int = 24, orient: bool = True) -> Tool
     normals = vectors[:, :, 0]
     if orient:
         normals = orient_normals_outward(cloud.points, normals)
-    return cloud.replace(normals=normals)
+    return cloud.replace(normals=normals, normals_from_faces=False)
 
 
 def orient_normals_outward(points: np.ndarray, normals: np.ndarray) -> np.ndarray:

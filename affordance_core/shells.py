@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 from affordance_core.superquadric import Superquadric
 
 if TYPE_CHECKING:
+    from affordance_core.cloud import ToolCloud
     from affordance_core.model import ToolModel
 
 N_ETA, N_OMEGA = 16, 32
@@ -29,6 +30,13 @@ variant keeps its base's openings (``alteration.apply_vector``). At 8 x 16 a mug
 4 cm, barely a grain."""
 OPEN_SHARE = 0.1
 """A part counts as open when at least this share of its surface cells has no points near it."""
+INNER_WALL_SHARE = 0.1
+"""Where a cloud's normals are a mesh's faces', an open part must also show its inside: at least this share of its
+points facing into its superquadric (``FACING_IN_COS``). A scan leaves the side it never saw bare too (a bottle's
+underside on the table), but every point it did see faces out, while a mouth shows the wall within. Set from the
+shapes (``docs/tasks.md``), not from ratings."""
+FACING_IN_COS = -0.5
+"""A point faces into a superquadric when its normal is within 60 degrees of the surface's inward normal there."""
 
 
 def reach_m(points: np.ndarray) -> float:
@@ -69,9 +77,24 @@ def coverage(sq: Superquadric, points: np.ndarray, n_eta: int = N_ETA, n_omega: 
     return covered | np.isfinite(near).reshape(3, n_eta, n_omega).any(axis=0)
 
 
-def is_open(covered: np.ndarray) -> bool:
-    """Whether a part with this coverage is open (``OPEN_SHARE`` of its cells bare)."""
-    return bool(np.mean(~covered) >= OPEN_SHARE)
+def inner_wall_share(sq: Superquadric, cloud: ToolCloud, labels: Sequence[int]) -> float | None:
+    """The share of the cloud's points of these part labels whose normals face into ``sq`` (``FACING_IN_COS``),
+    where its normals are a mesh's faces' (``ToolCloud.normals_from_faces``); None where they may face either
+    way, or the cloud has no labels."""
+    if cloud.normals is None or not cloud.normals_from_faces or cloud.labels is None:
+        return None
+    mine = np.isin(cloud.labels, labels)
+    if not mine.any():
+        return 0.0
+    facing = np.einsum("ij,ij->i", cloud.normals[mine], sq.surface_normals(cloud.points[mine]))
+    return float(np.mean(facing < FACING_IN_COS))
+
+
+def is_open(covered: np.ndarray, inner_share: float | None = None) -> bool:
+    """Whether a part with this coverage is open: ``OPEN_SHARE`` of its cells bare and, where its normals say
+    which side was seen (``inner_share``, from ``inner_wall_share``; None where they do not), ``INNER_WALL_SHARE``
+    of its points facing in."""
+    return bool(np.mean(~covered) >= OPEN_SHARE and (inner_share is None or inner_share >= INNER_WALL_SHARE))
 
 
 def cell_of(sq: Superquadric, eta: np.ndarray, omega: np.ndarray, n_eta: int = N_ETA,
@@ -135,8 +158,9 @@ class ToolShapes:
 
 def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float,
                 joined: tuple[Superquadric, tuple[int, ...]] | None = None) -> ToolShapes:
-    """An open part is its wall (``wall_m`` thick) over the covered cells of an (n_eta, n_omega) grid; a closed
-    one (or one with no covered cell to build a wall of) its solid mesh on that grid. Cells count as covered by
+    """An open part (``is_open``, its inner wall shown by its own points) is its wall (``wall_m`` thick) over the
+    covered cells of an (n_eta, n_omega) grid; a closed one (or one with no covered cell to build a wall of) its
+    solid mesh on that grid. Cells count as covered by
     any of the tool's points, so a part split in two halves closes up again, and where they lie inside another
     part. ``joined``: the action part's superquadric and the labels it stands for (``ToolModel.joined``):
     the action part is built on it, the other labels joined have no pieces, and only the parts not joined
@@ -154,7 +178,9 @@ def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float,
             continue
         others = [other for key, other in surfaces.items() if key != label and key not in gone]
         covered = coverage(sq, points, n_eta, n_omega, reach, others)
-        wall = shell_pieces(sq, covered, wall_m) if is_open(covered) else []
+        labels = joined[1] if joined is not None and label == model.action_label else (label,)
+        opened = is_open(covered, inner_wall_share(sq, model.cloud, labels))
+        wall = shell_pieces(sq, covered, wall_m) if opened else []
         if wall:
             pieces[label] = wall
             open_parts.append(label)

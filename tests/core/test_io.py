@@ -94,6 +94,22 @@ def test_ply_mesh_is_sampled_with_labels(tmp_path):
     assert set(cloud.part_labels.tolist()) <= {1, 2}
 
 
+def test_a_meshs_face_normals_say_which_side_was_seen_and_a_saved_copy_keeps_it(tmp_path, toolweb):
+    from affordance_core.preprocess import estimate_normals
+
+    box = trimesh.creation.box(extents=(0.1, 0.2, 0.3))  # wound to face out
+    box.export(tmp_path / "box.obj")
+    cloud = load_tool(tmp_path / "box.obj", n_points=2000)
+    assert cloud.normals_from_faces
+    outward = np.einsum("ij,ij->i", cloud.normals, cloud.points)  # the box is centred on the origin
+    assert (outward > 0).all()
+    assert load_tool(save_ply(cloud, tmp_path / "box.ply")).normals_from_faces
+    assert not estimate_normals(cloud).normals_from_faces  # estimated normals may face either way
+    # A point cloud's own normals (ToolWeb's bottle_2 has some) are not a mesh's faces'.
+    assert not load_tool(toolweb / "bottle_2_3dwh.ply").normals_from_faces
+    assert not load_tool(save_ply(cloud.replace(normals_from_faces=False), tmp_path / "points.ply")).normals_from_faces
+
+
 @pytest.mark.parametrize("compressed, ascii", [(False, True), (False, False), (True, False)])
 def test_pcd_ascii_binary_and_compressed(tmp_path, hammer_cloud, compressed, ascii):
     path = tmp_path / "hammer.pcd"

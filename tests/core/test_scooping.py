@@ -10,6 +10,7 @@ import pytest
 
 from affordance_core import alteration, assembly, rows, scooping, shells
 from affordance_core.categories import GRAINS_EDGES, grains_category
+from affordance_core.cloud import ToolCloud
 from affordance_core.model import joined_action
 from affordance_core.superquadric import Superquadric
 from affordance_core.task import TASK_MODULES, get_task
@@ -45,6 +46,51 @@ def test_a_surface_hidden_inside_another_part_is_not_an_opening():
     cap = Superquadric(a1=0.05, a2=0.05, a3=0.03, e1=1.0, e2=1.0, translation=np.array([0.0, 0.0, 0.045]))
     assert shells.is_open(shells.coverage(sq, points))
     assert not shells.is_open(shells.coverage(sq, points, others=[cap]))
+
+
+def test_a_scans_unseen_underside_is_not_a_mouth_but_a_scanned_bowls_mouth_is(toolweb):
+    from affordance_core.io import load_tool
+    from affordance_core.mass import tool_mass
+    from tests.conftest import benchmark_module
+
+    scans = benchmark_module("scans")
+    p = scooping.SceneParams()
+    for name, mass_kg, holds in (("bottle_1", 0.1219, False), ("bowl_5", 0.3, True)):
+        mesh = scans.scan_copy(load_tool(toolweb / f"{name}_3dwh.ply"), "sl_2v_mesh", name).replace(labels=None)
+        assert mesh.normals_from_faces  # each range image's faces face its camera
+        model = assembly.tool_pairs(mesh, tool_mass(mesh, mass_kg=mass_kg), max_pairs=1,
+                                    task="scooping_grains").first_model
+        shapes = shells.tool_shapes(model, p.n_eta, p.n_omega, p.wall_m, model.joined)
+        assert (model.action_label in shapes.open_parts) is holds and (shapes.mouth is not None) is holds
+        assert (model.action_openings is not None) is holds
+        if holds:  # a variant keeps the side the scan saw, and so its mouth
+            variant = alteration.apply_vector(model, model.vector)
+            assert variant.cloud.normals_from_faces and variant.action_openings is not None
+            assert model.action_label in shells.tool_shapes(variant, p.n_eta, p.n_omega, p.wall_m,
+                                                            variant.joined).open_parts
+            continue
+        # Two views from above never saw the bottle's underside: bare cells, every point facing out. Taken as
+        # normals that may face either way, the bare side is a mouth again, and the key tells the two apart.
+        either_way = replace(model, cloud=model.cloud.replace(normals_from_faces=False))
+        assert model.action_label in shells.tool_shapes(either_way, p.n_eta, p.n_omega, p.wall_m,
+                                                        either_way.joined).open_parts
+        assert rows.base_key(model, SCOOPING.name) != rows.base_key(either_way, SCOOPING.name)
+
+
+def test_a_part_with_face_normals_is_open_only_where_it_shows_its_inside():
+    sq, points = sphere_cloud(lambda p: p[:, 2] < 0.01)  # a ball's lower part, seen from outside only
+    covered = shells.coverage(sq, points)
+    inside = np.vstack([points, 0.9 * points[points[:, 2] < -0.01]])  # and a bowl's inner wall within it
+    facing = np.vstack([sq.surface_normals(points), -sq.surface_normals(points[points[:, 2] < -0.01])])
+
+    def share(pts, normals, from_faces=True):
+        cloud = ToolCloud(points=pts, normals=normals, labels=np.zeros(len(pts), int), normals_from_faces=from_faces)
+        return shells.inner_wall_share(sq, cloud, (0,))
+
+    assert share(points, sq.surface_normals(points)) == 0.0
+    assert not shells.is_open(covered, share(points, sq.surface_normals(points)))
+    assert share(inside, facing) > shells.INNER_WALL_SHARE and shells.is_open(covered, share(inside, facing))
+    assert share(points, sq.surface_normals(points), from_faces=False) is None and shells.is_open(covered, None)
 
 
 def test_the_hold_turns_the_mouth_up_with_the_forearm_level():
