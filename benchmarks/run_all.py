@@ -87,12 +87,12 @@ BENCHMARKS = (
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
               15),
     Benchmark("task_scans_lifting", "Lifting on scan meshes: the simulator's category held out by family",
-              f"{PY} benchmarks/task_scans.py --task lifting_pancake --presets sl_2v_mesh "
-              "--calibration {out}/lifting_calibration.json --out {out}/lifting_scans.json", 10,
+              f"{PY} benchmarks/task_scans.py --task lifting_pancake --presets clean,sl_2v_mesh "
+              "--calibration {out}/lifting_calibration.json --out {out}/lifting_scans.json", 15,
               needs=("calibration_lifting",)),
     Benchmark("task_scans_scooping", "Scooping on scan meshes: the simulator's category held out by family",
-              f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh "
-              "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 25,
+              f"{PY} benchmarks/task_scans.py --task scooping_grains --presets clean,sl_2v_mesh "
+              "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 60,
               needs=("calibration_scooping",)),
     Benchmark("task_scans_scooping_shipped", "Scooping on scan meshes: bowls, mugs and the ladle in the shipped world",
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh --shipped "

@@ -1,9 +1,11 @@
 """Lifting and scooping on scan-like copies of ToolWeb: does a task's simulator judge a scan as it judges the cloud?
 
 Every ToolWeb tool rated for the task is scanned under each preset of
-``benchmarks/scans.py`` asked for (seeded by the tool's name, as there), its
-labels dropped, and goes through what ``affordance simulate FILE --task TASK
---mass M`` does: segmented anew (``auto``), fitted, held by its most
+``benchmarks/scans.py`` asked for (seeded by the tool's name, as there; for
+``clean`` it is the cloud itself, which tells what segmenting anew changes
+from what the scanner does), its labels dropped, and goes through what
+``affordance simulate FILE --task TASK --mass M`` does: segmented anew
+(``auto``), fitted, held by its most
 plausible (grasp, action) pair, given ToolWeb's measured mass and simulated
 (as many trials as the calibration's). Each tool is judged as the
 calibration judged its clean cloud with its family held out
@@ -17,7 +19,7 @@ where they part.
 
     PYTHONPATH=. python benchmarks/task_scans.py --task lifting_pancake \\
         --calibration benchmarks/runs/2026-12-24/lifting_calibration.json --out /tmp/lifting_scans.json
-    PYTHONPATH=. python benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh \\
+    PYTHONPATH=. python benchmarks/task_scans.py --task scooping_grains --presets clean,sl_2v_mesh \\
         --calibration benchmarks/runs/2026-12-24/scooping_calibration.json --out /tmp/scooping_scans.json
     PYTHONPATH=. python benchmarks/task_scans.py --task scooping_grains --shipped --families bowl,mug,ladle \
         --calibration benchmarks/runs/2026-12-24/scooping_calibration.json --out /tmp/scooping_scans_shipped.json
@@ -108,7 +110,8 @@ def plan(task, calibration: dict, shipped: bool) -> tuple[dict, dict, dict]:
 
 
 def summarise(rows: list[dict], own: dict[str, dict]) -> dict:
-    """Per preset: agreement with people and with the clean cloud's category (:func:`plan`'s), overall and per family."""
+    """Per preset: agreement with people and with the clean cloud's category (:func:`plan`'s), overall and per
+    family."""
     out = {}
     for preset in dict.fromkeys(r["preset"] for r in rows):
         these = [r for r in rows if r["preset"] == preset]
@@ -178,7 +181,7 @@ def main() -> None:
     parser.add_argument("--task", required=True, choices=("lifting_pancake", "scooping_grains"))
     parser.add_argument("--calibration", type=Path, required=True, help="task_calibration.py's JSON for the task")
     parser.add_argument("--presets", default="sl_2v_mesh",
-                        help=f"comma-separated, of {', '.join(p for p in PRESETS if PRESETS[p])}")
+                        help=f"comma-separated, of {', '.join(PRESETS)} (clean: the cloud itself, segmented anew)")
     parser.add_argument("--toolweb", type=Path, default=TOOLWEB)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -195,9 +198,8 @@ def main() -> None:
         sys.exit(_refuse(f"{args.calibration}: cannot be read as a calibration's JSON ({err})"))
     if calibration.get("task") != task.name:
         sys.exit(_refuse(f"{args.calibration}: the calibration of {calibration.get('task')}, not of {task.name}"))
-    if any(PRESETS.get(p) is None for p in presets):
-        sys.exit(_refuse(f"--presets {args.presets}: each must be one of "
-                         f"{', '.join(p for p in PRESETS if PRESETS[p])}"))
+    if any(p not in PRESETS for p in presets):
+        sys.exit(_refuse(f"--presets {args.presets}: each must be one of {', '.join(PRESETS)}"))
     try:
         own, choice_of, edges_of = plan(task, calibration, args.shipped)
     except (KeyError, TypeError, ValueError) as err:

@@ -10,10 +10,11 @@ import pytest
 from tests.conftest import BENCHMARK_RUN, REPO_ROOT, benchmark_module
 
 
-def test_a_copy_is_segmented_anew_and_graded_by_the_edges_its_family_was_given(toolweb):
+@pytest.mark.parametrize("preset", ["sl_2v_mesh", "clean"])
+def test_a_copy_is_segmented_anew_and_graded_by_the_edges_its_family_was_given(toolweb, preset):
     module = benchmark_module("task_scans")
     path = toolweb / "spatula_1_3dwh.ply"
-    job = ("lifting_pancake", path, "sl_2v_mesh", 0.1, 4, 2, "clear 50 mm", (0.025, 0.775, 0.875))
+    job = ("lifting_pancake", path, preset, 0.1, 4, 2, "clear 50 mm", (0.025, 0.775, 0.875))
     row = module.judge_copy(job)
     assert row["tool"] == "spatula_1_3dwh" and row["family"] == "spatula"
     assert row["segmented"] and row["segments"] >= 2  # its file's own labels dropped, segmented anew
