@@ -86,6 +86,8 @@ BENCHMARKS = (
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
               15),
+    Benchmark("inner_walls", "Which parts of a scan mesh show an inner wall",
+              f"{PY} benchmarks/inner_walls.py --out {{out}}/inner_walls.json", 4),
     Benchmark("task_scans_lifting", "Lifting on scan meshes: the simulator's category held out by family",
               f"{PY} benchmarks/task_scans.py --task lifting_pancake --presets clean,sl_2v_mesh "
               "--calibration {out}/lifting_calibration.json --out {out}/lifting_scans.json", 15,
