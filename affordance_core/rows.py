@@ -17,7 +17,7 @@ from datetime import datetime, timezone
 
 from affordance_core.features import FEATURES_VERSION, feature_row
 from affordance_core.model import ToolModel
-from affordance_core.shells import INNER_WALL_SHARE
+from affordance_core.shells import FACING_IN_COS, INNER_WALL_SHARE
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
 from affordance_core.alteration import JOINED_REALISATION, OPEN_REALISATION, apply_vector
 from affordance_core.trials import AGGREGATES
@@ -39,9 +39,9 @@ def base_key(model: ToolModel, task: str = DEFAULT_TASK, features_version: int |
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
     as before there were others), its simulator version, its ``KEYED_FEATURES`` (and the version of their
     formulas after the first: ``features_version``, default ``features.FEATURES_VERSION``), for a cloud whose
-    normals are a mesh's faces' the inner wall an open part must show (``shells.INNER_WALL_SHARE``) and, for an open
-    action part or one with parts joined to it, how its variants are realised (``alteration.OPEN_REALISATION``,
-    ``JOINED_REALISATION``)."""
+    normals are a mesh's faces' the inner wall an open part must show (``shells.INNER_WALL_SHARE``,
+    ``FACING_IN_COS``) and, for an open action part or one with parts joined to it, how its variants are
+    realised (``alteration.OPEN_REALISATION``, ``JOINED_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
                        f"{named}sim={sim_version(task)}".encode())
@@ -58,7 +58,7 @@ def base_key(model: ToolModel, task: str = DEFAULT_TASK, features_version: int |
     if model.cloud.normals_from_faces and model.cloud.normals is not None:
         # A mesh's parts open only where they show an inner wall (shells.is_open): its scenes and variants are
         # not those of the same points without.
-        h.update(f"|inner_wall_share={INNER_WALL_SHARE}".encode())
+        h.update(f"|inner_wall_share={INNER_WALL_SHARE},facing_in_cos={FACING_IN_COS}".encode())
     if model.cloud.labels is not None:
         h.update(model.cloud.labels.tobytes())
         if model.action_openings is not None:
