@@ -156,31 +156,45 @@ class ToolShapes:
     mouth: np.ndarray | None
 
 
-def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float,
-                joined: tuple[Superquadric, tuple[int, ...]] | None = None) -> ToolShapes:
-    """An open part (``is_open``, its inner wall shown by its own points) is its wall (``wall_m`` thick) over the
-    covered cells of an (n_eta, n_omega) grid; a closed one (or one with no covered cell to build a wall of) its
-    solid mesh on that grid. Cells count as covered by
-    any of the tool's points, so a part split in two halves closes up again, and where they lie inside another
-    part. ``joined``: the action part's superquadric and the labels it stands for (``ToolModel.joined``):
-    the action part is built on it, the other labels joined have no pieces, and only the parts not joined
-    count as cover."""
+def part_openings(model: ToolModel, n_eta: int, n_omega: int,
+                  joined: tuple[Superquadric, tuple[int, ...]] | None = None
+                  ) -> dict[int, tuple[Superquadric, np.ndarray, float | None]]:
+    """Each part the scenes build, in the model's order: its superquadric, its covered cells on an
+    (n_eta, n_omega) grid and its ``inner_wall_share`` (``is_open`` judges them). Cells count as covered by any
+    of the tool's points, so a part split in two halves closes up again, and where they lie inside another
+    part. ``joined``: the action part's superquadric and the labels it stands for (``ToolModel.joined``): the
+    action part is judged on it, by all their points, the other labels joined are left out, and only the parts
+    not joined count as cover."""
     points = model.cloud.points
     reach = reach_m(points)
     surfaces = dict(model.parts)
     gone: tuple[int, ...] = ()
     if joined is not None:
         surfaces[model.action_label], gone = joined[0], joined[1][1:]
-    pieces, open_parts, mouth = {}, [], None
+    judged = {}
     for label, sq in surfaces.items():
         if label in gone:
-            pieces[label] = []
             continue
         others = [other for key, other in surfaces.items() if key != label and key not in gone]
-        covered = coverage(sq, points, n_eta, n_omega, reach, others)
         labels = joined[1] if joined is not None and label == model.action_label else (label,)
-        opened = is_open(covered, inner_wall_share(sq, model.cloud, labels))
-        wall = shell_pieces(sq, covered, wall_m) if opened else []
+        judged[label] = (sq, coverage(sq, points, n_eta, n_omega, reach, others),
+                         inner_wall_share(sq, model.cloud, labels))
+    return judged
+
+
+def tool_shapes(model: ToolModel, n_eta: int, n_omega: int, wall_m: float,
+                joined: tuple[Superquadric, tuple[int, ...]] | None = None) -> ToolShapes:
+    """An open part (``is_open`` of its ``part_openings``) is its wall (``wall_m`` thick) over its covered cells;
+    a closed one (or one with no covered cell to build a wall of) its solid mesh on the (n_eta, n_omega) grid.
+    ``joined``: as ``part_openings``; the labels joined to the action part have no pieces."""
+    judged = part_openings(model, n_eta, n_omega, joined)
+    pieces, open_parts, mouth = {}, [], None
+    for label in model.parts:
+        if label not in judged:
+            pieces[label] = []
+            continue
+        sq, covered, inner_share = judged[label]
+        wall = shell_pieces(sq, covered, wall_m) if is_open(covered, inner_share) else []
         if wall:
             pieces[label] = wall
             open_parts.append(label)

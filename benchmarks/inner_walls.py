@@ -26,6 +26,7 @@ import multiprocessing  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -45,22 +46,13 @@ TASK = "scooping_grains"
 
 
 def parts_of(model) -> list[dict]:
-    """Each part the scooping scene builds, as ``shells.tool_shapes`` judges it: bare share, inner-wall share."""
-    surface, joined = model.joined
-    surfaces = {**model.parts, model.action_label: surface}
-    reach = shells.reach_m(model.cloud.points)
-    cloud = model.cloud.replace(normals_from_faces=True)  # ToolWeb's own normals judged as a mesh's
-    out = []
-    for label, sq in surfaces.items():
-        if label in joined[1:]:
-            continue
-        others = [o for k, o in surfaces.items() if k != label and k not in joined[1:]]
-        covered = shells.coverage(sq, model.cloud.points, reach=reach, others=others)
-        share = shells.inner_wall_share(sq, cloud, joined if label == model.action_label else (label,))
-        out.append({"label": int(label), "action": bool(label == model.action_label),
-                    "bare": float(np.mean(~covered)), "inner_wall": share,
-                    "open_by_cells": shells.is_open(covered), "open": shells.is_open(covered, share)})
-    return out
+    """Each part the scooping scene builds (``shells.part_openings``, the action part joined): bare share,
+    inner-wall share, open by its cells alone and open now."""
+    as_mesh = replace(model, cloud=model.cloud.replace(normals_from_faces=True))  # ToolWeb's own normals too
+    judged = shells.part_openings(as_mesh, shells.N_ETA, shells.N_OMEGA, model.joined)
+    return [{"label": int(label), "action": bool(label == model.action_label), "bare": float(np.mean(~covered)),
+             "inner_wall": share, "open_by_cells": shells.is_open(covered), "open": shells.is_open(covered, share)}
+            for label, (sq, covered, share) in judged.items()]
 
 
 def survey(job: tuple) -> dict:
