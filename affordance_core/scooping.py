@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -96,6 +96,18 @@ class SceneParams:
     forearm alone, its mouth some 35 degrees short of level as it leaves the grains. On a panel of 29 rated
     tools (``benchmarks/scooping_world.py``) the wrist kept a pan's grains, spilt a mug's and moved Spearman
     from 0.33 to 0.31."""
+    level_in_grains: bool = False
+    """A person's scoop: from the bottom of the swing the wrist turns the tool's mouth up about the action part's
+    middle, which keeps to the world's arc through the grains, at the speed that makes the mouth level as the
+    action part's lowest point rises out of them, and keeps it level while the forearm rises on; at most at
+    ``level_speed_max_rad_s``. A closed tool, with no mouth to level, turns back up with the forearm. Off: the
+    world's swing, which lifts a spoon out of the grains with its mouth tipped 50-60 degrees from level."""
+    level_speed_max_rad_s: float = 3.0
+    """The levelling wrist's fastest turn (rad/s; chosen, not calibrated): a tool whose action part leaves the
+    grains at once levels at this speed from the bottom of the swing."""
+    level_speed_rad_s: float | None = None
+    """The levelling wrist's speed (rad/s, on top of the forearm's): ``build_scene`` sets it from
+    ``level_in_grains`` and the scene; None, no levelling."""
     hand_held: bool = True
     """The arm's hand rides with the tool, its mass and inertia (``mjcf.held_tool``), so the grains do not turn
     a light spoon in the grip. False: the tool welded alone (as until version 3)."""
@@ -122,6 +134,10 @@ class SceneParams:
     halves, each fitted out to a whole bowl, make one open bowl, where each half's superquadric covered the
     other's mouth (version 5; until then every bowl was a closed ball and held 0-1 grains)."""
 
+    def __post_init__(self):
+        if self.wrist_scoop and (self.level_in_grains or self.level_speed_rad_s is not None):
+            raise ValueError("wrist_scoop and level_in_grains are two ways of levelling: choose one")
+
 
 @dataclass(frozen=True, eq=False)
 class Scene:
@@ -138,6 +154,9 @@ class Scene:
     """The action part's mouth in the positioned frame (3,), None when it is closed."""
     grip_m: np.ndarray
     """The hand's centre in the positioned frame (3,), m."""
+    action_middle_m: np.ndarray
+    """The middle of the action part's bounding box in the positioned frame (3,), m: where the levelling wrist
+    (``SceneParams.level_in_grains``) turns it about."""
     elbow_m: np.ndarray
     """The elbow in the world (3,), m."""
     grain_lattice_m: np.ndarray
@@ -192,12 +211,17 @@ def hold_rotation(mouth: np.ndarray | None, roll_error_rad: float = 0.0) -> np.n
 
 
 def _held(points_m: np.ndarray, grip_at_m: np.ndarray, hold: np.ndarray, arm: Arm,
-          pose: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
-    """Positioned-frame points (n, 3) relative to the elbow, the forearm and the wrist at ``pose``
-    (``pose_rad``; level along +X by default)."""
+          pose: tuple[float, ...] = (0.0, 0.0), middle_m: np.ndarray | None = None) -> np.ndarray:
+    """Positioned-frame points (n, 3) relative to the elbow, the forearm and the wrist at ``pose`` (``pose_rad``;
+    level along +X by default), then turned about the action part's ``middle_m`` (positioned frame) by a
+    levelling pose's third entry (``level_rad``)."""
     # In this order a level wrist (the identity) leaves the points bit for bit as before there was one.
     level = np.array([arm.elbow_to_grip_m, 0.0, 0.0]) + (points_m - grip_at_m) @ (forearm_rotation(pose[1]) @ hold).T
-    return level @ forearm_rotation(pose[0]).T
+    swung = level @ forearm_rotation(pose[0]).T
+    if len(pose) == 2 or pose[2] == 0.0:
+        return swung
+    pivot = _held(middle_m[None, :], grip_at_m, hold, arm, pose[:2])[0]
+    return pivot + (swung - pivot) @ forearm_rotation(pose[2]).T
 
 
 def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
@@ -208,12 +232,17 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     pieces = shapes.pieces
     hold = hold_rotation(shapes.mouth)
     grip = grip_m(model, p.arm)
+    if shapes.mouth is None:
+        p = replace(p, level_in_grains=False, level_speed_rad_s=None)  # nothing to level: the world's way up
     every = np.vstack([v for vs in pieces.values() for v in vs])
     action = np.vstack(pieces[model.action_label])
+    middle = 0.5 * (action.min(axis=0) + action.max(axis=0))
     held_every = _held(every, grip, hold, p.arm)
-    swept = np.stack([_held(action, grip, hold, p.arm, pose) for pose in _poses(p)])  # (poses, n, 3)
     diameter = 2.0 * p.grain_radius_m
     fill_m = p.layers * diameter
+    if p.level_in_grains:
+        p = replace(p, level_speed_rad_s=_level_speed_rad_s(action, grip, hold, fill_m, p))
+    swept = np.stack([_held(action, grip, hold, p.arm, pose, middle) for pose in _poses(p)])  # (poses, n, 3)
     wall_height = fill_m + 2 * diameter
     # The elbow so high that the action part's lowest point passes the clearance above the floor; the box
     # under every pose in which the action part is below the grains' top, a grain to spare, so a full
@@ -231,7 +260,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # is where the tool skims the grains' top.
     centre = np.array([lo[0] + 0.5 * size[0], 0.5 * (lo[1] + hi[1])])
     if p.box_width_grains is not None:
-        whole = np.stack([_held(every, grip, hold, p.arm, pose) for pose in _poses(p)])
+        whole = np.stack([_held(every, grip, hold, p.arm, pose, middle) for pose in _poses(p)])
         centre[1], above = _across_side_walls(whole, centre, size, wall_height)
         elbow[2] = max(elbow[2], above)
     spec = world_spec(f"scooping_{model.name}", p.timestep_s, p.solver_iterations)
@@ -266,9 +295,24 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     m = spec.compile()
     body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
     return Scene(model=m, spec=spec, params=p, tool_vertices_m=held_every, action_vertices_m=action,
-                 mouth=shapes.mouth, grip_m=grip, elbow_m=elbow, grain_lattice_m=lattice, tool_body=body("tool"),
-                 grain_bodies=np.array([body(f"grain_{i}") for i in range(len(lattice))]),
+                 mouth=shapes.mouth, grip_m=grip, action_middle_m=middle, elbow_m=elbow, grain_lattice_m=lattice,
+                 tool_body=body("tool"), grain_bodies=np.array([body(f"grain_{i}") for i in range(len(lattice))]),
                  open_parts=shapes.open_parts)
+
+
+def _level_speed_rad_s(action_m: np.ndarray, grip_at_m: np.ndarray, hold: np.ndarray, fill_m: float,
+                       params: SceneParams) -> float:
+    """The levelling wrist's speed (rad/s) that levels the mouth as the action part's lowest point rises through
+    the grains' top (``fill_m`` above the floor) on the world's way up, the elbow as high as the world's swing
+    puts it (measured on the swing unturned); at most ``level_speed_max_rad_s``."""
+    p = params
+    forearm = np.linspace(p.swing_arc_rad, 0.0, 91)  # the way up
+    low = np.array([_held(action_m, grip_at_m, hold, p.arm, (float(f), 0.0))[:, 2].min() for f in forearm])
+    height = low + p.clearance_m - low.min()
+    out = np.flatnonzero(height >= fill_m)
+    exit_rad = float(forearm[out[0]]) if len(out) else 0.0
+    rise_s = (p.swing_arc_rad - exit_rad) / p.swing_speed_rad_s
+    return p.level_speed_max_rad_s if rise_s <= 0.0 else min(p.level_speed_max_rad_s, exit_rad / rise_s)
 
 
 def _across_side_walls(tool_m: np.ndarray, centre_m: np.ndarray, size_m: np.ndarray, wall_height_m: float,
@@ -321,16 +365,30 @@ def pose_rad(t_s: float, params: SceneParams = SceneParams()) -> tuple[float, fl
     return forearm, -min(t * p.swing_speed_rad_s, forearm) if p.wrist_scoop else 0.0
 
 
-def _poses(params: SceneParams) -> list[tuple[float, float]]:
+def level_rad(t_s: float, params: SceneParams = SceneParams()) -> float:
+    """With ``level_speed_rad_s`` (``level_in_grains``), the levelling wrist's turn (rad about +Y, about the
+    action part's middle) at time ``t_s``: none until the way up starts, then up at that speed until the mouth
+    is level (the turn at minus the forearm's angle), then level. 0 throughout without it."""
+    p = params
+    t = t_s - p.settle_s - p.swing_arc_rad / p.swing_speed_rad_s - p.wait_s
+    if p.level_speed_rad_s is None or t <= 0.0:
+        return 0.0
+    return -min(t * p.level_speed_rad_s, pose_rad(t_s, p)[0])
+
+
+def _poses(params: SceneParams) -> list[tuple[float, ...]]:
     """(forearm, wrist) poses 5 degrees of the forearm apart, down and back up (``pose_rad``): the elbow's height
-    and the box are sized over them all, so with ``wrist_scoop`` the tool dips a few mm less deep."""
+    and the box are sized over them all, so with ``wrist_scoop`` the tool dips a few mm less deep. With
+    ``level_speed_rad_s`` the way back up is (forearm, wrist, turn about the action part's middle)."""
     p = params
     down = [(float(f), 0.0) for f in np.linspace(0.0, p.swing_arc_rad, 19)]
-    if not p.wrist_scoop:
+    if not p.wrist_scoop and p.level_speed_rad_s is None:
         return down
     # Back up, at the time the rising forearm passes each angle f.
-    return down + [pose_rad(p.settle_s + (2.0 * p.swing_arc_rad - f) / p.swing_speed_rad_s + p.wait_s, p)
-                   for f, _ in down[1:]]
+    times = [p.settle_s + (2.0 * p.swing_arc_rad - f) / p.swing_speed_rad_s + p.wait_s for f, _ in down[1:]]
+    if p.wrist_scoop:
+        return down + [pose_rad(t, p) for t in times]
+    return down + [(*pose_rad(t, p), level_rad(t, p)) for t in times]
 
 
 def trial_duration_s(params: SceneParams = SceneParams()) -> float:
@@ -352,10 +410,15 @@ def run_trial(scene: Scene, setup: TrialSetup,
     n = len(scene.grain_bodies)
     d.qpos[7:].reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # the tool's free joint, then the grains'
 
-    def place(pose: tuple[float, float]) -> None:
+    def place(pose: tuple[float, float], level: float = 0.0) -> None:
         forearm = forearm_rotation(pose[0])
         turned = forearm @ forearm_rotation(pose[1]) @ hold
-        d.mocap_pos[0] = elbow + forearm @ along - turned @ scene.grip_m
+        origin = forearm @ along - turned @ scene.grip_m  # the tool's origin, from the elbow
+        if level != 0.0:
+            pivot = origin + turned @ scene.action_middle_m
+            turned = forearm_rotation(level) @ turned
+            origin = pivot - turned @ scene.action_middle_m
+        d.mocap_pos[0] = elbow + origin
         d.mocap_quat[0] = quaternion(turned)
 
     place((0.0, 0.0))
@@ -366,7 +429,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
     end = trial_duration_s(p)
     unstable = False
     while d.time < end - 0.5 * p.timestep_s:
-        place(pose_rad(d.time + p.timestep_s, p))
+        place(pose_rad(d.time + p.timestep_s, p), level_rad(d.time + p.timestep_s, p))
         mujoco.mj_step(m, d)
         if observer is not None:
             observer(m, d)

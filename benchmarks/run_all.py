@@ -83,6 +83,10 @@ BENCHMARKS = (
               40),
     Benchmark("scooping_world", "Scooping: how the counts depend on the world",
               f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world.json", 20),
+    Benchmark("calibration_scooping_levelled", "Calibration of scooping grains with the wrist levelling in the grains "
+              "(a candidate world)",
+              f"{PY} benchmarks/task_calibration.py --task scooping_grains --scene level_in_grains=true "
+              "--world 'box 7 grains wide' --out {out}/scooping_calibration_levelled.json", 30),
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
               15),

@@ -1,4 +1,4 @@
-"""How scooping's counts depend on its world: the box's width, grain size, grain friction and a levelling wrist.
+"""How scooping's counts depend on its world: the box's width, grain size, grain friction and levelling wrists.
 
 A panel of rated ToolWeb tools, the first two of each family (by name) in the
 scooping ratings, each given its measured mass and held by its most plausible
@@ -58,6 +58,7 @@ WORLDS = {
     "grain friction 0.4": {"grain_friction": 0.4},
     "grains 7 mm": SMALL,
     "grains 7 mm, wrist levels": {**SMALL, "wrist_scoop": True},
+    "wrist levels in the grains": {"level_in_grains": True},
 }
 """Each world's changes to the shipped ``SceneParams``. Friction 0.4: about dry rice or wheat on steel, against
 the group's 0.1. The box's width is the calibration's to choose (``scooping.WORLD_CHOICES``); here it shows what

@@ -21,6 +21,13 @@ those the task ships with, are printed beside them; OUT (JSON) and OUT with
 kept in ``--cache`` (one JSON line per tool), so a rerun positions every tool again and simulates only
 those whose positioned tool (``rows.base_key``), rating or MuJoCo changed.
 
+A candidate world (not shipped) is calibrated with ``--scene FIELD=VALUE``, a
+change made to every candidate world (a task with ``Task.world_choices``),
+and ``--world NAME`` to keep only the named ones; give it its own ``--out``.
+
+    PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --scene level_in_grains=true \
+        --world "box 7 grains wide" --out /tmp/levelled.json
+
     PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --out benchmarks/scooping_calibration.json
     PYTHONPATH=. python benchmarks/task_calibration.py --task lifting_pancake --out benchmarks/lifting_calibration.json
 """
@@ -33,6 +40,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import itertools  # noqa: E402
 import json  # noqa: E402
 import multiprocessing  # noqa: E402
@@ -66,12 +74,44 @@ def _choices(task) -> dict:
     return task.outcome_choices or task.world_choices or {}
 
 
+def candidate_task(task_name: str, scene: dict | None = None, worlds: list[str] | None = None):
+    """The task with ``scene``'s changes (field -> value) made to each of its candidate worlds and only the
+    ``worlds`` named kept (all when None); a task without world choices takes neither."""
+    task = get_task(task_name)
+    if not scene and not worlds:
+        return task
+    if not task.world_choices:
+        raise ValueError(f"task {task_name} has no candidate worlds to change (--scene, --world)")
+    unknown = sorted(set(worlds or ()) - set(task.world_choices))
+    if unknown:
+        raise ValueError(f"no candidate world {', '.join(map(repr, unknown))}: "
+                         f"{', '.join(map(repr, task.world_choices))}")
+    return dataclasses.replace(task, world_choices={
+        name: dataclasses.replace(params, **(scene or {})) for name, params in task.world_choices.items()
+        if worlds is None or name in worlds})
+
+
+def scene_change(text: str, task_name: str) -> tuple[str, object]:
+    """``FIELD=VALUE`` (VALUE as JSON: 5, 0.4, true) as a change to the task's world, or a ValueError."""
+    field, sep, value = text.partition("=")
+    world = next(iter((get_task(task_name).world_choices or {}).values()), None)
+    names = {f.name for f in dataclasses.fields(world)} if world is not None else set()
+    if not sep or field not in names:
+        raise ValueError(f"--scene {text!r}: expected FIELD=VALUE, FIELD one of the world's "
+                         f"({', '.join(sorted(names)) or 'none'})")
+    try:
+        return field, json.loads(value)
+    except json.JSONDecodeError:
+        raise ValueError(f"--scene {text!r}: {value!r} is not a JSON value (5, 0.4, true, null)") from None
+
+
 def simulate_tool(job: tuple) -> dict:
     """One tool's trials held by its most plausible pair for the task: outcomes, statuses, score. A ``cached``
     row of the same positioned tool (``rows.base_key``: its pair, fits, mass and the simulator's version), the
-    same rating and the same MuJoCo is returned as it is (marked ``reused``): trials repeat exactly only so."""
-    task_name, path, mass_kg, rating, n_trials, cached = job
-    task = get_task(task_name)
+    same rating, the same MuJoCo and the same ``scene`` changes is returned as it is (marked ``reused``): trials
+    repeat exactly only so."""
+    task_name, path, mass_kg, rating, n_trials, cached, scene, worlds = job
+    task = candidate_task(task_name, scene, worlds)
     started = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -83,8 +123,8 @@ def simulate_tool(job: tuple) -> dict:
     (pair, model), = pairs.models.items()
     key = base_key(model, task_name)
     if cached is not None and (cached.get("base_key"), cached.get("mujoco"), cached["rating"],
-                               sorted(cached.get("choices", ()))) == (key, mujoco.__version__, rating,
-                                                                      sorted(_choices(task))):
+                               sorted(cached.get("choices", ())), cached.get("scene", {})) == (
+            key, mujoco.__version__, rating, sorted(_choices(task)), scene or {}):
         return {**cached, "reused": True}
     seed = trial_seed(pairs.cloud.name, pair, task)
     if task.world_choices:
@@ -104,7 +144,7 @@ def simulate_tool(job: tuple) -> dict:
             "outcomes": list(result.outcomes), "statuses": list(result.statuses), "score": result.score,
             "aggregate": result.aggregate,
             "sim_version": task.sim_version, "seconds": time.perf_counter() - started,
-            **({"choices": choices} if choices else {})}
+            **({"choices": choices} if choices else {}), **({"scene": scene} if scene else {})}
 
 
 def categories(modes: np.ndarray, edges: tuple[float, ...]) -> np.ndarray:
@@ -226,8 +266,16 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--limit", type=int, default=None, help="only the first N tools (for a quick look)")
     parser.add_argument("--judge-only", action="store_true", help="simulate nothing: judge the cached tools")
+    parser.add_argument("--scene", action="append", default=[], metavar="FIELD=VALUE",
+                        help="a change to every candidate world, e.g. level_in_grains=true (repeatable)")
+    parser.add_argument("--world", action="append", default=None, metavar="NAME",
+                        help="keep only this candidate world, e.g. 'box 7 grains wide' (repeatable)")
     args = parser.parse_args()
-    task = get_task(args.task)
+    try:
+        scene = dict(scene_change(text, args.task) for text in args.scene)
+        task = candidate_task(args.task, scene, args.world)
+    except ValueError as err:
+        parser.exit(2, f"task_calibration: {err}\n")
     cache = args.cache or args.out.with_suffix(".jsonl")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -238,12 +286,13 @@ def main() -> None:
         for line in cache.read_text().splitlines():
             row = json.loads(line)
             # The simulator's version is in the row's base_key, which simulate_tool checks.
-            if len(row.get("outcomes", ())) == args.trials and (not _choices(task) or "choices" in row):
+            if len(row.get("outcomes", ())) == args.trials and (not _choices(task) or "choices" in row) \
+                    and row.get("scene", {}) == scene:
                 done[row["file"]] = row
     # Every tool is positioned again (the hold can change with the code); simulate_tool keeps a cached row only
     # for the same positioned tool, rating and MuJoCo.
-    jobs = [] if args.judge_only else [(task.name, t.path, t.mass_kg, t.rating, args.trials, done.get(t.path.stem))
-                                       for t in labelled]
+    jobs = [] if args.judge_only else [(task.name, t.path, t.mass_kg, t.rating, args.trials, done.get(t.path.stem),
+                                        scene, args.world) for t in labelled]
     started = time.perf_counter()
     failed = []
     with multiprocessing.get_context("fork").Pool(args.workers) as pool, cache.open("a") as out:
@@ -263,8 +312,11 @@ def main() -> None:
     wanted = {t.path.stem for t in labelled}
     ok = sorted((r for r in done.values() if r["file"] in wanted), key=lambda r: r["tool"].lower())
     summary = judge(task, ok, args.trials, EDGE_GRID[task.name])
-    summary.update(failed=failed, unmatched_label_rows=unmatched, wall_s=wall,
-                   command=f"PYTHONPATH=. python benchmarks/task_calibration.py --task {task.name} --out {args.out}")
+    candidate = "".join(f" --scene {text}" for text in args.scene)
+    candidate += "".join(f" --world '{w}'" for w in args.world or ())
+    summary.update(failed=failed, unmatched_label_rows=unmatched, wall_s=wall, scene=scene,
+                   command=f"PYTHONPATH=. python benchmarks/task_calibration.py --task {task.name}{candidate} "
+                           f"--out {args.out}")
     with atomic_path(args.out) as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")
     with atomic_path(args.out.with_suffix(".md")) as tmp:

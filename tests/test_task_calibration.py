@@ -64,11 +64,12 @@ def test_a_cached_tool_is_reused_only_as_the_same_positioned_tool_under_the_same
     import mujoco
 
     path = toolweb / "kitchenknife_2_3dwh.ply"
-    fresh = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, None))
+    fresh = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, None, None, None))
     assert fresh["pair"] == [1, 0] and fresh["mujoco"] == mujoco.__version__  # held by its handle
-    assert calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, fresh)) == {**fresh, "reused": True}
+    again = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, fresh, None, None))
+    assert again == {**fresh, "reused": True}
     for stale in ({**fresh, "base_key": "held by the blade"}, {**fresh, "mujoco": "3.0.0"}, {**fresh, "rating": 2}):
-        again = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, stale))
+        again = calibration.simulate_tool(("lifting_pancake", path, 0.2157, 3, 1, stale, None, None))
         assert "reused" not in again and again["outcomes"] == fresh["outcomes"]
 
 
@@ -89,9 +90,35 @@ def test_a_tool_is_simulated_in_every_candidate_world_the_shipped_one_first(cali
     from affordance_core import scooping
 
     path = toolweb / "mug_1_3dwh.ply"
-    row = calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, None))
+    row = calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, None, None, None))
     assert list(row["choices"]) == list(scooping.WORLD_CHOICES)
     assert row["outcomes"] == row["choices"][next(iter(scooping.WORLD_CHOICES))]
-    assert calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, row)) == {**row, "reused": True}
+    again = calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, row, None, None))
+    assert again == {**row, "reused": True}
     one_world = {**row, "choices": {k: v for k, v in list(row["choices"].items())[:1]}}
-    assert "reused" not in calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, one_world))
+    assert "reused" not in calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, one_world, None, None))
+
+
+def test_a_candidate_world_is_the_shipped_candidates_changed_and_is_cached_apart(calibration, toolweb):
+    from affordance_core import scooping
+
+    task = calibration.candidate_task("scooping_grains", {"level_in_grains": True}, ["box 7 grains wide"])
+    assert task.world_choices == {"box 7 grains wide": scooping.SceneParams(level_in_grains=True)}
+    assert calibration.candidate_task("scooping_grains").world_choices == scooping.WORLD_CHOICES
+    job = ("scooping_grains", toolweb / "mug_1_3dwh.ply", 0.2026, 3, 1)
+    row = calibration.simulate_tool((*job, None, {"level_in_grains": True}, ["box 7 grains wide"]))
+    assert row["scene"] == {"level_in_grains": True} and list(row["choices"]) == ["box 7 grains wide"]
+    assert calibration.simulate_tool((*job, row, {"level_in_grains": True}, ["box 7 grains wide"]))["reused"]
+    assert "reused" not in calibration.simulate_tool((*job, row, {}, ["box 7 grains wide"]))  # the shipped world
+
+
+def test_a_candidate_world_names_only_the_worlds_fields_and_candidates(calibration):
+    assert calibration.scene_change("box_width_grains=5", "scooping_grains") == ("box_width_grains", 5)
+    assert calibration.scene_change("level_in_grains=true", "scooping_grains") == ("level_in_grains", True)
+    for bad in ("level_in_grains", "grain_colour=1", "grain_friction=rough"):
+        with pytest.raises(ValueError, match="--scene"):
+            calibration.scene_change(bad, "scooping_grains")
+    with pytest.raises(ValueError, match="no candidate world 'box 9 grains wide'"):
+        calibration.candidate_task("scooping_grains", {}, ["box 9 grains wide"])
+    with pytest.raises(ValueError, match="no candidate worlds"):
+        calibration.candidate_task("lifting_pancake", {"level_in_grains": True})
