@@ -245,6 +245,76 @@ def test_a_mug_scooped_with_a_levelling_wrist_holds_grains(mug):
     assert held.statuses == ("ok",) and held.score >= 3
 
 
+def test_a_wrist_levelling_in_the_grains_turns_the_mouth_up_on_the_way_up_then_keeps_it_level():
+    p = scooping.SceneParams(level_in_grains=True, level_speed_rad_s=2.0)
+    rise = p.settle_s + p.swing_arc_rad / p.swing_speed_rad_s + p.wait_s
+    assert scooping.trial_duration_s(p) == scooping.trial_duration_s()
+    assert scooping.pose_rad(rise + 0.3, p) == scooping.pose_rad(rise + 0.3)  # the forearm is the world's
+    assert scooping.level_rad(rise - 0.1, p) == 0.0
+    assert scooping.level_rad(rise + 0.3, p) == pytest.approx(-0.6)  # turning up at 2 rad/s
+    for t in np.linspace(rise + math.pi / 6 + 1e-6, scooping.trial_duration_s(p), 7):
+        assert scooping.level_rad(float(t), p) == pytest.approx(-scooping.pose_rad(float(t), p)[0])  # level
+    for t in np.linspace(0.0, scooping.trial_duration_s(), 50):
+        assert scooping.level_rad(float(t)) == 0.0  # the shipped world never turns the tool
+    with pytest.raises(ValueError, match="choose one"):
+        scooping.SceneParams(wrist_scoop=True, level_in_grains=True)
+
+
+def test_the_levelling_wrist_turns_the_tool_about_its_action_parts_middle(mug):
+    scene = SCOOPING.build_scene(mug)
+    hold, arm = scooping.hold_rotation(scene.mouth), scene.params.arm
+    points = np.vstack([scene.action_vertices_m, scene.action_middle_m])
+    swung = scooping._held(points, scene.grip_m, hold, arm, (1.0, 0.0))
+    assert np.array_equal(scooping._held(points, scene.grip_m, hold, arm, (1.0, 0.0, 0.0), scene.action_middle_m),
+                          swung)  # no turn, the points bit for bit
+    turned = scooping._held(points, scene.grip_m, hold, arm, (1.0, 0.0, -1.0), scene.action_middle_m)
+    np.testing.assert_allclose(turned[-1], swung[-1], atol=1e-12)  # the middle stays where it is
+    # Turned back by the forearm's angle, the tool lies as it does with the forearm level, shifted.
+    level = scooping._held(points, scene.grip_m, hold, arm, (0.0, 0.0))
+    np.testing.assert_allclose(turned - turned[-1], level - level[-1], atol=1e-12)
+
+
+def test_the_simulated_tool_follows_the_levelling_pose(mug):
+    """``run_trial`` places the hand where ``_held`` (which sizes the box and the elbow's height) says it is."""
+    scene = SCOOPING.build_scene(mug, scooping.SceneParams(level_in_grains=True))
+    p = scene.params
+    assert p.level_in_grains and 0.0 < p.level_speed_rad_s <= p.level_speed_max_rad_s
+    setup = replace(scooping.trial_setup("test", 0, p), elbow_shift_m=(0.0, 0.0), roll_error_rad=0.0)
+    hold, worst = scooping.hold_rotation(scene.mouth), [0.0]
+    turned_at = []
+
+    def watch(_, data):
+        t = float(data.time)
+        if scooping.level_rad(t, p) == 0.0:
+            return
+        turned_at.append(t)
+        expected = scene.elbow_m + scooping._held(scene.action_vertices_m, scene.grip_m, hold, p.arm,
+                                                  (*scooping.pose_rad(t, p), scooping.level_rad(t, p)),
+                                                  scene.action_middle_m)
+        placed = data.mocap_pos[0] + scene.action_vertices_m @ rotation(data.mocap_quat[0]).T
+        worst[0] = max(worst[0], float(np.abs(placed - expected).max()))
+
+    scooping.run_trial(scene, setup, watch)
+    assert turned_at and worst[0] < 1e-9
+
+
+def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_them(mug, pencil):
+    levelled = scooping.SceneParams(level_in_grains=True)
+    closed = SCOOPING.build_scene(pencil, levelled)
+    assert not closed.params.level_in_grains and closed.params.level_speed_rad_s is None
+    shipped = SCOOPING.build_scene(pencil)
+    assert np.array_equal(closed.elbow_m, shipped.elbow_m)
+    assert np.array_equal(closed.grain_lattice_m, shipped.grain_lattice_m)
+    held = SCOOPING.simulate(mug, 1, seed="test", params=levelled)
+    assert held.statuses == ("ok",) and held.score >= 3  # 5 (the world's swing: 16)
+
+
+def rotation(quat: np.ndarray) -> np.ndarray:
+    out = np.zeros(9)
+    mujoco.mju_quat2Mat(out, quat)
+    return out.reshape(3, 3)
+
+
 def deepest_action_m(scene) -> float:
     """The lowest the action part reaches over the swing (m above the box's floor), the elbow where it is built."""
     p = scene.params
