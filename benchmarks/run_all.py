@@ -100,6 +100,11 @@ BENCHMARKS = (
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets clean,sl_2v_mesh "
               "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 60,
               needs=("calibration_scooping",)),
+    Benchmark("task_scans_scooping_levelled", "Scooping on scan meshes with the wrist levelling in the grains "
+              "(a candidate world)",
+              f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh "
+              "--calibration {out}/scooping_calibration_levelled.json --out {out}/scooping_scans_levelled.json", 35,
+              needs=("calibration_scooping_levelled",)),
     Benchmark("task_scans_scooping_shipped", "Scooping on scan meshes: bowls, mugs and the ladle in the shipped world",
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh --shipped "
               "--families bowl,mug,ladle --calibration {out}/scooping_calibration.json "

@@ -13,7 +13,9 @@ calibration judged its clean cloud with its family held out
 outcome and the category edges chosen on the other families; with
 ``--shipped``, as ``affordance simulate`` judges it, in the world and by the
 edges chosen on all families, against the clean cloud's in-sample category.
-Nothing is chosen here. The table gives, per preset, agreement with people
+A calibration of a candidate world (``task_calibration.py --scene``) judges
+the copies in that world (not with ``--shipped``: it is not the world
+shipped). Nothing is chosen here. The table gives, per preset, agreement with people
 and with the clean cloud's own category (the calibration's), and per family
 where they part.
 
@@ -52,7 +54,7 @@ from affordance_core.trials import AGGREGATES  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scans import PRESETS, scan_copy  # noqa: E402  (benchmarks/scans.py)
-from task_calibration import _spearman, categories, scores  # noqa: E402  (benchmarks/task_calibration.py)
+from task_calibration import _spearman, candidate_task, categories, scores  # noqa: E402  (task_calibration.py)
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 
@@ -60,8 +62,8 @@ TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "tool
 def judge_copy(job: tuple) -> dict:
     """One tool's scan-like copy, segmented anew, simulated in the world and scored by the outcome and edges
     :func:`plan` gives its family."""
-    task_name, path, preset, mass_kg, rating, n_trials, choice, edges = job
-    task = get_task(task_name)
+    task_name, path, preset, mass_kg, rating, n_trials, choice, edges, scene = job
+    task = candidate_task(task_name, scene)
     started = time.process_time()
     name = path.name.removesuffix("_3dwh.ply")
     with warnings.catch_warnings():
@@ -146,7 +148,9 @@ def markdown(summary: dict) -> str:
              + ("in the world and by the edges chosen on all families, as `affordance simulate` does, against the "
                 "clean cloud's in-sample category" if summary["shipped"] else
                 "with its family held out as the calibration judged the clean cloud")
-             + f" (`{summary['calibration']}`).", "",
+             + f" (`{summary['calibration']}`)"
+             + (f", in its candidate world ({', '.join(f'{k}={v}' for k, v in summary['scene'].items())})"
+                if summary.get("scene") else "") + ".", "",
              "| preset | tools | exact vs people | within one | mean abs diff | Spearman | = clean cloud's category "
              "| clean cloud: exact / Spearman | median CPU s a copy |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for preset, s in summary["presets"].items():
@@ -200,7 +204,11 @@ def main() -> None:
         sys.exit(_refuse(f"{args.calibration}: the calibration of {calibration.get('task')}, not of {task.name}"))
     if any(p not in PRESETS for p in presets):
         sys.exit(_refuse(f"--presets {args.presets}: each must be one of {', '.join(PRESETS)}"))
+    scene = calibration.get("scene") or {}
+    if scene and args.shipped:
+        sys.exit(_refuse(f"{args.calibration}: the calibration of a candidate world ({scene}), not the world shipped"))
     try:
+        task = candidate_task(task.name, scene)
         own, choice_of, edges_of = plan(task, calibration, args.shipped)
     except (KeyError, TypeError, ValueError) as err:
         sys.exit(_refuse(f"{args.calibration}: {err}"))
@@ -217,7 +225,7 @@ def main() -> None:
         sys.exit(_refuse(f"{ratings}: no rated tool of the calibration's"
                          + (f" of the families {args.families}" if args.families else "")))
     jobs = [(task.name, t.path, preset, t.mass_kg, t.rating, calibration["trials"],
-             choice_of[tool_family(t.path.name)], tuple(edges_of[tool_family(t.path.name)]))
+             choice_of[tool_family(t.path.name)], tuple(edges_of[tool_family(t.path.name)]), scene)
             for preset in presets for t in labelled]
     started = time.perf_counter()
     rows, failed = [], []
@@ -230,6 +238,7 @@ def main() -> None:
     rows.sort(key=lambda r: (presets.index(r["preset"]), r["tool"].lower()))
     summary = {"task": task.name, "unit": task.unit, "aggregate": task.aggregate, "sim_version": task.sim_version,
                "trials": calibration["trials"], "calibration": str(args.calibration), "shipped": args.shipped,
+               "scene": scene,
                "presets": summarise(rows, own), "per_copy": rows, "failed": failed,
                "clean_per_tool": {r["tool"]: own[r["tool"]] for r in rows}, "wall_s": time.perf_counter() - started,
                "date": time.strftime("%Y-%m-%d"),

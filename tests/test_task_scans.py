@@ -14,12 +14,12 @@ from tests.conftest import BENCHMARK_RUN, REPO_ROOT, benchmark_module
 def test_a_copy_is_segmented_anew_and_graded_by_the_edges_its_family_was_given(toolweb, preset):
     module = benchmark_module("task_scans")
     path = toolweb / "spatula_1_3dwh.ply"
-    job = ("lifting_pancake", path, preset, 0.1, 4, 2, "clear 50 mm", (0.025, 0.775, 0.875))
+    job = ("lifting_pancake", path, preset, 0.1, 4, 2, "clear 50 mm", (0.025, 0.775, 0.875), {})
     row = module.judge_copy(job)
     assert row["tool"] == "spatula_1_3dwh" and row["family"] == "spatula"
     assert row["segmented"] and row["segments"] >= 2  # its file's own labels dropped, segmented anew
     assert len(row["statuses"]) == 2 and 0.0 <= row["score"] <= 1.0
-    assert row["category"] == 1 + int(np.sum(row["score"] > np.array(job[-1])))
+    assert row["category"] == 1 + int(np.sum(row["score"] > np.array(job[-2])))
 
 
 def test_each_family_is_judged_by_the_choices_made_without_it_or_by_those_shipped():
@@ -70,3 +70,15 @@ def test_another_tasks_calibration_or_families_with_no_rated_tool_are_refused_in
                            str(toolweb), "--out", str(tmp_path / "o.json")], cwd=REPO_ROOT, capture_output=True,
                           text=True)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "of the families teapot" in done.stderr
+
+
+def test_a_candidate_worlds_calibration_judges_copies_in_that_world_and_never_as_shipped(tmp_path, toolweb):
+    calibration = json.loads((BENCHMARK_RUN / "scooping_calibration_levelled.json").read_text())
+    assert calibration["scene"] == {"level_in_grains": True}
+    (tmp_path / "levelled.json").write_text(json.dumps(calibration))
+    done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "task_scans.py"), "--task",
+                           "scooping_grains", "--shipped", "--calibration", str(tmp_path / "levelled.json"), "--out",
+                           str(tmp_path / "o.json")], cwd=REPO_ROOT, capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not the world shipped" in done.stderr
+    task = benchmark_module("task_calibration").candidate_task("scooping_grains", calibration["scene"])
+    assert all(world.level_in_grains for world in task.world_choices.values())
