@@ -86,7 +86,7 @@ BENCHMARKS = (
     Benchmark("calibration_scooping_levelled", "Calibration of scooping grains with the wrist levelling in the grains "
               "(a candidate world)",
               f"{PY} benchmarks/task_calibration.py --task scooping_grains --scene level_in_grains=true "
-              "--world 'box 7 grains wide' --out {out}/scooping_calibration_levelled.json", 30),
+              "--world 'box 7 grains wide' --outside-panel 2 --out {out}/scooping_calibration_levelled.json", 30),
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
               15),

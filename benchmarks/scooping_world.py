@@ -25,6 +25,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import multiprocessing  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from dataclasses import replace  # noqa: E402
@@ -40,6 +41,9 @@ from affordance_core.io import atomic_path, load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
 from affordance_core.scoring import trial_seed  # noqa: E402
 from affordance_core.task import get_task  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from task_calibration import panel_tools  # noqa: E402  (benchmarks/task_calibration.py)
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 WORLD = scooping.SceneParams()
@@ -70,13 +74,7 @@ def panel(toolweb: Path, per_family: int) -> list:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         labelled, _ = read_labels(toolweb / get_task("scooping_grains").ratings_csv, toolweb)
-    chosen, seen = [], {}
-    for tool in sorted(labelled, key=lambda t: t.path.stem.lower()):
-        family = tool_family(tool.path.name)
-        if seen.get(family, 0) < per_family:
-            seen[family] = seen.get(family, 0) + 1
-            chosen.append(tool)
-    return chosen
+    return panel_tools(labelled, per_family)
 
 
 def scoop(job: tuple) -> dict:

@@ -24,9 +24,13 @@ those whose positioned tool (``rows.base_key``), rating or MuJoCo changed.
 A candidate world (not shipped) is calibrated with ``--scene FIELD=VALUE``, a
 change made to every candidate world (a task with ``Task.world_choices``),
 and ``--world NAME`` to keep only the named ones; give it its own ``--out``.
+A world whose design was chosen on ``benchmarks/scooping_world.py``'s panel
+(the first K tools of each family, by name) is also judged on the tools
+outside it with ``--outside-panel K``: the held-out figures on tools that
+chose nothing.
 
     PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --scene level_in_grains=true \
-        --world "box 7 grains wide" --out /tmp/levelled.json
+        --world "box 7 grains wide" --outside-panel 2 --out /tmp/levelled.json
 
     PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --out benchmarks/scooping_calibration.json
     PYTHONPATH=. python benchmarks/task_calibration.py --task lifting_pancake --out benchmarks/lifting_calibration.json
@@ -173,10 +177,10 @@ def _spearman(modes: np.ndarray, ratings: np.ndarray) -> float:
     return float(spearmanr(modes, ratings).statistic) if np.ptp(modes) > 0 else float("nan")
 
 
-def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
+def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...], panel: set[str] | None = None) -> dict:
     """Held-out-family and in-sample agreement of simulated tools (cache rows) with their ratings. A task with
     outcome or world choices (``Task.outcome_choices``, ``Task.world_choices``) has the choice made with the edges,
-    on the same folds."""
+    on the same folds. With a ``panel`` (files), the held-out figures are also given on the tools outside it."""
     aggregate = AGGREGATES[task.aggregate]
     # Each score from the trials themselves, by the task's aggregate: a cache keeps the trials' outcomes.
     modes_by = ({name: np.array([aggregate(r["choices"][name], task.bin_width, trials) for r in ok])
@@ -202,6 +206,8 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
                "held_out_family": {**scores(held_out, ratings), "spearman": _spearman(held_out_modes, ratings)},
                "in_sample": {**scores(categories(modes, on_all), ratings), "spearman": _spearman(modes, ratings)},
                "majority_class": {"category": majority, "exact": float(np.mean(ratings == majority))},
+               **({"held_out_outside_panel": _outside(ok, panel, held_out, held_out_modes, ratings, majority)}
+                  if panel is not None else {}),
                "chosen_outcome_on_all": on_all_name, "chosen_on_all": list(on_all),
                "chosen_per_family": {f: list(e) for f, (_, e) in chosen_for.items()},
                "chosen_outcome_per_family": {f: n for f, (n, _) in chosen_for.items()},
@@ -210,6 +216,24 @@ def judge(task, ok: list[dict], trials: int, grid: tuple[float, ...]) -> dict:
                             for r, m, h, c in zip(ok, modes, held_out_modes, held_out)],
                "date": time.strftime("%Y-%m-%d")}
     return summary
+
+
+def _outside(ok: list[dict], panel: set[str], held_out: np.ndarray, modes: np.ndarray, ratings: np.ndarray,
+             majority: int) -> dict:
+    outside = np.array([r["file"] not in panel for r in ok])
+    return {**scores(held_out[outside], ratings[outside]), "spearman": _spearman(modes[outside], ratings[outside]),
+            "tools": int(outside.sum()), "majority_class_exact": float(np.mean(ratings[outside] == majority))}
+
+
+def panel_tools(labelled: list, per_family: int) -> list:
+    """``benchmarks/scooping_world.py``'s panel: the first ``per_family`` rated tools of each family by name."""
+    seen, chosen = {}, []
+    for tool in sorted(labelled, key=lambda t: t.path.stem.lower()):
+        family = tool_family(tool.path.name)
+        if seen.get(family, 0) < per_family:
+            seen[family] = seen.get(family, 0) + 1
+            chosen.append(tool)
+    return chosen
 
 
 def markdown(summary: dict) -> str:
@@ -232,7 +256,14 @@ def markdown(summary: dict) -> str:
              f"| bias (category - rating) | {cv['bias']:+.2f} | {ins['bias']:+.2f} |",
              f"| Spearman, {score} vs rating | **{cv['spearman']:.2f}** | {ins['spearman']:.2f} |",
              f"| majority class (category {summary['majority_class']['category']}) | "
-             f"{summary['majority_class']['exact']:.0%} | |", "", "## Per family", "",
+             f"{summary['majority_class']['exact']:.0%} | |"]
+    if "held_out_outside_panel" in summary:
+        out = summary["held_out_outside_panel"]
+        lines += ["", f"Held out, on the {out['tools']} tools outside the panel the world's design was chosen on: "
+                  f"exact **{out['exact']:.0%}** (the majority class: {out['majority_class_exact']:.0%}), within one "
+                  f"{out['within_one']:.0%}, mean difference {out['mean_abs_diff']:.2f}, Spearman "
+                  f"**{out['spearman']:.2f}**."]
+    lines += ["", "## Per family", "",
              f"| family | tools | edges chosen on the others ({unit}) | held-out exact | in-sample exact | "
              f"categories held out | human ratings | {score} {unit} (min-max) |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -270,6 +301,8 @@ def main() -> None:
                         help="a change to every candidate world, e.g. level_in_grains=true (repeatable)")
     parser.add_argument("--world", action="append", default=None, metavar="NAME",
                         help="keep only this candidate world, e.g. 'box 7 grains wide' (repeatable)")
+    parser.add_argument("--outside-panel", type=int, default=None, metavar="K",
+                        help="also judge the tools outside scooping_world.py's panel of the first K per family")
     args = parser.parse_args()
     try:
         scene = dict(scene_change(text, args.task) for text in args.scene)
@@ -311,9 +344,11 @@ def main() -> None:
     wall = time.perf_counter() - started
     wanted = {t.path.stem for t in labelled}
     ok = sorted((r for r in done.values() if r["file"] in wanted), key=lambda r: r["tool"].lower())
-    summary = judge(task, ok, args.trials, EDGE_GRID[task.name])
+    panel = None if args.outside_panel is None else {t.path.stem for t in panel_tools(labelled, args.outside_panel)}
+    summary = judge(task, ok, args.trials, EDGE_GRID[task.name], panel)
     candidate = "".join(f" --scene {text}" for text in args.scene)
     candidate += "".join(f" --world '{w}'" for w in args.world or ())
+    candidate += f" --outside-panel {args.outside_panel}" if args.outside_panel is not None else ""
     summary.update(failed=failed, unmatched_label_rows=unmatched, wall_s=wall, scene=scene,
                    command=f"PYTHONPATH=. python benchmarks/task_calibration.py --task {task.name}{candidate} "
                            f"--out {args.out}")

@@ -1,6 +1,7 @@
 """benchmarks/task_calibration.py's judging: edges, and an outcome's or a world's own constant, chosen on the other
 families."""
 
+import warnings
 from types import SimpleNamespace
 
 import pytest
@@ -122,3 +123,20 @@ def test_a_candidate_world_names_only_the_worlds_fields_and_candidates(calibrati
         calibration.candidate_task("scooping_grains", {}, ["box 9 grains wide"])
     with pytest.raises(ValueError, match="no candidate worlds"):
         calibration.candidate_task("lifting_pancake", {"level_in_grains": True})
+
+
+def test_a_world_chosen_on_a_panel_is_also_judged_on_the_tools_outside_it(calibration, toolweb):
+    task = SimpleNamespace(name="scooping_grains", unit="grains", aggregate="mode", sim_version="5", bin_width=1.0,
+                           outcome_choices=None, world_choices=None)
+    table = [{**r, "file": r["tool"], "score": 30.0 * (r["rating"] == 4), "outcomes": [30.0 * (r["rating"] == 4)] * 3}
+             for r in rows({"low": 0.0})]
+    table[0]["outcomes"] = [30.0] * 3  # a_1, on the panel, is called 4 held out
+    summary = calibration.judge(task, table, 3, (0.5, 12.5, 25.5), panel={"a_1", "a_4"})
+    outside = summary["held_out_outside_panel"]
+    assert outside["tools"] == 6 and outside["exact"] == 1.0 and summary["held_out_family"]["exact"] == 7 / 8
+    assert "on the 6 tools outside the panel" in calibration.markdown({**summary, "command": "test", "failed": []})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        labelled, _ = calibration.read_labels(toolweb / "groundtruth_scooping_grains.csv", toolweb)
+    panel = calibration.panel_tools(labelled, 2)
+    assert len(panel) == 29 and {t.path.stem for t in panel} >= {"bowl_2_3dwh", "bowl_5_3dwh", "spoon_10_3dwh"}
