@@ -410,15 +410,21 @@ def run_trial(scene: Scene, setup: TrialSetup,
     n = len(scene.grain_bodies)
     d.qpos[7:].reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # the tool's free joint, then the grains'
 
+    levelled = p.level_speed_rad_s is not None
+
     def place(pose: tuple[float, float], level: float = 0.0) -> None:
         forearm = forearm_rotation(pose[0])
         turned = forearm @ forearm_rotation(pose[1]) @ hold
-        origin = forearm @ along - turned @ scene.grip_m  # the tool's origin, from the elbow
-        if level != 0.0:
-            pivot = origin + turned @ scene.action_middle_m
-            turned = forearm_rotation(level) @ turned
-            origin = pivot - turned @ scene.action_middle_m
-        d.mocap_pos[0] = elbow + origin
+        if not levelled:
+            # Summed in this order, as before there was a levelling wrist: the grains' trials repeat bit for bit.
+            d.mocap_pos[0] = elbow + forearm @ along - turned @ scene.grip_m
+        else:
+            origin = forearm @ along - turned @ scene.grip_m  # the tool's origin, from the elbow
+            if level != 0.0:
+                pivot = origin + turned @ scene.action_middle_m
+                turned = forearm_rotation(level) @ turned
+                origin = pivot - turned @ scene.action_middle_m
+            d.mocap_pos[0] = elbow + origin
         d.mocap_quat[0] = quaternion(turned)
 
     place((0.0, 0.0))

@@ -298,6 +298,13 @@ def test_the_simulated_tool_follows_the_levelling_pose(mug):
     assert turned_at and worst[0] < 1e-9
 
 
+def test_the_shipped_world_scoops_as_it_did_before_the_levelling_wrist(mug):
+    """Grains are chaotic: the hand placed a rounding apart changes a mug's count, so the shipped world's trials
+    are pinned to those of simulator version 5 before ``level_in_grains`` (its datasets' rows keep their base
+    keys)."""
+    assert SCOOPING.simulate(mug, 2, seed="test").outcomes == (17.0, 6.0)
+
+
 def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_them(mug, pencil):
     levelled = scooping.SceneParams(level_in_grains=True)
     closed = SCOOPING.build_scene(pencil, levelled)
