@@ -233,14 +233,14 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     hold = hold_rotation(shapes.mouth)
     grip = grip_m(model, p.arm)
     if shapes.mouth is None:
-        p = replace(p, level_in_grains=False, level_speed_rad_s=None)  # nothing to level: the world's way up
+        p = replace(p, level_speed_rad_s=None)  # nothing to level: the world's way up
     every = np.vstack([v for vs in pieces.values() for v in vs])
     action = np.vstack(pieces[model.action_label])
     middle = 0.5 * (action.min(axis=0) + action.max(axis=0))
     held_every = _held(every, grip, hold, p.arm)
     diameter = 2.0 * p.grain_radius_m
     fill_m = p.layers * diameter
-    if p.level_in_grains:
+    if p.level_in_grains and shapes.mouth is not None:
         p = replace(p, level_speed_rad_s=_level_speed_rad_s(action, grip, hold, fill_m, p))
     swept = np.stack([_held(action, grip, hold, p.arm, pose, middle) for pose in _poses(p)])  # (poses, n, 3)
     wall_height = fill_m + 2 * diameter
@@ -410,13 +410,14 @@ def run_trial(scene: Scene, setup: TrialSetup,
     n = len(scene.grain_bodies)
     d.qpos[7:].reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # the tool's free joint, then the grains'
 
-    levelled = p.level_speed_rad_s is not None
+    levelled = p.level_in_grains or p.level_speed_rad_s is not None
 
     def place(pose: tuple[float, float], level: float = 0.0) -> None:
         forearm = forearm_rotation(pose[0])
         turned = forearm @ forearm_rotation(pose[1]) @ hold
         if not levelled:
-            # Summed in this order, as before there was a levelling wrist: the grains' trials repeat bit for bit.
+            # Summed in this order, as before there was a levelling wrist: the shipped world's trials repeat bit for
+            # bit (the grains are chaotic: a rounding apart, a mug holds other counts).
             d.mocap_pos[0] = elbow + forearm @ along - turned @ scene.grip_m
         else:
             origin = forearm @ along - turned @ scene.grip_m  # the tool's origin, from the elbow

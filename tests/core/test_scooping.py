@@ -308,7 +308,8 @@ def test_the_shipped_world_scoops_as_it_did_before_the_levelling_wrist(mug):
 def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_them(mug, pencil):
     levelled = scooping.SceneParams(level_in_grains=True)
     closed = SCOOPING.build_scene(pencil, levelled)
-    assert not closed.params.level_in_grains and closed.params.level_speed_rad_s is None
+    assert closed.params.level_speed_rad_s is None
+    assert all(len(pose) == 2 for pose in scooping._poses(closed.params))  # swung as in the shipped world
     shipped = SCOOPING.build_scene(pencil)
     assert np.array_equal(closed.elbow_m, shipped.elbow_m)
     assert np.array_equal(closed.grain_lattice_m, shipped.grain_lattice_m)
