@@ -6,11 +6,13 @@ friction 0.1, five layers deep; the tool turns about an elbow at 1 rad/s
 through 90 degrees into the box, waits, and turns back up; the outcome is the
 number of grains held above the action part's lowest point after the lift.
 Here the forearm turns from level (pointing +X) to hanging straight down and
-back. The hand is driven kinematically (a mocap body: a person's arm does not
-slow down for grains of 0.1 g) and the tool, a free body of its own mass, is
-welded to it softly, so grains meet a moving tool and a jam gives a little; the
-tool carries the hand's mass and inertia (version 3), so the grains do not turn a
-light spoon in the grip.
+back, and on the way up the wrist levels the tool's mouth as a person levels a
+spoon, by the time it leaves the grains (version 6; the group's tool rose with
+its mouth tipped and spilt a spoon's grains). The hand is driven kinematically
+(a mocap body: a person's arm does not slow down for grains of 0.1 g) and the
+tool, a free body of its own mass, is welded to it softly, so grains meet a
+moving tool and a jam gives a little; the tool carries the hand's mass and
+inertia (version 3), so the grains do not turn a light spoon in the grip.
 
 How the tool is held: a superquadric is convex, so a part whose points leave
 some of its surface bare (a mug's mouth, a spoon's hollow) is built as a wall
@@ -21,7 +23,7 @@ is level: a spoon is held flat, a mug upright, a ladle with its bowl hanging
 below the hand. A closed tool is held as positioned, its -X side up. On the
 way down the mouth trails; on the way up it leads, so the grains it meets
 fall in. The box is as wide as one side of the world's (5 x 7 x 5 grains;
-which side lies across the swing is calibrated: 7 grains, 21 cm), runs the
+7 grains, 21 cm, across the swing), runs the
 length of the action part's sweep and is filled three layers deep; where the
 sweep is longer than 300 grains allow, the box is cut at the shallow end. A
 tool wider than the box rests on its side walls: the elbow rises until no
@@ -52,12 +54,12 @@ from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
-SIM_VERSION = "5"
+SIM_VERSION = "6"
 """Bumped whenever a change here can change a trial's count."""
-BOX_WIDTHS_GRAINS = (7, 5)
-"""The world's box was 5 x 7 grains: which side lies across the swing is the task's second calibrated constant
-(``WORLD_CHOICES``), the shipped one first: chosen on all families, 7 (docs/benchmarks.md; in
-version 4, with every bowl closed, 5)."""
+BOX_WIDTHS_GRAINS = (7,)
+"""The world's box was 5 x 7 grains, and 7 lies across the swing (``WORLD_CHOICES``). Until version 5 which side
+did was the task's second calibrated constant, chosen on all families: 7 (in version 4, with every bowl closed,
+5). Version 6 calibrates only the category edges, in the one world."""
 
 
 @dataclass(frozen=True)
@@ -95,13 +97,14 @@ class SceneParams:
     while the forearm lifts it, as a person levels a spoon. Off: the group's world turned the tool with the
     forearm alone, its mouth some 35 degrees short of level as it leaves the grains. On a panel of 29 rated
     tools (``benchmarks/scooping_world.py``) the wrist kept a pan's grains, spilt a mug's and moved Spearman
-    from 0.33 to 0.31."""
-    level_in_grains: bool = False
-    """A person's scoop: from the bottom of the swing the wrist turns the tool's mouth up about the action part's
-    middle, which keeps to the world's arc through the grains, at the speed that makes the mouth level as the
-    action part's lowest point rises out of them, and keeps it level while the forearm rises on; at most at
-    ``level_speed_max_rad_s``. A closed tool, with no mouth to level, turns back up with the forearm. Off: the
-    world's swing, which lifts a spoon out of the grains with its mouth tipped 50-60 degrees from level."""
+    from 0.33 to 0.31. Needs ``level_in_grains`` off: they are two ways of levelling."""
+    level_in_grains: bool = True
+    """A person's scoop (version 6): from the bottom of the swing the wrist turns the tool's mouth up about the
+    action part's middle, which keeps to the world's arc through the grains, at the speed that makes the mouth level
+    as the action part's lowest point rises out of them, and keeps it level while the forearm rises on; at most at
+    ``level_speed_max_rad_s``. A closed tool, with no mouth to level, turns back up with the forearm. Off (version
+    5): the group's swing, which lifts a spoon out of the grains with its mouth tipped 50-60 degrees from level. On
+    ToolWeb, held out by family, 81% exact and Spearman 0.74 against version 5's 61% and 0.38 (docs/tasks.md)."""
     level_speed_max_rad_s: float = 3.0
     """The levelling wrist's fastest turn (rad/s; chosen, not calibrated): a tool whose action part leaves the
     grains at once levels at this speed from the bottom of the swing."""
@@ -136,7 +139,8 @@ class SceneParams:
 
     def __post_init__(self):
         if self.wrist_scoop and (self.level_in_grains or self.level_speed_rad_s is not None):
-            raise ValueError("wrist_scoop and level_in_grains are two ways of levelling: choose one")
+            raise ValueError("wrist_scoop and level_in_grains are two ways of levelling: choose one "
+                             "(SceneParams(wrist_scoop=True, level_in_grains=False))")
 
 
 @dataclass(frozen=True, eq=False)
@@ -410,22 +414,15 @@ def run_trial(scene: Scene, setup: TrialSetup,
     n = len(scene.grain_bodies)
     d.qpos[7:].reshape(n, 7)[:, :3] += setup.grain_jitter_m[:n]  # the tool's free joint, then the grains'
 
-    levelled = p.level_in_grains or p.level_speed_rad_s is not None
-
     def place(pose: tuple[float, float], level: float = 0.0) -> None:
         forearm = forearm_rotation(pose[0])
         turned = forearm @ forearm_rotation(pose[1]) @ hold
-        if not levelled:
-            # Summed in this order, as before there was a levelling wrist: the shipped world's trials repeat bit for
-            # bit (the grains are chaotic: a rounding apart, a mug holds other counts).
-            d.mocap_pos[0] = elbow + forearm @ along - turned @ scene.grip_m
-        else:
-            origin = forearm @ along - turned @ scene.grip_m  # the tool's origin, from the elbow
-            if level != 0.0:
-                pivot = origin + turned @ scene.action_middle_m
-                turned = forearm_rotation(level) @ turned
-                origin = pivot - turned @ scene.action_middle_m
-            d.mocap_pos[0] = elbow + origin
+        origin = forearm @ along - turned @ scene.grip_m  # the tool's origin, from the elbow
+        if level != 0.0:
+            pivot = origin + turned @ scene.action_middle_m
+            turned = forearm_rotation(level) @ turned
+            origin = pivot - turned @ scene.action_middle_m
+        d.mocap_pos[0] = elbow + origin
         d.mocap_quat[0] = quaternion(turned)
 
     place((0.0, 0.0))

@@ -79,14 +79,10 @@ BENCHMARKS = (
               f"{PY} benchmarks/calibration.py --pairs 4 --frictions 300,450,650 --torques 49 --speeds 20,27,36 "
               "--out {out}/calibration_pairs4.md", 8),
     Benchmark("calibration_scooping", "Calibration of scooping grains (leave-one-family-out on ToolWeb)",
-              f"{PY} benchmarks/task_calibration.py --task scooping_grains --out {{out}}/scooping_calibration.json",
-              40),
+              f"{PY} benchmarks/task_calibration.py --task scooping_grains --outside-panel 2 "
+              "--out {out}/scooping_calibration.json", 35),
     Benchmark("scooping_world", "Scooping: how the counts depend on the world",
               f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world.json", 20),
-    Benchmark("calibration_scooping_levelled", "Calibration of scooping grains with the wrist levelling in the grains "
-              "(a candidate world)",
-              f"{PY} benchmarks/task_calibration.py --task scooping_grains --scene level_in_grains=true "
-              "--world 'box 7 grains wide' --outside-panel 2 --out {out}/scooping_calibration_levelled.json", 30),
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",
               15),
@@ -97,15 +93,10 @@ BENCHMARKS = (
               "--calibration {out}/lifting_calibration.json --out {out}/lifting_scans.json", 15,
               needs=("calibration_lifting",)),
     Benchmark("task_scans_scooping", "Scooping on scan meshes: the simulator's category held out by family",
-              f"{PY} benchmarks/task_scans.py --task scooping_grains --presets clean,sl_2v_mesh "
-              "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 60,
-              needs=("calibration_scooping",)),
-    Benchmark("task_scans_scooping_levelled", "Scooping on scan meshes with the wrist levelling in the grains "
-              "(a candidate world)",
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh "
-              "--calibration {out}/scooping_calibration_levelled.json --out {out}/scooping_scans_levelled.json", 35,
-              needs=("calibration_scooping_levelled",)),
-    Benchmark("task_scans_scooping_shipped", "Scooping on scan meshes: bowls, mugs and the ladle in the shipped world",
+              "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 35,
+              needs=("calibration_scooping",)),
+    Benchmark("task_scans_scooping_shipped", "Scooping on scan meshes: bowls, mugs and the ladle as simulate does",
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh --shipped "
               "--families bowl,mug,ladle --calibration {out}/scooping_calibration.json "
               "--out {out}/scooping_scans_shipped.json", 6, needs=("calibration_scooping",)),

@@ -1,4 +1,4 @@
-"""How scooping's counts depend on its world: the box's width, grain size, grain friction and levelling wrists.
+"""How scooping's counts depend on its world: the box's width, grain size, grain friction and the wrist.
 
 A panel of rated ToolWeb tools, the first two of each family (by name) in the
 scooping ratings, each given its measured mass and held by its most plausible
@@ -55,18 +55,19 @@ SMALL = dict(grain_radius_m=SMALL_RADIUS_M, max_grains=1500,
 match the world's 87 mm and quadruple a trial's cost), up to 1500 of them, in a box of the shipped width in
 metres (``box_width_grains`` counts grains)."""
 WORLDS = {
-    "shipped (a box 7 grains wide)": {},
+    "shipped (version 6, a box 7 grains wide)": {},
+    "version 5: no levelling in the grains": {"level_in_grains": False},
     "a box 5 grains wide": {"box_width_grains": 5},
     "a box as wide as the tool (version 3)": {"box_width_grains": None},
-    "wrist levels the tool": {"wrist_scoop": True},
+    "version 5, the wrist levelling on the way up": {"level_in_grains": False, "wrist_scoop": True},
     "grain friction 0.4": {"grain_friction": 0.4},
     "grains 7 mm": SMALL,
-    "grains 7 mm, wrist levels": {**SMALL, "wrist_scoop": True},
-    "wrist levels in the grains": {"level_in_grains": True},
 }
-"""Each world's changes to the shipped ``SceneParams``. Friction 0.4: about dry rice or wheat on steel, against
-the group's 0.1. The box's width is the calibration's to choose (``scooping.WORLD_CHOICES``); here it shows what
-each width does to each tool."""
+"""Each world's changes to the shipped ``SceneParams`` (version 6: the wrist levels the tool in the grains).
+Version 5 lifted the tool with the forearm alone, the group's swing; its wrist option turned the tool level at
+the forearm's speed from the bottom of the swing (``wrist_scoop``). Friction 0.4: about dry rice or wheat on
+steel, against the group's 0.1. The box's width is the world's (5 x 7 grains, 7 across the swing); here it shows
+what each width does to each tool."""
 TRIALS = 3
 
 

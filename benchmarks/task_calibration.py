@@ -9,8 +9,8 @@ The physics comes from the task's world (``affordance_core/<task>.py``); the
 calibrated constants are the three category edges of the outcome, chosen
 from a grid, and, for a task whose outcome has a constant of its own
 (``Task.outcome_choices``: lifting's height of "lifted clear") or whose world
-has one (``Task.world_choices``: scooping's box, every tool simulated in
-each candidate world), that constant from its candidates, chosen with the
+has one (``Task.world_choices``: every tool simulated in each candidate
+world; scooping's has one since version 6), that constant from its candidates, chosen with the
 edges: for each tool family
 (``evaluation.tool_family``) the choice with the best exact agreement on all
 the other families (ties: lower mean category difference, then the earlier
@@ -29,10 +29,11 @@ A world whose design was chosen on ``benchmarks/scooping_world.py``'s panel
 outside it with ``--outside-panel K``: the held-out figures on tools that
 chose nothing.
 
-    PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --scene level_in_grains=true \
-        --world "box 7 grains wide" --outside-panel 2 --out /tmp/levelled.json
+    PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --scene level_in_grains=false \
+        --world "box 7 grains wide" --out /tmp/version5.json
 
-    PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --out benchmarks/scooping_calibration.json
+    PYTHONPATH=. python benchmarks/task_calibration.py --task scooping_grains --outside-panel 2 \
+        --out benchmarks/scooping_calibration.json
     PYTHONPATH=. python benchmarks/task_calibration.py --task lifting_pancake --out benchmarks/lifting_calibration.json
 """
 

@@ -17,6 +17,8 @@ from affordance_core.task import TASK_MODULES, get_task
 from tests.conftest import toolweb_model, worst_grip_turn_deg
 
 SCOOPING = get_task("scooping_grains")
+PINNED = (5.0, 3.0)
+"""mug_1 at 0.36 kg, seed "test", two trials in the shipped world (version 5's world: 17 and 6)."""
 
 
 def sphere_cloud(keep) -> tuple[Superquadric, np.ndarray]:
@@ -115,7 +117,7 @@ def test_the_forearm_goes_down_a_quarter_turn_waits_and_comes_back():
 
 
 def test_a_levelling_wrist_turns_the_tool_up_as_the_forearm_rises_then_keeps_it_level():
-    p = scooping.SceneParams(wrist_scoop=True)
+    p = scooping.SceneParams(wrist_scoop=True, level_in_grains=False)
     rise = p.settle_s + p.swing_arc_rad / p.swing_speed_rad_s + p.wait_s
     assert scooping.trial_duration_s(p) == scooping.trial_duration_s()
     assert scooping.pose_rad(rise - 0.1, p) == pytest.approx((0.5 * math.pi, 0.0))  # the way down is the world's
@@ -241,7 +243,7 @@ def test_a_spoon_held_in_the_hand_does_not_turn_in_the_grip_as_it_scoops(toolweb
 
 
 def test_a_mug_scooped_with_a_levelling_wrist_holds_grains(mug):
-    held = SCOOPING.simulate(mug, 1, seed="test", params=scooping.SceneParams(wrist_scoop=True))
+    held = SCOOPING.simulate(mug, 1, seed="test", params=scooping.SceneParams(wrist_scoop=True, level_in_grains=False))
     assert held.statuses == ("ok",) and held.score >= 3
 
 
@@ -255,7 +257,7 @@ def test_a_wrist_levelling_in_the_grains_turns_the_mouth_up_on_the_way_up_then_k
     for t in np.linspace(rise + math.pi / 6 + 1e-6, scooping.trial_duration_s(p), 7):
         assert scooping.level_rad(float(t), p) == pytest.approx(-scooping.pose_rad(float(t), p)[0])  # level
     for t in np.linspace(0.0, scooping.trial_duration_s(), 50):
-        assert scooping.level_rad(float(t)) == 0.0  # the shipped world never turns the tool
+        assert scooping.level_rad(float(t)) == 0.0  # no speed (build_scene's to set), no turn
     with pytest.raises(ValueError, match="choose one"):
         scooping.SceneParams(wrist_scoop=True, level_in_grains=True)
 
@@ -298,21 +300,22 @@ def test_the_simulated_tool_follows_the_levelling_pose(mug):
     assert turned_at and worst[0] < 1e-9
 
 
-def test_the_shipped_world_scoops_as_it_did_before_the_levelling_wrist(mug):
+def test_the_shipped_world_s_trials_are_those_of_simulator_version_6(mug):
     """Grains are chaotic: the hand placed a rounding apart changes a mug's count, so the shipped world's trials
-    are pinned to those of simulator version 5 before ``level_in_grains`` (its datasets' rows keep their base
-    keys)."""
-    assert SCOOPING.simulate(mug, 2, seed="test").outcomes == (17.0, 6.0)
+    are pinned; a change that moves them must bump ``scooping.SIM_VERSION`` (datasets' rows key on it)."""
+    assert scooping.SIM_VERSION == "6"
+    assert SCOOPING.simulate(mug, 2, seed="test").outcomes == PINNED
 
 
 def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_them(mug, pencil):
-    levelled = scooping.SceneParams(level_in_grains=True)
+    levelled = scooping.SceneParams()
+    assert levelled.level_in_grains
     closed = SCOOPING.build_scene(pencil, levelled)
     assert closed.params.level_speed_rad_s is None
-    assert all(len(pose) == 2 for pose in scooping._poses(closed.params))  # swung as in the shipped world
-    shipped = SCOOPING.build_scene(pencil)
-    assert np.array_equal(closed.elbow_m, shipped.elbow_m)
-    assert np.array_equal(closed.grain_lattice_m, shipped.grain_lattice_m)
+    assert all(len(pose) == 2 for pose in scooping._poses(closed.params))  # swung as in version 5's world
+    swung = SCOOPING.build_scene(pencil, scooping.SceneParams(level_in_grains=False))
+    assert np.array_equal(closed.elbow_m, swung.elbow_m)
+    assert np.array_equal(closed.grain_lattice_m, swung.grain_lattice_m)
     held = SCOOPING.simulate(mug, 1, seed="test", params=levelled)
     assert held.statuses == ("ok",) and held.score >= 3  # 5 (the world's swing: 16)
 
@@ -415,9 +418,8 @@ def test_the_built_in_ladle_is_held_with_its_open_bowl_up():
     assert (scooping.hold_rotation(shapes.mouth) @ shapes.mouth)[2] == pytest.approx(1.0)
 
 
-def test_the_calibration_chooses_between_the_box_s_sides_the_shipped_one_first():
-    first, *others = scooping.WORLD_CHOICES.values()
-    assert first == scooping.SceneParams() and [w.box_width_grains for w in others] == [5]
-    assert all(replace(w, box_width_grains=None) == replace(first, box_width_grains=None) for w in others)
+def test_the_calibration_simulates_the_shipped_world_alone():
+    """Version 6 calibrates the category edges only (version 5 also chose the box's side: 7 of the world's 5 x 7)."""
+    assert scooping.WORLD_CHOICES == {"box 7 grains wide": scooping.SceneParams()}
     with pytest.raises(ValueError, match="outcome choices and world choices"):
         replace(get_task("lifting_pancake"), world_choices=scooping.WORLD_CHOICES)
