@@ -10,7 +10,7 @@ SHARE_EDGES = (0.025, 0.775, 0.875)
 """Lifting's category edges of the mean share of the pancake's mass lifted clear over the trials: more than the
 first is 2, the second 3, the third 4. Chosen with ``lifting.SceneParams.clear_m`` on ToolWeb's ratings by best
 exact agreement (benchmarks/task_calibration.py; held out by family in docs/benchmarks.md)."""
-GRAINS_EDGES = (0.5, 2.5, 5.5)
+GRAINS_EDGES = (0.5, 2.5, 3.5)
 """Scooping's category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
 Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration.py; held out by family in
 docs/benchmarks.md), in version 6's world, where the wrist levels the tool in the grains. Until simulator

@@ -87,7 +87,7 @@ def test_the_world_that_tells_tools_apart_is_chosen_on_the_other_families(calibr
     assert "The world is chosen with them, from wide, narrow" in calibration.markdown(summary)
 
 
-def test_a_tool_is_simulated_in_every_candidate_world_the_shipped_one_first(calibration, toolweb):
+def test_a_tool_is_simulated_in_every_candidate_world_and_reused_only_for_the_same_worlds(calibration, toolweb):
     from affordance_core import scooping
 
     path = toolweb / "mug_1_3dwh.ply"
@@ -96,20 +96,21 @@ def test_a_tool_is_simulated_in_every_candidate_world_the_shipped_one_first(cali
     assert row["outcomes"] == row["choices"][next(iter(scooping.WORLD_CHOICES))]
     again = calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, row, None, None))
     assert again == {**row, "reused": True}
-    one_world = {**row, "choices": {k: v for k, v in list(row["choices"].items())[:1]}}
-    assert "reused" not in calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, one_world, None, None))
+    other_worlds = {**row, "choices": {**row["choices"], "box 5 grains wide": [0.0]}}  # version 5's two
+    assert "reused" not in calibration.simulate_tool(("scooping_grains", path, 0.2026, 3, 1, other_worlds, None,
+                                                       None))
 
 
 def test_a_candidate_world_is_the_shipped_candidates_changed_and_is_cached_apart(calibration, toolweb):
     from affordance_core import scooping
 
-    task = calibration.candidate_task("scooping_grains", {"level_in_grains": True}, ["box 7 grains wide"])
-    assert task.world_choices == {"box 7 grains wide": scooping.SceneParams(level_in_grains=True)}
+    task = calibration.candidate_task("scooping_grains", {"level_in_grains": False}, ["box 7 grains wide"])
+    assert task.world_choices == {"box 7 grains wide": scooping.SceneParams(level_in_grains=False)}  # version 5's
     assert calibration.candidate_task("scooping_grains").world_choices == scooping.WORLD_CHOICES
     job = ("scooping_grains", toolweb / "mug_1_3dwh.ply", 0.2026, 3, 1)
-    row = calibration.simulate_tool((*job, None, {"level_in_grains": True}, ["box 7 grains wide"]))
-    assert row["scene"] == {"level_in_grains": True} and list(row["choices"]) == ["box 7 grains wide"]
-    assert calibration.simulate_tool((*job, row, {"level_in_grains": True}, ["box 7 grains wide"]))["reused"]
+    row = calibration.simulate_tool((*job, None, {"level_in_grains": False}, ["box 7 grains wide"]))
+    assert row["scene"] == {"level_in_grains": False} and list(row["choices"]) == ["box 7 grains wide"]
+    assert calibration.simulate_tool((*job, row, {"level_in_grains": False}, ["box 7 grains wide"]))["reused"]
     assert "reused" not in calibration.simulate_tool((*job, row, {}, ["box 7 grains wide"]))  # the shipped world
 
 

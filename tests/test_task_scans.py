@@ -73,12 +73,12 @@ def test_another_tasks_calibration_or_families_with_no_rated_tool_are_refused_in
 
 
 def test_a_candidate_worlds_calibration_judges_copies_in_that_world_and_never_as_shipped(tmp_path, toolweb):
-    calibration = json.loads((BENCHMARK_RUN / "scooping_calibration_levelled.json").read_text())
-    assert calibration["scene"] == {"level_in_grains": True}
-    (tmp_path / "levelled.json").write_text(json.dumps(calibration))
+    calibration = {**json.loads((BENCHMARK_RUN / "scooping_calibration.json").read_text()),
+                   "scene": {"level_in_grains": False}}  # as if calibrated with --scene level_in_grains=false
+    (tmp_path / "version5.json").write_text(json.dumps(calibration))
     done = subprocess.run([sys.executable, str(REPO_ROOT / "benchmarks" / "task_scans.py"), "--task",
-                           "scooping_grains", "--shipped", "--calibration", str(tmp_path / "levelled.json"), "--out",
+                           "scooping_grains", "--shipped", "--calibration", str(tmp_path / "version5.json"), "--out",
                            str(tmp_path / "o.json")], cwd=REPO_ROOT, capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not the world shipped" in done.stderr
     task = benchmark_module("task_calibration").candidate_task("scooping_grains", calibration["scene"])
-    assert all(world.level_in_grains for world in task.world_choices.values())
+    assert not any(world.level_in_grains for world in task.world_choices.values())
