@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -104,13 +104,10 @@ class SceneParams:
     as the action part's lowest point rises out of them, and keeps it level while the forearm rises on; at most at
     ``level_speed_max_rad_s``. A closed tool, with no mouth to level, turns back up with the forearm. Off (version
     5): the group's swing, which lifts a spoon out of the grains with its mouth tipped 50-60 degrees from level. On
-    ToolWeb, held out by family, 81% exact and Spearman 0.74 against version 5's 61% and 0.38 (docs/tasks.md)."""
+    ToolWeb, held out by family, 76% exact and Spearman 0.62 against version 5's 61% and 0.38 (docs/tasks.md)."""
     level_speed_max_rad_s: float = 3.0
     """The levelling wrist's fastest turn (rad/s; chosen, not calibrated): a tool whose action part leaves the
     grains at once levels at this speed from the bottom of the swing."""
-    level_speed_rad_s: float | None = None
-    """The levelling wrist's speed (rad/s, on top of the forearm's): ``build_scene`` sets it from
-    ``level_in_grains`` and the scene; None, no levelling."""
     hand_held: bool = True
     """The arm's hand rides with the tool, its mass and inertia (``mjcf.held_tool``), so the grains do not turn
     a light spoon in the grip. False: the tool welded alone (as until version 3)."""
@@ -138,7 +135,7 @@ class SceneParams:
     other's mouth (version 5; until then every bowl was a closed ball and held 0-1 grains)."""
 
     def __post_init__(self):
-        if self.wrist_scoop and (self.level_in_grains or self.level_speed_rad_s is not None):
+        if self.wrist_scoop and self.level_in_grains:
             raise ValueError("wrist_scoop and level_in_grains are two ways of levelling: choose one "
                              "(SceneParams(wrist_scoop=True, level_in_grains=False))")
 
@@ -161,6 +158,9 @@ class Scene:
     action_middle_m: np.ndarray
     """The middle of the action part's bounding box in the positioned frame (3,), m: where the levelling wrist
     (``SceneParams.level_in_grains``) turns it about."""
+    level_speed_rad_s: float | None
+    """The levelling wrist's speed (rad/s, on top of the forearm's; ``level_rad``), set from the scene: None
+    where nothing is levelled (``level_in_grains`` off, or a closed tool)."""
     elbow_m: np.ndarray
     """The elbow in the world (3,), m."""
     grain_lattice_m: np.ndarray
@@ -236,17 +236,17 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     pieces = shapes.pieces
     hold = hold_rotation(shapes.mouth)
     grip = grip_m(model, p.arm)
-    if shapes.mouth is None:
-        p = replace(p, level_speed_rad_s=None)  # nothing to level: the world's way up
     every = np.vstack([v for vs in pieces.values() for v in vs])
     action = np.vstack(pieces[model.action_label])
     middle = 0.5 * (action.min(axis=0) + action.max(axis=0))
     held_every = _held(every, grip, hold, p.arm)
     diameter = 2.0 * p.grain_radius_m
     fill_m = p.layers * diameter
-    if p.level_in_grains and shapes.mouth is not None:
-        p = replace(p, level_speed_rad_s=_level_speed_rad_s(action, grip, hold, fill_m, p))
-    swept = np.stack([_held(action, grip, hold, p.arm, pose, middle) for pose in _poses(p)])  # (poses, n, 3)
+    # A closed tool has no mouth to level: it swings the world's way up.
+    speed = _level_speed_rad_s(action, grip, hold, fill_m, p) if p.level_in_grains and shapes.mouth is not None \
+        else None
+    poses = _poses(p, speed)
+    swept = np.stack([_held(action, grip, hold, p.arm, pose, middle) for pose in poses])  # (poses, n, 3)
     wall_height = fill_m + 2 * diameter
     # The elbow so high that the action part's lowest point passes the clearance above the floor; the box
     # under every pose in which the action part is below the grains' top, a grain to spare, so a full
@@ -264,7 +264,7 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     # is where the tool skims the grains' top.
     centre = np.array([lo[0] + 0.5 * size[0], 0.5 * (lo[1] + hi[1])])
     if p.box_width_grains is not None:
-        whole = np.stack([_held(every, grip, hold, p.arm, pose, middle) for pose in _poses(p)])
+        whole = np.stack([_held(every, grip, hold, p.arm, pose, middle) for pose in poses])
         centre[1], above = _across_side_walls(whole, centre, size, wall_height)
         elbow[2] = max(elbow[2], above)
     spec = world_spec(f"scooping_{model.name}", p.timestep_s, p.solver_iterations)
@@ -299,7 +299,8 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     m = spec.compile()
     body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
     return Scene(model=m, spec=spec, params=p, tool_vertices_m=held_every, action_vertices_m=action,
-                 mouth=shapes.mouth, grip_m=grip, action_middle_m=middle, elbow_m=elbow, grain_lattice_m=lattice,
+                 mouth=shapes.mouth, grip_m=grip, action_middle_m=middle, level_speed_rad_s=speed, elbow_m=elbow,
+                 grain_lattice_m=lattice,
                  tool_body=body("tool"), grain_bodies=np.array([body(f"grain_{i}") for i in range(len(lattice))]),
                  open_parts=shapes.open_parts)
 
@@ -369,30 +370,30 @@ def pose_rad(t_s: float, params: SceneParams = SceneParams()) -> tuple[float, fl
     return forearm, -min(t * p.swing_speed_rad_s, forearm) if p.wrist_scoop else 0.0
 
 
-def level_rad(t_s: float, params: SceneParams = SceneParams()) -> float:
-    """With ``level_speed_rad_s`` (``level_in_grains``), the levelling wrist's turn (rad about +Y, about the
-    action part's middle) at time ``t_s``: none until the way up starts, then up at that speed until the mouth
-    is level (the turn at minus the forearm's angle), then level. 0 throughout without it."""
+def level_rad(t_s: float, speed_rad_s: float | None, params: SceneParams = SceneParams()) -> float:
+    """The levelling wrist's turn (rad about +Y, about the action part's middle) at time ``t_s``, turning at
+    ``speed_rad_s`` (``Scene.level_speed_rad_s``): none until the way up starts, then up at that speed until the
+    mouth is level (the turn at minus the forearm's angle), then level. 0 throughout with None."""
     p = params
     t = t_s - p.settle_s - p.swing_arc_rad / p.swing_speed_rad_s - p.wait_s
-    if p.level_speed_rad_s is None or t <= 0.0:
+    if speed_rad_s is None or t <= 0.0:
         return 0.0
-    return -min(t * p.level_speed_rad_s, pose_rad(t_s, p)[0])
+    return -min(t * speed_rad_s, pose_rad(t_s, p)[0])
 
 
-def _poses(params: SceneParams) -> list[tuple[float, ...]]:
+def _poses(params: SceneParams, level_speed_rad_s: float | None = None) -> list[tuple[float, ...]]:
     """(forearm, wrist) poses 5 degrees of the forearm apart, down and back up (``pose_rad``): the elbow's height
-    and the box are sized over them all, so with ``wrist_scoop`` the tool dips a few mm less deep. With
-    ``level_speed_rad_s`` the way back up is (forearm, wrist, turn about the action part's middle)."""
+    and the box are sized over them all, so with ``wrist_scoop`` the tool dips a few mm less deep. With a
+    levelling speed (``level_rad``) the way back up is (forearm, wrist, turn about the action part's middle)."""
     p = params
     down = [(float(f), 0.0) for f in np.linspace(0.0, p.swing_arc_rad, 19)]
-    if not p.wrist_scoop and p.level_speed_rad_s is None:
+    if not p.wrist_scoop and level_speed_rad_s is None:
         return down
     # Back up, at the time the rising forearm passes each angle f.
     times = [p.settle_s + (2.0 * p.swing_arc_rad - f) / p.swing_speed_rad_s + p.wait_s for f, _ in down[1:]]
     if p.wrist_scoop:
         return down + [pose_rad(t, p) for t in times]
-    return down + [(*pose_rad(t, p), level_rad(t, p)) for t in times]
+    return down + [(*pose_rad(t, p), level_rad(t, level_speed_rad_s, p)) for t in times]
 
 
 def trial_duration_s(params: SceneParams = SceneParams()) -> float:
@@ -433,7 +434,7 @@ def run_trial(scene: Scene, setup: TrialSetup,
     end = trial_duration_s(p)
     unstable = False
     while d.time < end - 0.5 * p.timestep_s:
-        place(pose_rad(d.time + p.timestep_s, p), level_rad(d.time + p.timestep_s, p))
+        place(pose_rad(d.time + p.timestep_s, p), level_rad(d.time + p.timestep_s, scene.level_speed_rad_s, p))
         mujoco.mj_step(m, d)
         if observer is not None:
             observer(m, d)

@@ -249,16 +249,16 @@ def test_a_mug_scooped_with_a_levelling_wrist_holds_grains(mug):
 
 
 def test_a_wrist_levelling_in_the_grains_turns_the_mouth_up_on_the_way_up_then_keeps_it_level():
-    p = scooping.SceneParams(level_in_grains=True, level_speed_rad_s=2.0)
+    p = scooping.SceneParams()
     rise = p.settle_s + p.swing_arc_rad / p.swing_speed_rad_s + p.wait_s
     assert scooping.trial_duration_s(p) == scooping.trial_duration_s()
     assert scooping.pose_rad(rise + 0.3, p) == scooping.pose_rad(rise + 0.3)  # the forearm is the world's
-    assert scooping.level_rad(rise - 0.1, p) == 0.0
-    assert scooping.level_rad(rise + 0.3, p) == pytest.approx(-0.6)  # turning up at 2 rad/s
+    assert scooping.level_rad(rise - 0.1, 2.0, p) == 0.0
+    assert scooping.level_rad(rise + 0.3, 2.0, p) == pytest.approx(-0.6)  # turning up at 2 rad/s
     for t in np.linspace(rise + math.pi / 6 + 1e-6, scooping.trial_duration_s(p), 7):
-        assert scooping.level_rad(float(t), p) == pytest.approx(-scooping.pose_rad(float(t), p)[0])  # level
+        assert scooping.level_rad(float(t), 2.0, p) == pytest.approx(-scooping.pose_rad(float(t), p)[0])  # level
     for t in np.linspace(0.0, scooping.trial_duration_s(), 50):
-        assert scooping.level_rad(float(t)) == 0.0  # no speed (build_scene's to set), no turn
+        assert scooping.level_rad(float(t), None) == 0.0  # nothing levelled, no turn
     with pytest.raises(ValueError, match="choose one"):
         scooping.SceneParams(wrist_scoop=True, level_in_grains=True)
 
@@ -281,19 +281,19 @@ def test_the_simulated_tool_follows_the_levelling_pose(mug):
     """``run_trial`` places the hand where ``_held`` (which sizes the box and the elbow's height) says it is."""
     scene = SCOOPING.build_scene(mug, scooping.SceneParams(level_in_grains=True))
     p = scene.params
-    assert p.level_in_grains and 0.0 < p.level_speed_rad_s <= p.level_speed_max_rad_s
+    assert p.level_in_grains and 0.0 < scene.level_speed_rad_s <= p.level_speed_max_rad_s
     setup = replace(scooping.trial_setup("test", 0, p), elbow_shift_m=(0.0, 0.0), roll_error_rad=0.0)
     hold, worst = scooping.hold_rotation(scene.mouth), [0.0]
     turned_at = []
 
     def watch(_, data):
         t = float(data.time)
-        if scooping.level_rad(t, p) == 0.0:
+        level = scooping.level_rad(t, scene.level_speed_rad_s, p)
+        if level == 0.0:
             return
         turned_at.append(t)
         expected = scene.elbow_m + scooping._held(scene.action_vertices_m, scene.grip_m, hold, p.arm,
-                                                  (*scooping.pose_rad(t, p), scooping.level_rad(t, p)),
-                                                  scene.action_middle_m)
+                                                  (*scooping.pose_rad(t, p), level), scene.action_middle_m)
         placed = data.mocap_pos[0] + scene.action_vertices_m @ rotation(data.mocap_quat[0]).T
         worst[0] = max(worst[0], float(np.abs(placed - expected).max()))
 
@@ -312,8 +312,8 @@ def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_th
     levelled = scooping.SceneParams()
     assert levelled.level_in_grains
     closed = SCOOPING.build_scene(pencil, levelled)
-    assert closed.params.level_speed_rad_s is None
-    assert all(len(pose) == 2 for pose in scooping._poses(closed.params))  # swung as in version 5's world
+    assert closed.level_speed_rad_s is None
+    assert all(len(pose) == 2 for pose in scooping._poses(closed.params, closed.level_speed_rad_s))  # version 5's
     swung = SCOOPING.build_scene(pencil, scooping.SceneParams(level_in_grains=False))
     assert np.array_equal(closed.elbow_m, swung.elbow_m)
     assert np.array_equal(closed.grain_lattice_m, swung.grain_lattice_m)
@@ -332,7 +332,7 @@ def deepest_action_m(scene) -> float:
     p = scene.params
     hold = scooping.hold_rotation(scene.mouth)
     swept = [scooping._held(scene.action_vertices_m, scene.grip_m, hold, p.arm, pose, scene.action_middle_m)
-             for pose in scooping._poses(p)]
+             for pose in scooping._poses(p, scene.level_speed_rad_s)]
     return scene.elbow_m[2] + min(float(s[:, 2].min()) for s in swept)
 
 
