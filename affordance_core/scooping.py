@@ -57,7 +57,7 @@ FRAME_INTERVAL_S = 0.1
 SIM_VERSION = "6"
 """Bumped whenever a change here can change a trial's count."""
 BOX_WIDTHS_GRAINS = (7,)
-"""The world's box was 5 x 7 grains, and 7 lies across the swing (``WORLD_CHOICES``). Until version 5 which side
+"""The world's box was 5 x 7 grains, and 7 lies across the swing (``WORLD_CHOICES``). Through version 5 which side
 did was the task's second calibrated constant, chosen on all families: 7 (in version 4, with every bowl closed,
 5). Version 6 calibrates only the category edges, in the one world."""
 
