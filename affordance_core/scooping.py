@@ -242,9 +242,9 @@ def build_scene(model: ToolModel, params: SceneParams = SceneParams()) -> Scene:
     held_every = _held(every, grip, hold, p.arm)
     diameter = 2.0 * p.grain_radius_m
     fill_m = p.layers * diameter
-    # A closed tool has no mouth to level: it swings the world's way up.
-    speed = _level_speed_rad_s(action, grip, hold, fill_m, p) if p.level_in_grains and shapes.mouth is not None \
-        else None
+    speed = None  # a closed tool has no mouth to level: it swings the world's way up
+    if p.level_in_grains and shapes.mouth is not None:
+        speed = _level_speed_rad_s(action, grip, hold, fill_m, p)
     poses = _poses(p, speed)
     swept = np.stack([_held(action, grip, hold, p.arm, pose, middle) for pose in poses])  # (poses, n, 3)
     wall_height = fill_m + 2 * diameter
