@@ -108,7 +108,7 @@ def cell_of(sq: Superquadric, eta: np.ndarray, omega: np.ndarray, n_eta: int = N
     return row, col
 
 
-def _cell_corners(sq: Superquadric, n_eta: int, n_omega: int) -> np.ndarray:
+def cell_corners(sq: Superquadric, n_eta: int, n_omega: int) -> np.ndarray:
     """(n_eta, n_omega, 4, 3): each cell's four corners on the surface, world m."""
     eta, omega = sq.grid_angles(n_eta, n_omega)
     grid_e, grid_w = np.meshgrid(eta, omega, indexing="ij")
@@ -116,17 +116,19 @@ def _cell_corners(sq: Superquadric, n_eta: int, n_omega: int) -> np.ndarray:
     return np.stack([corners[:-1, :-1], corners[:-1, 1:], corners[1:, 1:], corners[1:, :-1]], axis=2)
 
 
+def cell_areas(sq: Superquadric, n_eta: int = N_ETA, n_omega: int = N_OMEGA) -> np.ndarray:
+    """(n_eta, n_omega, 3): each cell's outward area vector, m^2 (half the cross product of its diagonals)."""
+    corners = cell_corners(sq, n_eta, n_omega)
+    area = 0.5 * np.cross(corners[:, :, 2] - corners[:, :, 0], corners[:, :, 3] - corners[:, :, 1])
+    outward = np.sign(np.sum(area * (corners.mean(axis=2) - sq.centroid), axis=-1, keepdims=True))
+    return area * outward
+
+
 def mouth_direction(sq: Superquadric, covered: np.ndarray) -> np.ndarray | None:
     """The unit direction (3,) the bare cells face, their area-weighted outward normal; None when closed."""
     if covered.all():
         return None
-    n_eta, n_omega = covered.shape
-    corners = _cell_corners(sq, n_eta, n_omega)
-    # Each cell's area vector: half the cross product of its diagonals; outward by the superquadric's normal.
-    area = 0.5 * np.cross(corners[:, :, 2] - corners[:, :, 0], corners[:, :, 3] - corners[:, :, 1])
-    centre = corners.mean(axis=2)
-    outward = np.sign(np.sum(area * (centre - sq.centroid), axis=-1, keepdims=True))
-    total = np.sum((area * outward)[~covered], axis=0)
+    total = np.sum(cell_areas(sq, *covered.shape)[~covered], axis=0)
     norm = float(np.linalg.norm(total))
     return total / norm if norm > 1e-12 else None
 
@@ -135,7 +137,7 @@ def shell_pieces(sq: Superquadric, covered: np.ndarray, thickness_m: float) -> l
     """The covered cells as a wall ``thickness_m`` thick: one (8, 3) vertex set per cell (world m), the cell's
     corners and the same moved inward along the surface normal. Each set's convex hull is one piece."""
     n_eta, n_omega = covered.shape
-    corners = _cell_corners(sq, n_eta, n_omega)[covered]  # (k, 4, 3)
+    corners = cell_corners(sq, n_eta, n_omega)[covered]  # (k, 4, 3)
     if len(corners) == 0:
         return []
     flat = corners.reshape(-1, 3)
@@ -157,14 +159,14 @@ class ToolShapes:
 
 
 def part_openings(model: ToolModel, n_eta: int, n_omega: int,
-                  joined: tuple[Superquadric, tuple[int, ...]] | None = None
+                  joined: tuple[Superquadric, tuple[int, ...]] | None = None, only: Sequence[int] | None = None
                   ) -> dict[int, tuple[Superquadric, np.ndarray, float | None]]:
     """Each part the scenes build, in the model's order: its superquadric, its covered cells on an
     (n_eta, n_omega) grid and its ``inner_wall_share`` (``is_open`` judges them). Cells count as covered by any
     of the tool's points, so a part split in two halves closes up again, and where they lie inside another
     part. ``joined``: the action part's superquadric and the labels it stands for (``ToolModel.joined``): the
     action part is judged on it, by all their points, the other labels joined are left out, and only the parts
-    not joined count as cover."""
+    not joined count as cover. ``only``: judge these labels alone (the rest still cover)."""
     points = model.cloud.points
     reach = reach_m(points)
     surfaces = dict(model.parts)
@@ -173,7 +175,7 @@ def part_openings(model: ToolModel, n_eta: int, n_omega: int,
         surfaces[model.action_label], gone = joined[0], joined[1][1:]
     judged = {}
     for label, sq in surfaces.items():
-        if label in gone:
+        if label in gone or (only is not None and label not in only):
             continue
         others = [other for key, other in surfaces.items() if key != label and key not in gone]
         labels = joined[1] if joined is not None and label == model.action_label else (label,)

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from affordance_core import alteration, assembly, rows, scooping, shells
+from affordance_core import alteration, assembly, rows, scoop, scooping, shells
 from affordance_core.categories import GRAINS_EDGES, grains_category
 from affordance_core.cloud import ToolCloud
 from affordance_core.model import joined_action
@@ -158,7 +158,7 @@ def test_the_box_lies_under_the_bottom_of_the_swing_even_when_cut(mug):
                           (assembly.tool_pairs(pan, assembly.resolve_mass(pan)).first_model, cut)):
         scene = SCOOPING.build_scene(model, params)
         hold = scooping.hold_rotation(scene.mouth)
-        held = scooping._held(scene.action_vertices_m, scene.grip_m, hold, scene.params.arm)
+        held = scoop._held(scene.action_vertices_m, scene.grip_m, hold, scene.params.arm)
         bottom = scene.elbow_m + held @ scooping.forearm_rotation(0.5 * math.pi).T  # the forearm hanging
         grains_x = scene.grain_lattice_m[:, 0]
         assert grains_x.min() - scene.params.grain_radius_m <= bottom[:, 0].min()
@@ -267,13 +267,13 @@ def test_the_levelling_wrist_turns_the_tool_about_its_action_parts_middle(mug):
     scene = SCOOPING.build_scene(mug)
     hold, arm = scooping.hold_rotation(scene.mouth), scene.params.arm
     points = np.vstack([scene.action_vertices_m, scene.action_middle_m])
-    swung = scooping._held(points, scene.grip_m, hold, arm, (1.0, 0.0))
-    assert np.array_equal(scooping._held(points, scene.grip_m, hold, arm, (1.0, 0.0, 0.0), scene.action_middle_m),
+    swung = scoop._held(points, scene.grip_m, hold, arm, (1.0, 0.0))
+    assert np.array_equal(scoop._held(points, scene.grip_m, hold, arm, (1.0, 0.0, 0.0), scene.action_middle_m),
                           swung)  # no turn, the points bit for bit
-    turned = scooping._held(points, scene.grip_m, hold, arm, (1.0, 0.0, -1.0), scene.action_middle_m)
+    turned = scoop._held(points, scene.grip_m, hold, arm, (1.0, 0.0, -1.0), scene.action_middle_m)
     np.testing.assert_allclose(turned[-1], swung[-1], atol=1e-12)  # the middle stays where it is
     # Turned back by the forearm's angle, the tool lies as it does with the forearm level, shifted.
-    level = scooping._held(points, scene.grip_m, hold, arm, (0.0, 0.0))
+    level = scoop._held(points, scene.grip_m, hold, arm, (0.0, 0.0))
     np.testing.assert_allclose(turned - turned[-1], level - level[-1], atol=1e-12)
 
 
@@ -292,7 +292,7 @@ def test_the_simulated_tool_follows_the_levelling_pose(mug):
         if level == 0.0:
             return
         turned_at.append(t)
-        expected = scene.elbow_m + scooping._held(scene.action_vertices_m, scene.grip_m, hold, p.arm,
+        expected = scene.elbow_m + scoop._held(scene.action_vertices_m, scene.grip_m, hold, p.arm,
                                                   (*scooping.pose_rad(t, p), level), scene.action_middle_m)
         placed = data.mocap_pos[0] + scene.action_vertices_m @ rotation(data.mocap_quat[0]).T
         worst[0] = max(worst[0], float(np.abs(placed - expected).max()))
@@ -313,7 +313,7 @@ def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_th
     assert levelled.level_in_grains
     closed = SCOOPING.build_scene(pencil, levelled)
     assert closed.level_speed_rad_s is None
-    assert all(len(pose) == 2 for pose in scooping._poses(closed.params, closed.level_speed_rad_s))  # version 5's
+    assert all(len(pose) == 2 for pose in scoop._poses(closed.params, closed.level_speed_rad_s))  # version 5's
     swung = SCOOPING.build_scene(pencil, scooping.SceneParams(level_in_grains=False))
     assert np.array_equal(closed.elbow_m, swung.elbow_m)
     assert np.array_equal(closed.grain_lattice_m, swung.grain_lattice_m)
@@ -331,8 +331,8 @@ def deepest_action_m(scene) -> float:
     """The lowest the action part reaches over the swing (m above the box's floor), the elbow where it is built."""
     p = scene.params
     hold = scooping.hold_rotation(scene.mouth)
-    swept = [scooping._held(scene.action_vertices_m, scene.grip_m, hold, p.arm, pose, scene.action_middle_m)
-             for pose in scooping._poses(p, scene.level_speed_rad_s)]
+    swept = [scoop._held(scene.action_vertices_m, scene.grip_m, hold, p.arm, pose, scene.action_middle_m)
+             for pose in scoop._poses(p, scene.level_speed_rad_s)]
     return scene.elbow_m[2] + min(float(s[:, 2].min()) for s in swept)
 
 
@@ -366,9 +366,9 @@ def test_the_box_moves_across_to_where_the_tool_fits_between_its_walls():
     y = np.linspace(-0.08, 0.12, 21)
     tool = np.column_stack([np.zeros_like(y), y, np.full_like(y, 0.02)])[None]  # one pose, every point low
     size = np.array([0.3, 0.21])
-    centre_y, above = scooping._across_side_walls(tool, np.zeros(2), size, wall_height_m=0.15)
+    centre_y, above = scoop._across_side_walls(tool, np.zeros(2), size, wall_height_m=0.15)
     assert 0.015 < centre_y < 0.025 and above == -np.inf
-    _, narrow_above = scooping._across_side_walls(tool, np.zeros(2), np.array([0.3, 0.15]), 0.15)
+    _, narrow_above = scoop._across_side_walls(tool, np.zeros(2), np.array([0.3, 0.15]), 0.15)
     assert narrow_above == pytest.approx(0.13)
 
 
