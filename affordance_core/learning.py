@@ -15,11 +15,11 @@ import numpy as np
 from affordance_core.categories import depth_category
 from affordance_core.errors import ToolInputError
 from affordance_core.evaluation import fit_mass_thresholds, majority_category, tool_class
-from affordance_core.features import FEATURES_VERSION
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES
 from affordance_core.nets import HIDDEN, split_indices, train_net
-from affordance_core.predictor import (AXES, Predictor, check_offset, checked_knots, depth_target, net_view,
-                                        offset_depth_target, to_category_scale, transformed_inputs)
+from affordance_core.predictor import (AXES, Predictor, check_log1p, check_offset, checked_knots, depth_target,
+                                        net_view, offset_depth_target, to_category_scale, transformed_inputs)
+from affordance_core.rows import features_version
 from affordance_core.strike import nail_travel_m
 from affordance_core.task import DEFAULT_TASK, task_spec
 from affordance_core.tools import BUILTIN_TOOLS
@@ -60,6 +60,7 @@ class PredictorSpec:
     offset: tuple[str, float] | None = None  # log_depth only: learn it less this input's depth (up to a ceiling, m)
     offset_bounds: bool = False  # with offset: its depth taken as a bound, so the nets learn only a cost
     offset_stop: str | None = None  # with offset: the input (m) its depth stops at (0 at least); nets don't read it
+    log1p_inputs: tuple[str, ...] = ()  # taken as log(1 + x): counts that are 0 for many tools
 
 
 OURS = "MB+IM"
@@ -69,6 +70,12 @@ _OURS_SWING = PredictorSpec(OURS, SWING_INPUTS, None,
                             log_inputs=("a1", "a2", "a3", "dist_centers") + INERTIA_NAMES + ("mass_kg",),
                             log_depth=True)
 """Ours as every task but hammering learns it (``task_specs``), and as hammering's did before the ideal blow."""
+TASK_INPUTS = {"scooping_grains": ("scoop_grains",)}
+"""What ours reads for a task beside the swing's inputs, each taken as log(1 + x). Scooping's: the grains its ideal scoop
+carries out of the box (``scoop.ideal_scoop_grains``), as hammering's reads its ideal blow. A superquadric's vector
+is the same for a bowl and a ball, so without it ours cannot tell an open part from a closed one; held out by
+family on ToolWeb it moved ours' category to its simulator's from 0.50 to 0.28 categories apart in a prototype on
+the study's rows (docs/tasks.md has the shipped figure)."""
 PREDICTOR_SPECS: dict[str, PredictorSpec] = {
     "HO": PredictorSpec("HO", VECTOR_INPUTS, ("hammer",),
                         description="thesis: hammer variants only, the 10-vector"),
@@ -112,11 +119,11 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                     category: Callable[[float], int] = depth_category, unit: str = "m",
                     category_knots: Sequence[float] | None = None, sorted_axes: bool = False,
                     offset: tuple[str, float] | None = None, offset_bounds: bool = False,
-                    offset_stop: str | None = None) -> Predictor:
+                    offset_stop: str | None = None, log1p_inputs: Sequence[str] = ()) -> Predictor:
     """An ensemble of ``members`` nets of ``hidden`` units on one seeded 70/15/15 split of (x, outcome): a
     nail's depth in m by default, else a task's outcome in ``unit``, graded by ``category``.
 
-    Inputs (the ``log_inputs`` as logs) are standardised on the training rows
+    Inputs (the ``log_inputs`` as logs, the ``log1p_inputs`` as log(1 + x)) are standardised on the training rows
     (constant columns get scale 1); so is the target, the outcome or, with
     ``log_depth``, log(1 + depth in mm), or with ``category_knots`` the outcome on the category scale
     (:func:`to_category_scale`); with ``offset`` (an input and a ceiling, m; log depths only) the log depth less
@@ -135,15 +142,16 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
         raise ValueError(f"{name}: {len(x)} rows are too few to train on (need at least 20)")
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
         raise ValueError(f"{name}: the training rows hold NaN or infinite values")
-    inputs, log_inputs = tuple(inputs), tuple(log_inputs)
+    inputs, log_inputs, log1p_inputs = tuple(inputs), tuple(log_inputs), tuple(log1p_inputs)
     if set(log_inputs) - set(inputs):
         raise ValueError(f"{name}: log inputs {sorted(set(log_inputs) - set(inputs))} are not inputs")
     if sorted_axes and not set(AXES) <= set(inputs):
         raise ValueError(f"{name}: sorted_axes needs the inputs {', '.join(AXES)}")
     train, val, test = split_indices(len(x), split_seed)
     check_offset(name, inputs, log_depth, offset, offset_bounds, offset_stop, log_inputs, sorted_axes)
+    check_log1p(name, inputs, log_inputs, log1p_inputs, offset_stop)
     seen, names = net_view(x, inputs, offset_stop)
-    xl = transformed_inputs(seen, names, log_inputs, sorted_axes)
+    xl = transformed_inputs(seen, names, log_inputs, sorted_axes, log1p_inputs)
     x_mean, x_scale = xl[train].mean(axis=0), xl[train].std(axis=0)
     x_scale = np.where(x_scale > 1e-12, x_scale, 1.0)
     knots = None if category_knots is None else checked_knots(tuple(category_knots))
@@ -166,7 +174,7 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
         runs.append(run)
     predictor = Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), log_inputs=log_inputs,
                           log_depth=log_depth, category_knots=knots, sorted_axes=sorted_axes, offset=offset,
-                          offset_bounds=offset_bounds, offset_stop=offset_stop)
+                          offset_bounds=offset_bounds, offset_stop=offset_stop, log1p_inputs=log1p_inputs)
     members_pred = predictor.predict_members(x[test])
     member_metrics = [regression_metrics(y[test], p, category, unit) for p in members_pred]
     metrics = {"rows": {"train": int(len(train)), "validation": int(len(val)), "test": int(len(test))},
@@ -175,7 +183,8 @@ def train_predictor(name: str, inputs: Sequence[str], x: np.ndarray, y: np.ndarr
                "test_members_std": {k: float(np.std([m[k] for m in member_metrics])) for k in member_metrics[0]},
                "epochs": [r["epochs"] for r in runs], "stops": [r["stop"] for r in runs]}
     return Predictor(name, inputs, x_mean, x_scale, y_mean, y_scale, tuple(nets), metrics, dict(meta or {}),
-                     log_inputs, log_depth, knots, sorted_axes, offset, offset_bounds, offset_stop)
+                     log_inputs, log_depth, knots, sorted_axes, offset, offset_bounds, offset_stop,
+                     log1p_inputs=log1p_inputs)
 
 
 def table_hash(columns: Mapping[str, Sequence]) -> str:
@@ -253,9 +262,13 @@ def task_specs(task: str) -> dict[str, PredictorSpec]:
                 bases = tuple(tool if b == "hammer" else b for b in spec.bases)
                 specs[name] = replace(spec, name=name, bases=bases, description=spec.description.replace(
                     "thesis:", f"thesis-style, {task}:").replace("hammer", tool))
-    specs[OURS] = replace(_OURS_SWING, log_depth=False, category_knots=task_spec(task).category_knots,
-                          sorted_axes=task_spec(task).sorted_action_axes,
-                          description=_OURS_SWING.description.replace("ours:", f"ours, {task}:"))
+    extra = TASK_INPUTS.get(task, ())
+    described = _OURS_SWING.description.replace("ours:", f"ours, {task}:")
+    if extra:
+        described = described.replace("; sizes", f", {', '.join(extra)} (as log(1 + x)); sizes")
+    specs[OURS] = replace(_OURS_SWING, inputs=_OURS_SWING.inputs + extra, log1p_inputs=extra, log_depth=False,
+                          category_knots=task_spec(task).category_knots,
+                          sorted_axes=task_spec(task).sorted_action_axes, description=described)
     return specs
 
 
@@ -272,7 +285,7 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
         raise ToolInputError(where, f"{len(x)} usable rows for {spec.name} (bases "
                              f"{', '.join(spec.bases) if spec.bases else 'any'}); generate them first")
     columns = {n: x[:, i] for i, n in enumerate(spec.inputs)} | {"outcome": y}
-    meta = {"task": task.name, "unit": task.unit, "features_version": FEATURES_VERSION, "dataset": dataset,
+    meta = {"task": task.name, "unit": task.unit, "features_version": features_version(task.name), "dataset": dataset,
             "dataset_hash": table_hash(columns),
             "rows": int(len(x)), "bases": bases, "held_out_classes": list(held_out_classes), **(meta or {}),
             "description": spec.description, "baselines": baselines(y, mass, task.category),
@@ -281,7 +294,7 @@ def train_from_table(registered: str, spec: PredictorSpec, table, *, dataset: st
                            log_inputs=spec.log_inputs, hidden=spec.hidden, log_depth=spec.log_depth,
                            category=task.category, unit=task.unit, category_knots=spec.category_knots,
                            sorted_axes=spec.sorted_axes, offset=spec.offset, offset_bounds=spec.offset_bounds,
-                           offset_stop=spec.offset_stop)
+                           offset_stop=spec.offset_stop, log1p_inputs=spec.log1p_inputs)
 
 
 COST_SHARES = (0.0, 0.25, 0.5, 0.75, 1.0)

@@ -52,10 +52,14 @@ class Predictor:
     cost_share: float = 1.0
     """With ``offset``: the share of each net's difference taken (0: the offset's depth alone), chosen by
     family folds (``learning.choose_cost_shares``)."""
+    log1p_inputs: tuple[str, ...] = ()
+    """Inputs taken as log(1 + x) before standardising: counts that are 0 for many tools (a closed part's
+    capacity) and span decades for the rest."""
 
     def __post_init__(self) -> None:
         check_offset(self.name, self.inputs, self.log_depth, self.offset, self.offset_bounds, self.offset_stop,
                       self.log_inputs, self.sorted_axes)
+        check_log1p(self.name, self.inputs, self.log_inputs, self.log1p_inputs, self.offset_stop)
         if not 0.0 <= self.cost_share <= 1.0 or (self.offset is None and self.cost_share != 1.0):
             raise ValueError(f"{self.name}: a cost share is between 0 and 1, and only with an offset")
         read = len(self.inputs) - (self.offset_stop is not None)
@@ -88,7 +92,8 @@ class Predictor:
             raise ValueError(f"{self.name} takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
                              f"got {x.shape[1]}")
         seen, names = net_view(x, self.inputs, self.offset_stop)
-        z = (transformed_inputs(seen, names, self.log_inputs, self.sorted_axes) - self.x_mean) / self.x_scale
+        z = (transformed_inputs(seen, names, self.log_inputs, self.sorted_axes, self.log1p_inputs)
+             - self.x_mean) / self.x_scale
         out = np.stack([net.forward(z) for net in self.nets]) * self.y_scale + self.y_mean
         return np.minimum(out, 0.0) if self.offset is not None and self.offset_bounds else out
 
@@ -117,13 +122,14 @@ class Predictor:
     def to_dict(self) -> dict:
         knots = {} if self.category_knots is None else {"category_knots": list(self.category_knots)}
         axes = {"sorted_axes": True} if self.sorted_axes else {}
+        log1p = {"log1p_inputs": list(self.log1p_inputs)} if self.log1p_inputs else {}
         extras = ({"bounds": True} if self.offset_bounds else {}) | \
             ({"stop": self.offset_stop} if self.offset_stop is not None else {}) | \
             ({"share": self.cost_share} if self.cost_share != 1.0 else {})
         offset = {} if self.offset is None else {"offset": {"input": self.offset[0], "ceiling": self.offset[1],
                                                             **extras}}
         return {"name": self.name, "inputs": list(self.inputs), "log_inputs": list(self.log_inputs),
-                "log_depth": self.log_depth, **knots, **axes, **offset,
+                "log_depth": self.log_depth, **log1p, **knots, **axes, **offset,
                 "scaler": {"x_mean": self.x_mean.tolist(), "x_scale": self.x_scale.tolist(),
                            "y_mean": self.y_mean, "y_scale": self.y_scale},
                 "nets": [{"w1": n.w1.tolist(), "b1": n.b1.tolist(), "w2": n.w2.tolist(), "b2": n.b2}
@@ -146,6 +152,9 @@ class Predictor:
             raise ValueError("log_inputs must be inputs")
         if not all(isinstance(name, str) for name in inputs) or len(set(inputs)) != len(inputs):
             raise ValueError("inputs must be distinct names")
+        log1p_inputs = tuple(data.get("log1p_inputs", ()))
+        if set(log1p_inputs) - set(inputs) or set(log1p_inputs) & set(log_inputs):
+            raise ValueError("log1p_inputs must be inputs, none of them log_inputs")
         if not isinstance(data.get("log_depth", False), bool):
             raise ValueError("log_depth must be true or false")
         sorted_axes = data.get("sorted_axes", False)
@@ -187,7 +196,7 @@ class Predictor:
                    metrics=dict(data.get("metrics", {})), meta=dict(data.get("meta", {})), log_inputs=log_inputs,
                    log_depth=bool(data.get("log_depth", False)), category_knots=knots, sorted_axes=sorted_axes,
                    offset=offset, offset_bounds=offset_bounds, offset_stop=offset_stop,
-                   cost_share=float(cost_share))
+                   cost_share=float(cost_share), log1p_inputs=log1p_inputs)
 
 
 _LOG_FLOOR = 1e-12
@@ -236,6 +245,13 @@ def check_offset(name: str, inputs: Sequence[str], log_depth: bool, offset: tupl
                          f"nor a sorted axis")
 
 
+def check_log1p(name: str, inputs: Sequence[str], log_inputs: Sequence[str], log1p_inputs: Sequence[str],
+                stop: str | None = None) -> None:
+    if set(log1p_inputs) - set(inputs) or set(log1p_inputs) & set(log_inputs) or stop in log1p_inputs:
+        raise ValueError(f"{name}: log1p inputs {', '.join(log1p_inputs)} must be inputs the nets read, none of "
+                         f"them a log input")
+
+
 CATEGORY_SCALE = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
 """Where a task's ``category_knots`` land on the category scale: category k spans k - 0.5 to k + 0.5."""
 
@@ -271,11 +287,12 @@ AXES = ("a1", "a2", "a3")
 """The action part's semi-axes (m) among the inputs, which ``sorted_axes`` takes thinnest first."""
 
 
-def transformed_inputs(x: np.ndarray, inputs: Sequence[str], log_inputs: Sequence[str], sorted_axes: bool = False
-                 ) -> np.ndarray:
+def transformed_inputs(x: np.ndarray, inputs: Sequence[str], log_inputs: Sequence[str], sorted_axes: bool = False,
+                       log1p_inputs: Sequence[str] = ()) -> np.ndarray:
     """``x`` with, if ``sorted_axes``, the :data:`AXES` columns sorted ascending in each row, then the
-    ``log_inputs`` columns replaced by their natural log (floored at 1e-12)."""
-    if not log_inputs and not sorted_axes:
+    ``log_inputs`` columns replaced by their natural log (floored at 1e-12) and the ``log1p_inputs`` by
+    log(1 + x) (x floored at 0)."""
+    if not log_inputs and not sorted_axes and not log1p_inputs:
         return x
     x = np.array(x, dtype=float)
     if sorted_axes:
@@ -283,4 +300,6 @@ def transformed_inputs(x: np.ndarray, inputs: Sequence[str], log_inputs: Sequenc
         x[:, cols] = np.sort(x[:, cols], axis=1)
     cols = [inputs.index(name) for name in log_inputs]
     x[:, cols] = np.log(np.maximum(x[:, cols], _LOG_FLOOR))
+    cols = [inputs.index(name) for name in log1p_inputs]
+    x[:, cols] = np.log1p(np.maximum(x[:, cols], 0.0))
     return x

@@ -15,7 +15,7 @@ import time
 from collections.abc import Sequence
 from datetime import datetime, timezone
 
-from affordance_core.features import FEATURES_VERSION, feature_row
+from affordance_core.features import SCOOP_VERSION, FEATURES_VERSION, feature_row
 from affordance_core.model import ToolModel
 from affordance_core.shells import FACING_IN_COS, INNER_WALL_SHARE
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version
@@ -28,26 +28,34 @@ N_TRIALS = 10
 lifting's mean)."""
 
 
-KEYED_FEATURES = {DEFAULT_TASK: ("blow_depth_m", "box_clearance_m")}
+KEYED_FEATURES = {DEFAULT_TASK: ("blow_depth_m", "box_clearance_m"), "scooping_grains": ("scoop_grains",)}
 """Feature columns a task's predictors read that its rows of before them lack (null, read from older files):
-its base keys name them and ``features.FEATURES_VERSION``, so rows without them or of another formula are of
-an older base version: ``generate`` brings those of an earlier formula up to date (:func:`carried_row`) and
-simulates the others anew."""
+its base keys name them and the version of their formulas (:data:`KEYED_VERSIONS`), so rows without them or of
+another formula are of an older base version: ``generate`` brings those up to date (:func:`carried_row`) and
+simulates only rows of another simulator anew."""
+KEYED_VERSIONS = {DEFAULT_TASK: FEATURES_VERSION, "scooping_grains": SCOOP_VERSION}
+"""The version of each task's keyed features' formulas (``features.FEATURES_VERSION``, ``SCOOP_VERSION``);
+version 0 of a task's keys names none of them, as before its predictors read any."""
+
+
+def features_version(task: str) -> int:
+    """The version of ``task``'s keyed features' formulas (:data:`KEYED_VERSIONS`; 0 for a task with none)."""
+    return KEYED_VERSIONS.get(task, 0)
 
 
 def base_key(model: ToolModel, task: str = DEFAULT_TASK, features_version: int | None = None) -> str:
     """16 hex chars identifying the base tool's geometry and density, the task (hammering's keys name none,
-    as before there were others), its simulator version, its ``KEYED_FEATURES`` (and the version of their
-    formulas after the first: ``features_version``, default ``features.FEATURES_VERSION``), for a cloud whose
-    normals are a mesh's faces' the inner wall an open part must show (``shells.INNER_WALL_SHARE``,
-    ``FACING_IN_COS``) and, for an open action part or one with parts joined to it, how its variants are
-    realised (``alteration.OPEN_REALISATION``, ``JOINED_REALISATION``)."""
+    as before there were others), its simulator version, its ``KEYED_FEATURES`` from version 1 of their
+    formulas (and the version after the first: ``features_version``, default the task's, :data:`KEYED_VERSIONS`),
+    for a cloud whose normals are a mesh's faces' the inner wall an open part must show
+    (``shells.INNER_WALL_SHARE``, ``FACING_IN_COS``) and, for an open action part or one with parts joined to it,
+    how its variants are realised (``alteration.OPEN_REALISATION``, ``JOINED_REALISATION``)."""
     named = "" if task == DEFAULT_TASK else f"task={task}|"
     h = hashlib.sha256(f"{model.name}|{model.grasp_label}|{model.action_label}|{model.density_kg_m3!r}|"
                        f"{named}sim={sim_version(task)}".encode())
-    if task in KEYED_FEATURES:
+    version = KEYED_VERSIONS.get(task, 0) if features_version is None else features_version
+    if task in KEYED_FEATURES and version > 0:
         h.update(f"features={','.join(KEYED_FEATURES[task])}".encode())
-        version = FEATURES_VERSION if features_version is None else features_version
         if version > 1:  # the first version's keys, as they were written, name none
             h.update(f"|features_version={version}".encode())
     for label in sorted(model.parts):
@@ -99,10 +107,9 @@ def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params:
 
 def earlier_base_keys(model: ToolModel, task: str = DEFAULT_TASK) -> set[str]:
     """The keys (:func:`base_key`) the base tool had under the earlier versions of its task's feature formulas
-    (``features.FEATURES_VERSION``): its geometry, density, task and simulator the same."""
-    if task not in KEYED_FEATURES:
-        return set()
-    return {base_key(model, task, version) for version in range(1, FEATURES_VERSION)}
+    (:data:`KEYED_VERSIONS`), from version 0, before its predictors read any: its geometry, density, task and
+    simulator the same."""
+    return {base_key(model, task, version) for version in range(features_version(task))}
 
 
 def carried_row(base: ToolModel, base_key: str, row: dict, earlier_keys: set[str],

@@ -17,8 +17,8 @@ from affordance_core.assembly import ToolPairs
 from affordance_core.errors import ToolInputError
 from affordance_core.learning import OURS
 from affordance_core.predictor import Predictor
-from affordance_core.features import FEATURES_VERSION, feature_row
-from affordance_core.rows import KEYED_FEATURES
+from affordance_core.features import feature_row
+from affordance_core.rows import KEYED_FEATURES, features_version
 from affordance_core.task import DEFAULT_TASK, Task, get_task, task_spec
 from affordance_core.trials import TrialsResult
 
@@ -69,11 +69,11 @@ def warn_stale_features(predictor: Predictor) -> None:
     """Warn where a predictor reads features whose formula changed since it was trained (its meta's
     ``features_version``, none before it was recorded): its inputs are no longer what it learnt from."""
     keyed = set(KEYED_FEATURES.get(predictor.task, ())) & set(predictor.inputs)
-    trained = predictor.meta.get("features_version")
-    if keyed and trained != FEATURES_VERSION:
+    trained, now = predictor.meta.get("features_version"), features_version(predictor.task)
+    if keyed and trained != now:
         version = "an unrecorded version" if trained is None else f"version {trained}"
         warnings.warn(f"{predictor.name}: trained on {version} of the formulas of {', '.join(sorted(keyed))}, "
-                      f"which are version {FEATURES_VERSION} now; retrain it on a dataset generated again (its rows "
+                      f"which are version {now} now; retrain it on a dataset generated again (its rows "
                       f"are carried over)", stacklevel=2)
 
 

@@ -83,6 +83,7 @@ DATASET_SCHEMA = pa.schema(
     + [pa.field("x_offset_m", pa.float64()),
        pa.field("blow_depth_m", pa.float64()),                  # affordance_core.strike.ideal_blow's depth
        pa.field("box_clearance_m", pa.float64()),               # affordance_core.strike.box_clearance_m
+       pa.field("scoop_grains", pa.float64()),                  # affordance_core.scoop.ideal_scoop_grains
        pa.field("trial_outcomes", pa.list_(pa.float64())),     # in the task's unit (hammering: depth, m)
        pa.field("trial_statuses", pa.list_(pa.string())),      # affordance_core.trials.TRIAL_STATUSES
        pa.field("outcome", pa.float64()),                        # the trials' score: Task.aggregate
@@ -274,9 +275,9 @@ def _failed_files(name: str, store) -> list[Path]:
 
 def _legacy_upgraded(table: pa.Table) -> pa.Table:
     """A table of an older schema in the current one: no ``base_key``, the legacy key; no ``task``,
-    hammering's (its depth columns renamed); ``mode_outcome`` renamed ``outcome``; no ``blow_depth_m`` or
-    ``box_clearance_m``, null (hammering's base keys name the columns since, so such rows are of an older base
-    version there)."""
+    hammering's (its depth columns renamed); ``mode_outcome`` renamed ``outcome``; no ``blow_depth_m``,
+    ``box_clearance_m`` or ``scoop_grains``, null (the base keys of the task that reads them name the columns
+    since, so such rows are of an older base version there)."""
     names = table.schema.names
     if "base_key" not in names and "base" in names:
         column = pa.array([LEGACY_BASE_KEY] * table.num_rows, pa.string())
@@ -288,7 +289,8 @@ def _legacy_upgraded(table: pa.Table) -> pa.Table:
     if "task" not in names and "base_key" in names:
         column = pa.array([DEFAULT_TASK] * table.num_rows, pa.string())
         table = table.add_column(names.index("base_key") + 1, DATASET_SCHEMA.field("task"), column)
-    for after, added in (("x_offset_m", "blow_depth_m"), ("blow_depth_m", "box_clearance_m")):
+    for after, added in (("x_offset_m", "blow_depth_m"), ("blow_depth_m", "box_clearance_m"),
+                         ("box_clearance_m", "scoop_grains")):
         names = table.schema.names
         if added not in names and after in names:
             table = table.add_column(names.index(after) + 1, DATASET_SCHEMA.field(added),
