@@ -97,7 +97,7 @@ def variant_row(base: ToolModel, base_key: str, variant: Variant, method_params:
     model = apply_vector(base, variant.vector)
     scene = task.build_scene(model)
     result = task.simulate(model, n_trials, seed=variant.variant_id, scene=scene)
-    return {**_design(variant, base_key, method_params), **feature_row(model),
+    return {**_design(variant, base_key, method_params), **feature_row(model, variant.task),
             "density_kg_m3": float(model.density_kg_m3),
             "trial_outcomes": [float(d) for d in result.outcomes], "trial_statuses": list(result.statuses),
             "outcome": float(result.score), "category": int(result.category),
@@ -128,7 +128,7 @@ def carried_row(base: ToolModel, base_key: str, row: dict, earlier_keys: set[str
     task = get_task(row["task"])
     model = apply_vector(base, row["requested_vector"])
     score = AGGREGATES[task.aggregate](tuple(row["trial_outcomes"]), task.bin_width, n_trials)
-    return {**row, "base_key": base_key, **feature_row(model), "density_kg_m3": float(model.density_kg_m3),
+    return {**row, "base_key": base_key, **feature_row(model, row["task"]), "density_kg_m3": float(model.density_kg_m3),
             "outcome": float(score), "category": int(task.category(score)), "created_at": _now()}
 
 

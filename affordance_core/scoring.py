@@ -41,9 +41,11 @@ class Prediction:
 
 
 def predict_pairs(pairs: ToolPairs, predictors: Sequence[Predictor]) -> dict[tuple[int, int], dict[str, Prediction]]:
-    """Every predictor's prediction for every pair (:func:`predict_rows` on each pair's ``feature_row``)."""
+    """Every predictor's prediction for every pair (:func:`predict_rows` on each pair's ``feature_row``, for the
+    predictors' task)."""
     keys = list(pairs.models)
-    rows = [feature_row(pairs.models[key]) for key in keys]
+    tasks = {p.task for p in predictors}
+    rows = [feature_row(pairs.models[key], next(iter(tasks)) if len(tasks) == 1 else None) for key in keys]
     out: dict[tuple[int, int], dict[str, Prediction]] = {key: {} for key in keys}
     for predictor in predictors:
         for key, prediction in zip(keys, predict_rows(rows, predictor)):
