@@ -71,11 +71,10 @@ _OURS_SWING = PredictorSpec(OURS, SWING_INPUTS, None,
                             log_depth=True)
 """Ours as every task but hammering learns it (``task_specs``), and as hammering's did before the ideal blow."""
 TASK_INPUTS = {"scooping_grains": ("scoop_grains",)}
-"""What ours reads for a task beside the swing's inputs, each taken as log(1 + x). Scooping's: the grains its ideal scoop
-carries out of the box (``scoop.ideal_scoop_grains``), as hammering's reads its ideal blow. A superquadric's vector
-is the same for a bowl and a ball, so without it ours cannot tell an open part from a closed one; held out by
-family on ToolWeb it moved ours' category to its simulator's from 0.50 to 0.28 categories apart in a prototype on
-the study's rows (docs/tasks.md has the shipped figure)."""
+"""What ours reads for a task beside the swing's inputs, each taken as log(1 + x). Scooping's: the grains its
+ideal scoop carries out of the box (``scoop.ideal_scoop_grains``), as hammering's reads its ideal blow. A
+superquadric's vector is the same for a bowl and a ball, so without it ours cannot tell an open part from a closed
+one (docs/tasks.md)."""
 PREDICTOR_SPECS: dict[str, PredictorSpec] = {
     "HO": PredictorSpec("HO", VECTOR_INPUTS, ("hammer",),
                         description="thesis: hammer variants only, the 10-vector"),

@@ -74,3 +74,16 @@ def test_the_ideal_scoop_fills_a_bowl_but_not_a_pan_that_rests_on_the_box_walls(
     where = scoop.layout(bowl)
     assert scoop.ideal_scoop_grains(bowl, where=where) == scoop.ideal_scoop_grains(bowl)
     assert where.elbow_m[2] > where.fill_m  # the elbow above the grains, the bowl below it
+
+
+def test_scooping_rows_from_before_the_ideal_scoop_are_carried_over_not_simulated(toolweb):
+    """Scooping's base keys name the ideal scoop (version 1); a row keyed before it (version 0, no features
+    named) is of an earlier version of the same simulator, which ``generate`` carries over with its trials."""
+    from affordance_core import rows
+
+    mug = toolweb_model("mug_1", 0.36, "scooping_grains")
+    key = rows.base_key(mug, "scooping_grains")
+    assert rows.features_version("scooping_grains") == 1 and rows.features_version("lifting_pancake") == 0
+    assert rows.base_key(mug, "scooping_grains", 0) in rows.earlier_base_keys(mug, "scooping_grains")
+    assert key not in rows.earlier_base_keys(mug, "scooping_grains")
+    assert rows.earlier_base_keys(mug, "lifting_pancake") == set()

@@ -80,7 +80,7 @@ def test_hammering_rows_from_before_the_ideal_blow_or_the_clearance_are_of_an_ol
     monkeypatch.setattr(rows, "KEYED_FEATURES", {})
     assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # generate writes them anew
     monkeypatch.undo()
-    monkeypatch.setattr(rows, "FEATURES_VERSION", 1)  # rows whose ideal blow had no friction on the nail head
+    monkeypatch.setitem(rows.KEYED_VERSIONS, "hammering", 1)  # rows whose ideal blow had no friction on the nail head
     assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]
     assert rows.base_key(models["spatula"], "lifting_pancake") == keys["lifting_pancake"]  # its MB+IM reads no blow
 
