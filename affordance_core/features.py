@@ -3,8 +3,6 @@ dataset rows are written (``rows.variant_row``) and tools are scored (``scoring.
 
 from __future__ import annotations
 
-import math
-
 from affordance_core.model import COM_NAMES, INERTIA_NAMES, VECTOR_NAMES, ToolModel, x_offset_m
 from affordance_core.scoop import ideal_scoop_grains
 from affordance_core.strike import blow_and_clearance
@@ -25,20 +23,20 @@ the lowest hole a grain passes, mouth up."""
 
 
 SCOOPING = "scooping_grains"
-"""The task whose predictors read the ideal scoop: other tasks' rows leave it NaN (it takes a fraction of a second
-for an open part, where the rest of a row takes hundredths)."""
+"""The task whose predictors read the ideal scoop: other tasks' rows leave it None, null in the dataset as in rows
+stored before it (it takes a fraction of a second for an open part, where the rest of a row takes hundredths)."""
 
 
-def feature_row(model: ToolModel, task: str | None = None) -> dict[str, float]:
+def feature_row(model: ToolModel, task: str | None = None) -> dict[str, float | None]:
     """The inputs of a positioned tool, keyed by ``FEATURE_NAMES``: the 10-vector, the three principal moments
     (kg*m^2), mass (kg), centre of mass (m), the pivot's X-offset (m) and the depth its ideal blow in the
     striking arm drives the nail (``strike.ideal_blow``, m: the physics a shape's family does not change) and
     how far the tool can move down at that blow before a part of it meets the box (``strike.box_clearance_m``,
     m), and the grains its ideal scoop carries out of the box (``scoop.ideal_scoop_grains``, grain volumes). Every
     task's rows carry them all, for one row builder; hammering's predictors read the blow's two, scooping's the
-    scoop, which is worked out only for ``task`` scooping (or None: every task's), else NaN (``SCOOPING``)."""
+    scoop, which is worked out only for ``task`` scooping (or None: every task's), else None (``SCOOPING``)."""
     ideal, clearance_m = blow_and_clearance(model)
-    scoop = ideal_scoop_grains(model) if task in (None, SCOOPING) else math.nan
     values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
-              x_offset_m(model), ideal.depth_m, clearance_m, scoop)
-    return {name: float(value) for name, value in zip(FEATURE_NAMES, values, strict=True)}
+              x_offset_m(model), ideal.depth_m, clearance_m)
+    scoop = float(ideal_scoop_grains(model)) if task in (None, SCOOPING) else None
+    return {**{name: float(value) for name, value in zip(FEATURE_NAMES, values)}, "scoop_grains": scoop}

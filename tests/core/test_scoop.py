@@ -87,3 +87,12 @@ def test_scooping_rows_from_before_the_ideal_scoop_are_carried_over_not_simulate
     assert rows.base_key(mug, "scooping_grains", 0) in rows.earlier_base_keys(mug, "scooping_grains")
     assert key not in rows.earlier_base_keys(mug, "scooping_grains")
     assert rows.earlier_base_keys(mug, "lifting_pancake") == set()
+
+
+def test_the_ideal_scoop_is_worked_out_only_for_scooping(toolweb):
+    """Only scooping's predictors read it; other tasks' rows leave it null, as rows stored before it."""
+    from affordance_core.features import feature_row
+
+    bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
+    assert feature_row(bowl, "hammering")["scoop_grains"] is None
+    assert feature_row(bowl, "scooping_grains")["scoop_grains"] == feature_row(bowl)["scoop_grains"] > 50.0

@@ -149,9 +149,9 @@ def test_rows_of_a_base_whose_features_changed_keep_their_trials(prefect_server,
     before = {r["variant_id"]: r for r in rows("kept", tmp_path)}
     real = dataset_rows.feature_row
     # a feature worked out anew, its version bumped: the base's key changes, its scenes do not
-    monkeypatch.setattr(dataset_rows, "FEATURES_VERSION", dataset_rows.FEATURES_VERSION + 1)
-    monkeypatch.setattr(dataset_rows, "feature_row",
-                        lambda model: {**real(model), "blow_depth_m": real(model)["blow_depth_m"] + 1.0})
+    monkeypatch.setitem(dataset_rows.KEYED_VERSIONS, "hammering", dataset_rows.KEYED_VERSIONS["hammering"] + 1)
+    monkeypatch.setattr(dataset_rows, "feature_row", lambda model, task=None: {
+        **real(model, task), "blow_depth_m": real(model, task)["blow_depth_m"] + 1.0})
     monkeypatch.setattr(dataset_rows, "variant_row", lambda *a, **kw: pytest.fail("a carried row was simulated"))
     again = generate_dataset(["hammer"], steps=1, dataset="kept", store=str(tmp_path))
     assert (first.done, again.carried, again.done, again.stored, again.failed) == (3, 3, 0, 0, 0)
