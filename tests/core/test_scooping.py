@@ -1,6 +1,7 @@
 """The scooping task: open parts from their points, the hold, a compiled world that steps without
 warnings, grains held by a mug and not by a pencil, seeded trials, a variant that keeps its mouth."""
 
+import hashlib
 import math
 from dataclasses import replace
 
@@ -17,8 +18,9 @@ from affordance_core.task import TASK_MODULES, get_task
 from tests.conftest import toolweb_model, worst_grip_turn_deg
 
 SCOOPING = get_task("scooping_grains")
-PINNED = (5.0, 3.0)
-"""mug_1 at 0.36 kg, seed "test", two trials in the shipped world (version 5's world: 17 and 6)."""
+WORLD_V6 = "06dcb496"
+"""The first 8 hex digits of the sha256 of ``repr`` of simulator version 6's world: its ``SceneParams()``, box widths
+and grain radius (``world_digest``)."""
 
 
 def sphere_cloud(keep) -> tuple[Superquadric, np.ndarray]:
@@ -168,7 +170,7 @@ def test_the_box_lies_under_the_bottom_of_the_swing_even_when_cut(mug):
 
 def test_a_mug_scoops_grains_a_pencil_none_and_trials_repeat(mug, pencil):
     held = SCOOPING.simulate(mug, 1, seed="test")
-    assert held.statuses == ("ok",) and held.score >= 5
+    assert held.statuses == ("ok",) and held.score >= 2  # 4-8 under five OpenBLAS kernels (chaotic)
     nothing = SCOOPING.simulate(pencil, 1, seed="test")
     assert nothing.statuses == ("ok",) and nothing.score == 0.0 and nothing.category == 1
     again = SCOOPING.simulate(pencil, 1, seed="test")
@@ -301,11 +303,19 @@ def test_the_simulated_tool_follows_the_levelling_pose(mug):
     assert turned_at and worst[0] < 1e-9
 
 
-def test_the_shipped_world_s_trials_are_those_of_simulator_version_6(mug):
-    """Grains are chaotic: the hand placed a rounding apart changes a mug's count, so the shipped world's trials
-    are pinned; a change that moves them must bump ``scooping.SIM_VERSION`` (datasets' rows key on it)."""
-    assert scooping.SIM_VERSION == "6"
-    assert SCOOPING.simulate(mug, 2, seed="test").outcomes == PINNED
+def world_digest() -> str:
+    return hashlib.sha256(repr((scooping.SceneParams(), scoop.BOX_WIDTHS_GRAINS, scoop.GRAIN_RADIUS_M)).encode()
+                          ).hexdigest()[:8]
+
+
+def test_the_shipped_world_is_that_of_simulator_version_6(mug):
+    """A change to the world's constants must bump ``scooping.SIM_VERSION`` (datasets' rows key on it). Its trials
+    cannot be pinned: grains are chaotic, and one machine's rounding apart from another's (numpy's BLAS kernel
+    alone moves the mug's model in its last bits) moves a mug's count, so the mug's two trials are only held to
+    what any of those roundings gave (first trial 4-8 grains, second 2-3, under five OpenBLAS kernels)."""
+    assert (scooping.SIM_VERSION, world_digest()) == ("6", WORLD_V6)
+    held = SCOOPING.simulate(mug, 2, seed="test")
+    assert held.statuses == ("ok", "ok") and all(1.0 <= n <= 15.0 for n in held.outcomes)
 
 
 def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_them(mug, pencil):
@@ -375,7 +385,8 @@ def test_the_box_moves_across_to_where_the_tool_fits_between_its_walls():
 def test_a_bowl_cut_in_halves_is_one_open_bowl_and_scoops(toolweb):
     """ToolWeb cuts each bowl into two halves, and each half's superquadric is fitted out to a whole, closed bowl
     that covered the other's mouth: every bowl held 0-1 grains. Joined, the halves make one open bowl, its mouth
-    up as held, and in the shipped box (7 grains, 21 cm wide) it holds more grains than a mug holds."""
+    up as held, and in the shipped box (7 grains, 21 cm wide) it holds several grains in every trial (5-9 under
+    three OpenBLAS kernels)."""
     bowl = toolweb_model("bowl_5", 0.2694, "scooping_grains")
     surface, labels = joined_action(bowl)
     assert labels[0] == bowl.action_label and sorted(labels) == sorted(bowl.parts)
@@ -383,8 +394,8 @@ def test_a_bowl_cut_in_halves_is_one_open_bowl_and_scoops(toolweb):
     shapes = shells.tool_shapes(bowl, p.n_eta, p.n_omega, p.wall_m, (surface, labels))
     assert shapes.open_parts == (bowl.action_label,) and shapes.pieces[bowl.grasp_label] == []
     assert (scooping.hold_rotation(shapes.mouth) @ shapes.mouth)[2] == pytest.approx(1.0)
-    held = SCOOPING.simulate(bowl, 1, seed="test")
-    assert held.statuses == ("ok",) and held.score >= 10
+    held = SCOOPING.simulate(bowl, 3, seed="test")
+    assert held.statuses == ("ok",) * 3 and min(held.outcomes) >= 3.0 and np.median(held.outcomes) >= 5.0
 
 
 def test_a_mugs_handle_a_hammers_head_and_a_spoons_handle_are_not_joined_to_the_action_part(mug, toolweb):
