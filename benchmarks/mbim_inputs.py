@@ -13,6 +13,13 @@ trials.
 
     PYTHONPATH=. python benchmarks/mbim_inputs.py --store /tmp/study --out-store /tmp/noblow --without blow_depth_m
     PYTHONPATH=. python benchmarks/mbim_inputs.py --store /tmp/study --out-store /tmp/cost --offset-bounds on
+
+Another task's MB+IM (``--task``) can leave out the inputs it reads beside the swing's
+(``learning.TASK_INPUTS``: scooping's ideal scoop); ``benchmarks/task_predictor.py --store OUT`` then judges
+it against its simulator, row by row, as it judges the shipped one:
+
+    PYTHONPATH=. python benchmarks/mbim_inputs.py --task scooping_grains --dataset scooping_grains \
+        --store /tmp/scoop --out-store /tmp/noscoop --without scoop_grains
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from affordance.cli.app import run_flow
 from flows.configure import configure
 from affordance_core import learning
 from affordance_core.learning import OURS, PREDICTOR_SPECS
+from affordance_core.task import DEFAULT_TASK
 
 
 def main() -> None:
@@ -34,18 +42,18 @@ def main() -> None:
     parser.add_argument("--without", default="", help="comma-separated inputs to leave out")
     parser.add_argument("--offset-bounds", choices=("on", "off"), default=None,
                         help="take the offset's depth as a bound (the nets learn only a cost), or not")
+    parser.add_argument("--task", default=DEFAULT_TASK, help="whose MB+IM (another task's: only the inputs it "
+                                                              "reads beside the swing's can be left out)")
     parser.add_argument("--dataset", default="broad")
     parser.add_argument("--folds", type=int, default=5)
     parser.add_argument("--members", type=int, default=10)
     args = parser.parse_args()
     configure(quiet=True)  # as the CLI: no telemetry from an offline machine, a flow's progress lines only
-    spec = PREDICTOR_SPECS[OURS]
     dropped = [name for name in args.without.split(",") if name]
-    unknown = sorted(set(dropped) - set(spec.inputs))
-    if unknown:
-        parser.error(f"not inputs of {OURS}: {', '.join(unknown)} (its inputs: {', '.join(spec.inputs)})")
-    if not dropped and args.offset_bounds is None:
-        parser.error("nothing to change: give --without or --offset-bounds")
+    extra = learning.TASK_INPUTS.get(args.task, ())
+    if args.task != DEFAULT_TASK and (set(dropped) - set(extra) or not dropped or args.offset_bounds is not None):
+        parser.error(f"{args.task}: --without only the inputs its {OURS} reads beside the swing's "
+                     f"({', '.join(extra) or 'none'}); got: {args.without or 'nothing'}")
     if args.out_store.resolve() == args.store.resolve():
         parser.error("--out-store must differ from --store: the ablated predictors would shadow the real ones")
     args.out_store.mkdir(parents=True, exist_ok=True)
@@ -53,6 +61,16 @@ def main() -> None:
         link = args.out_store / folder
         if not link.exists():
             link.symlink_to((args.store / folder).resolve(), target_is_directory=True)
+    if args.task != DEFAULT_TASK:
+        learning.TASK_INPUTS[args.task] = tuple(n for n in extra if n not in dropped)
+        train(args, f"without {', '.join(dropped)}")
+        return
+    spec = PREDICTOR_SPECS[OURS]
+    unknown = sorted(set(dropped) - set(spec.inputs))
+    if unknown:
+        parser.error(f"not inputs of {OURS}: {', '.join(unknown)} (its inputs: {', '.join(spec.inputs)})")
+    if not dropped and args.offset_bounds is None:
+        parser.error("nothing to change: give --without or --offset-bounds")
     offset = None if spec.offset and spec.offset[0] in dropped else spec.offset
     if offset is None and spec.offset_stop and spec.offset_stop not in dropped:
         dropped.append(spec.offset_stop)  # the stop is read by no net: without the offset it goes too
@@ -67,8 +85,14 @@ def main() -> None:
         offset=offset, offset_bounds=bounds and offset is not None,
         offset_stop=spec.offset_stop if offset is not None and spec.offset_stop not in dropped else None,
         description=f"{spec.description} (ablation: {'; '.join(changes)})")
+    train(args, "; ".join(changes))
+
+
+def train(args, ablation: str) -> None:
+    """MB+IM and its folds on the source store's rows, saved in the out-store (which links to its datasets)."""
     from flows.train import train_predictors
 
+    print(f"{OURS} ({args.task}), ablation: {ablation}", flush=True)
     summaries = run_flow(train_predictors, args.dataset, [OURS], str(args.out_store), args.members, args.folds)
     for s in summaries:
         print(f"{s['predictor']}: {s['rows']} rows, R^2 {s['r2']:.3f}, category exact {100 * s['category_exact']:.0f}%")

@@ -112,7 +112,13 @@ BENCHMARKS = (
     Benchmark("study_scooping", "Scooping: the ToolWeb evaluation",
               "AFFORDANCE_HOME={out}/scooping_store METHOD=local N=1 TRIALS=3 EVAL_TRIALS=5 STEPS=4 "
               "scripts/task_study.sh scooping_grains {out}/scooping_report && cat {out}/scooping_report/report.md",
-              115),
+              115, keeps="scooping_store"),
+    Benchmark("mbim_scooping", "Scooping: MB+IM against its simulator, row by row, with and without the ideal scoop",
+              f"{PY} benchmarks/task_predictor.py --task scooping_grains --store {{out}}/scooping_store "
+              f"--out {{out}}/scooping_mbim_folds.json && {PY} benchmarks/mbim_inputs.py --task scooping_grains "
+              "--dataset scooping_grains --store {out}/scooping_store --out-store {out}/noscoop_store --without "
+              f"scoop_grains && {PY} benchmarks/task_predictor.py --task scooping_grains --store {{out}}/noscoop_store "
+              "--out {out}/scooping_mbim_folds_noscoop.json", 6, needs=("study_scooping",)),
     Benchmark("segmentation_clean", "Segmentation by family folds: clean clouds",
               f"{PY} benchmarks/segmentation.py --part-costs 0.02,0.03,0.04,0.06,0.08 "
               "--out {out}/segmentation_clean.json", 6, cores=1),
@@ -205,7 +211,10 @@ def machine(out: Path | None = None) -> dict:
             pass
         return "unknown"
 
+    # Chaotic trials (scooping's grains) move with the rounding, which numpy's kernels pick by these.
+    flags = set(first("/proc/cpuinfo", "flags").split())
     return {"host": platform.node(), "cpu": first("/proc/cpuinfo", "model name"), "cores": os.cpu_count(),
+            "simd": " ".join(f for f in ("avx2", "fma", "avx512f") if f in flags) or "none",
             "memory": first("/proc/meminfo", "MemTotal"), "python": platform.python_version(), **_commit(out)}
 
 
@@ -278,7 +287,7 @@ def run(benchmarks: list[Benchmark], out: Path, again: bool, jobs: int = 1) -> d
                 done[name] = {"command": command_of(b, out), "rc": process.returncode,
                               "seconds": round(time.perf_counter() - started, 1),
                               "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                              **commit, "beside": sorted(beside)}
+                              **commit, "simd": manifest["machine"]["simd"], "beside": sorted(beside)}
                 save()
                 print(f"{name}: rc {process.returncode} in {done[name]['seconds']:.0f} s", flush=True)
     finally:
