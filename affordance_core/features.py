@@ -18,8 +18,8 @@ whichever part (``strike.first_contact_m``), sought on 8 points of the rim; 4: o
 clearance about the nail's axis."""
 SCOOP_VERSION = 1
 """How :func:`feature_row` works scooping's keyed column out (``scoop.ideal_scoop_grains``); scooping's base keys
-name it. 1: the inside below the grains' top at the way down's deepest pose, at most what the part holds below
-the lowest hole a grain passes, mouth up."""
+name it. 1: the most of the inside below the grains' top at a pose of the way down whose rim dips in too, at most
+what the part holds below the lowest hole a grain passes, mouth up."""
 
 
 SCOOPING = "scooping_grains"
@@ -39,4 +39,5 @@ def feature_row(model: ToolModel, task: str | None = None) -> dict[str, float | 
     values = (*model.vector, *model.principal_inertia_kg_m2, model.mass_kg, *model.center_of_mass_m,
               x_offset_m(model), ideal.depth_m, clearance_m)
     scoop = float(ideal_scoop_grains(model)) if task in (None, SCOOPING) else None
-    return {**{name: float(value) for name, value in zip(FEATURE_NAMES, values)}, "scoop_grains": scoop}
+    return {**{name: float(value) for name, value in zip(FEATURE_NAMES[:-1], values, strict=True)},
+            "scoop_grains": scoop}

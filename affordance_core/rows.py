@@ -15,7 +15,7 @@ import time
 from collections.abc import Sequence
 from datetime import datetime, timezone
 
-from affordance_core.features import SCOOP_VERSION, FEATURES_VERSION, feature_row
+from affordance_core.features import FEATURES_VERSION, SCOOP_VERSION, feature_row
 from affordance_core.model import ToolModel
 from affordance_core.shells import FACING_IN_COS, INNER_WALL_SHARE
 from affordance_core.task import DEFAULT_TASK, get_task, sim_version

@@ -3,9 +3,9 @@ scoop, all numpy. ``scooping`` builds the MuJoCo world from these; scoring reads
 without importing MuJoCo.
 
 The ideal scoop is the simulated one with grains that flow like a liquid:
-at the deepest pose of the way down, whatever of the action part's inside
+at the pose of the way down that sinks most of the action part's inside
 (its superquadric, open where its points leave its surface bare, ``shells``)
-lies below the grains' top fills, if its rim is below it too; and the
+below the grains' top, with its rim below it too, that much fills; and the
 levelling wrist carries out as much of that as the part holds below its rim,
 mouth up. It leaves out only what grains do that a liquid does not (jam at
 a narrow mouth, rest on a spoon, roll off as the wrist turns), so scooping's

@@ -60,6 +60,9 @@ def predict_rows(rows: Sequence[Mapping[str, float]], predictor: Predictor) -> l
     unknown = sorted(set(predictor.inputs) - set(rows[0]))
     if unknown:
         raise ToolInputError(predictor.name, f"reads inputs a tool model does not have: {', '.join(unknown)}")
+    missing = sorted({name for row in rows for name in predictor.inputs if row[name] is None})
+    if missing:  # a row worked out for another task (features.feature_row)
+        raise ToolInputError(predictor.name, f"reads inputs its rows leave empty: {', '.join(missing)}")
     spec = task_spec(predictor.task)  # no world (MuJoCo) imported: scoring starts quickly
     warn_stale_features(predictor)
     outcome, std = predictor.predict_named(rows)

@@ -33,6 +33,7 @@ from flows.configure import configure
 from affordance_core import learning
 from affordance_core.learning import OURS, PREDICTOR_SPECS
 from affordance_core.task import DEFAULT_TASK
+from storage.dataset import default_dataset
 
 
 def main() -> None:
@@ -44,16 +45,21 @@ def main() -> None:
                         help="take the offset's depth as a bound (the nets learn only a cost), or not")
     parser.add_argument("--task", default=DEFAULT_TASK, help="whose MB+IM (another task's: only the inputs it "
                                                               "reads beside the swing's can be left out)")
-    parser.add_argument("--dataset", default="broad")
+    parser.add_argument("--dataset", help="default: broad for hammering, another task's own")
     parser.add_argument("--folds", type=int, default=5)
     parser.add_argument("--members", type=int, default=10)
     args = parser.parse_args()
     configure(quiet=True)  # as the CLI: no telemetry from an offline machine, a flow's progress lines only
+    args.dataset = args.dataset or ("broad" if args.task == DEFAULT_TASK else default_dataset(args.task))
     dropped = [name for name in args.without.split(",") if name]
-    extra = learning.TASK_INPUTS.get(args.task, ())
-    if args.task != DEFAULT_TASK and (set(dropped) - set(extra) or not dropped or args.offset_bounds is not None):
-        parser.error(f"{args.task}: --without only the inputs its {OURS} reads beside the swing's "
-                     f"({', '.join(extra) or 'none'}); got: {args.without or 'nothing'}")
+    if args.task == DEFAULT_TASK:
+        spec, changes = hammering_ablation(parser, args, dropped)
+    else:
+        extra = learning.TASK_INPUTS.get(args.task, ())
+        if set(dropped) - set(extra) or not dropped or args.offset_bounds is not None:
+            parser.error(f"{args.task}: only --without, of the inputs its {OURS} reads beside the swing's "
+                         f"({', '.join(extra) or 'none'}); got: {args.without or 'nothing'}")
+        changes = f"without {', '.join(dropped)}"
     if args.out_store.resolve() == args.store.resolve():
         parser.error("--out-store must differ from --store: the ablated predictors would shadow the real ones")
     args.out_store.mkdir(parents=True, exist_ok=True)
@@ -61,10 +67,16 @@ def main() -> None:
         link = args.out_store / folder
         if not link.exists():
             link.symlink_to((args.store / folder).resolve(), target_is_directory=True)
-    if args.task != DEFAULT_TASK:
+    if args.task == DEFAULT_TASK:
+        learning.PREDICTOR_SPECS[OURS] = spec
+    else:
         learning.TASK_INPUTS[args.task] = tuple(n for n in extra if n not in dropped)
-        train(args, f"without {', '.join(dropped)}")
-        return
+    train(args, changes)
+
+
+def hammering_ablation(parser, args, dropped: list[str]):
+    """Hammering's ours with ``dropped`` left out and the offset's bounds as ``--offset-bounds`` says, and the
+    changes in words."""
     spec = PREDICTOR_SPECS[OURS]
     unknown = sorted(set(dropped) - set(spec.inputs))
     if unknown:
@@ -77,15 +89,14 @@ def main() -> None:
     if offset is None and args.offset_bounds == "on":
         parser.error(f"--offset-bounds on needs the offset, and --without drops it ({spec.offset[0]})")
     bounds = spec.offset_bounds if args.offset_bounds is None else args.offset_bounds == "on"
-    changes = ([f"without {', '.join(dropped)}"] if dropped else []) + \
-        ([f"offset bounds {args.offset_bounds}"] if args.offset_bounds else [])
-    learning.PREDICTOR_SPECS[OURS] = replace(
+    changes = "; ".join(([f"without {', '.join(dropped)}"] if dropped else []) +
+                        ([f"offset bounds {args.offset_bounds}"] if args.offset_bounds else []))
+    return replace(
         spec, inputs=tuple(n for n in spec.inputs if n not in dropped),
         log_inputs=tuple(n for n in spec.log_inputs if n not in dropped),
         offset=offset, offset_bounds=bounds and offset is not None,
         offset_stop=spec.offset_stop if offset is not None and spec.offset_stop not in dropped else None,
-        description=f"{spec.description} (ablation: {'; '.join(changes)})")
-    train(args, "; ".join(changes))
+        description=f"{spec.description} (ablation: {changes})"), changes
 
 
 def train(args, ablation: str) -> None:

@@ -200,8 +200,8 @@ scan copies' and the start-up and training times read (``needs``)."""
 
 
 def machine(out: Path | None = None) -> dict:
-    """What ran it: host, CPU model and cores, memory, Python, the commit and whether the tree was as
-    committed, the run's own folder (``out``) and the venv aside."""
+    """What ran it: host, CPU model, its SIMD flags and cores, memory, Python, the commit and whether the tree
+    was as committed, the run's own folder (``out``) and the venv aside."""
     def first(path: str, key: str) -> str:
         try:
             for line in Path(path).read_text().splitlines():

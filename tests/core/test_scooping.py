@@ -309,11 +309,16 @@ def world_digest() -> str:
 
 
 def test_the_shipped_world_is_that_of_simulator_version_6(mug):
-    """A change to the world's constants must bump ``scooping.SIM_VERSION`` (datasets' rows key on it). Its trials
-    cannot be pinned: grains are chaotic, and one machine's rounding apart from another's (numpy's BLAS kernel
-    alone moves the mug's model in its last bits) moves a mug's count, so the mug's two trials are only held to
-    what any of those roundings gave (first trial 4-8 grains, second 2-3, under five OpenBLAS kernels)."""
+    """A change to the world's constants or to where it holds a tool and puts the box must bump
+    ``scooping.SIM_VERSION`` (datasets' rows key on it), so both are pinned, the layout to 10 um. The trials
+    cannot be: grains are chaotic, and one machine's rounding apart from another's (numpy's BLAS kernel alone
+    moves the mug's model in its last bits) moves a mug's count, so its two trials are held only near what those
+    roundings gave (first trial 4-8 grains, second 2-3, under five OpenBLAS kernels)."""
     assert (scooping.SIM_VERSION, world_digest()) == ("6", WORLD_V6)
+    where = scoop.layout(mug)
+    assert where.elbow_m == pytest.approx([0.0, 0.0, 0.46305], abs=1e-5) and tuple(where.box_counts) == (14, 7)
+    assert where.box_centre_m == pytest.approx([0.12357, 0.04177], abs=1e-5)
+    assert (where.level_speed_rad_s, where.fill_m) == pytest.approx((1.1429, 0.087), abs=1e-4)
     held = SCOOPING.simulate(mug, 2, seed="test")
     assert held.statuses == ("ok", "ok") and all(1.0 <= n <= 15.0 for n in held.outcomes)
 

@@ -139,3 +139,15 @@ def test_a_predictor_trained_on_other_feature_formulas_is_warned_of(hammer_pairs
     with pytest.warns(UserWarning, match=f"MB\\+IM: trained on version {FEATURES_VERSION - 1} of the formulas of "
                                          f"blow_depth_m, box_clearance_m, which are version {FEATURES_VERSION} now"):
         predict_rows(rows, older)
+
+
+def test_a_predictor_reading_an_input_its_rows_leave_empty_says_so(hammer_pairs):
+    """A row worked out for another task leaves the inputs only this one reads empty (``features.feature_row``
+    leaves the ideal scoop None outside scooping): a predictor that reads one names it, rather than fail on None."""
+    from affordance_core.errors import ToolInputError
+    from affordance_core.scoring import predict_rows
+
+    row = feature_row(hammer_pairs.first_model, "hammering")
+    assert row["scoop_grains"] is None
+    with pytest.raises(ToolInputError, match="reads inputs its rows leave empty: blow_depth_m"):
+        predict_rows([{**row, "blow_depth_m": None}], load_predictor("MB+IM"))

@@ -78,7 +78,7 @@ def test_hammering_rows_from_before_the_ideal_blow_or_the_clearance_are_of_an_ol
     monkeypatch.setattr(rows, "KEYED_FEATURES", {"hammering": ("blow_depth_m",)})
     assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # rows from before the clearance
     monkeypatch.setattr(rows, "KEYED_FEATURES", {})
-    assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # generate writes them anew
+    assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]  # version 0: carried over
     monkeypatch.undo()
     monkeypatch.setitem(rows.KEYED_VERSIONS, "hammering", 1)  # rows whose ideal blow had no friction on the nail head
     assert rows.base_key(models["spatula"], "hammering") != keys["hammering"]
