@@ -62,12 +62,14 @@ WORLDS = {
     "version 5, the wrist levelling on the way up": {"level_in_grains": False, "wrist_scoop": True},
     "grain friction 0.4": {"grain_friction": 0.4},
     "grains 7 mm": SMALL,
+    "a box 5 grains deep (the group's)": {"layers": 5, "max_grains": 500},
 }
 """Each world's changes to the shipped ``SceneParams`` (version 6: the wrist levels the tool in the grains).
 Version 5 lifted the tool with the forearm alone, the group's swing; its wrist option turned the tool level at
 the forearm's speed from the bottom of the swing (``wrist_scoop``). Friction 0.4: about dry rice or wheat on
 steel, against the group's 0.1. The box's width is the world's (5 x 7 grains, 7 across the swing); here it shows
-what each width does to each tool."""
+what each width does to each tool. Five deep is the group's depth (145 mm, where the shipped three are 87 mm, about
+a mug's height), with up to 500 grains so a mug's box is not cut shorter."""
 TRIALS = 3
 
 
