@@ -60,6 +60,9 @@ NOISY_MISSES = {
     ("hammer", False, 0.01): "default parameters under 1% noise: Rand 0.936 in the cloud's own frame (any pose). "
                              "Segmented in the input's frame it was 0.979 in the built-in's axis-aligned pose but "
                              "0.937-0.955 in 6 random poses: the pass belonged to the pose",
+    ("hammer", False, 0.005): "default parameters under 0.5% noise: Rand 0.950 with the AVX-512 and Haswell OpenBLAS "
+                              "kernels, 0.940 with Prescott's and Sandybridge's (OPENBLAS_CORETYPE), on the same "
+                              "noise draw: the pass belongs to the machine's rounding",
     ("hammer", True, 0.01): "under 1% noise the claw's split saves about what a part costs: auto's Rand over noise "
                             "draws 0-5 is 0.927-0.965, only this one (0.965) at 0.95 or more",
     ("spatula", True, 0.01): "1% noise is 2.2 mm on the 2.5 mm blade: auto's Rand over noise draws 0-5 is "
