@@ -152,9 +152,7 @@ class Predictor:
             raise ValueError("log_inputs must be inputs")
         if not all(isinstance(name, str) for name in inputs) or len(set(inputs)) != len(inputs):
             raise ValueError("inputs must be distinct names")
-        log1p_inputs = tuple(data.get("log1p_inputs", ()))
-        if set(log1p_inputs) - set(inputs) or set(log1p_inputs) & set(log_inputs):
-            raise ValueError("log1p_inputs must be inputs, none of them log_inputs")
+        log1p_inputs = tuple(data.get("log1p_inputs", ()))  # checked as any predictor's (check_log1p)
         if not isinstance(data.get("log_depth", False), bool):
             raise ValueError("log_depth must be true or false")
         sorted_axes = data.get("sorted_axes", False)

@@ -344,7 +344,10 @@ def held_volume_m3(sq: Superquadric, covered: np.ndarray, radius_m: float = GRAI
                    samples: int = SAMPLES) -> float:
     """The volume (m^3) inside ``sq`` below its rim with its mouth (``shells.mouth_direction``) up: the rim is
     the lowest corner of a hole a grain passes (:func:`passing_holes`); 0 when there is none."""
-    holes = passing_holes(sq, covered, radius_m)
+    return _below_rim_m3(sq, covered, passing_holes(sq, covered, radius_m), samples)
+
+
+def _below_rim_m3(sq: Superquadric, covered: np.ndarray, holes: np.ndarray, samples: int) -> float:
     mouth = shells.mouth_direction(sq, covered)
     if not holes.any() or mouth is None:
         return 0.0
@@ -374,7 +377,7 @@ def ideal_scoop_grains(model: ToolModel, params: SceneParams = SceneParams(), wh
         return 0.0
     sq, covered = judged
     holes = passing_holes(sq, covered, params.grain_radius_m)
-    held_m3 = held_volume_m3(sq, covered, params.grain_radius_m)
+    held_m3 = _below_rim_m3(sq, covered, holes, SAMPLES)
     if held_m3 <= 0.0:
         return 0.0
     where = where or layout(model, params)

@@ -23,7 +23,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import math  # noqa: E402
 import multiprocessing  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -39,6 +38,7 @@ from affordance_core.assembly import tool_pairs  # noqa: E402
 from affordance_core.evaluation import read_labels, tool_family  # noqa: E402
 from affordance_core.io import atomic_path, load_tool  # noqa: E402
 from affordance_core.mass import tool_mass  # noqa: E402
+from affordance_core.scoop import grain_volume_m3  # noqa: E402
 from affordance_core.scoring import trial_seed  # noqa: E402
 from affordance_core.task import get_task  # noqa: E402
 
@@ -94,7 +94,7 @@ def scoop(job: tuple) -> dict:
     started = time.perf_counter()
     result = task.simulate(model, TRIALS, seed=trial_seed(pairs.cloud.name, pair, task), scene=scene)
     seconds = (time.perf_counter() - started) / TRIALS
-    grain_cm3 = 4.0 / 3.0 * math.pi * params.grain_radius_m ** 3 * 1e6
+    grain_cm3 = grain_volume_m3(params.grain_radius_m) * 1e6
     held = float(np.median(result.outcomes))
     return {"world": world, "tool": pairs.cloud.name, "family": tool_family(path.name), "rating": rating,
             "grains": list(result.outcomes), "statuses": list(result.statuses), "median_grains": held,
