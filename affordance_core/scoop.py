@@ -57,11 +57,13 @@ class SceneParams:
     grain_radius_m: float = GRAIN_RADIUS_M
     grain_mass_kg: float = 1e-4
     grain_friction: float = 0.1
-    layers: int = 3
+    layers: int = 5
     """The world's box was 5 grains deep and 7 long; here the box runs the length of the tool's sweep below
-    the grains' top, and 3 layers keep its count near the world's 175."""
+    the grains' top, 5 layers deep as the world's (version 7; through version 6, 3 layers, 87 mm, about a
+    mug's height, and a mug came out of them empty: ``benchmarks/scooping_world.py``'s deep world)."""
     min_footprint_grains: tuple[int, int] = (5, 5)
-    max_grains: int = 300
+    max_grains: int = 500
+    """The most grains a box holds (a long sweep cuts the box at its shallow end): 300 at 3 layers deep."""
     swing_speed_rad_s: float = 1.0
     swing_arc_rad: float = 0.5 * math.pi
     settle_s: float = 0.4

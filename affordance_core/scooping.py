@@ -24,8 +24,8 @@ below the hand. A closed tool is held as positioned, its -X side up. On the
 way down the mouth trails; on the way up it leads, so the grains it meets
 fall in. The box is as wide as one side of the world's (5 x 7 x 5 grains;
 7 grains, 21 cm, across the swing), runs the
-length of the action part's sweep and is filled three layers deep; where the
-sweep is longer than 300 grains allow, the box is cut at the shallow end. A
+length of the action part's sweep and is filled five layers deep (version 7;
+until then three); where the sweep is longer than 500 grains allow, the box is cut at the shallow end. A
 tool wider than the box rests on its side walls: the elbow rises until no
 point of the tool beside the box is below the walls' top (as held, before a
 trial's draws), the box moved across by up to half its width to where the
@@ -53,7 +53,7 @@ from affordance_core.trials import stable_seed
 
 FRAME_INTERVAL_S = 0.1
 """A frame every 0.1 s: the forearm turns 6 degrees between frames, 46 frames a trial."""
-SIM_VERSION = "6"
+SIM_VERSION = "7"
 """Bumped whenever a change here can change a trial's count."""
 @dataclass(frozen=True, eq=False)
 class Scene:

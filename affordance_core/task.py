@@ -105,8 +105,8 @@ TASK_SPECS = {spec.name: spec for spec in (
     TaskSpec(name="scooping_grains", summary="the held tool dips into a box of grains and lifts; the grains it holds",
              outcome="grains held", unit="grains", key="grains", bin_width=1.0, display=(1.0, "grains"),
              edges=_edges_text("grains held", GRAINS_EDGES), ratings_csv="groundtruth_scooping_grains.csv",
-             category=grains_category, outcome_bounds=(0.0, 300.0), category_knots=(0.0, *GRAINS_EDGES, 300.0),
-             holds_blades=False),  # 300: a box's most grains (scooping.SceneParams.max_grains)
+             category=grains_category, outcome_bounds=(0.0, 500.0), category_knots=(0.0, *GRAINS_EDGES, 500.0),
+             holds_blades=False),  # 500: a box's most grains (scooping.SceneParams.max_grains)
 )}
 """Every task's outcome and categories, by name. Hammering's ``key`` is ``depth_m``, as it was named before
 there were other tasks; the score's bins: 1 mm (thesis 4.7.1), 5% of a pancake, one grain. Lifting scores the mean

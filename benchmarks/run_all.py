@@ -83,7 +83,7 @@ BENCHMARKS = (
               "--out {out}/scooping_calibration.json", 35),
     Benchmark("scooping_world", "Scooping: how the counts depend on the world",
               f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world.json", 20),
-    Benchmark("scooping_world_deep", "Scooping: a box five grains deep beside the shipped world",
+    Benchmark("scooping_world_deep", "Scooping: the shipped box beside version 6's, three grains deep",
               f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world_deep.json --worlds 0,7", 12),
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task lifting_pancake --out {{out}}/lifting_calibration.json",

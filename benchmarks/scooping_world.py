@@ -48,28 +48,28 @@ from task_calibration import panel_tools  # noqa: E402  (benchmarks/task_calibra
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
 WORLD = scooping.SceneParams()
 SMALL_RADIUS_M = 0.007
-SMALL = dict(grain_radius_m=SMALL_RADIUS_M, max_grains=1500,
+SMALL = dict(grain_radius_m=SMALL_RADIUS_M, max_grains=1500, layers=3,
              grain_mass_kg=WORLD.grain_mass_kg * (SMALL_RADIUS_M / WORLD.grain_radius_m) ** 3,
              box_width_grains=round(WORLD.box_width_grains * WORLD.grain_radius_m / SMALL_RADIUS_M))
-"""Grains of 7 mm (a chickpea's size) of the world's density, the bed three of them deep (42 mm: six would
-match the world's 87 mm and quadruple a trial's cost), up to 1500 of them, in a box of the shipped width in
+"""Grains of 7 mm (a chickpea's size) of the world's density, the bed three of them deep (42 mm: ten would
+match the world's 145 mm and cost many times a trial), up to 1500 of them, in a box of the shipped width in
 metres (``box_width_grains`` counts grains)."""
 WORLDS = {
-    "shipped (version 6, a box 7 grains wide)": {},
-    "version 5: no levelling in the grains": {"level_in_grains": False},
+    "shipped (version 7, a box 7 grains wide, 5 deep)": {},
+    "no levelling in the grains (version 5's swing)": {"level_in_grains": False},
     "a box 5 grains wide": {"box_width_grains": 5},
     "a box as wide as the tool (version 3)": {"box_width_grains": None},
-    "version 5, the wrist levelling on the way up": {"level_in_grains": False, "wrist_scoop": True},
+    "version 5's swing, the wrist levelling on the way up": {"level_in_grains": False, "wrist_scoop": True},
     "grain friction 0.4": {"grain_friction": 0.4},
     "grains 7 mm": SMALL,
-    "a box 5 grains deep (the group's)": {"layers": 5, "max_grains": 500},
+    "a box 3 grains deep (version 6's)": {"layers": 3, "max_grains": 300},
 }
-"""Each world's changes to the shipped ``SceneParams`` (version 6: the wrist levels the tool in the grains).
-Version 5 lifted the tool with the forearm alone, the group's swing; its wrist option turned the tool level at
-the forearm's speed from the bottom of the swing (``wrist_scoop``). Friction 0.4: about dry rice or wheat on
-steel, against the group's 0.1. The box's width is the world's (5 x 7 grains, 7 across the swing); here it shows
-what each width does to each tool. Five deep is the group's depth (145 mm, where the shipped three are 87 mm, about
-a mug's height), with up to 500 grains so a mug's box is not cut shorter."""
+"""Each world's changes to the shipped ``SceneParams`` (version 7: the wrist levels the tool in the grains, since
+version 6, in a box the group's 5 grains deep). Version 5 lifted the tool with the forearm alone, the group's
+swing; its wrist option turned the tool level at the forearm's speed from the bottom of the swing
+(``wrist_scoop``). Friction 0.4: about dry rice or wheat on steel, against the group's 0.1. The box's width is the
+world's (5 x 7 grains, 7 across the swing); here it shows what each width does to each tool. Version 6's box was
+3 grains deep (87 mm, about a mug's height, up to 300 grains), and its mugs came out nearly empty."""
 TRIALS = 3
 
 

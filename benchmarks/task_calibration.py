@@ -67,10 +67,11 @@ from affordance_core.task import get_task  # noqa: E402
 from affordance_core.trials import AGGREGATES  # noqa: E402
 
 TOOLWEB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "toolweb"
-EDGE_GRID = {"scooping_grains": (0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 16.5, 20.5, 25.5, 30.5),
+EDGE_GRID = {"scooping_grains": (0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 16.5, 20.5, 25.5, 30.5,
+                                     40.5, 60.5),
              "lifting_pancake": (0.025, 0.075, 0.125, 0.175, 0.275, 0.375, 0.475, 0.575, 0.675, 0.775, 0.875)}
 """Candidate edges per task, in its unit, halfway between the score's bins (a whole number of grains; a share in
-steps of 5%)."""
+steps of 5%). Scooping's grid reaches 60.5 since version 7, whose box, 5 grains deep, fills a bowl with 20-100."""
 
 
 def _choices(task) -> dict:
