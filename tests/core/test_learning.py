@@ -128,7 +128,7 @@ def test_the_category_scale_gives_each_category_one_unit_and_inverts():
 
 def test_ours_learns_another_tasks_outcome_on_its_category_scale():
     assert task_specs("lifting_pancake")["MB+IM"].category_knots == (0.0, *SHARE_EDGES, 1.0)
-    assert task_specs("scooping_grains")["MB+IM"].category_knots == (0.0, *GRAINS_EDGES, 300.0)
+    assert task_specs("scooping_grains")["MB+IM"].category_knots == (0.0, *GRAINS_EDGES, 500.0)
     assert task_spec("scooping_grains").category_knots[-1] == scooping.SceneParams().max_grains  # a box's most
     assert PREDICTOR_SPECS["MB+IM"].category_knots is None  # hammering's learns log depths
     assert task_specs("lifting_pancake")["SO"].category_knots is None  # the thesis' learn the outcome as it is

@@ -18,8 +18,8 @@ from affordance_core.task import TASK_MODULES, get_task
 from tests.conftest import toolweb_model, worst_grip_turn_deg
 
 SCOOPING = get_task("scooping_grains")
-WORLD_V6 = "06dcb496"
-"""The first 8 hex digits of the sha256 of ``repr`` of simulator version 6's world: its ``SceneParams()``, box widths
+WORLD_V7 = "c594ff56"
+"""The first 8 hex digits of the sha256 of ``repr`` of simulator version 7's world: its ``SceneParams()``, box widths
 and grain radius (``world_digest``)."""
 
 
@@ -308,19 +308,19 @@ def world_digest() -> str:
                           ).hexdigest()[:8]
 
 
-def test_the_shipped_world_is_that_of_simulator_version_6(mug):
+def test_the_shipped_world_is_that_of_simulator_version_7(mug):
     """A change to the world's constants or to where it holds a tool and puts the box must bump
     ``scooping.SIM_VERSION`` (datasets' rows key on it), so both are pinned, the layout to 10 um. The trials
     cannot be: grains are chaotic, and one machine's rounding apart from another's (numpy's BLAS kernel alone
     moves the mug's model in its last bits) moves a mug's count, so its two trials are held only near what those
-    roundings gave (first trial 4-8 grains, second 2-3, under five OpenBLAS kernels)."""
-    assert (scooping.SIM_VERSION, world_digest()) == ("6", WORLD_V6)
+    roundings gave (25-28 grains under four OpenBLAS kernels; in version 6's box, 3 grains deep, 2-8)."""
+    assert (scooping.SIM_VERSION, world_digest()) == ("7", WORLD_V7)
     where = scoop.layout(mug)
-    assert where.elbow_m == pytest.approx([0.0, 0.0, 0.46305], abs=1e-5) and tuple(where.box_counts) == (14, 7)
+    assert where.elbow_m == pytest.approx([0.0, 0.0, 0.45955], abs=1e-5) and tuple(where.box_counts) == (14, 7)
     assert where.box_centre_m == pytest.approx([0.12357, 0.04177], abs=1e-5)
-    assert (where.level_speed_rad_s, where.fill_m) == pytest.approx((1.1429, 0.087), abs=1e-4)
+    assert (where.level_speed_rad_s, where.fill_m) == pytest.approx((0.6981, 0.145), abs=1e-4)
     held = SCOOPING.simulate(mug, 2, seed="test")
-    assert held.statuses == ("ok", "ok") and all(1.0 <= n <= 15.0 for n in held.outcomes)
+    assert held.statuses == ("ok", "ok") and all(18.0 <= n <= 36.0 for n in held.outcomes)
 
 
 def test_a_closed_tool_is_not_levelled_and_a_mug_levelled_in_the_grains_holds_them(mug, pencil):
