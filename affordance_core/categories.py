@@ -10,12 +10,13 @@ SHARE_EDGES = (0.025, 0.775, 0.875)
 """Lifting's category edges of the mean share of the pancake's mass lifted clear over the trials: more than the
 first is 2, the second 3, the third 4. Chosen with ``lifting.SceneParams.clear_m`` on ToolWeb's ratings by best
 exact agreement (benchmarks/task_calibration.py; held out by family in docs/benchmarks.md)."""
-GRAINS_EDGES = (0.5, 2.5, 3.5)
+GRAINS_EDGES = (0.5, 2.5, 30.5)
 """Scooping's category edges of the mode, grains held: more than the first is 2, the second 3, the third 4.
 Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration.py; held out by family in
-docs/benchmarks.md), in version 6's world, where the wrist levels the tool in the grains. Until simulator
+docs/benchmarks.md), in version 7's world, where the wrist levels the tool in a box 5 grains deep. Until simulator
 version 4 frying pans held more than bowls and the choice fell back to calling almost every tool 1; in version 4
-the edges were 1.5, 2.5 and 12.5 in the box 5 grains wide, in version 5 1.5, 2.5 and 3.5 in the box 7 wide."""
+the edges were 1.5, 2.5 and 12.5 in the box 5 grains wide, in versions 5 and 6 1.5, 2.5 and 3.5, then 0.5, 2.5 and
+3.5, in the box 7 wide and 3 grains deep."""
 
 
 def depth_category(depth_m: float) -> int:

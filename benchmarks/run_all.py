@@ -60,7 +60,7 @@ BENCHMARKS = (
     Benchmark("simulate", "Simulation", f"{PY} benchmarks/simulate.py --trials 40 --repeats 3 --workers 2", 3,
               timed=True),
     Benchmark("simulate_scooping", "Simulation: scooping grains",
-              f"{PY} benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2", 6, timed=True),
+              f"{PY} benchmarks/simulate.py --task scooping_grains --trials 4 --repeats 3 --workers 2", 12, timed=True),
     Benchmark("simulate_lifting", "Simulation: lifting a pancake",
               f"{PY} benchmarks/simulate.py --task lifting_pancake --tools spatula,pencil,fryingpan --trials 6 "
               "--repeats 3 --workers 2", 4, timed=True),
@@ -80,9 +80,9 @@ BENCHMARKS = (
               "--out {out}/calibration_pairs4.md", 8),
     Benchmark("calibration_scooping", "Calibration of scooping grains (leave-one-family-out on ToolWeb)",
               f"{PY} benchmarks/task_calibration.py --task scooping_grains --outside-panel 2 "
-              "--out {out}/scooping_calibration.json", 35),
+              "--out {out}/scooping_calibration.json", 70),
     Benchmark("scooping_world", "Scooping: how the counts depend on the world",
-              f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world.json", 20),
+              f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world.json", 45),
     Benchmark("scooping_world_deep", "Scooping: the shipped box beside version 6's, three grains deep",
               f"{PY} benchmarks/scooping_world.py --out {{out}}/scooping_world_deep.json --worlds 0,7", 12),
     Benchmark("calibration_lifting", "Calibration of lifting a pancake (leave-one-family-out on ToolWeb)",
@@ -96,12 +96,12 @@ BENCHMARKS = (
               needs=("calibration_lifting",)),
     Benchmark("task_scans_scooping", "Scooping on scan meshes: the simulator's category held out by family",
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh "
-              "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 35,
+              "--calibration {out}/scooping_calibration.json --out {out}/scooping_scans.json", 75,
               needs=("calibration_scooping",)),
     Benchmark("task_scans_scooping_shipped", "Scooping on scan meshes: bowls, mugs and the ladle as simulate does",
               f"{PY} benchmarks/task_scans.py --task scooping_grains --presets sl_2v_mesh --shipped "
               "--families bowl,mug,ladle --calibration {out}/scooping_calibration.json "
-              "--out {out}/scooping_scans_shipped.json", 6, needs=("calibration_scooping",)),
+              "--out {out}/scooping_scans_shipped.json", 12, needs=("calibration_scooping",)),
     Benchmark("mbim_lifting", "Lifting: MB+IM against its simulator, held out by family",
               f"{PY} benchmarks/task_predictor.py --task lifting_pancake --store {{out}}/lifting_store --generate "
               "--out {out}/lifting_mbim_folds.json", 35),
@@ -114,7 +114,7 @@ BENCHMARKS = (
     Benchmark("study_scooping", "Scooping: the ToolWeb evaluation",
               "AFFORDANCE_HOME={out}/scooping_store METHOD=local N=1 TRIALS=3 EVAL_TRIALS=5 STEPS=4 "
               "scripts/task_study.sh scooping_grains {out}/scooping_report && cat {out}/scooping_report/report.md",
-              115, keeps="scooping_store"),
+              150, keeps="scooping_store"),
     Benchmark("mbim_scooping", "Scooping: MB+IM against its simulator, row by row, with and without the ideal scoop",
               f"{PY} benchmarks/task_predictor.py --task scooping_grains --store {{out}}/scooping_store "
               f"--out {{out}}/scooping_mbim_folds.json && {PY} benchmarks/mbim_inputs.py --task scooping_grains "

@@ -29,13 +29,13 @@ def test_each_family_is_judged_by_the_choices_made_without_it_or_by_those_shippe
     task = get_task("scooping_grains")
     calibration = json.loads((BENCHMARK_RUN / "scooping_calibration.json").read_text())
     own, world, edges = module.plan(task, calibration, shipped=False)
-    # the bowls' fold chose a higher last edge, the spoons' lower ones; every fold the one world
-    assert tuple(edges["bowl"]) == (0.5, 2.5, 8.5) and tuple(edges["spoon"]) == (0.5, 1.5, 2.5)
+    # the bowls' fold chose a higher last edge, the spoons' a lower middle one; every fold the one world
+    assert tuple(edges["bowl"]) == (0.5, 2.5, 60.5) and tuple(edges["spoon"]) == (0.5, 1.5, 30.5)
     assert set(world.values()) == {"box 7 grains wide"}
-    assert own["bowl_5_3dwh"]["category"] == 3
+    assert own["bowl_7_3dwh"]["category"] == 3  # 38 grains: 4 under the edges shipped
     own, world, edges = module.plan(task, calibration, shipped=True)
-    assert set(world.values()) == {"box 7 grains wide"} and set(edges.values()) == {(0.5, 2.5, 3.5)}
-    assert own["bowl_5_3dwh"] == {"score": 8.0, "category": 4}
+    assert set(world.values()) == {"box 7 grains wide"} and set(edges.values()) == {(0.5, 2.5, 30.5)}
+    assert own["bowl_7_3dwh"] == {"score": 38.0, "category": 4}
     lifting = json.loads((BENCHMARK_RUN / "lifting_calibration.json").read_text())
     with pytest.raises(ValueError, match="not known to be the one lifting_pancake ships"):
         module.plan(get_task("lifting_pancake"), lifting, shipped=True)
