@@ -15,8 +15,8 @@ GRAINS_EDGES = (0.5, 2.5, 30.5)
 Chosen on ToolWeb's ratings by best exact agreement (benchmarks/task_calibration.py; held out by family in
 docs/benchmarks.md), in version 7's world, where the wrist levels the tool in a box 5 grains deep. Until simulator
 version 4 frying pans held more than bowls and the choice fell back to calling almost every tool 1; in version 4
-the edges were 1.5, 2.5 and 12.5 in the box 5 grains wide, in versions 5 and 6 1.5, 2.5 and 3.5, then 0.5, 2.5 and
-3.5, in the box 7 wide and 3 grains deep."""
+the edges were 1.5, 2.5 and 12.5 in the box 5 grains wide, in version 5 1.5, 2.5 and 3.5 and in version 6 0.5, 2.5
+and 3.5, in the box 7 wide and 3 grains deep."""
 
 
 def depth_category(depth_m: float) -> int:

@@ -60,7 +60,7 @@ class SceneParams:
     layers: int = 5
     """The world's box was 5 grains deep and 7 long; here the box runs the length of the tool's sweep below
     the grains' top, 5 layers deep as the world's (version 7; through version 6, 3 layers, 87 mm, about a
-    mug's height, and a mug came out of them empty: ``benchmarks/scooping_world.py``'s deep world)."""
+    mug's height, and a mug came out of them nearly empty: ``benchmarks/scooping_world.py``'s deep world)."""
     min_footprint_grains: tuple[int, int] = (5, 5)
     max_grains: int = 500
     """The most grains a box holds (a long sweep cuts the box at its shallow end): 300 at 3 layers deep."""
